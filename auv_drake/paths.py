@@ -1,0 +1,328 @@
+"""Desired paths as Drake source systems: the paper's figure eight (Eq. 40), a circle, a line.
+
+Each path is a pure function of time, ``figure_eight(t, ...)``, ``circle(t, ...)`` and
+``straight_line(t, ...)``, returning the 9-vector ``[eta_d, eta_d_dot, eta_d_ddot]`` with
+``eta_d = [x_d, y_d, psi_d]`` in the world frame (m, m, rad; then per second, per second squared).
+The derivatives are analytic, not numerical. The functions are scalar-generic: ``t`` may be a
+float, an ``AutoDiffXd`` or a symbolic ``Expression``.
+
+The source systems ``FigureEightPath``, ``CirclePath`` and ``StraightLinePath`` wrap those
+functions in a single output port "desired" that depends on time only. ``PathConfig`` selects one
+of them by ``kind`` and ``make_path`` builds it.
+
+Headings are continuous (never wrapped to [-pi, pi)): the reference model and the controller
+subtract angles directly, so a wrapped heading would make them spin the vehicle round.
+"""
+
+import copy
+import dataclasses
+import math
+
+import numpy as np
+from pydrake.math import cos, sin
+from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+#: Size of the "desired" output: eta_d (3), eta_d_dot (3), eta_d_ddot (3).
+DESIRED_SIZE = 9
+
+#: The ``kind`` values that ``PathConfig`` accepts.
+PATH_KINDS = ("figure_eight", "circle", "straight_line")
+
+#: The ``heading_mode`` values that the circle and the straight line accept.
+HEADING_MODES = ("constant", "tangent")
+
+
+def _check_finite(name, value):
+    if not math.isfinite(value):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+
+
+def _check_length(name, value, length):
+    if len(value) != length:
+        raise ValueError(f"{name} must have {length} elements, got {len(value)}: {value!r}")
+    for i, item in enumerate(value):
+        _check_finite(f"{name}[{i}]", item)
+
+
+def _check_heading_mode(name, value):
+    if value not in HEADING_MODES:
+        raise ValueError(f"{name} must be one of {HEADING_MODES}, got {value!r}")
+
+
+@dataclasses.dataclass
+class FigureEightPathConfig:
+    """The paper's figure eight (Eq. 40):
+    ``x_d = x_amplitude sin(x_frequency t)``, ``y_d = -y_amplitude cos(y_frequency t)``,
+    ``psi_d = yaw_rate t``. The defaults are the paper's values."""
+
+    # Amplitude of x_d, m.
+    x_amplitude: float = 2.0
+    # Angular frequency of x_d, rad/s.
+    x_frequency: float = 0.5
+    # Amplitude of y_d, m (y_d = -y_amplitude cos(y_frequency t)).
+    y_amplitude: float = 2.0
+    # Angular frequency of y_d, rad/s.
+    y_frequency: float = 0.25
+    # Constant rate of the desired heading psi_d, rad/s.
+    yaw_rate: float = 0.1
+
+    def validate(self, prefix: str = "FigureEightPathConfig"):
+        """Raises ValueError naming the first bad field."""
+        for field in dataclasses.fields(self):
+            _check_finite(f"{prefix}.{field.name}", getattr(self, field.name))
+        for name in ("x_amplitude", "y_amplitude"):
+            value = getattr(self, name)
+            if value < 0:
+                raise ValueError(f"{prefix}.{name} must be >= 0, got {value!r}")
+
+
+@dataclasses.dataclass
+class CirclePathConfig:
+    """A circle at constant angular rate: ``theta = initial_angle + angular_rate t``,
+    ``[x_d, y_d] = centre + radius [cos theta, sin theta]``. With ``heading_mode`` "tangent"
+    the heading follows the direction of travel, ``psi_d = theta + sign(angular_rate) pi/2``
+    (``+pi/2`` when the rate is zero); with "constant" it is ``heading``."""
+
+    # Radius of the circle, m (>= 0).
+    radius: float = 2.0
+    # Angular rate of the point on the circle, rad/s (positive is counter-clockwise).
+    angular_rate: float = 0.25
+    # Centre [x, y] of the circle in the world frame, m.
+    centre: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0])
+    # Angle theta of the point at t = 0, rad, measured from the world x axis.
+    initial_angle: float = 0.0
+    # "tangent" (heading along the direction of travel) or "constant" (heading = `heading`).
+    heading_mode: str = "tangent"
+    # Desired heading when heading_mode is "constant", rad.
+    heading: float = 0.0
+
+    def validate(self, prefix: str = "CirclePathConfig"):
+        """Raises ValueError naming the first bad field."""
+        for name in ("radius", "angular_rate", "initial_angle", "heading"):
+            _check_finite(f"{prefix}.{name}", getattr(self, name))
+        if self.radius < 0:
+            raise ValueError(f"{prefix}.radius must be >= 0, got {self.radius!r}")
+        _check_length(f"{prefix}.centre", self.centre, 2)
+        _check_heading_mode(f"{prefix}.heading_mode", self.heading_mode)
+
+
+@dataclasses.dataclass
+class StraightLinePathConfig:
+    """A straight line at constant speed:
+    ``[x_d, y_d] = start + speed t [cos direction, sin direction]``. With ``heading_mode``
+    "tangent" the heading is ``direction``; with "constant" it is ``heading``."""
+
+    # Position [x, y] at t = 0 in the world frame, m.
+    start: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0])
+    # Direction of travel, rad, measured from the world x axis.
+    direction: float = 0.0
+    # Speed along the line, m/s (>= 0; reverse the direction to go the other way).
+    speed: float = 0.5
+    # "tangent" (heading = direction) or "constant" (heading = `heading`).
+    heading_mode: str = "tangent"
+    # Desired heading when heading_mode is "constant", rad.
+    heading: float = 0.0
+
+    def validate(self, prefix: str = "StraightLinePathConfig"):
+        """Raises ValueError naming the first bad field."""
+        _check_length(f"{prefix}.start", self.start, 2)
+        for name in ("direction", "speed", "heading"):
+            _check_finite(f"{prefix}.{name}", getattr(self, name))
+        if self.speed < 0:
+            raise ValueError(f"{prefix}.speed must be >= 0, got {self.speed!r}")
+        _check_heading_mode(f"{prefix}.heading_mode", self.heading_mode)
+
+
+@dataclasses.dataclass
+class PathConfig:
+    """Which desired path to follow, and the parameters of each kind. Only the section named by
+    ``kind`` is used; all sections are validated so that a typo never hides.
+
+    YAML example::
+
+        kind: circle
+        circle: {radius: 3.0, angular_rate: 0.2, heading_mode: constant}
+    """
+
+    # "figure_eight" (the paper's Eq. 40), "circle" or "straight_line".
+    kind: str = "figure_eight"
+    # Parameters used when kind is "figure_eight".
+    figure_eight: FigureEightPathConfig = dataclasses.field(default_factory=FigureEightPathConfig)
+    # Parameters used when kind is "circle".
+    circle: CirclePathConfig = dataclasses.field(default_factory=CirclePathConfig)
+    # Parameters used when kind is "straight_line".
+    straight_line: StraightLinePathConfig = dataclasses.field(
+        default_factory=StraightLinePathConfig)
+
+    def validate(self):
+        """Raises ValueError naming the first bad field."""
+        if self.kind not in PATH_KINDS:
+            raise ValueError(f"PathConfig.kind must be one of {PATH_KINDS}, got {self.kind!r}")
+        self.figure_eight.validate("PathConfig.figure_eight")
+        self.circle.validate("PathConfig.circle")
+        self.straight_line.validate("PathConfig.straight_line")
+
+
+def _stack(*entries):
+    """[x, y, psi, x_dot, ...] as a (9,) array; float dtype for floats, object otherwise."""
+    return np.array(entries)
+
+
+def figure_eight(t, x_amplitude=2.0, x_frequency=0.5, y_amplitude=2.0, y_frequency=0.25,
+                 yaw_rate=0.1):
+    """The paper's figure eight (Eq. 40) at time t: returns (9,) [eta_d, eta_d_dot, eta_d_ddot]."""
+    ax, wx, ay, wy = x_amplitude, x_frequency, y_amplitude, y_frequency
+    sx, cx = sin(wx * t), cos(wx * t)
+    sy, cy = sin(wy * t), cos(wy * t)
+    return _stack(
+        ax * sx, -ay * cy, yaw_rate * t,  # Eq. 40
+        ax * wx * cx, ay * wy * sy, yaw_rate + 0 * t,
+        -ax * wx**2 * sx, ay * wy**2 * cy, 0 * t)
+
+
+def circle(t, radius=2.0, angular_rate=0.25, centre=(0.0, 0.0), initial_angle=0.0,
+           heading_mode="tangent", heading=0.0):
+    """A circle at time t: returns (9,) [eta_d, eta_d_dot, eta_d_ddot]; see CirclePathConfig."""
+    _check_heading_mode("circle heading_mode", heading_mode)
+    r, w = radius, angular_rate
+    theta = initial_angle + w * t
+    s, c = sin(theta), cos(theta)
+    if heading_mode == "tangent":
+        # The velocity r w [-s, c] points at theta + pi/2 for w >= 0 and theta - pi/2 for w < 0.
+        psi, psi_dot = theta + math.copysign(math.pi / 2, w if w != 0 else 1.0), w + 0 * t
+    else:
+        psi, psi_dot = heading + 0 * t, 0 * t
+    return _stack(
+        centre[0] + r * c, centre[1] + r * s, psi,
+        -r * w * s, r * w * c, psi_dot,
+        -r * w**2 * c, -r * w**2 * s, 0 * t)
+
+
+def straight_line(t, start=(0.0, 0.0), direction=0.0, speed=0.5, heading_mode="tangent",
+                  heading=0.0):
+    """A straight line at time t: returns (9,) [eta_d, eta_d_dot, eta_d_ddot]; see
+    StraightLinePathConfig."""
+    _check_heading_mode("straight_line heading_mode", heading_mode)
+    vx, vy = speed * math.cos(direction), speed * math.sin(direction)
+    psi = direction if heading_mode == "tangent" else heading
+    return _stack(
+        start[0] + vx * t, start[1] + vy * t, psi + 0 * t,
+        vx + 0 * t, vy + 0 * t, 0 * t,
+        0 * t, 0 * t, 0 * t)
+
+
+def _declare_desired_output(system, path_function, config):
+    """Declares the "desired" output of a path source, computed from time alone."""
+    parameters = dataclasses.asdict(config)
+
+    def calc_desired(context, output):
+        output.SetFromVector(path_function(context.get_time(), **parameters))
+
+    system.desired_output_port = system.DeclareVectorOutputPort(
+        "desired", DESIRED_SIZE, calc_desired, prerequisites_of_calc={system.time_ticket()})
+
+
+@TemplateSystem.define("FigureEightPath_")
+def FigureEightPath_(T):
+
+    class Impl(LeafSystem_[T]):
+        """The paper's figure-eight path (Eq. 40) as a source system.
+
+        Output port:
+            "desired" (9): [x_d, y_d, psi_d] (m, m, rad, world frame), their first and second
+            time derivatives (analytic). Depends on time only.
+
+        No state. Parameters: ``FigureEightPathConfig`` (defaults are the paper's).
+        Scalar-convertible (double, AutoDiffXd, Expression).
+        """
+
+        def _construct(self, config=None, converter=None):
+            LeafSystem_[T].__init__(self, converter=converter)
+            self.config = copy.deepcopy(config or FigureEightPathConfig())
+            self.config.validate()
+            _declare_desired_output(self, figure_eight, self.config)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.config, converter=converter)
+
+        def get_desired_output_port(self):
+            return self.desired_output_port
+
+    return Impl
+
+
+@TemplateSystem.define("CirclePath_")
+def CirclePath_(T):
+
+    class Impl(LeafSystem_[T]):
+        """A circular path at constant angular rate as a source system.
+
+        Output port:
+            "desired" (9): [x_d, y_d, psi_d] (m, m, rad, world frame), their first and second
+            time derivatives (analytic). Depends on time only.
+
+        No state. Parameters: ``CirclePathConfig`` (radius, angular rate, centre, initial angle,
+        heading mode "tangent" or "constant", heading). Scalar-convertible.
+        """
+
+        def _construct(self, config=None, converter=None):
+            LeafSystem_[T].__init__(self, converter=converter)
+            self.config = copy.deepcopy(config or CirclePathConfig())
+            self.config.validate()
+            _declare_desired_output(self, circle, self.config)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.config, converter=converter)
+
+        def get_desired_output_port(self):
+            return self.desired_output_port
+
+    return Impl
+
+
+@TemplateSystem.define("StraightLinePath_")
+def StraightLinePath_(T):
+
+    class Impl(LeafSystem_[T]):
+        """A straight path at constant speed as a source system.
+
+        Output port:
+            "desired" (9): [x_d, y_d, psi_d] (m, m, rad, world frame), their first and second
+            time derivatives (analytic). Depends on time only.
+
+        No state. Parameters: ``StraightLinePathConfig`` (start, direction, speed, heading mode
+        "tangent" or "constant", heading). Scalar-convertible.
+        """
+
+        def _construct(self, config=None, converter=None):
+            LeafSystem_[T].__init__(self, converter=converter)
+            self.config = copy.deepcopy(config or StraightLinePathConfig())
+            self.config.validate()
+            _declare_desired_output(self, straight_line, self.config)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.config, converter=converter)
+
+        def get_desired_output_port(self):
+            return self.desired_output_port
+
+    return Impl
+
+
+#: The figure-eight source for T = float.
+FigureEightPath = FigureEightPath_[None]
+#: The circle source for T = float.
+CirclePath = CirclePath_[None]
+#: The straight-line source for T = float.
+StraightLinePath = StraightLinePath_[None]
+
+
+def make_path(config: PathConfig):
+    """Builds the (double) source system that ``config.kind`` names, after ``validate()``."""
+    config.validate()
+    if config.kind == "figure_eight":
+        return FigureEightPath(config.figure_eight)
+    if config.kind == "circle":
+        return CirclePath(config.circle)
+    return StraightLinePath(config.straight_line)

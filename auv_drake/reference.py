@@ -1,0 +1,295 @@
+"""The reference model (Eq. 37) with pseudo-control hedging, and the hedge signal it is fed.
+
+Per degree of freedom the reference model is a critically-shaped second-order filter of the
+desired pose, slowed by the acceleration the thrusters could not deliver::
+
+    etaR_ddot = wn^2 (eta_d - etaR) - 2 xi wn etaR_dot - hedging_gain * hedge_acceleration
+
+with ``wn = 3``, ``xi = 0.8`` (Eq. 37). The paper says its method "can modify the reference
+output path to meet the saturation constraint" and lists ``lambda = diag(0, 0, 0.2)`` without
+saying what it multiplies; we read it as this hedging gain (paper-notes §4). Our default hedges
+every axis with gain 1 (the start-up from the origin to the path at (0, -2) saturates the
+thrusters, and hedging only yaw let the adaptation wind up); ``hedging_gain`` is a parameter.
+
+``HedgeAcceleration`` turns the allocation's unallocated body force into that world-frame
+acceleration, ``J(psi) M^-1 (tau - B sat(u))`` (pseudo-control hedging).
+
+Headings are not wrapped: ``eta_d - etaR`` is a plain difference, so ``psi_d`` must be continuous
+(the path sources in ``auv_drake.paths`` are).
+"""
+
+import copy
+import dataclasses
+import math
+
+import numpy as np
+from pydrake.systems.framework import BasicVector_, Diagram, DiagramBuilder, LeafSystem_
+from pydrake.systems.primitives import LinearSystem, Multiplexer, PassThrough
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from auv_drake.plant import OdinParameters, mass_matrix, rotation_matrix
+
+#: Size of the "reference" output: etaR (3), etaR_dot (3), etaR_ddot (3).
+REFERENCE_SIZE = 9
+#: Size of the "desired" input (only the first 3 entries, eta_d, are read).
+DESIRED_SIZE = 9
+
+
+@dataclasses.dataclass
+class ReferenceModelConfig:
+    """Parameters of the second-order reference model with hedging (Eq. 37, paper-notes §4)."""
+
+    # Natural frequency wn of each axis, rad/s (Eq. 37: 3).
+    natural_frequency: float = 3.0
+    # Damping ratio xi of each axis (Eq. 37: 0.8).
+    damping_ratio: float = 0.8
+    # Pseudo-control-hedging gain per axis [x, y, psi], >= 0, multiplying the world-frame
+    # acceleration the thrusters could not deliver. The paper's lambda = diag(0, 0, 0.2) is most
+    # likely this gain; hedging every axis with 1 kept the start-up stable (paper-notes §4).
+    hedging_gain: list[float] = dataclasses.field(default_factory=lambda: [1.0, 1.0, 1.0])
+
+    def validate(self):
+        """Raises ValueError naming the first bad field."""
+        if not (math.isfinite(self.natural_frequency) and self.natural_frequency > 0):
+            raise ValueError("ReferenceModelConfig.natural_frequency must be > 0 and finite, "
+                             f"got {self.natural_frequency!r}")
+        if not (math.isfinite(self.damping_ratio) and self.damping_ratio > 0):
+            raise ValueError("ReferenceModelConfig.damping_ratio must be > 0 and finite, "
+                             f"got {self.damping_ratio!r}")
+        if len(self.hedging_gain) != 3:
+            raise ValueError("ReferenceModelConfig.hedging_gain must have 3 elements [x, y, psi], "
+                             f"got {len(self.hedging_gain)}: {self.hedging_gain!r}")
+        for i, gain in enumerate(self.hedging_gain):
+            if not (math.isfinite(gain) and gain >= 0):
+                raise ValueError(f"ReferenceModelConfig.hedging_gain[{i}] must be >= 0 and "
+                                 f"finite, got {gain!r}")
+
+
+def _initial_state(initial_pose):
+    """[etaR, etaR_dot] = [pose, 0] as a float (6,) array, checking the pose."""
+    pose = np.asarray(initial_pose if initial_pose is not None else np.zeros(3), dtype=float)
+    if pose.shape != (3,) or not np.all(np.isfinite(pose)):
+        raise ValueError(f"initial_pose must be 3 finite numbers [x, y, psi], got {initial_pose!r}")
+    return np.concatenate([pose, np.zeros(3)])
+
+
+def reference_model_matrices(config: ReferenceModelConfig):
+    """(A, B, C, D) of the reference model as a linear system (Eq. 37 with hedging).
+
+    State x = [etaR (3), etaR_dot (3)], input w = [desired (9), hedge_acceleration (3)] (12; the
+    velocity and acceleration parts of "desired" have zero columns), output
+    y = [etaR, etaR_dot, etaR_ddot] (9): ``x_dot = A x + B w``, ``y = C x + D w``.
+    """
+    config.validate()
+    wn, xi = config.natural_frequency, config.damping_ratio
+    eye, zero = np.eye(3), np.zeros((3, 3))
+    hedge = np.diag(config.hedging_gain)
+    # etaR_ddot = wn^2 (eta_d - etaR) - 2 xi wn etaR_dot - gain hedge  (Eq. 37)
+    acceleration_state = np.hstack([-wn**2 * eye, -2 * xi * wn * eye])
+    acceleration_input = np.hstack([wn**2 * eye, zero, zero, -hedge])
+    A = np.vstack([np.hstack([zero, eye]), acceleration_state])
+    B = np.vstack([np.zeros((3, 12)), acceleration_input])
+    C = np.vstack([np.eye(6), acceleration_state])
+    D = np.vstack([np.zeros((6, 12)), acceleration_input])
+    return A, B, C, D
+
+
+@TemplateSystem.define("ReferenceModel_")
+def ReferenceModel_(T):
+
+    class Impl(LeafSystem_[T]):
+        """Second-order reference model of the desired pose with pseudo-control hedging (Eq. 37).
+
+        Per axis: ``etaR_ddot = wn^2 (eta_d - etaR) - 2 xi wn etaR_dot - gain * hedge``.
+
+        Input ports:
+            "desired" (9): [eta_d, eta_d_dot, eta_d_ddot] in the world frame (m, m, rad, ...);
+                only eta_d (the first 3) is read.
+            "hedge_acceleration" (3): world-frame acceleration the thrusters could not deliver
+                (m/s^2, m/s^2, rad/s^2), from ``HedgeAcceleration``; zero when unconnected.
+        Output port:
+            "reference" (9): [etaR, etaR_dot, etaR_ddot], world frame. etaR_ddot has direct
+                feedthrough from both inputs, so the port as a whole has feedthrough from both
+                (etaR and etaR_dot alone depend on the state only). This closes no algebraic
+                loop in the full diagram because the controller's outputs are discrete.
+        Continuous state (6): [etaR (3), etaR_dot (3)]; starts at ``initial_pose`` at rest.
+        Parameters: ``ReferenceModelConfig``. Scalar-convertible. A drop-in equivalent built from
+        Drake's ``LinearSystem`` is ``make_reference_model_linear_system``.
+        """
+
+        def _construct(self, config=None, initial_pose=None, converter=None):
+            LeafSystem_[T].__init__(self, converter=converter)
+            self.config = copy.deepcopy(config or ReferenceModelConfig())
+            self.config.validate()
+            self.initial_pose = _initial_state(initial_pose)[:3].tolist()
+            wn, xi = self.config.natural_frequency, self.config.damping_ratio
+            self._stiffness = wn**2
+            self._damping = 2.0 * xi * wn
+            self._hedging_gain = np.asarray(self.config.hedging_gain, dtype=float)
+
+            self.desired_input_port = self.DeclareVectorInputPort("desired", DESIRED_SIZE)
+            self.hedge_acceleration_input_port = self.DeclareVectorInputPort(
+                "hedge_acceleration", 3)
+            self.DeclareContinuousState(
+                BasicVector_[T](_initial_state(self.initial_pose)))
+            self.reference_output_port = self.DeclareVectorOutputPort(
+                "reference", REFERENCE_SIZE, self._calc_reference,
+                prerequisites_of_calc={
+                    self.xc_ticket(),
+                    self.desired_input_port.ticket(),
+                    self.hedge_acceleration_input_port.ticket(),
+                })
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.config, other.initial_pose, converter=converter)
+
+        def get_desired_input_port(self):
+            return self.desired_input_port
+
+        def get_hedge_acceleration_input_port(self):
+            return self.hedge_acceleration_input_port
+
+        def get_reference_output_port(self):
+            return self.reference_output_port
+
+        def set_initial_pose(self, context, pose):
+            """Sets the state of ``context`` (this system's) to ``pose`` (3) at rest."""
+            context.SetContinuousState(_initial_state(pose))
+
+        def _hedge_acceleration(self, context):
+            if self.hedge_acceleration_input_port.HasValue(context):
+                return self.hedge_acceleration_input_port.Eval(context)
+            return np.zeros(3)
+
+        def _state_and_acceleration(self, context):
+            state = context.get_continuous_state_vector().CopyToVector()
+            eta_reference, eta_reference_dot = state[:3], state[3:]
+            eta_desired = self.desired_input_port.Eval(context)[:3]
+            eta_reference_ddot = (
+                self._stiffness * (eta_desired - eta_reference)  # Eq. 37
+                - self._damping * eta_reference_dot
+                - self._hedging_gain * self._hedge_acceleration(context))  # hedging, §4
+            return state, eta_reference_ddot
+
+        def DoCalcTimeDerivatives(self, context, derivatives):
+            state, eta_reference_ddot = self._state_and_acceleration(context)
+            derivatives.get_mutable_vector().SetFromVector(
+                np.concatenate([state[3:], eta_reference_ddot]))
+
+        def _calc_reference(self, context, output):
+            state, eta_reference_ddot = self._state_and_acceleration(context)
+            output.SetFromVector(np.concatenate([state, eta_reference_ddot]))
+
+    return Impl
+
+
+#: The reference model for T = float.
+ReferenceModel = ReferenceModel_[None]
+
+
+class ReferenceModelLinearSystem(Diagram):
+    """The reference model of ``ReferenceModel`` built from Drake's ``LinearSystem``: a drop-in
+    replacement with the same ports ("desired" (9), "hedge_acceleration" (3, zero when
+    unconnected), "reference" (9)), the same state order and the same feedthrough.
+
+    Inside: "desired" and a ``PassThrough`` of "hedge_acceleration" (which yields zeros when
+    unconnected) feed a ``Multiplexer`` whose 12-vector drives a ``LinearSystem`` with the
+    matrices of ``reference_model_matrices``. Its default state is ``initial_pose`` at rest.
+    """
+
+    def __init__(self, config: ReferenceModelConfig = None, initial_pose=None):
+        super().__init__()
+        self.config = copy.deepcopy(config or ReferenceModelConfig())
+        self.config.validate()
+        A, B, C, D = reference_model_matrices(self.config)
+        builder = DiagramBuilder()
+        self.linear_system = builder.AddNamedSystem("linear_system", LinearSystem(A, B, C, D))
+        self.linear_system.configure_default_state(_initial_state(initial_pose))
+        multiplexer = builder.AddNamedSystem("multiplexer", Multiplexer([DESIRED_SIZE, 3]))
+        hedge_pass_through = builder.AddNamedSystem("hedge_pass_through", PassThrough(3))
+        builder.Connect(hedge_pass_through.get_output_port(), multiplexer.get_input_port(1))
+        builder.Connect(multiplexer.get_output_port(), self.linear_system.get_input_port())
+        self.desired_input_port_index = builder.ExportInput(
+            multiplexer.get_input_port(0), "desired")
+        self.hedge_acceleration_input_port_index = builder.ExportInput(
+            hedge_pass_through.get_input_port(), "hedge_acceleration")
+        self.reference_output_port_index = builder.ExportOutput(
+            self.linear_system.get_output_port(), "reference")
+        builder.BuildInto(self)
+
+    def get_desired_input_port(self):
+        return self.get_input_port(self.desired_input_port_index)
+
+    def get_hedge_acceleration_input_port(self):
+        return self.get_input_port(self.hedge_acceleration_input_port_index)
+
+    def get_reference_output_port(self):
+        return self.get_output_port(self.reference_output_port_index)
+
+    def set_initial_pose(self, context, pose):
+        """Sets the state in ``context`` (this diagram's) to ``pose`` (3) at rest."""
+        self.GetMutableSubsystemContext(self.linear_system, context).SetContinuousState(
+            _initial_state(pose))
+
+
+def make_reference_model_linear_system(config: ReferenceModelConfig = None, initial_pose=None):
+    """A ``LinearSystem``-based diagram equivalent to ``ReferenceModel(config, initial_pose)``."""
+    return ReferenceModelLinearSystem(config, initial_pose)
+
+
+@TemplateSystem.define("HedgeAcceleration_")
+def HedgeAcceleration_(T):
+
+    class Impl(LeafSystem_[T]):
+        """The acceleration the thrusters could not deliver, in the world frame (pseudo-control
+        hedging, paper-notes §4): ``J(psi) M^-1 unallocated_force``, i.e. ``G (u - sat(u))``
+        with ``G = J M^-1 B`` of Eq. 3.
+
+        Input ports:
+            "pose" (3): [x, y, psi] (m, m, rad), world frame; only psi is read.
+            "unallocated_force" (3): body-frame generalized force the allocation could not
+                deliver, tau - B sat(u) (N, N, N m).
+        Output port:
+            "hedge_acceleration" (3): world-frame acceleration (m/s^2, m/s^2, rad/s^2); direct
+                feedthrough from both inputs.
+        No state. Parameters: ``OdinParameters`` (M = M_RB + M_A). Scalar-convertible.
+        """
+
+        def _construct(self, vehicle=None, converter=None):
+            LeafSystem_[T].__init__(self, converter=converter)
+            self.vehicle = copy.deepcopy(vehicle or OdinParameters())
+            self.vehicle.validate()
+            self._inverse_mass_matrix = np.linalg.inv(mass_matrix(self.vehicle))
+            self.pose_input_port = self.DeclareVectorInputPort("pose", 3)
+            self.unallocated_force_input_port = self.DeclareVectorInputPort(
+                "unallocated_force", 3)
+            self.hedge_acceleration_output_port = self.DeclareVectorOutputPort(
+                "hedge_acceleration", 3, self._calc_hedge_acceleration,
+                prerequisites_of_calc={
+                    self.pose_input_port.ticket(),
+                    self.unallocated_force_input_port.ticket(),
+                })
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.vehicle, converter=converter)
+
+        def get_pose_input_port(self):
+            return self.pose_input_port
+
+        def get_unallocated_force_input_port(self):
+            return self.unallocated_force_input_port
+
+        def get_hedge_acceleration_output_port(self):
+            return self.hedge_acceleration_output_port
+
+        def _calc_hedge_acceleration(self, context, output):
+            psi = self.pose_input_port.Eval(context)[2]
+            force = self.unallocated_force_input_port.Eval(context)
+            # G (u - sat(u)) = J(psi) M^-1 (tau - B sat(u))   (Eq. 3)
+            output.SetFromVector(rotation_matrix(psi) @ (self._inverse_mass_matrix @ force))
+
+    return Impl
+
+
+#: The hedge-acceleration block for T = float.
+HedgeAcceleration = HedgeAcceleration_[None]

@@ -1,0 +1,304 @@
+"""Tests of auv_drake.reference: the reference model against second-order theory, its
+LinearSystem twin, feedthrough, the hedge block by hand, and config validation."""
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.autodiffutils import AutoDiffXd, InitializeAutoDiff
+from pydrake.common.yaml import yaml_load_typed
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, Sine
+
+from auv_drake.paths import FigureEightPath
+from auv_drake.plant import OdinParameters
+from auv_drake.reference import (
+    HedgeAcceleration,
+    ReferenceModel,
+    ReferenceModelConfig,
+    ReferenceModelLinearSystem,
+    make_reference_model_linear_system,
+)
+
+INITIAL_POSE = np.array([0.05, 0.05, 0.01])  # the paper's initial pose (Sec. IV)
+# Desired velocities and accelerations are deliberately nonsense: the model must ignore them.
+CONSTANT_DESIRED = np.array([1.0, -2.0, 0.5, 7.0, -8.0, 9.0, 10.0, -11.0, 12.0])
+
+
+def accurate_simulator(diagram, fixed_step=None):
+    simulator = Simulator(diagram)
+    if fixed_step is None:
+        config = SimulatorConfig(integration_scheme="runge_kutta5", accuracy=1e-13,
+                                 max_step_size=0.01)
+    else:
+        config = SimulatorConfig(integration_scheme="runge_kutta3", max_step_size=fixed_step,
+                                 use_error_control=False)
+    ApplySimulatorConfig(config, simulator)
+    return simulator
+
+
+def reference_with_constant_inputs(config, desired, hedge=None, model_factory=ReferenceModel):
+    builder = DiagramBuilder()
+    model = builder.AddSystem(model_factory(config, initial_pose=INITIAL_POSE))
+    source = builder.AddSystem(ConstantVectorSource(desired))
+    builder.Connect(source.get_output_port(), model.get_desired_input_port())
+    if hedge is not None:
+        hedge_source = builder.AddSystem(ConstantVectorSource(hedge))
+        builder.Connect(hedge_source.get_output_port(),
+                        model.get_hedge_acceleration_input_port())
+    return builder.Build(), model
+
+
+def analytic_step_response(t, wn, xi, initial, final):
+    """Underdamped second-order response from `initial` at rest to a constant `final`:
+    position, velocity, acceleration."""
+    sigma, wd = xi * wn, wn * math.sqrt(1 - xi**2)
+    e0 = initial - final
+    decay = math.exp(-sigma * t)
+    position = final + e0 * decay * (math.cos(wd * t) + sigma / wd * math.sin(wd * t))
+    velocity = -e0 * wn**2 / wd * decay * math.sin(wd * t)
+    acceleration = wn**2 * (final - position) - 2 * xi * wn * velocity
+    return position, velocity, acceleration
+
+
+@pytest.mark.parametrize("model_factory", [ReferenceModel, make_reference_model_linear_system])
+@pytest.mark.parametrize("wn, xi", [(3.0, 0.8), (1.5, 0.3)])
+def test_step_response_matches_second_order_theory(model_factory, wn, xi):
+    config = ReferenceModelConfig(natural_frequency=wn, damping_ratio=xi)
+    diagram, model = reference_with_constant_inputs(config, CONSTANT_DESIRED,
+                                                    model_factory=model_factory)
+    simulator = accurate_simulator(diagram)
+    context = simulator.get_context()
+    model_context = model.GetMyContextFromRoot(context)
+    port = model.get_reference_output_port()
+    np.testing.assert_allclose(port.Eval(model_context)[:6], np.r_[INITIAL_POSE, np.zeros(3)])
+    for t in [0.1, 0.4, 1.0, 2.5, 6.0]:
+        simulator.AdvanceTo(t)
+        position, velocity, acceleration = analytic_step_response(
+            t, wn, xi, INITIAL_POSE, CONSTANT_DESIRED[:3])
+        np.testing.assert_allclose(port.Eval(model_context),
+                                   np.r_[position, velocity, acceleration], atol=1e-9)
+
+
+@pytest.mark.parametrize("model_factory", [ReferenceModel, make_reference_model_linear_system])
+def test_steady_state_equals_constant_desired_pose(model_factory):
+    diagram, model = reference_with_constant_inputs(ReferenceModelConfig(), CONSTANT_DESIRED,
+                                                    model_factory=model_factory)
+    simulator = accurate_simulator(diagram)
+    simulator.AdvanceTo(30.0)  # exp(-2.4 * 30) is far below the tolerance
+    reference = model.get_reference_output_port().Eval(
+        model.GetMyContextFromRoot(simulator.get_context()))
+    np.testing.assert_allclose(reference, np.r_[CONSTANT_DESIRED[:3], np.zeros(6)], atol=1e-10)
+
+
+@pytest.mark.parametrize("model_factory", [ReferenceModel, make_reference_model_linear_system])
+@pytest.mark.parametrize("gain", [[1.0, 1.0, 1.0], [0.0, 0.0, 0.2], [2.0, 0.5, 0.0]])
+def test_constant_hedge_shifts_steady_state_by_gain_hedge_over_wn_squared(model_factory, gain):
+    wn = 3.0
+    hedge = np.array([0.3, -0.6, 0.9])
+    config = ReferenceModelConfig(natural_frequency=wn, hedging_gain=gain)
+    diagram, model = reference_with_constant_inputs(config, CONSTANT_DESIRED, hedge,
+                                                    model_factory=model_factory)
+    simulator = accurate_simulator(diagram)
+    simulator.AdvanceTo(30.0)
+    reference = model.get_reference_output_port().Eval(
+        model.GetMyContextFromRoot(simulator.get_context()))
+    # 0 = wn^2 (eta_d - etaR) - gain hedge  =>  etaR = eta_d - gain hedge / wn^2
+    expected = CONSTANT_DESIRED[:3] - np.array(gain) * hedge / wn**2
+    np.testing.assert_allclose(reference[:3], expected, atol=1e-10)
+    np.testing.assert_allclose(reference[3:], np.zeros(6), atol=1e-10)
+
+
+def build_figure_eight_with_both_models(connect_hedge):
+    config = ReferenceModelConfig(natural_frequency=2.5, damping_ratio=0.7,
+                                  hedging_gain=[1.0, 0.5, 0.2])
+    builder = DiagramBuilder()
+    path = builder.AddSystem(FigureEightPath())
+    leaf = builder.AddSystem(ReferenceModel(config, initial_pose=INITIAL_POSE))
+    linear = builder.AddSystem(make_reference_model_linear_system(config, INITIAL_POSE))
+    hedge = builder.AddSystem(Sine(amplitudes=[0.4, -0.3, 0.2], frequencies=[1.3, 0.7, 2.1],
+                                   phases=[0.0, 0.5, 1.0]))
+    for model in (leaf, linear):
+        builder.Connect(path.get_desired_output_port(), model.get_desired_input_port())
+        if connect_hedge:
+            builder.Connect(hedge.get_output_port(0), model.get_hedge_acceleration_input_port())
+    return builder.Build(), leaf, linear
+
+
+@pytest.mark.parametrize("connect_hedge", [True, False])
+def test_linear_system_twin_agrees_with_leaf_system_on_a_trajectory(connect_hedge):
+    diagram, leaf, linear = build_figure_eight_with_both_models(connect_hedge)
+    simulator = accurate_simulator(diagram, fixed_step=1e-3)
+    context = simulator.get_context()
+    leaf_context = leaf.GetMyContextFromRoot(context)
+    linear_context = linear.GetMyContextFromRoot(context)
+    largest_motion = 0.0
+    for t in np.linspace(0.5, 15.0, 30):
+        simulator.AdvanceTo(t)
+        leaf_reference = leaf.get_reference_output_port().Eval(leaf_context)
+        linear_reference = linear.get_reference_output_port().Eval(linear_context)
+        np.testing.assert_allclose(linear_reference, leaf_reference, rtol=0, atol=1e-9)
+        largest_motion = max(largest_motion, np.max(np.abs(leaf_reference[:3] - INITIAL_POSE)))
+    assert largest_motion > 1.0  # the comparison was made on a moving reference
+
+
+def test_linear_system_twin_is_a_drop_in_replacement():
+    linear = make_reference_model_linear_system(ReferenceModelConfig(), INITIAL_POSE)
+    assert isinstance(linear, ReferenceModelLinearSystem)
+    leaf = ReferenceModel(ReferenceModelConfig(), initial_pose=INITIAL_POSE)
+    for system in (leaf, linear):
+        assert system.GetInputPort("desired").size() == 9
+        assert system.GetInputPort("hedge_acceleration").size() == 3
+        assert system.GetOutputPort("reference").size() == 9
+        assert system.num_continuous_states() == 6
+        context = system.CreateDefaultContext()
+        np.testing.assert_array_equal(context.get_continuous_state_vector().CopyToVector(),
+                                      np.r_[INITIAL_POSE, np.zeros(3)])
+        system.set_initial_pose(context, [1.0, 2.0, 3.0])
+        np.testing.assert_array_equal(context.get_continuous_state_vector().CopyToVector(),
+                                      [1.0, 2.0, 3.0, 0.0, 0.0, 0.0])
+
+
+@pytest.mark.parametrize("system", [ReferenceModel(), make_reference_model_linear_system()])
+def test_feedthrough_as_documented(system):
+    desired = system.get_desired_input_port().get_index()
+    hedge = system.get_hedge_acceleration_input_port().get_index()
+    reference = system.get_reference_output_port().get_index()
+    assert system.HasDirectFeedthrough(desired, reference)
+    assert system.HasDirectFeedthrough(hedge, reference)
+    # Only etaR_ddot moves with the inputs; etaR and etaR_dot are the state.
+    context = system.CreateDefaultContext()
+    system.set_initial_pose(context, [0.3, -0.2, 0.1])
+    system.get_desired_input_port().FixValue(context, np.zeros(9))
+    before = system.get_reference_output_port().Eval(context).copy()
+    system.get_desired_input_port().FixValue(context, np.arange(9.0))
+    system.get_hedge_acceleration_input_port().FixValue(context, [1.0, 2.0, 3.0])
+    after = system.get_reference_output_port().Eval(context)
+    np.testing.assert_array_equal(after[:6], before[:6])
+    assert np.all(after[6:] != before[6:])
+
+
+def test_leaf_derivatives_and_autodiff_jacobian_by_hand():
+    # wn = 3, xi = 0.8: stiffness 9, damping 4.8; gains per axis.
+    gain = np.array([1.0, 0.5, 0.2])
+    model = ReferenceModel(ReferenceModelConfig(hedging_gain=gain.tolist()))
+    context = model.CreateDefaultContext()
+    state = np.array([0.1, 0.2, 0.3, -0.4, 0.5, -0.6])
+    desired = np.array([1.0, 2.0, 3.0, 9.0, 9.0, 9.0, 9.0, 9.0, 9.0])
+    hedge = np.array([0.7, -0.8, 0.9])
+    context.SetContinuousState(state)
+    model.get_desired_input_port().FixValue(context, desired)
+    model.get_hedge_acceleration_input_port().FixValue(context, hedge)
+    acceleration = 9.0 * (desired[:3] - state[:3]) - 4.8 * state[3:] - gain * hedge
+    np.testing.assert_allclose(
+        model.EvalTimeDerivatives(context).CopyToVector(), np.r_[state[3:], acceleration],
+        rtol=1e-15)
+
+    model_ad = model.ToAutoDiffXd()
+    context_ad = model_ad.CreateDefaultContext()
+    variables = InitializeAutoDiff(np.r_[state, desired[:3], hedge])  # 12 derivative slots
+    context_ad.SetContinuousState(variables[:6])
+    model_ad.get_desired_input_port().FixValue(
+        context_ad, np.r_[variables[6:9, 0], [AutoDiffXd(9.0)] * 6])
+    model_ad.get_hedge_acceleration_input_port().FixValue(context_ad, variables[9:, 0])
+    output = model_ad.get_reference_output_port().Eval(context_ad)
+    jacobian = np.array([entry.derivatives() for entry in output])
+    expected = np.zeros((9, 12))
+    expected[:6, :6] = np.eye(6)
+    expected[6:, 0:3] = -9.0 * np.eye(3)
+    expected[6:, 3:6] = -4.8 * np.eye(3)
+    expected[6:, 6:9] = 9.0 * np.eye(3)
+    expected[6:, 9:12] = -np.diag(gain)
+    np.testing.assert_allclose(jacobian, expected, atol=1e-15)
+    model.ToSymbolic()  # converts too
+
+
+def test_unconnected_hedge_reads_as_zero():
+    model = ReferenceModel()
+    context = model.CreateDefaultContext()
+    model.get_desired_input_port().FixValue(context, CONSTANT_DESIRED)
+    unhedged = model.get_reference_output_port().Eval(context).copy()
+    model.get_hedge_acceleration_input_port().FixValue(context, np.zeros(3))
+    np.testing.assert_array_equal(model.get_reference_output_port().Eval(context), unhedged)
+
+
+@pytest.mark.parametrize("vehicle", [
+    OdinParameters(),
+    OdinParameters(mass=100.0, yaw_inertia=8.0, added_mass_surge=20.0, added_mass_sway=40.0,
+                   added_inertia_yaw=2.0),
+])
+@pytest.mark.parametrize("psi", [0.0, math.pi / 2, math.pi, -math.pi / 4, 1.0])
+def test_hedge_acceleration_by_hand(vehicle, psi):
+    hedge = HedgeAcceleration(vehicle)
+    context = hedge.CreateDefaultContext()
+    force = np.array([30.0, -12.0, 2.5])  # body X (N), Y (N), N (N m)
+    hedge.get_pose_input_port().FixValue(context, [5.0, -3.0, psi])
+    hedge.get_unallocated_force_input_port().FixValue(context, force)
+    # Body accelerations: force over (rigid-body + added) mass / inertia, axis by axis.
+    a_surge = force[0] / (vehicle.mass + vehicle.added_mass_surge)
+    a_sway = force[1] / (vehicle.mass + vehicle.added_mass_sway)
+    a_yaw = force[2] / (vehicle.yaw_inertia + vehicle.added_inertia_yaw)
+    # Rotated into the world frame by psi.
+    expected = [a_surge * math.cos(psi) - a_sway * math.sin(psi),
+                a_surge * math.sin(psi) + a_sway * math.cos(psi),
+                a_yaw]
+    np.testing.assert_allclose(hedge.get_hedge_acceleration_output_port().Eval(context),
+                               expected, rtol=1e-14, atol=1e-15)
+
+
+def test_hedge_acceleration_ports_feedthrough_and_conversion():
+    hedge = HedgeAcceleration(OdinParameters())
+    assert hedge.GetInputPort("pose").size() == 3
+    assert hedge.GetInputPort("unallocated_force").size() == 3
+    output = hedge.GetOutputPort("hedge_acceleration")
+    assert output is hedge.get_hedge_acceleration_output_port()
+    assert hedge.HasDirectFeedthrough(hedge.get_pose_input_port().get_index(), output.get_index())
+    assert hedge.HasDirectFeedthrough(hedge.get_unallocated_force_input_port().get_index(),
+                                      output.get_index())
+    hedge_ad = hedge.ToAutoDiffXd()
+    context = hedge_ad.CreateDefaultContext()
+    psi = AutoDiffXd(0.4, [1.0])
+    hedge_ad.get_pose_input_port().FixValue(context, [AutoDiffXd(0.0), AutoDiffXd(0.0), psi])
+    hedge_ad.get_unallocated_force_input_port().FixValue(
+        context, [AutoDiffXd(181.8), AutoDiffXd(0.0), AutoDiffXd(0.0)])
+    acceleration = hedge_ad.get_hedge_acceleration_output_port().Eval(context)
+    # Unit surge acceleration rotated by psi; d/dpsi [cos, sin] = [-sin, cos].
+    np.testing.assert_allclose([acceleration[0].derivatives()[0], acceleration[1].derivatives()[0]],
+                               [-math.sin(0.4), math.cos(0.4)], rtol=1e-12)
+    hedge.ToSymbolic()
+
+
+def test_config_loads_from_yaml():
+    config = yaml_load_typed(schema=ReferenceModelConfig,
+                             data="{natural_frequency: 2.0, hedging_gain: [0.0, 0.0, 0.2]}")
+    assert config == ReferenceModelConfig(natural_frequency=2.0, damping_ratio=0.8,
+                                          hedging_gain=[0.0, 0.0, 0.2])
+    config.validate()
+
+
+@pytest.mark.parametrize("config, message", [
+    (ReferenceModelConfig(natural_frequency=0.0), "ReferenceModelConfig.natural_frequency"),
+    (ReferenceModelConfig(natural_frequency=-3.0), "ReferenceModelConfig.natural_frequency"),
+    (ReferenceModelConfig(damping_ratio=0.0), "ReferenceModelConfig.damping_ratio"),
+    (ReferenceModelConfig(damping_ratio=math.nan), "ReferenceModelConfig.damping_ratio"),
+    (ReferenceModelConfig(hedging_gain=[1.0, -0.1, 1.0]),
+     r"ReferenceModelConfig.hedging_gain\[1\] must be >= 0"),
+    (ReferenceModelConfig(hedging_gain=[1.0, 1.0]),
+     "ReferenceModelConfig.hedging_gain must have 3 elements"),
+])
+def test_bad_config_names_the_field(config, message):
+    with pytest.raises(ValueError, match=message):
+        config.validate()
+    with pytest.raises(ValueError, match=message):
+        ReferenceModel(config)
+    with pytest.raises(ValueError, match=message):
+        make_reference_model_linear_system(config)
+
+
+@pytest.mark.parametrize("factory", [ReferenceModel, make_reference_model_linear_system])
+def test_bad_initial_pose_is_rejected(factory):
+    with pytest.raises(ValueError, match="initial_pose must be 3 finite numbers"):
+        factory(ReferenceModelConfig(), initial_pose=[0.0, 0.0])
+    with pytest.raises(ValueError, match="initial_pose must be 3 finite numbers"):
+        factory(ReferenceModelConfig(), initial_pose=[0.0, 0.0, math.inf])
