@@ -1,0 +1,478 @@
+"""The sliding-mode velocity observer of the paper (Eq. 14-21, 27, 38-39) as a Drake system.
+
+Only the pose eta is measured; the observer estimates the world-frame velocity eta_dot. With
+``zeta1 = eta`` and ``zeta2 = eta_dot - T2 eta`` (Eq. 14, 16: ``zeta = T zeta_bar``,
+``T = [[I, 0], [-T2, I]]``) the vehicle of Eq. 3 reads ``zeta_dot = A zeta + [0; F] + [0; G u]``
+(Eq. 15), and the observer copies it with output injection of ``D1 = zeta1_hat - zeta1``.
+
+Besides the block (``SlidingModeObserverParameters``, ``SlidingModeObserver``) this module has a
+small builder, ``build_observer_open_loop``, that puts the observer alone on the plant under a
+scheduled open-loop thrust (the paper's Fig. 5 without the controller); the tests and
+``diagrams/observer_open_loop.py`` use it.
+
+Gains are checked and designed in ``auv_drake.observer_design`` (LMI of Eq. 25).
+"""
+
+import dataclasses
+import math
+
+import numpy as np
+
+# Note: no `from __future__ import annotations`: yaml_load_typed reads the field types at runtime.
+from pydrake.autodiffutils import AutoDiffXd
+from pydrake.math import sqrt
+from pydrake.symbolic import Expression, if_then_else
+from pydrake.systems.framework import BasicVector_, ContinuousStateIndex, LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from auv_drake.observer_design import (
+    PAPER_L1,
+    PAPER_L2,
+    PAPER_P_BLOCKS,
+    PAPER_T2,
+    observer_matrices,
+)
+from auv_drake.plant import OdinParameters, input_matrix_world
+
+
+def _paper_P():
+    p1, p2, p3 = PAPER_P_BLOCKS
+    P = np.block([[p1 * np.eye(3), p2 * np.eye(3)], [p2 * np.eye(3), p3 * np.eye(3)]])
+    return P.tolist()
+
+
+#: Default boundary-layer width w of the switching term, m. Measured on the 60 s open-loop run of
+#: ``simulate_observer_open_loop`` (paper's current, seed 0; RK3, accuracy 1e-4, loggers at 0.5 s;
+#: the current's 0.1 s noise samples alone force 600 steps):
+#:   w (m)                        0.1    0.03   0.01   0.003  0.001  1e-4   0 (exact)
+#:   RK3 steps                    1838   1839   1842   3981   12575  74565  ~2.7e3 per second
+#:   max velocity error, F_hat=0  0.626  0.520  0.472  0.450  0.443  0.440  (norm, m/s & rad/s)
+#: With the oracle F the error converges alike for every w. Inside the layer the switching term is
+#: linear with gain rho ||P|| Pbar1 / w (~0.51 / w 1/s for the paper's gains): at 1 cm (51 1/s) the
+#: integrator is still accuracy-limited; below it the step count grows like 1/w (stiffness) while
+#: the F_hat = 0 error improves by under 7 %. 1 cm is the knee. (The w = 0 column: no current.)
+DEFAULT_BOUNDARY_LAYER = 1e-2
+
+
+@dataclasses.dataclass
+class SlidingModeObserverParameters:
+    """Gains of the sliding-mode observer (Eq. 17-18), the paper's values (Eq. 38-39) by default.
+
+    Fields (diagonals are per axis x, y, psi):
+      T2: diagonal of the state transformation gain T2 (Eq. 16), 1/s, entries > 0.
+      L1: diagonal of the output-injection gain L1 (Eq. 17), 1/s.
+      L2: diagonal of the output-injection gain L2 (Eq. 17), 1/s^2.
+      rho: diagonal of the switching gain rho (Eq. 18), 1/s, entries >= 0.
+      P: the 6x6 symmetric positive-definite Lyapunov matrix of Eq. 21/39 (row lists).
+      boundary_layer: width w of the smoothed switching term, m (see ``SlidingModeObserver``);
+        0 means the exact discontinuous law of Eq. 18.
+      initial_estimate: [zeta1_hat(0); zeta2_hat(0)] (m, m, rad; m/s, m/s, rad/s), Eq. 39.
+
+    ``validate()`` checks sizes and finiteness, P symmetric and positive definite, and
+    A_o = [[T2 - L1, I], [-(T2^2 + L2), -T2]] (Eq. 20) Hurwitz. It does not check the LMI of
+    Eq. 25, which needs eps0 and sigma: use ``observer_design.check_observer_gains`` for that.
+    """
+
+    # Diagonal of T2, Eq. 16 and 38 (1/s); entries > 0.
+    T2: list[float] = dataclasses.field(default_factory=lambda: [PAPER_T2] * 3)
+    # Diagonal of L1, Eq. 17 and 38 (1/s).
+    L1: list[float] = dataclasses.field(default_factory=lambda: [PAPER_L1] * 3)
+    # Diagonal of L2, Eq. 17 and 38 (1/s^2).
+    L2: list[float] = dataclasses.field(default_factory=lambda: [PAPER_L2] * 3)
+    # Diagonal of the switching gain rho, Eq. 18 and 38 (1/s); entries >= 0.
+    rho: list[float] = dataclasses.field(default_factory=lambda: [0.2] * 3)
+    # Lyapunov matrix P, 6x6, symmetric positive definite, Eq. 39.
+    P: list[list[float]] = dataclasses.field(default_factory=_paper_P)
+    # Boundary-layer width w of the switching term, m; >= 0 (0: exact law, chatters).
+    boundary_layer: float = DEFAULT_BOUNDARY_LAYER
+    # Initial estimate [zeta1_hat; zeta2_hat] (6), Eq. 39: zeros.
+    initial_estimate: list[float] = dataclasses.field(default_factory=lambda: [0.0] * 6)
+    # Relative tolerance of the symmetry check of P: max|P - P^T| <= tol * max(1, max|P|).
+    symmetry_tolerance: float = 1e-9
+
+    def _vector(self, name, size):
+        value = getattr(self, name)
+        try:
+            array = np.array(value, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"SlidingModeObserverParameters.{name} must be {size} numbers, "
+                             f"got {value!r}") from None
+        if array.shape != (size,):
+            raise ValueError(f"SlidingModeObserverParameters.{name} must have {size} entries, "
+                             f"got shape {array.shape}")
+        if not np.all(np.isfinite(array)):
+            raise ValueError(f"SlidingModeObserverParameters.{name} must be finite, got {value!r}")
+        return array
+
+    def P_array(self) -> np.ndarray:
+        """P as a (6, 6) float array (raises ValueError if misshapen or not finite)."""
+        try:
+            P = np.array(self.P, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError("SlidingModeObserverParameters.P must be a 6x6 list of numbers, "
+                             f"got {self.P!r}") from None
+        if P.shape != (6, 6):
+            raise ValueError(f"SlidingModeObserverParameters.P must be 6x6, got shape {P.shape}")
+        if not np.all(np.isfinite(P)):
+            raise ValueError("SlidingModeObserverParameters.P must be finite")
+        return P
+
+    def A_o(self) -> np.ndarray:
+        """A_o = [[T2 - L1, I], [-(T2^2 + L2), -T2]] (Eq. 20), 6x6."""
+        return observer_matrices(self._vector("T2", 3), self._vector("L1", 3),
+                                 self._vector("L2", 3))[3]
+
+    def validate(self) -> None:
+        """Raise ValueError naming the field and the failed check."""
+        name = "SlidingModeObserverParameters"
+        T2 = self._vector("T2", 3)
+        self._vector("L1", 3)
+        self._vector("L2", 3)
+        rho = self._vector("rho", 3)
+        self._vector("initial_estimate", 6)
+        if not np.all(T2 > 0):
+            raise ValueError(f"{name}.T2 entries must be > 0 (Eq. 16: a_i > 0), got {self.T2}")
+        if not np.all(rho >= 0):
+            raise ValueError(f"{name}.rho entries must be >= 0, got {self.rho}")
+        if not (isinstance(self.boundary_layer, (int, float)) and math.isfinite(self.boundary_layer)
+                and self.boundary_layer >= 0):
+            raise ValueError(f"{name}.boundary_layer must be a finite width >= 0 m, "
+                             f"got {self.boundary_layer!r}")
+        if not self.symmetry_tolerance >= 0:
+            raise ValueError(f"{name}.symmetry_tolerance must be >= 0, "
+                             f"got {self.symmetry_tolerance}")
+        P = self.P_array()
+        asymmetry = float(np.max(np.abs(P - P.T)))
+        if asymmetry > self.symmetry_tolerance * max(1.0, float(np.max(np.abs(P)))):
+            raise ValueError(f"{name}.P must be symmetric: max |P - P^T| = {asymmetry:.3g} exceeds "
+                             f"the tolerance {self.symmetry_tolerance:g} (relative)")
+        P_eigenvalues = np.linalg.eigvalsh(0.5 * (P + P.T))
+        if not P_eigenvalues[0] > 0:
+            raise ValueError(f"{name}.P must be positive definite, got eigenvalues "
+                             f"{np.round(P_eigenvalues, 6).tolist()}")
+        A_o_eigenvalues = np.linalg.eigvals(self.A_o())
+        if not np.max(A_o_eigenvalues.real) < 0:
+            raise ValueError(
+                f"{name}: A_o = [[T2 - L1, I], [-(T2^2 + L2), -T2]] (Eq. 20) must be Hurwitz; "
+                f"fix L1, L2 (or T2): eigenvalues {_format_complex(A_o_eigenvalues)}")
+
+
+def _format_complex(values):
+    return "[" + ", ".join(
+        f"{z.real:.4g}" if abs(z.imag) < 1e-12 else f"{z.real:.4g}{z.imag:+.4g}j"
+        for z in sorted(np.asarray(values, dtype=complex), key=lambda z: (z.real, z.imag))) + "]"
+
+
+def switching_direction(D1, boundary_layer):
+    """The unit-vector part of Eq. 18, ``D1 / ||D1||`` (0 at D1 = 0), smoothed by a boundary layer.
+
+    With width ``w > 0``: ``D1 / sqrt(||D1||^2 + w^2)``. It equals ``D1/||D1||`` to within
+    ``w^2 / (2 ||D1||^2)`` when ``||D1|| >> w`` and is linear, ``D1 / w``, inside the layer; it is
+    smooth (C-infinity), so error-controlled integrators and AutoDiffXd work through ``D1 = 0``.
+    We prefer it to ``D1 / (||D1|| + w)`` because that form's norm has a kink at 0 (its Jacobian is
+    continuous but its second derivative is not), and to a saturation for the same reason.
+
+    With ``w = 0``: the exact law, ``D1/||D1||`` and 0 at ``D1 = 0``. It is discontinuous at
+    D1 = 0: an error-controlled integrator then shrinks its step to resolve the switching
+    (chatter) and effectively stalls; use a fixed-step integrator or a width > 0.
+
+    Scalar-generic: D1 may hold float, AutoDiffXd or Expression entries.
+    """
+    D1 = np.asarray(D1)
+    squared_norm = D1 @ D1
+    if boundary_layer > 0:
+        return D1 / sqrt(squared_norm + boundary_layer**2)
+    norm = sqrt(squared_norm)
+    if isinstance(norm, Expression):
+        return np.array([if_then_else(squared_norm > 0, d / norm, Expression(0.0)) for d in D1])
+    value = norm.value() if isinstance(norm, AutoDiffXd) else float(norm)
+    if value > 0:
+        return D1 / norm
+    return D1 * 0.0
+
+
+@TemplateSystem.define("SlidingModeObserver_")
+def SlidingModeObserver_(T):
+
+    class Impl(LeafSystem_[T]):
+        """Sliding-mode observer of the world-frame velocity (Eq. 17, 18, 27).
+
+        Equations (Eq. 17, 18), with D1 = zeta1_hat - zeta1 and zeta1 = the measured pose:
+
+            zeta1_hat_dot = T2 zeta1_hat + zeta2_hat - L1 D1 + Pbar1 vs
+            zeta2_hat_dot = -T2^2 zeta1_hat - T2 zeta2_hat + F_hat + G(psi) u - L2 D1 + Pbar3 vs
+            vs = -rho ||P|| D1 / ||D1||       (0 when D1 = 0; smoothed, see below)
+            eta_dot_hat = zeta2_hat + T2 zeta1_hat                              (Eq. 27)
+
+        ``Pbar = P^-1`` split in 3x3 blocks as in Eq. 18,
+        ``Pbar = [[Pbar1, Pbar3], [Pbar3, Pbar4]]``:
+        Pbar1 is the top-left block and Pbar3 the off-diagonal one; the second equation uses the
+        bottom-left block ``P^-1[3:, :3]`` so that the injection is exactly ``P^-1 [vs; 0]``, which
+        makes the term of Eq. 23 ``2 Delta^T P P^-1 [vs; 0] = -2 rho ||P|| ||D1||`` (Eq. 19 prints
+        ``P1^-1`` and ``P3^-1``, inverses of blocks of P, which would not give that identity).
+        ``||P||`` is the spectral norm. ``G(psi) = J(psi) M^-1 B`` (Eq. 3) is evaluated at the
+        measured heading; ``u`` is the saturated command sent to the thrusters: the observer is not
+        told about faults, so a thrust loss shows up as a model error F - F_hat.
+
+        Switching term: with ``boundary_layer = w > 0`` the unit vector D1/||D1|| is replaced by
+        ``D1 / sqrt(||D1||^2 + w^2)`` (smooth; see ``switching_direction``). With ``w = 0`` the
+        exact law is used (0 at D1 = 0); it is discontinuous and an error-controlled integrator
+        will chatter and stall on it.
+
+        Heading: psi is used as measured, never wrapped (nothing in this project wraps psi), so
+        D1 of the heading stays continuous through +-pi.
+
+        Input ports:
+          measured_pose (3): eta = [x, y, psi] (m, m, rad), world frame.
+          thrust_command (4): the saturated thrust command T1..T4 sent to the thrusters, N.
+          unknown_dynamics_estimate (3): F_hat of Eq. 3, world frame (m/s^2, m/s^2, rad/s^2);
+            treated as zero when unconnected.
+
+        Output ports (both depend on the state only: no direct feedthrough):
+          world_velocity_estimate (3): eta_dot_hat of Eq. 27 (m/s, m/s, rad/s), world frame.
+          estimated_state (6): [zeta1_hat; zeta2_hat] (m, m, rad; m/s, m/s, rad/s).
+
+        State (continuous, 6): [zeta1_hat; zeta2_hat], initially ``params.initial_estimate``.
+
+        Parameters: the vehicle's ``OdinParameters`` (for G) and a
+        ``SlidingModeObserverParameters`` (validated on construction; copies are kept).
+        Scalar-convertible (AutoDiffXd, Expression).
+        """
+
+        def _construct(self, vehicle: OdinParameters | None = None,
+                       params: SlidingModeObserverParameters | None = None, converter=None):
+            LeafSystem_[T].__init__(self, converter=converter)
+            vehicle = OdinParameters() if vehicle is None else vehicle
+            params = SlidingModeObserverParameters() if params is None else params
+            vehicle.validate()
+            params.validate()
+            self.vehicle = dataclasses.replace(
+                vehicle, thruster_matrix=[list(row) for row in vehicle.thruster_matrix])
+            self.params = dataclasses.replace(
+                params, T2=list(params.T2), L1=list(params.L1), L2=list(params.L2),
+                rho=list(params.rho), P=[list(row) for row in params.P],
+                initial_estimate=list(params.initial_estimate))
+
+            P = self.params.P_array()
+            P_inverse = np.linalg.inv(P)
+            self._T2 = np.diag(np.array(self.params.T2, dtype=float))
+            self._L1 = np.diag(np.array(self.params.L1, dtype=float))
+            self._L2 = np.diag(np.array(self.params.L2, dtype=float))
+            self._Pbar1 = P_inverse[:3, :3]  # Eq. 18
+            self._Pbar3 = P_inverse[3:, :3]  # Eq. 18 (bottom-left = off-diagonal block)
+            # rho ||P|| (Eq. 18); ||P|| is the spectral norm (largest singular value).
+            self._switching_gain = np.diag(self.params.rho) * np.linalg.norm(P, 2)
+            self._boundary_layer = float(self.params.boundary_layer)
+
+            self.measured_pose_input_port = self.DeclareVectorInputPort("measured_pose", 3)
+            self.thrust_command_input_port = self.DeclareVectorInputPort("thrust_command", 4)
+            self.unknown_dynamics_estimate_input_port = self.DeclareVectorInputPort(
+                "unknown_dynamics_estimate", 3)
+            self._state_index = self.DeclareContinuousState(
+                BasicVector_[T](np.array(self.params.initial_estimate, dtype=float)))
+            self.world_velocity_estimate_output_port = self.DeclareVectorOutputPort(
+                "world_velocity_estimate", 3, self._calc_world_velocity_estimate,
+                prerequisites_of_calc={self.xc_ticket()})
+            self.estimated_state_output_port = self.DeclareStateOutputPort(
+                "estimated_state", ContinuousStateIndex(0))
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.vehicle, other.params, converter=converter)
+
+        # -- port getters ---------------------------------------------------------------------
+        def get_measured_pose_input_port(self):
+            return self.measured_pose_input_port
+
+        def get_thrust_command_input_port(self):
+            return self.thrust_command_input_port
+
+        def get_unknown_dynamics_estimate_input_port(self):
+            return self.unknown_dynamics_estimate_input_port
+
+        def get_world_velocity_estimate_output_port(self):
+            return self.world_velocity_estimate_output_port
+
+        def get_estimated_state_output_port(self):
+            return self.estimated_state_output_port
+
+        # -- math -----------------------------------------------------------------------------
+        def switching_term(self, D1):
+            """vs of Eq. 18 (3), with the boundary layer of the parameters."""
+            return -self._switching_gain @ switching_direction(D1, self._boundary_layer)  # Eq. 18
+
+        def estimate_derivatives(self, estimate, measured_pose, thrust_command,
+                                 unknown_dynamics_estimate):
+            """[zeta1_hat_dot; zeta2_hat_dot] of Eq. 17 (6); scalar-generic."""
+            zeta1_hat = estimate[:3]
+            zeta2_hat = estimate[3:]
+            D1 = zeta1_hat - measured_pose  # Eq. 18
+            vs = self.switching_term(D1)
+            G = input_matrix_world(self.vehicle, measured_pose[2])  # Eq. 3
+            zeta1_hat_dot = (self._T2 @ zeta1_hat + zeta2_hat - self._L1 @ D1
+                             + self._Pbar1 @ vs)  # Eq. 17
+            zeta2_hat_dot = (-self._T2 @ self._T2 @ zeta1_hat - self._T2 @ zeta2_hat
+                             + unknown_dynamics_estimate + G @ thrust_command
+                             - self._L2 @ D1 + self._Pbar3 @ vs)  # Eq. 17
+            return np.concatenate([zeta1_hat_dot, zeta2_hat_dot])
+
+        def DoCalcTimeDerivatives(self, context, derivatives):
+            estimate = context.get_continuous_state_vector().CopyToVector()
+            if self.unknown_dynamics_estimate_input_port.HasValue(context):
+                unknown_dynamics_estimate = self.unknown_dynamics_estimate_input_port.Eval(context)
+            else:
+                unknown_dynamics_estimate = np.zeros(3)
+            derivatives.get_mutable_vector().SetFromVector(self.estimate_derivatives(
+                estimate,
+                self.measured_pose_input_port.Eval(context),
+                self.thrust_command_input_port.Eval(context),
+                unknown_dynamics_estimate))
+
+        def _calc_world_velocity_estimate(self, context, output):
+            estimate = context.get_continuous_state_vector().CopyToVector()
+            output.SetFromVector(estimate[3:] + self._T2 @ estimate[:3])  # Eq. 27
+
+    return Impl
+
+
+#: The double-valued observer; ``SlidingModeObserver_[AutoDiffXd]`` etc. also exist.
+SlidingModeObserver = SlidingModeObserver_[None]
+
+
+# ---------------------------------------------------------------------------------------------
+# The observer alone on the plant (open loop): shared by tests and diagrams/observer_open_loop.py.
+# ---------------------------------------------------------------------------------------------
+
+#: Unit thrust patterns (T1..T4) for pure surge, sway and yaw with the ODIN thruster matrix B.
+SURGE_PATTERN = (1.0, -1.0, -1.0, 1.0)
+SWAY_PATTERN = (1.0, 1.0, -1.0, -1.0)
+YAW_PATTERN = (1.0, -1.0, 1.0, -1.0)
+
+#: Default open-loop schedule: (start time s, surge, sway, yaw amplitudes in N per thruster).
+DEFAULT_THRUST_SEGMENTS = (
+    (0.0, 40.0, 0.0, 2.0),
+    (10.0, 0.0, 40.0, -2.0),
+    (20.0, -30.0, 20.0, 0.0),
+    (30.0, 20.0, 0.0, 3.0),
+    (40.0, 0.0, -40.0, 0.0),
+    (50.0, 30.0, -20.0, -2.0),
+)
+
+
+def open_loop_thrust_schedule(segments=DEFAULT_THRUST_SEGMENTS, duration=60.0, ramp_time=1.0,
+                              thrust_limit=60.0):
+    """A piecewise-linear thrust trajectory (4, N) for open-loop observer runs.
+
+    Each segment ``(start, surge, sway, yaw)`` holds ``surge * SURGE_PATTERN + sway * SWAY_PATTERN
+    + yaw * YAW_PATTERN`` from ``start`` (reached after ``ramp_time``) to the next start; the first
+    segment ramps up from zero thrust at t = 0. Raises ValueError if a thrust exceeds the limit.
+    """
+    from pydrake.trajectories import PiecewisePolynomial
+
+    patterns = np.array([SURGE_PATTERN, SWAY_PATTERN, YAW_PATTERN]).T  # 4x3
+    times = [0.0]
+    samples = [np.zeros(4)]
+    for start, surge, sway, yaw in segments:
+        thrust = patterns @ np.array([surge, sway, yaw])
+        if np.max(np.abs(thrust)) > thrust_limit:
+            raise ValueError(f"open-loop thrust segment at t = {start} s needs "
+                             f"{np.max(np.abs(thrust)):.1f} N > the limit {thrust_limit} N")
+        if start > times[-1]:
+            times.append(float(start))
+            samples.append(samples[-1])
+        times.append(float(start) + ramp_time)
+        samples.append(thrust)
+    if duration > times[-1]:
+        times.append(float(duration))
+        samples.append(samples[-1])
+    return PiecewisePolynomial.FirstOrderHold(times, np.array(samples).T)
+
+
+def build_observer_open_loop(vehicle: OdinParameters | None = None,
+                             observer_params: SlidingModeObserverParameters | None = None,
+                             current_config=None, thrust=None, feed_oracle_unknown_dynamics=True,
+                             log_period=0.01):
+    """Plant + current + observer under an open-loop thrust trajectory, with loggers.
+
+    Args:
+      vehicle, observer_params: defaults are the paper's.
+      current_config: a ``GaussMarkovCurrentConfig`` (the paper's current), a
+        ``ConstantCurrentConfig`` or None (no current).
+      thrust: a ``pydrake.trajectories.Trajectory`` of the 4 thrusts (N); default
+        ``open_loop_thrust_schedule()``. It drives the plant and the observer's thrust_command.
+      feed_oracle_unknown_dynamics: True connects the plant's oracle "unknown_dynamics" (F) to the
+        observer's F_hat input; False leaves it unconnected (F_hat = 0).
+      log_period: period of the loggers, s.
+
+    Returns (diagram, loggers): loggers is a dict of ``VectorLogSink`` named "state" (plant 6),
+    "world_velocity" (true eta_dot 3), "world_velocity_estimate" (3), "estimated_state" (6),
+    "unknown_dynamics" (oracle F 3), "thrust" (4), "current" (3). Subsystems are named "plant",
+    "current", "observer", "thrust".
+    """
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
+
+    from auv_drake.current import make_current_source
+    from auv_drake.plant import OdinPlant
+
+    vehicle = OdinParameters() if vehicle is None else vehicle
+    if observer_params is None:
+        observer_params = SlidingModeObserverParameters()
+    thrust = open_loop_thrust_schedule() if thrust is None else thrust
+    builder = DiagramBuilder()
+    plant = builder.AddNamedSystem("plant", OdinPlant(vehicle))
+    current = builder.AddNamedSystem("current", make_current_source(current_config))
+    observer = builder.AddNamedSystem("observer", SlidingModeObserver(vehicle, observer_params))
+    source = builder.AddNamedSystem("thrust", TrajectorySource(thrust))
+    builder.Connect(source.get_output_port(), plant.GetInputPort("thrust"))
+    builder.Connect(source.get_output_port(), observer.GetInputPort("thrust_command"))
+    builder.Connect(current.GetOutputPort("current"), plant.GetInputPort("current"))
+    builder.Connect(plant.GetOutputPort("pose"), observer.GetInputPort("measured_pose"))
+    if feed_oracle_unknown_dynamics:
+        builder.Connect(plant.GetOutputPort("unknown_dynamics"),
+                        observer.GetInputPort("unknown_dynamics_estimate"))
+    loggers = {}
+    for name, port in (
+            ("state", plant.GetOutputPort("state")),
+            ("world_velocity", plant.GetOutputPort("world_velocity")),
+            ("world_velocity_estimate", observer.GetOutputPort("world_velocity_estimate")),
+            ("estimated_state", observer.GetOutputPort("estimated_state")),
+            ("unknown_dynamics", plant.GetOutputPort("unknown_dynamics")),
+            ("thrust", source.get_output_port()),
+            ("current", current.GetOutputPort("current"))):
+        loggers[name] = LogVectorOutput(port, builder, log_period)
+        loggers[name].set_name(f"log_{name}")
+    return builder.Build(), loggers
+
+
+def simulate_observer_open_loop(duration=60.0, initial_pose=(0.05, 0.05, 0.01),
+                                initial_body_velocity=(0.0, 0.0, 0.0),
+                                integration_scheme="runge_kutta3",
+                                accuracy=1e-4, max_step_size=0.1, **build_kwargs):
+    """Build with ``build_observer_open_loop(**build_kwargs)``, simulate, return a dict of arrays.
+
+    The plant starts at ``initial_pose`` (default the paper's) with ``initial_body_velocity``.
+    Returns {"t": (N,), each logger's name: (N, size), "steps": integrator steps taken,
+    "derivative_evaluations": ..., "integration_scheme": ..., "accuracy": ...}.
+    """
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
+
+    diagram, loggers = build_observer_open_loop(**build_kwargs)
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(SimulatorConfig(integration_scheme=integration_scheme, accuracy=accuracy,
+                                         max_step_size=max_step_size, use_error_control=True),
+                         simulator)
+    context = simulator.get_mutable_context()
+    plant = diagram.GetSubsystemByName("plant")
+    plant.set_initial_state(plant.GetMyMutableContextFromRoot(context), initial_pose,
+                            initial_body_velocity)
+    simulator.Initialize()
+    simulator.AdvanceTo(duration)
+    integrator = simulator.get_integrator()
+    result = {"integration_scheme": integration_scheme, "accuracy": accuracy,
+              "steps": integrator.get_num_steps_taken(),
+              "derivative_evaluations": integrator.get_num_derivative_evaluations()}
+    for name, logger in loggers.items():
+        log = logger.FindLog(context)
+        result[name] = log.data().T.copy()
+        result["t"] = log.sample_times().copy()
+    return result

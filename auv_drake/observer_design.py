@@ -1,0 +1,506 @@
+"""Gains of the sliding-mode observer: the LMI of the paper's Eq. 21/25, checked and designed.
+
+The observer error ``Delta = [zeta1_hat - zeta1; zeta2_hat - zeta2]`` obeys (Eq. 19)
+
+    Delta_dot = A_o Delta + [0; F_hat - F] + Pbar [vs; 0],
+    A_o = A - L C = [[T2 - L1, I], [-(T2^2 + L2), -T2]],      (Eq. 20)
+    A = [[T2, I], [-T2^2, -T2]],  C = [I3, 0],  L = [L1; L2]. (Eq. 16)
+
+With ``||F - F_hat|| <= sigma ||Delta_2||`` (Eq. 13) and Young's inequality with weight ``eps0``,
+``V = Delta^T P Delta`` decreases if the Riccati inequality of Eq. 21 holds,
+
+    P A_o + A_o^T P + (1/eps0) P P + phi < 0,   phi = diag(0_3, eps0 sigma^2 I3),   (Eq. 21)
+
+which by a Schur complement is the LMI of Eq. 25 in the variables ``P`` and ``M = P L``:
+
+    [[P A + A^T P - M C - C^T M^T + phi, P], [P, -eps0 I6]] < 0.                     (Eq. 25)
+
+Which A goes in Eq. 25. The paper prints ``P A_0 + A_0^T P - M C - C^T M^T``. Because
+``P A_o = P (A - L C) = P A - M C``, the injection ``- M C - C^T M^T`` is already inside
+``P A_o + A_o^T P``; subtracting it again would count the gain twice (with the paper's own gains
+that literal reading is infeasible even at sigma = 0: largest eigenvalue +0.89). The consistent
+form, used here, puts the *unobserved* A of Eq. 16 beside ``- M C``; it equals Eq. 21 exactly,
+and this module checks both forms independently (``margin`` and ``riccati_margin``).
+
+Structure of the design. L1, L2 (and M1, M2) must be diagonal (Eq. 18, 25). We restrict P to the
+paper's per-axis structure ``P = [[diag(p1), diag(p2)], [diag(p2), diag(p3)]]`` (Eq. 39 is of
+this form); then ``P^-1`` has the same structure and ``L = P^-1 M`` is diagonal per block when
+M1, M2 are. With T2, L1, L2 diagonal the 12x12 LMI is a permutation of three independent 4x4
+LMIs, one per axis (x, y, psi), so the design solves one small SDP per distinct T2 entry.
+
+The problem as posed is unbounded (larger gains keep it feasible; minimising trace(P) drove L1 to
+hundreds). ``design_observer_gains`` therefore returns the design with the *smallest gain bound*
+gamma that meets a requested strictness margin and, optionally, a decay rate; gamma bounds the
+per-axis gain vector, ``||[l1_i, l2_i]|| <= gamma``, through the convex sufficient condition
+``[[P_i, m_i], [m_i^T, gamma^2 p_lo]] >= 0, P_i >= p_lo I`` (so ``L^T P L <= gamma^2 p_lo`` and
+``p_lo ||L||^2 <= L^T P L``). gamma is found by bisection (the condition is linear in the
+variables for fixed gamma), and the result is verified by ``check_observer_gains``.
+"""
+
+import argparse
+import dataclasses
+import json
+import math
+import sys
+
+import numpy as np
+
+#: Paper's gains (Eq. 38, 39), per axis; P is the 6x6 of Eq. 39.
+PAPER_T2 = 1.2
+PAPER_L1 = 3.7122
+PAPER_L2 = -2.0383
+PAPER_P_BLOCKS = (0.9760, -0.6078, 1.1705)  # [[p1 I, p2 I], [p2 I, p3 I]]
+
+#: Solvers tried in order by ``design_observer_gains`` (all installed with cvxpy here).
+DEFAULT_SOLVERS = ("CLARABEL", "SCS")
+
+
+def paper_gains():
+    """The paper's (P, L1, L2, T2) of Eq. 38-39 as numpy arrays (6x6, 3x3, 3x3, 3x3)."""
+    identity = np.eye(3)
+    p1, p2, p3 = PAPER_P_BLOCKS
+    P = np.block([[p1 * identity, p2 * identity], [p2 * identity, p3 * identity]])
+    return P, PAPER_L1 * identity, PAPER_L2 * identity, PAPER_T2 * identity
+
+
+class ObserverDesignError(ValueError):
+    """The requested observer design is infeasible; the message names the constraint."""
+
+
+@dataclasses.dataclass
+class ObserverCheck:
+    """Result of ``check_observer_gains``: does (P, L1, L2, T2) satisfy Eq. 21/25?
+
+    ``margin`` is the largest eigenvalue of the Eq. 25 matrix (12x12; negative = the LMI holds);
+    ``riccati_margin`` the largest eigenvalue of the left side of Eq. 21 (6x6; same sign as
+    ``margin`` by the Schur complement, a second, independent computation). ``failures`` lists
+    what failed, each one of "P not symmetric", "P not positive definite", "A_o not Hurwitz",
+    "A_o slower than the decay rate", "LMI (Eq. 25) not negative definite"; empty when feasible.
+    """
+
+    # True if P = P^T > 0, A_o is Hurwitz (with the decay rate) and the LMI is negative definite.
+    feasible: bool
+    # Largest eigenvalue of the Eq. 25 matrix (with 2 alpha P added for a decay rate alpha).
+    margin: float
+    # Largest eigenvalue of P A_o + A_o^T P + P P / eps0 + phi (+ 2 alpha P), Eq. 21.
+    riccati_margin: float
+    # Names of the failed conditions (empty list when feasible).
+    failures: list
+    # Eigenvalues of A_o (6, complex), sorted by real part.
+    A_o_eigenvalues: np.ndarray
+    # Eigenvalues of P (6, ascending).
+    P_eigenvalues: np.ndarray
+    # Eq. 20 also asks T2 < L1 entrywise; reported, not part of ``feasible`` (not needed by Eq. 21).
+    L1_exceeds_T2: bool
+    # The (eps0, sigma, decay_rate) the check used.
+    eps0: float
+    sigma: float
+    decay_rate: float
+
+    @property
+    def failure(self) -> str:
+        """The failed conditions joined by "; " ("" when feasible)."""
+        return "; ".join(self.failures)
+
+
+def _diag3(value, name):
+    """A 3x3 diagonal matrix from a scalar, a 3-vector or a 3x3 diagonal matrix."""
+    array = np.asarray(value, dtype=float)
+    if array.ndim == 0:
+        return float(array) * np.eye(3)
+    if array.shape == (3,):
+        return np.diag(array)
+    if array.shape == (3, 3):
+        if not np.allclose(array, np.diag(np.diag(array))):
+            raise ValueError(f"{name} must be diagonal (Eq. 18), got {array.tolist()}")
+        return array
+    raise ValueError(f"{name} must be a scalar, 3 diagonal entries or a 3x3 diagonal matrix, "
+                     f"got shape {array.shape}")
+
+
+def observer_matrices(T2, L1, L2):
+    """(A, C, L, A_o) of Eq. 16, 20 for diagonal T2, L1, L2 (scalars, 3-vectors or 3x3)."""
+    T2 = _diag3(T2, "T2")
+    L1 = _diag3(L1, "L1")
+    L2 = _diag3(L2, "L2")
+    identity = np.eye(3)
+    A = np.block([[T2, identity], [-T2 @ T2, -T2]])  # Eq. 16
+    C = np.hstack([identity, np.zeros((3, 3))])  # Eq. 25
+    L = np.vstack([L1, L2])
+    A_o = A - L @ C  # = [[T2 - L1, I], [-(T2^2 + L2), -T2]], Eq. 20
+    return A, C, L, A_o
+
+
+def lmi_matrix(P, L1, L2, T2, eps0, sigma, decay_rate=0.0):
+    """The 12x12 left side of Eq. 25 (consistent form, see the module docstring).
+
+    ``[[P A + A^T P - M C - C^T M^T + phi + 2 alpha P, P], [P, -eps0 I6]]`` with M = P L.
+    """
+    P = np.asarray(P, dtype=float)
+    A, C, L, _ = observer_matrices(T2, L1, L2)
+    M = P @ L  # Eq. 25
+    phi = np.diag([0.0] * 3 + [eps0 * sigma**2] * 3)  # Eq. 20
+    top_left = P @ A + A.T @ P - M @ C - C.T @ M.T + phi + 2.0 * decay_rate * P
+    return np.block([[top_left, P], [P, -eps0 * np.eye(6)]])
+
+
+def riccati_matrix(P, L1, L2, T2, eps0, sigma, decay_rate=0.0):
+    """The 6x6 left side of Eq. 21: P A_o + A_o^T P + P P / eps0 + phi (+ 2 alpha P)."""
+    P = np.asarray(P, dtype=float)
+    _, _, _, A_o = observer_matrices(T2, L1, L2)
+    phi = np.diag([0.0] * 3 + [eps0 * sigma**2] * 3)  # Eq. 20
+    return P @ A_o + A_o.T @ P + P @ P / eps0 + phi + 2.0 * decay_rate * P  # Eq. 21
+
+
+def _symmetric_eigenvalues(matrix):
+    return np.linalg.eigvalsh(0.5 * (matrix + matrix.T))
+
+
+def check_observer_gains(P, L1, L2, T2, eps0, sigma, decay_rate=0.0,
+                         symmetry_tolerance=1e-9) -> ObserverCheck:
+    """Check the observer gains against Eq. 20, 21 and 25 with plain numpy.
+
+    Args:
+      P: 6x6 Lyapunov matrix (Eq. 39). L1, L2, T2: diagonal gains (scalar, 3 entries or 3x3).
+      eps0: Young's-inequality weight (> 0). sigma: Lipschitz bound of F - F_hat (Eq. 13, >= 0).
+      decay_rate: alpha >= 0; adds 2 alpha P to Eq. 21/25 (V decays at least like exp(-2 alpha t)).
+    """
+    P = np.asarray(P, dtype=float)
+    if P.shape != (6, 6):
+        raise ValueError(f"P must be 6x6, got shape {P.shape}")
+    if not eps0 > 0:
+        raise ValueError(f"eps0 must be > 0, got {eps0}")
+    if not sigma >= 0:
+        raise ValueError(f"sigma must be >= 0, got {sigma}")
+    if not decay_rate >= 0:
+        raise ValueError(f"decay_rate must be >= 0, got {decay_rate}")
+    _, _, _, A_o = observer_matrices(T2, L1, L2)
+    failures = []
+    if np.max(np.abs(P - P.T)) > symmetry_tolerance * max(1.0, np.max(np.abs(P))):
+        failures.append("P not symmetric")
+    P_eigenvalues = _symmetric_eigenvalues(P)
+    if not P_eigenvalues[0] > 0:
+        failures.append("P not positive definite")
+    A_o_eigenvalues = np.linalg.eigvals(A_o)
+    A_o_eigenvalues = A_o_eigenvalues[np.argsort(A_o_eigenvalues.real, kind="stable")]
+    if not np.max(A_o_eigenvalues.real) < 0:
+        failures.append("A_o not Hurwitz")
+    elif decay_rate > 0 and not np.max(A_o_eigenvalues.real) <= -decay_rate:
+        failures.append("A_o slower than the decay rate")
+    margin = float(_symmetric_eigenvalues(
+        lmi_matrix(P, L1, L2, T2, eps0, sigma, decay_rate))[-1])
+    riccati_margin = float(_symmetric_eigenvalues(
+        riccati_matrix(P, L1, L2, T2, eps0, sigma, decay_rate))[-1])
+    if not margin < 0:
+        failures.append("LMI (Eq. 25) not negative definite")
+    L1_exceeds_T2 = bool(np.all(np.diag(_diag3(L1, "L1")) > np.diag(_diag3(T2, "T2"))))
+    return ObserverCheck(
+        feasible=not failures, margin=margin, riccati_margin=riccati_margin, failures=failures,
+        A_o_eigenvalues=A_o_eigenvalues, P_eigenvalues=P_eigenvalues, L1_exceeds_T2=L1_exceeds_T2,
+        eps0=float(eps0), sigma=float(sigma), decay_rate=float(decay_rate))
+
+
+def check_paper_gains(eps0=1.0, sigma=0.5, decay_rate=0.0) -> ObserverCheck:
+    """``check_observer_gains`` on the paper's Eq. 38-39 gains."""
+    P, L1, L2, T2 = paper_gains()
+    return check_observer_gains(P, L1, L2, T2, eps0, sigma, decay_rate)
+
+
+def paper_sigma_max(eps0=1.0, tolerance=1e-9) -> float:
+    """Largest sigma (Eq. 13) for which the paper's gains satisfy Eq. 25 with this eps0.
+
+    The LMI's largest eigenvalue increases with sigma (phi grows), so bisection applies.
+    Returns 0.0 if the gains fail already at sigma = 0.
+    """
+    if not check_paper_gains(eps0, 0.0).feasible:
+        return 0.0
+    low, high = 0.0, 1.0
+    while check_paper_gains(eps0, high).feasible:
+        low, high = high, 2.0 * high
+        if high > 1e6:
+            return math.inf
+    while high - low > tolerance:
+        middle = 0.5 * (low + high)
+        if check_paper_gains(eps0, middle).feasible:
+            low = middle
+        else:
+            high = middle
+    return low
+
+
+@dataclasses.dataclass
+class ObserverDesign:
+    """Result of ``design_observer_gains``; every field is plain Python (JSON-ready)."""
+
+    # Diagonals of T2, L1, L2 (3 each) and the 6x6 P (the paper's per-axis block structure).
+    T2: list
+    L1: list
+    L2: list
+    P: list
+    # Largest eigenvalue of the Eq. 25 matrix (with the decay term), from the independent check.
+    margin: float
+    # Largest eigenvalue of the Eq. 21 matrix, from the independent check.
+    riccati_margin: float
+    # Eigenvalues of A_o as [real, imaginary] pairs, sorted by real part.
+    A_o_eigenvalues: list
+    # The gain bound gamma reached: ||[l1_i, l2_i]|| <= gamma on every axis.
+    gain_bound: float
+    # The cvxpy solver that produced the design (e.g. "CLARABEL").
+    solver: str
+    # What was asked: eps0, sigma, max_gain, decay_rate, required_margin.
+    request: dict
+    # The independent numpy check of the result.
+    check: ObserverCheck = dataclasses.field(repr=False)
+
+    def as_dict(self) -> dict:
+        """JSON-ready dict (without the check object)."""
+        result = dataclasses.asdict(self)
+        del result["check"]
+        return result
+
+    def observer_parameters(self, **overrides):
+        """``SlidingModeObserverParameters`` with these gains (rho etc. from ``overrides``)."""
+        from auv_drake.observer import SlidingModeObserverParameters
+        return SlidingModeObserverParameters(
+            T2=list(self.T2), L1=list(self.L1), L2=list(self.L2),
+            P=[list(row) for row in self.P], **overrides)
+
+
+class _AxisProblem:
+    """The per-axis SDP of Eq. 25 (2 states), with the gain bound gamma^2 as a cvxpy parameter."""
+
+    def __init__(self, T2_entry, eps0, sigma, decay_rate, required_margin):
+        import cvxpy as cp
+
+        self.A = np.array([[T2_entry, 1.0], [-T2_entry**2, -T2_entry]])  # Eq. 16, one axis
+        self.C = np.array([[1.0, 0.0]])
+        self.P = cp.Variable((2, 2), symmetric=True)
+        self.m = cp.Variable((2, 1))  # [M1_ii; M2_ii]
+        self.p_low = cp.Variable()
+        self.gain_bound_squared = cp.Parameter(nonneg=True)
+        phi = np.diag([0.0, eps0 * sigma**2])  # Eq. 20, one axis
+        top_left = (self.P @ self.A + self.A.T @ self.P - self.m @ self.C - self.C.T @ self.m.T
+                    + phi + 2.0 * decay_rate * self.P)
+        lmi = cp.bmat([[top_left, self.P], [self.P, -eps0 * np.eye(2)]])  # Eq. 25, one axis
+        gain = cp.bmat([[self.P, self.m],
+                        [self.m.T, cp.reshape(self.gain_bound_squared * self.p_low, (1, 1),
+                                              order="C")]])
+        constraints = [
+            0.5 * (lmi + lmi.T) << -required_margin * np.eye(4),
+            self.P >> self.p_low * np.eye(2),
+            self.p_low >= 1e-9,
+            0.5 * (gain + gain.T) >> 0,
+        ]
+        self.problem = cp.Problem(cp.Minimize(0), constraints)
+
+    def solve(self, gain_bound, solver):
+        """(P 2x2, [l1, l2]) if feasible at this gain bound, else None."""
+        import cvxpy as cp
+
+        self.gain_bound_squared.value = gain_bound**2
+        try:
+            self.problem.solve(solver=solver)
+        except cp.error.SolverError:
+            return None
+        if self.problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or self.P.value is None:
+            return None
+        P = 0.5 * (self.P.value + self.P.value.T)
+        if np.linalg.eigvalsh(P)[0] <= 0:
+            return None
+        return P, np.linalg.solve(P, self.m.value).ravel()
+
+
+def _axis_check(P_axis, gains, T2_entry, eps0, sigma, decay_rate):
+    """Largest eigenvalue of the one-axis Eq. 25 matrix (numpy; for the bisection's acceptance)."""
+    A = np.array([[T2_entry, 1.0], [-T2_entry**2, -T2_entry]])
+    A_o = A - np.outer(gains, [1.0, 0.0])
+    phi = np.diag([0.0, eps0 * sigma**2])
+    top_left = P_axis @ A_o + A_o.T @ P_axis + phi + 2.0 * decay_rate * P_axis
+    lmi = np.block([[top_left, P_axis], [P_axis, -eps0 * np.eye(2)]])
+    return float(np.linalg.eigvalsh(0.5 * (lmi + lmi.T))[-1])
+
+
+def design_observer_gains(T2=PAPER_T2, eps0=1.0, sigma=0.5, max_gain=20.0, decay_rate=None, *,
+                          required_margin=0.05, solvers=DEFAULT_SOLVERS,
+                          relative_tolerance=1e-3) -> ObserverDesign:
+    """Design L1, L2, P for the sliding-mode observer by the LMI of Eq. 25 (cvxpy).
+
+    Among the designs whose Eq. 25 matrix has largest eigenvalue <= -required_margin (with
+    ``2 decay_rate P`` added when a decay rate is asked for), return the one with the smallest
+    per-axis gain bound gamma (``||[l1_i, l2_i]|| <= gamma``), found by bisection on
+    ``(0, max_gain]``. Small gains keep the observer's noise amplification low; ask for a decay
+    rate to make it faster.
+
+    Args:
+      T2: the state-transformation gain (Eq. 16; scalar or 3 positive entries; not designed).
+      eps0, sigma: as in Eq. 13, 20 (eps0 > 0, sigma >= 0).
+      max_gain: the largest acceptable gain bound gamma (> 0).
+      decay_rate: alpha >= 0 or None (= 0): Eq. 21 with 2 alpha P added, so A_o's eigenvalues
+        have real part <= -alpha and V = Delta^T P Delta decays at least like exp(-2 alpha t).
+      required_margin: the LMI must hold with its largest eigenvalue <= -required_margin (> 0),
+        so the certificate survives solver tolerances and rounding of the reported gains.
+      solvers: cvxpy solver names, tried in order.
+      relative_tolerance: bisection stops when the gamma bracket is this narrow (relative).
+
+    Raises:
+      ObserverDesignError (a ValueError) naming the constraint that cannot be met.
+    """
+    import cvxpy as cp
+
+    T2_diagonal = np.atleast_1d(np.asarray(T2, dtype=float)).ravel()
+    if T2_diagonal.size == 1:
+        T2_diagonal = np.repeat(T2_diagonal, 3)
+    if T2_diagonal.size != 3 or not np.all(T2_diagonal > 0) or not np.all(np.isfinite(T2_diagonal)):
+        raise ValueError(f"T2 must be a positive scalar or 3 positive entries (Eq. 16: a_i > 0), "
+                         f"got {np.asarray(T2).tolist()}")
+    alpha = 0.0 if decay_rate is None else float(decay_rate)
+    for name, value, ok in (("eps0", eps0, eps0 > 0), ("sigma", sigma, sigma >= 0),
+                            ("max_gain", max_gain, max_gain > 0),
+                            ("decay_rate", alpha, alpha >= 0),
+                            ("required_margin", required_margin, required_margin > 0)):
+        if not (ok and math.isfinite(value)):
+            raise ValueError(f"design_observer_gains: {name} must be "
+                             f"{'>= 0' if name in ('sigma', 'decay_rate') else '> 0'} "
+                             f"and finite, got {value}")
+    available = set(cp.installed_solvers())
+    usable = [name for name in solvers if name in available]
+    if not usable:
+        raise ObserverDesignError(f"none of the solvers {list(solvers)} is installed "
+                                  f"(cvxpy has {sorted(available)})")
+    request = dict(T2=T2_diagonal.tolist(), eps0=float(eps0), sigma=float(sigma),
+                   max_gain=float(max_gain), decay_rate=alpha,
+                   required_margin=float(required_margin))
+    what = f"decay rate {alpha:g}" if alpha > 0 else f"margin {required_margin:g}"
+    conditions = f"eps0 = {eps0:g}, sigma = {sigma:g}, margin {required_margin:g}"
+
+    per_entry = {}
+    used_solver = None
+    for T2_entry in sorted(set(T2_diagonal.tolist())):
+        axis = _AxisProblem(T2_entry, eps0, sigma, alpha, required_margin)
+
+        def feasible(gain_bound):
+            for solver in usable:
+                result = axis.solve(gain_bound, solver)
+                # The solver's tolerance is ~1e-8; accept only what the numpy check confirms.
+                if result is not None and _axis_check(*result, T2_entry, eps0, sigma, alpha) < 0:
+                    return result, solver
+            return None, None
+
+        best, solver = feasible(max_gain)
+        if best is None:
+            raise ObserverDesignError(
+                f"{what} unreachable with |L| <= {max_gain:g} (T2 = {T2_entry:g}, "
+                f"{conditions}): LMI (Eq. 25) infeasible")
+        low, high = 0.0, float(max_gain)
+        while high - low > relative_tolerance * high:
+            middle = 0.5 * (low + high)
+            result, result_solver = feasible(middle)
+            if result is None:
+                low = middle
+            else:
+                high, best, solver = middle, result, result_solver
+        per_entry[T2_entry] = (best, high)
+        used_solver = solver if used_solver in (None, solver) else f"{used_solver}+{solver}"
+
+    p_blocks = np.zeros((3, 3))  # rows: p1, p2, p3 per axis
+    L1 = np.zeros(3)
+    L2 = np.zeros(3)
+    gain_bound = 0.0
+    for i, T2_entry in enumerate(T2_diagonal.tolist()):
+        (P_axis, gains), bound = per_entry[T2_entry]
+        p_blocks[:, i] = [P_axis[0, 0], P_axis[0, 1], P_axis[1, 1]]
+        L1[i], L2[i] = gains
+        gain_bound = max(gain_bound, bound)
+    P = np.block([[np.diag(p_blocks[0]), np.diag(p_blocks[1])],
+                  [np.diag(p_blocks[1]), np.diag(p_blocks[2])]])
+    check = check_observer_gains(P, L1, L2, T2_diagonal, eps0, sigma, alpha)
+    if not check.feasible:
+        raise ObserverDesignError(f"the designed gains fail the independent check: {check.failure} "
+                                  f"(margin {check.margin:+.3g})")
+    return ObserverDesign(
+        T2=T2_diagonal.tolist(), L1=L1.tolist(), L2=L2.tolist(), P=P.tolist(),
+        margin=check.margin, riccati_margin=check.riccati_margin,
+        A_o_eigenvalues=[[float(z.real), float(z.imag)] for z in check.A_o_eigenvalues],
+        gain_bound=float(gain_bound), solver=used_solver, request=request, check=check)
+
+
+def _format_eigenvalues(eigenvalues):
+    unique = []
+    for z in eigenvalues:
+        z = complex(z)
+        if not any(abs(z - u) < 1e-6 for u in unique):
+            unique.append(z)
+    return ", ".join(f"{z.real:.4f}" if abs(z.imag) < 1e-12 else f"{z.real:.4f}{z.imag:+.4f}j"
+                     for z in unique)
+
+
+def main(argv=None) -> int:
+    """``auv-drake observer-design``: check the paper's gains, design a new set, print both."""
+    parser = argparse.ArgumentParser(
+        prog="auv-drake observer-design",
+        description="Check the paper's sliding-mode observer gains (Eq. 38-39) against the LMI of "
+                    "Eq. 25 and design a new set with cvxpy.")
+    parser.add_argument("--eps0", type=float, default=1.0, help="Young's weight eps0 (default 1)")
+    parser.add_argument("--sigma", type=float, default=0.5,
+                        help="Lipschitz bound of F - F_hat, Eq. 13 (default 0.5)")
+    parser.add_argument("--max-gain", type=float, default=20.0,
+                        help="largest acceptable per-axis gain norm (default 20)")
+    parser.add_argument("--decay-rate", type=float, default=None,
+                        help="required decay rate alpha, 1/s (default none)")
+    parser.add_argument("--required-margin", type=float, default=0.05,
+                        help="LMI largest eigenvalue must be <= -this (default 0.05)")
+    parser.add_argument("--T2", type=float, default=PAPER_T2, help="T2 (default 1.2, Eq. 38)")
+    parser.add_argument("--json", action="store_true", help="print JSON instead of text")
+    args = parser.parse_args(argv)
+
+    paper = check_paper_gains(args.eps0, args.sigma)
+    sigma_max = paper_sigma_max(args.eps0)
+    try:
+        design = design_observer_gains(args.T2, args.eps0, args.sigma, args.max_gain,
+                                       args.decay_rate, required_margin=args.required_margin)
+        design_error = None
+    except ObserverDesignError as error:
+        design, design_error = None, str(error)
+
+    if args.json:
+        output = {
+            "paper_gains_feasible": paper.feasible,
+            "paper_margin": paper.margin,
+            "paper_riccati_margin": paper.riccati_margin,
+            "paper_failures": paper.failures,
+            "paper_A_o_eigenvalues": [[float(z.real), float(z.imag)]
+                                      for z in paper.A_o_eigenvalues],
+            "paper_sigma_max": sigma_max,
+            "eps0": args.eps0,
+            "sigma": args.sigma,
+            "designed": design.as_dict() if design is not None else None,
+        }
+        if design_error is not None:
+            output["design_error"] = design_error
+        print(json.dumps(output, indent=2))
+    else:
+        print(f"Paper gains (Eq. 38-39) at eps0 = {args.eps0:g}, sigma = {args.sigma:g}: "
+              f"{'feasible' if paper.feasible else 'INFEASIBLE (' + paper.failure + ')'}")
+        print(f"  LMI (Eq. 25) largest eigenvalue {paper.margin:+.4f}, "
+              f"Riccati (Eq. 21) {paper.riccati_margin:+.4f}")
+        print(f"  A_o eigenvalues: {_format_eigenvalues(paper.A_o_eigenvalues)}")
+        print(f"  largest sigma with these gains at eps0 = {args.eps0:g}: {sigma_max:.4f}")
+        if design is None:
+            print(f"Design failed: {design_error}")
+        else:
+            print(f"Designed gains ({design.solver}; smallest |L| bound meeting margin "
+                  f"{args.required_margin:g}"
+                  + (f", decay rate {args.decay_rate:g}" if args.decay_rate else "") + "):")
+            print(f"  T2 = {design.T2}")
+            print(f"  L1 = {[round(v, 4) for v in design.L1]}")
+            print(f"  L2 = {[round(v, 4) for v in design.L2]}")
+            blocks = [round(design.P[0][0], 4), round(design.P[0][3], 4), round(design.P[3][3], 4)]
+            print(f"  P blocks [[p1 I, p2 I], [p2 I, p3 I]]: p = {blocks}")
+            print(f"  gain bound {design.gain_bound:.4f}, LMI largest eigenvalue "
+                  f"{design.margin:+.4f}")
+            print(f"  A_o eigenvalues: {_format_eigenvalues(design.check.A_o_eigenvalues)}")
+    return 0 if design is not None else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,184 @@
+"""Tests of the observer-gain LMI check and design (auv_drake/observer_design.py)."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from auv_drake.observer_design import (
+    ObserverDesignError,
+    check_observer_gains,
+    check_paper_gains,
+    design_observer_gains,
+    lmi_matrix,
+    main,
+    observer_matrices,
+    paper_gains,
+    paper_sigma_max,
+    riccati_matrix,
+)
+
+
+def test_paper_A_o_eigenvalues_match_the_closed_form():
+    # Per axis A_o = [[T2 - L1, 1], [-(T2^2 + L2), -T2]]: lambda^2 + L1 lambda + det = 0.
+    T2, L1, L2 = 1.2, 3.7122, -2.0383
+    det = (T2 - L1) * (-T2) + (T2**2 + L2)
+    roots = np.sort(np.roots([1.0, L1, det]).real)
+    check = check_paper_gains()
+    np.testing.assert_allclose(np.unique(np.round(check.A_o_eigenvalues.real, 9)), roots, atol=1e-9)
+    np.testing.assert_allclose(roots, [-2.8704, -0.8418], atol=1e-4)  # paper-notes §5
+    assert np.all(np.abs(check.A_o_eigenvalues.imag) < 1e-12)
+
+
+def test_paper_gains_feasible_at_sigma_half():
+    check = check_paper_gains(eps0=1.0, sigma=0.5)
+    print(f"paper margin (eps0 = 1, sigma = 0.5): {check.margin:.6f}, "
+          f"Riccati {check.riccati_margin:.6f}")
+    assert check.feasible, check.failures
+    assert check.failures == []
+    assert check.margin == pytest.approx(-0.19927500, abs=1e-6)
+    assert check.riccati_margin < 0
+    assert check.L1_exceeds_T2  # Eq. 20: T2 < L1
+
+
+def test_paper_gains_infeasible_at_sigma_0_9():
+    check = check_paper_gains(eps0=1.0, sigma=0.9)
+    assert not check.feasible
+    assert check.failures == ["LMI (Eq. 25) not negative definite"]
+    assert check.margin > 0 and check.riccati_margin > 0
+
+
+def test_lmi_is_the_schur_complement_of_the_riccati_form():
+    # Eq. 25 < 0  <=>  Eq. 21 < 0 (Schur complement on the -eps0 I block): same sign everywhere.
+    P, L1, L2, T2 = paper_gains()
+    for eps0 in (0.5, 1.0, 2.0):
+        for sigma in np.linspace(0.0, 1.2, 25):
+            lmi = np.linalg.eigvalsh(lmi_matrix(P, L1, L2, T2, eps0, sigma))[-1]
+            riccati = np.linalg.eigvalsh(riccati_matrix(P, L1, L2, T2, eps0, sigma))[-1]
+            assert (lmi < 0) == (riccati < 0), (eps0, sigma, lmi, riccati)
+
+
+def test_consistent_lmi_uses_the_unobserved_A():
+    # P A_o = P (A - L C) = P A - M C with M = P L: the injection is inside P A_o already.
+    P, L1, L2, T2 = paper_gains()
+    A, C, L, A_o = observer_matrices(T2, L1, L2)
+    M = P @ L
+    np.testing.assert_allclose(P @ A - M @ C, P @ A_o, atol=1e-12)
+    # The literal printed form (A_o beside -M C, the gain counted twice) fails even at sigma = 0.
+    literal = np.block([[P @ A_o + A_o.T @ P - M @ C - C.T @ M.T, P], [P, -np.eye(6)]])
+    assert np.linalg.eigvalsh(literal)[-1] > 0.5
+
+
+def test_paper_sigma_max():
+    sigma_max = paper_sigma_max(eps0=1.0)
+    print(f"paper sigma_max (eps0 = 1): {sigma_max:.6f}")
+    assert 0.82 < sigma_max < 0.83  # paper-notes §6: "below about 0.83"
+    assert check_paper_gains(1.0, sigma_max - 1e-6).feasible
+    assert not check_paper_gains(1.0, sigma_max + 1e-6).feasible
+
+
+def test_check_names_the_failed_conditions():
+    P, L1, L2, T2 = paper_gains()
+    indefinite = P.copy()
+    indefinite[0, 0] = -1.0
+    check = check_observer_gains(indefinite, L1, L2, T2, 1.0, 0.5)
+    assert not check.feasible
+    assert "P not positive definite" in check.failures
+    unstable = check_observer_gains(P, 0.5 * np.eye(3), L2, T2, 1.0, 0.5)  # det < 0 per axis
+    assert "A_o not Hurwitz" in unstable.failures
+    assert np.max(unstable.A_o_eigenvalues.real) > 0
+    asymmetric = P.copy()
+    asymmetric[0, 3] += 1e-3
+    assert "P not symmetric" in check_observer_gains(asymmetric, L1, L2, T2, 1.0, 0.5).failures
+    with pytest.raises(ValueError, match="L1 must be diagonal"):
+        check_observer_gains(P, np.ones((3, 3)), L2, T2, 1.0, 0.5)
+
+
+def _assert_design_is_valid(design, eps0, sigma, decay_rate=0.0):
+    check = check_observer_gains(np.array(design.P), design.L1, design.L2, design.T2, eps0, sigma,
+                                 decay_rate)
+    assert check.feasible, check.failures
+    assert check.margin <= -0.9 * design.request["required_margin"]
+    _, _, _, A_o = observer_matrices(design.T2, design.L1, design.L2)
+    assert np.max(np.linalg.eigvals(A_o).real) < -decay_rate
+    P = np.array(design.P)
+    # The paper's per-axis structure [[p1 I, p2 I], [p2 I, p3 I]] with diagonal blocks.
+    for block in (P[:3, :3], P[:3, 3:], P[3:, 3:]):
+        np.testing.assert_allclose(block, np.diag(np.diag(block)), atol=1e-12)
+    np.testing.assert_allclose(P, P.T, atol=1e-12)
+    gains = np.hypot(design.L1, design.L2)
+    assert np.all(gains <= design.gain_bound + 1e-9)
+    assert design.gain_bound <= design.request["max_gain"]
+    assert design.solver in ("CLARABEL", "SCS")
+
+
+def test_designed_gains_pass_the_independent_check():
+    design = design_observer_gains(T2=1.2, eps0=1.0, sigma=0.5, max_gain=20.0)
+    print("designed:", design.L1, design.L2, design.A_o_eigenvalues, design.solver)
+    _assert_design_is_valid(design, 1.0, 0.5)
+
+
+def test_designed_gains_with_a_decay_rate():
+    design = design_observer_gains(T2=1.2, eps0=1.0, sigma=0.5, max_gain=20.0, decay_rate=1.0)
+    print("designed (decay 1):", design.L1, design.L2, design.A_o_eigenvalues, design.gain_bound)
+    _assert_design_is_valid(design, 1.0, 0.5, decay_rate=1.0)
+    slower = design_observer_gains(T2=1.2, eps0=1.0, sigma=0.5, max_gain=20.0)
+    assert design.gain_bound > slower.gain_bound  # a faster observer needs larger gains
+
+
+def test_design_with_per_axis_T2():
+    design = design_observer_gains(T2=[1.0, 1.2, 2.0], eps0=1.0, sigma=0.5, decay_rate=0.5)
+    _assert_design_is_valid(design, 1.0, 0.5, decay_rate=0.5)
+    assert design.T2 == [1.0, 1.2, 2.0]
+
+
+def test_gain_bound_is_minimal():
+    # Just below the reported bound the same request must be infeasible.
+    design = design_observer_gains(T2=1.2, eps0=1.0, sigma=0.5, decay_rate=1.0)
+    with pytest.raises(ObserverDesignError):
+        design_observer_gains(T2=1.2, eps0=1.0, sigma=0.5, decay_rate=1.0,
+                              max_gain=0.99 * design.gain_bound)
+
+
+def test_impossible_request_raises_a_clear_error():
+    expected = r"decay rate 50 unreachable with \|L\| <= 20 .*LMI \(Eq. 25\) infeasible"
+    with pytest.raises(ObserverDesignError, match=expected):
+        design_observer_gains(T2=1.2, eps0=1.0, sigma=0.5, max_gain=20.0, decay_rate=50.0)
+    assert issubclass(ObserverDesignError, ValueError)
+    with pytest.raises(ValueError, match="sigma"):
+        design_observer_gains(sigma=-1.0)
+    with pytest.raises(ValueError, match="T2"):
+        design_observer_gains(T2=[1.0, -1.0, 1.0])
+
+
+def test_designed_gains_build_a_valid_observer():
+    from auv_drake.observer import SlidingModeObserver
+    from auv_drake.plant import OdinParameters
+
+    design = design_observer_gains(decay_rate=1.0)
+    params = design.observer_parameters(boundary_layer=0.01)
+    params.validate()
+    SlidingModeObserver(OdinParameters(), params)
+
+
+def test_cli_json(capsys):
+    assert main(["--json", "--decay-rate", "1.0"]) == 0
+    output = json.loads(capsys.readouterr().out)
+    for key in ("paper_gains_feasible", "paper_margin", "paper_sigma_max", "designed"):
+        assert key in output
+    assert output["paper_gains_feasible"] is True
+    assert math.isclose(output["paper_margin"], check_paper_gains().margin)
+    designed = output["designed"]
+    for key in ("T2", "L1", "L2", "P", "margin", "A_o_eigenvalues", "solver", "request"):
+        assert key in designed
+    assert designed["request"]["decay_rate"] == 1.0
+    assert len(designed["P"]) == 6
+
+
+def test_cli_text_and_failure(capsys):
+    assert main([]) == 0
+    text = capsys.readouterr().out
+    assert "feasible" in text and "A_o eigenvalues" in text
+    assert main(["--decay-rate", "50"]) == 1
+    assert "unreachable" in capsys.readouterr().out
