@@ -1,0 +1,165 @@
+"""Thruster allocation: the body-frame generalized force to four saturated thrust commands.
+
+``thrust_command = sat(B^+ tau)`` with ``B`` the 3x4 horizontal thruster matrix (paper-notes §1)
+and ``B^+`` its Moore-Penrose pseudo-inverse; ``sat`` clips each thruster to its own limit (the
+paper's ``sat(u)`` of Eq. 1-5). The force the saturated command fails to deliver,
+``tau - B thrust_command``, is the signal that hedges the reference model (paper-notes §4).
+"""
+
+import contextlib
+import copy
+import dataclasses
+import math
+import numbers
+
+import numpy as np
+
+from pydrake.math import max as drake_max
+from pydrake.math import min as drake_min
+from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from auv_drake.plant import OdinParameters
+
+
+@dataclasses.dataclass
+class ThrusterAllocationConfig:
+    """Thrust limits of the allocation's saturation.
+
+    The paper saturates the thrust (``sat(u)``, Eq. 1-5) but gives no limit. 80 N per thruster is
+    our choice: it must be low enough that the start-up transient saturates (the figure-8 starts at
+    (0, -2) m while the vehicle starts near the origin, paper-notes §4), yet leave authority to
+    track the path and reject the current after the transient.
+
+    What 80 N buys with ODIN's B and the pseudo-inverse allocation: each thruster gets
+    ``0.3536 (+-X +-Y) +- 0.7022 N``, so with no yaw moment the command stays unsaturated while
+    ``|X| + |Y| <= 80 / 0.3536 = 226 N`` (pure surge or sway: 226 N; pure yaw: 114 N m). The
+    start-up demand is far above that (a 2 m offset through the reference model, wn = 3, asks for
+    about wn^2 * 2 m * 182 kg = 3.3 kN). But the figure-8 itself (Eq. 40) against the mean current
+    already needs up to 72 N on one thruster (``|X| + |Y|`` up to 204 N; inverse dynamics along the
+    desired path), so 80 N leaves about 10 % margin for the current's fluctuations and for the
+    Eq. 41 loss of thruster 1: expect saturation after the fault as well as at start-up.
+    """
+
+    # Upper thrust limit of each thruster 1..4, N (each > 0). The lower limit is its negative
+    # (the thrusters are reversible and symmetric).
+    thrust_limits: list[float] = dataclasses.field(default_factory=lambda: [80.0] * 4)
+
+    def validate(self, num_thrusters: int = 4) -> None:
+        """Raises ValueError naming the field (and thruster) if a limit is unusable."""
+        name = type(self).__name__
+        if len(self.thrust_limits) != num_thrusters:
+            raise ValueError(f"{name}.thrust_limits must have {num_thrusters} entries (one per "
+                             f"thruster), got {len(self.thrust_limits)}")
+        for i, limit in enumerate(self.thrust_limits):
+            if not isinstance(limit, numbers.Real) or isinstance(limit, bool) or math.isnan(limit):
+                raise ValueError(f"{name}.thrust_limits[{i}] (thruster {i + 1}) must be a number, "
+                                 f"got {limit!r}")
+            if not limit > 0.0:
+                raise ValueError(f"{name}.thrust_limits[{i}] (thruster {i + 1}) must be > 0, "
+                                 f"got {limit}")
+
+
+def saturate(values, lower, upper) -> np.ndarray:
+    """Element-wise ``min(max(value, lower), upper)`` for floats, AutoDiffXd and Expression
+    (pydrake.math.min/max dispatch on the scalar type; no branching on the signal)."""
+    return np.array([drake_min(drake_max(value, low), high)
+                     for value, low, high in zip(values, lower, upper)])
+
+
+def _scalar_arithmetic_guard(T):
+    """Context for numpy arithmetic on object arrays of AutoDiffXd or Expression.
+
+    For object arrays numpy does not clear the floating-point status before its loop, so a stale
+    "invalid" flag (Drake fills fresh Expression outputs with NaN) would surface as a spurious
+    RuntimeWarning; arithmetic on Drake scalars cannot set the flag itself. Float math is untouched.
+    """
+    return contextlib.nullcontext() if T == float else np.errstate(invalid="ignore")
+
+
+@TemplateSystem.define("ThrusterAllocation_")
+def ThrusterAllocation_(T):
+
+    class Impl(LeafSystem_[T]):
+        """Pseudo-inverse thruster allocation with per-thruster saturation.
+
+        Input port:
+          - ``"generalized_force"`` (3, body frame): ``tau = [X (N), Y (N), N (N m)]``.
+        Output ports:
+          - ``"thrust_command"`` (4, N): ``sat(B^+ tau)``, thruster i clipped to
+            ``[-thrust_limits[i], thrust_limits[i]]``. Direct feedthrough from generalized_force
+            (a static map; the controller upstream has no feedthrough, so no algebraic loop).
+          - ``"unallocated_force"`` (3, body frame, [N, N, N m]): ``tau - B thrust_command``, zero
+            while no thruster saturates (``B B^+ = I`` since B has full row rank). Direct
+            feedthrough from generalized_force.
+
+        No state. Parameters: ``OdinParameters`` (for B) and ``ThrusterAllocationConfig`` (the
+        limits), both validated. ``B^+`` (4x3, ``numpy.linalg.pinv``) is computed once here; it is
+        the minimum-norm allocation, which with ODIN's symmetric thrusters spreads the force evenly.
+        Scalar-convertible (``ToAutoDiffXd``, ``ToSymbolic``).
+        """
+
+        def _construct(self, vehicle: OdinParameters | None = None,
+                       config: ThrusterAllocationConfig | None = None, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            vehicle = OdinParameters() if vehicle is None else vehicle
+            config = ThrusterAllocationConfig() if config is None else config
+            vehicle.validate()
+            self._thruster_matrix = vehicle.thruster_matrix_array()  # B, 3x4
+            num_thrusters = self._thruster_matrix.shape[1]
+            config.validate(num_thrusters)
+            self._vehicle = copy.deepcopy(vehicle)
+            self._config = copy.deepcopy(config)
+            self._pseudo_inverse = np.linalg.pinv(self._thruster_matrix)  # B^+, 4x3
+            self._upper_limits = np.array(config.thrust_limits, dtype=float)
+            self._lower_limits = -self._upper_limits
+
+            self.generalized_force_input_port = self.DeclareVectorInputPort("generalized_force", 3)
+            force_ticket = {self.generalized_force_input_port.ticket()}
+            self.thrust_command_output_port = self.DeclareVectorOutputPort(
+                "thrust_command", num_thrusters, self._calc_thrust_command,
+                prerequisites_of_calc=force_ticket)
+            self.unallocated_force_output_port = self.DeclareVectorOutputPort(
+                "unallocated_force", 3, self._calc_unallocated_force,
+                prerequisites_of_calc=force_ticket)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other._vehicle, other._config, converter=converter)
+
+        @property
+        def pseudo_inverse(self) -> np.ndarray:
+            """B^+ (4x3), the unsaturated allocation matrix."""
+            return self._pseudo_inverse.copy()
+
+        @property
+        def thrust_limits(self) -> np.ndarray:
+            """Upper thrust limits (N) of thrusters 1..4; the lower limits are their negatives."""
+            return self._upper_limits.copy()
+
+        def get_generalized_force_input_port(self):
+            return self.generalized_force_input_port
+
+        def get_thrust_command_output_port(self):
+            return self.thrust_command_output_port
+
+        def get_unallocated_force_output_port(self):
+            return self.unallocated_force_output_port
+
+        def _calc_thrust_command(self, context, output):
+            force = self.generalized_force_input_port.Eval(context)
+            with _scalar_arithmetic_guard(T):
+                command = saturate(self._pseudo_inverse @ force,  # sat(B^+ tau)
+                                   self._lower_limits, self._upper_limits)
+            output.SetFromVector(command)
+
+        def _calc_unallocated_force(self, context, output):
+            force = self.generalized_force_input_port.Eval(context)
+            thrust = self.thrust_command_output_port.Eval(context)  # cached
+            with _scalar_arithmetic_guard(T):
+                unallocated = force - self._thruster_matrix @ thrust  # tau - B sat(B^+ tau)
+            output.SetFromVector(unallocated)
+
+    return Impl
+
+
+ThrusterAllocation = ThrusterAllocation_[None]

@@ -1,0 +1,310 @@
+"""Ocean current sources: the paper's first-order Gauss-Markov current (Eq. 36) and a constant one.
+
+Both blocks output ``"current"``: the current velocity in the world frame, ``[Vx, Vy, 0]`` in m/s,
+which the plant subtracts from the body velocity (``nu_r = nu - J(psi)^T V_c``, paper-notes §1).
+"""
+
+import copy
+import dataclasses
+import math
+import numbers
+
+import numpy as np
+
+from pydrake.autodiffutils import AutoDiffXd
+from pydrake.symbolic import Expression
+from pydrake.systems.framework import BasicVector_, LeafSystem_, NumericParameterIndex
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+
+def _is_finite_number(value) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _time_value(context) -> float:
+    """The numeric value of the context's time for any scalar type (float, AutoDiffXd, Expression).
+
+    Random samples are indexed by time; they are not differentiated with respect to it.
+    """
+    t = context.get_time()
+    if isinstance(t, AutoDiffXd):
+        return float(t.value())
+    if isinstance(t, Expression):
+        return float(t.Evaluate())  # Raises if the time is a free symbolic variable.
+    return float(t)
+
+
+@dataclasses.dataclass
+class GaussMarkovCurrentConfig:
+    """Parameters of the first-order Gauss-Markov current ``V_c_dot + mu V_c = w`` (Eq. 36).
+
+    The defaults are the paper's (Section IV): ``mu = 3``, ``w`` Gaussian with mean -1.5 and
+    variance 1, direction pi/4 in the world frame. The sampling period of the white noise and the
+    seed are ours (the paper gives neither); see ``GaussMarkovCurrent`` for what the sampling
+    period means for the variance.
+    """
+
+    # Inverse time constant mu of Eq. 36, 1/s; must be > 0 (a stable process).
+    mu: float = 3.0
+    # Mean of the white noise w of Eq. 36, m/s^2 (paper: -1.5). The stationary mean speed is
+    # noise_mean / mu.
+    noise_mean: float = -1.5
+    # Variance of each held noise sample, (m/s^2)^2 (paper: 1). If noise_variance_is_intensity is
+    # True, this is instead the intensity (power spectral density) q of continuous white noise,
+    # m^2/s^3.
+    noise_variance: float = 1.0
+    # False (default): noise_variance is the variance of each zero-order-hold sample (the paper
+    # read literally; the stationary speed variance is then sigma^2 (1-a) / (mu^2 (1+a)),
+    # a = exp(-mu h)). True: noise_variance is a continuous white-noise intensity q; each held
+    # sample then has variance q / sampling_period, so that the stationary variance approaches
+    # q / (2 mu) as h -> 0.
+    noise_variance_is_intensity: bool = False
+    # Direction beta of the current in the world frame, rad, from the world x axis (paper: pi/4).
+    direction: float = math.pi / 4
+    # Period h at which a new noise sample is drawn and held, s; must be > 0 (our choice: 0.1 s).
+    sampling_period: float = 0.1
+    # Initial speed V_c(0) along the direction, m/s. Default -0.5 = noise_mean / mu, the
+    # stationary mean, so a run starts with no transient of the mean (update it if you change
+    # noise_mean or mu).
+    initial_speed: float = -0.5
+    # Seed of the noise; sample k is a pure function of (seed, k). Must be >= 0.
+    seed: int = 0
+
+    def validate(self) -> None:
+        """Raises ValueError naming the field if any parameter is out of range."""
+        name = type(self).__name__
+        for field in ("mu", "noise_mean", "noise_variance", "direction", "sampling_period",
+                      "initial_speed"):
+            value = getattr(self, field)
+            if not _is_finite_number(value):
+                raise ValueError(f"{name}.{field} must be a finite number, got {value!r}")
+        if self.mu <= 0.0:
+            raise ValueError(f"{name}.mu must be > 0 (a stable process), got {self.mu}")
+        if self.noise_variance < 0.0:
+            raise ValueError(f"{name}.noise_variance must be >= 0, got {self.noise_variance}")
+        if self.sampling_period <= 0.0:
+            raise ValueError(f"{name}.sampling_period must be > 0, got {self.sampling_period}")
+        if not isinstance(self.noise_variance_is_intensity, bool):
+            raise ValueError(f"{name}.noise_variance_is_intensity must be a bool, "
+                             f"got {self.noise_variance_is_intensity!r}")
+        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
+            raise ValueError(f"{name}.seed must be an integer >= 0, got {self.seed!r}")
+
+    def held_sample_variance(self) -> float:
+        """Variance of each held noise sample w_k, (m/s^2)^2."""
+        if self.noise_variance_is_intensity:
+            return self.noise_variance / self.sampling_period
+        return self.noise_variance
+
+    def discrete_pole(self) -> float:
+        """a = exp(-mu h): the pole of the exact discrete-time equivalent at the sample times."""
+        return math.exp(-self.mu * self.sampling_period)
+
+    def stationary_mean(self) -> float:
+        """Stationary mean of the speed, noise_mean / mu, m/s."""
+        return self.noise_mean / self.mu
+
+    def stationary_variance(self) -> float:
+        """Stationary variance of the speed at the sample times, (m/s)^2:
+        ``sigma_w^2 (1 - a) / (mu^2 (1 + a))`` with ``sigma_w^2 = held_sample_variance()``."""
+        a = self.discrete_pole()
+        return self.held_sample_variance() * (1.0 - a) / (self.mu**2 * (1.0 + a))
+
+
+def noise_sample(config: GaussMarkovCurrentConfig, k: int) -> float:
+    """The k-th held sample w_k ~ N(noise_mean, held_sample_variance()), a pure function of
+    (seed, k).
+
+    Each sample has its own PCG64 generator seeded by the SeedSequence entropy
+    ``[seed, sign(k), |k|]``, so samples can be drawn in any order (and redrawn after a
+    context is reset) and the trajectory is the same bit for bit.
+    """
+    k = int(k)
+    entropy = np.random.SeedSequence([config.seed, int(k < 0), abs(k)])
+    standard_normal = float(np.random.Generator(np.random.PCG64(entropy)).standard_normal())
+    return config.noise_mean + math.sqrt(config.held_sample_variance()) * standard_normal
+
+
+@TemplateSystem.define("GaussMarkovCurrent_")
+def GaussMarkovCurrent_(T):
+
+    class Impl(LeafSystem_[T]):
+        """First-order Gauss-Markov ocean current, Eq. 36: ``V_c_dot + mu V_c = w``.
+
+        Output ports:
+          - ``"current"`` (3, world frame, m/s): ``[V_c cos(beta), V_c sin(beta), 0]``. Depends on
+            the continuous state only (no direct feedthrough; this block has no inputs).
+          - ``"speed"`` (1, m/s): ``V_c``, the signed speed along the direction beta.
+          - ``"noise"`` (1, m/s^2): the held noise sample ``w`` (discrete state), for logs/tests.
+
+        State: continuous ``V_c`` (1, m/s), initial value ``config.initial_speed``; discrete ``w``
+        (1, m/s^2), the held noise sample.
+
+        Held-sample interpretation. Continuous white noise has infinite variance and cannot be
+        simulated as such; we read "Gaussian white noise with mean -1.5 and variance 1" as a
+        zero-order hold: every ``h = sampling_period`` seconds a periodic discrete update draws
+        ``w_k ~ N(noise_mean, noise_variance)`` (sample k a pure function of (seed, k), see
+        ``noise_sample``) and holds it on ``[k h, (k+1) h)``. Between samples the ODE is smooth,
+        and an error-controlled integrator breaks its steps at the sample times (they are discrete
+        events).
+
+        Exact discrete-time equivalent at the sample times, with ``a = exp(-mu h)``:
+            ``V_{k+1} = a V_k + (1 - a) / mu * w_k``.
+        (Between samples, ``V(kh + s) = a(s) V_k + (1 - a(s)) / mu * w_k``, ``a(s) = exp(-mu s)``.)
+        Stationary mean ``E[V] = noise_mean / mu`` (-0.5 m/s for the paper's values); stationary
+        variance, from ``Var = a^2 Var + ((1 - a) / mu)^2 sigma_w^2``,
+            ``Var[V] = sigma_w^2 (1-a)^2 / (mu^2 (1-a^2)) = sigma_w^2 (1-a) / (mu^2 (1+a))``.
+        At ``h = 0.1 s``, ``mu = 3``, ``sigma_w^2 = 1``: ``a = exp(-0.3) = 0.7408`` and
+        ``Var = 0.01654 (m/s)^2`` (standard deviation 0.129 m/s); the autocorrelation of the
+        samples at lag k is ``a^k``.
+
+        Reading ``noise_variance`` instead as the intensity ``q`` of continuous white noise gives
+        ``Var = q / (2 mu)`` (1/6 = 0.1667 for the paper's values): ten times the held-sample
+        reading at h = 0.1 s, and a variance that does not depend on h. Set
+        ``config.noise_variance_is_intensity = True`` for that reading: each held sample then has
+        variance ``q / h`` and the stationary variance ``(q / h) (1 - a) / (mu^2 (1 + a))`` tends to
+        ``q / (2 mu)`` as ``h -> 0`` (0.1654 at h = 0.1 s).
+
+        Parameters: ``GaussMarkovCurrentConfig`` (validated by the constructor; a copy is kept).
+        Scalar-convertible; the noise samples are floats indexed by the numeric value of time.
+        """
+
+        def _construct(self, config: GaussMarkovCurrentConfig, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            config.validate()
+            self._config = copy.deepcopy(config)
+            self._unit_direction = [math.cos(config.direction), math.sin(config.direction), 0.0]
+
+            self._speed_state_index = self.DeclareContinuousState(
+                BasicVector_[T]([T(config.initial_speed)]))
+            self._noise_state_index = self.DeclareDiscreteState(
+                BasicVector_[T]([T(noise_sample(config, 0))]))
+            # Each period redraws the sample; the initialization event makes a context whose time
+            # does not start at zero hold the sample of its own interval.
+            self.DeclarePeriodicDiscreteUpdateEvent(
+                period_sec=config.sampling_period, offset_sec=0.0, update=self._hold_noise_sample)
+            self.DeclareInitializationDiscreteUpdateEvent(update=self._hold_noise_sample)
+
+            self.current_output_port = self.DeclareVectorOutputPort(
+                "current", 3, self._calc_current, prerequisites_of_calc={self.xc_ticket()})
+            self.speed_output_port = self.DeclareStateOutputPort("speed", self._speed_state_index)
+            self.noise_output_port = self.DeclareStateOutputPort("noise", self._noise_state_index)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other._config, converter=converter)
+
+        @property
+        def config(self) -> GaussMarkovCurrentConfig:
+            """A copy of the configuration (including the seed) this block was built with."""
+            return copy.deepcopy(self._config)
+
+        def get_current_output_port(self):
+            return self.current_output_port
+
+        def get_speed_output_port(self):
+            return self.speed_output_port
+
+        def get_noise_output_port(self):
+            return self.noise_output_port
+
+        def sample_index(self, time: float) -> int:
+            """Index k of the sample held at ``time``: floor(t / h), robust to rounding at k h."""
+            return int(math.floor(time / self._config.sampling_period + 1e-6))
+
+        def _hold_noise_sample(self, context, discrete_state):
+            k = self.sample_index(_time_value(context))
+            discrete_state.get_mutable_vector(self._noise_state_index).SetAtIndex(
+                0, T(noise_sample(self._config, k)))
+
+        def DoCalcTimeDerivatives(self, context, derivatives):
+            speed = context.get_continuous_state_vector().GetAtIndex(0)
+            noise = context.get_discrete_state(self._noise_state_index).GetAtIndex(0)
+            speed_derivative = noise - self._config.mu * speed  # Eq. 36
+            derivatives.get_mutable_vector().SetAtIndex(0, speed_derivative)
+
+        def _calc_current(self, context, output):
+            speed = context.get_continuous_state_vector().GetAtIndex(0)
+            # Element by element: numpy ufuncs on object arrays can report a stale FP flag.
+            output.SetFromVector(np.array([speed * unit for unit in self._unit_direction]))
+
+    return Impl
+
+
+GaussMarkovCurrent = GaussMarkovCurrent_[None]
+
+
+@dataclasses.dataclass
+class ConstantCurrentConfig:
+    """A constant current; the default (all zeros) is the zero current."""
+
+    # Current velocity in the world frame [Vx, Vy, 0], m/s (the third entry is the yaw component,
+    # normally 0).
+    velocity_world: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
+
+    def validate(self) -> None:
+        """Raises ValueError naming the field if the velocity is not three finite numbers."""
+        name = type(self).__name__
+        if len(self.velocity_world) != 3:
+            raise ValueError(f"{name}.velocity_world must have 3 entries [Vx, Vy, 0], "
+                             f"got {len(self.velocity_world)}")
+        for i, value in enumerate(self.velocity_world):
+            if not _is_finite_number(value):
+                raise ValueError(
+                    f"{name}.velocity_world[{i}] must be a finite number, got {value!r}")
+
+
+@TemplateSystem.define("ConstantCurrent_")
+def ConstantCurrent_(T):
+
+    class Impl(LeafSystem_[T]):
+        """A constant ocean current.
+
+        Output port ``"current"`` (3, world frame, m/s): ``velocity_world``, held in a numeric
+        parameter (change it per context with ``get_mutable_numeric_parameter(0)``); no state and
+        no inputs.
+        ``ConstantCurrent()`` (or ``ConstantCurrent([0, 0, 0])``) is the zero current.
+        Scalar-convertible.
+        """
+
+        def _construct(self, velocity_world=None, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            if velocity_world is None:
+                velocity_world = [0.0, 0.0, 0.0]
+            config = ConstantCurrentConfig(velocity_world=list(velocity_world))
+            config.validate()
+            self._velocity_world = [float(v) for v in config.velocity_world]
+            self._velocity_parameter_index = NumericParameterIndex(self.DeclareNumericParameter(
+                BasicVector_[T]([T(v) for v in self._velocity_world])))
+            self.current_output_port = self.DeclareVectorOutputPort(
+                "current", 3, self._calc_current,
+                prerequisites_of_calc={
+                    self.numeric_parameter_ticket(self._velocity_parameter_index)})
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other._velocity_world, converter=converter)
+
+        def get_current_output_port(self):
+            return self.current_output_port
+
+        def _calc_current(self, context, output):
+            velocity = context.get_numeric_parameter(self._velocity_parameter_index)
+            output.SetFromVector(velocity.CopyToVector())
+
+    return Impl
+
+
+ConstantCurrent = ConstantCurrent_[None]
+
+
+def make_current_source(config: GaussMarkovCurrentConfig | ConstantCurrentConfig | None = None):
+    """Builds the current block for ``config``: a GaussMarkovCurrent, a ConstantCurrent, or
+    (``None``) the zero current. Every result has the output port ``"current"`` (3, world, m/s)."""
+    if config is None:
+        return ConstantCurrent()
+    if isinstance(config, GaussMarkovCurrentConfig):
+        return GaussMarkovCurrent(config)
+    if isinstance(config, ConstantCurrentConfig):
+        return ConstantCurrent(config.velocity_world)
+    raise TypeError(
+        f"make_current_source needs a GaussMarkovCurrentConfig, ConstantCurrentConfig or None, "
+        f"got {type(config).__name__}")

@@ -1,0 +1,294 @@
+"""Thruster faults: a loss of effectiveness K(t) (Eq. 41) or a stuck thruster, injected between
+the thrust command and the plant.
+
+The paper's fault model is ``tau = B (I - K(t)) sat(u)`` with ``K = diag(k11, .., k44)`` and
+``k_ii`` in [0, 1] (paper-notes §1, §3). ``effectiveness_loss`` and ``delivered_thrust`` are pure
+functions of the fault list and time; ``ThrusterFaultInjector`` wraps them as a Drake system.
+The controller and observer are never told about the faults.
+"""
+
+import copy
+import dataclasses
+import math
+import numbers
+
+import numpy as np
+
+from pydrake.autodiffutils import AutoDiffXd
+from pydrake.symbolic import Expression
+from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+#: The fault kinds ``FaultConfig.kind`` accepts.
+FAULT_KINDS = ("ramp", "step", "total", "stuck", "intermittent")
+
+#: Period (s) given to the periodic event of a one-shot switching time: it fires once in any
+#: realistic horizon (32 years).
+ONE_SHOT_PERIOD = 1e9
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool) and not math.isnan(value)
+
+
+@dataclasses.dataclass
+class FaultConfig:
+    """One fault on one thruster, active on ``start_time <= t < end_time``.
+
+    Kinds (``k`` is the effectiveness loss of the thruster, delivered thrust ``(1 - k) u``):
+      - ``"ramp"`` (Eq. 41): ``k = loss (1 - exp(-(t - start_time) / time_constant))``; a zero
+        time constant makes it a step.
+      - ``"step"``: ``k = loss``.
+      - ``"total"``: ``k = 1`` (the thruster delivers nothing; ``loss`` is ignored).
+      - ``"stuck"``: the thruster delivers ``stuck_value`` N whatever it is commanded; reported
+        as ``k = 1`` (the command has no effect).
+      - ``"intermittent"``: ``k = loss`` during the first ``duty * period`` seconds of each
+        ``period`` after ``start_time``, 0 otherwise.
+    Fields a kind does not use are ignored (but still validated).
+    """
+
+    # Faulty thruster, 1-based as in the paper (1..4).
+    thruster: int = 1
+    # One of FAULT_KINDS: "ramp", "step", "total", "stuck", "intermittent".
+    kind: str = "ramp"
+    # Onset time, s.
+    start_time: float = 20.0
+    # Time the fault clears, s (> start_time); inf (YAML: .inf) = it never clears.
+    end_time: float = math.inf
+    # Final (ramp) or constant (step, intermittent) fraction of thrust lost, in [0, 1].
+    loss: float = 0.5
+    # Time constant of the ramp, s (>= 0; 0 gives a step). Eq. 41: 4 s.
+    time_constant: float = 4.0
+    # Thrust delivered by a stuck thruster, N.
+    stuck_value: float = 0.0
+    # Period of an intermittent fault, s (> 0).
+    period: float = 2.0
+    # Fraction of each period during which an intermittent fault is on, in [0, 1].
+    duty: float = 0.5
+
+    def validate(self, num_thrusters: int = 4) -> None:
+        """Raises ValueError naming the field if a value is out of range."""
+        name = type(self).__name__
+        if not isinstance(self.thruster, numbers.Integral) or isinstance(self.thruster, bool) \
+                or not 1 <= self.thruster <= num_thrusters:
+            raise ValueError(
+                f"{name}.thruster must be in 1..{num_thrusters}, got {self.thruster!r}")
+        if self.kind not in FAULT_KINDS:
+            raise ValueError(f"{name}.kind must be one of {FAULT_KINDS}, got {self.kind!r}")
+        for field in ("start_time", "loss", "time_constant", "stuck_value", "period", "duty"):
+            value = getattr(self, field)
+            if not (_is_number(value) and math.isfinite(value)):
+                raise ValueError(f"{name}.{field} must be a finite number, got {value!r}")
+        if not _is_number(self.end_time):
+            raise ValueError(f"{name}.end_time must be a number (or .inf), got {self.end_time!r}")
+        if not self.end_time > self.start_time:
+            raise ValueError(
+                f"{name}.end_time must be > start_time ({self.start_time}), got {self.end_time}")
+        if not 0.0 <= self.loss <= 1.0:
+            raise ValueError(f"{name}.loss must be in [0, 1], got {self.loss}")
+        if self.time_constant < 0.0:
+            raise ValueError(f"{name}.time_constant must be >= 0, got {self.time_constant}")
+        if self.period <= 0.0:
+            raise ValueError(f"{name}.period must be > 0, got {self.period}")
+        if not 0.0 <= self.duty <= 1.0:
+            raise ValueError(f"{name}.duty must be in [0, 1], got {self.duty}")
+
+    def is_active(self, t: float) -> bool:
+        """Whether the fault is in force at time t (start_time <= t < end_time)."""
+        return self.start_time <= t < self.end_time
+
+    def loss_at(self, t: float) -> float:
+        """This fault's effectiveness loss k in [0, 1] at time t (1 for an active stuck fault)."""
+        if not self.is_active(t):
+            return 0.0
+        elapsed = t - self.start_time
+        if self.kind == "ramp":
+            if self.time_constant == 0.0:
+                return self.loss
+            return self.loss * (1.0 - math.exp(-elapsed / self.time_constant))  # Eq. 41
+        if self.kind == "step":
+            return self.loss
+        if self.kind in ("total", "stuck"):
+            return 1.0
+        # intermittent
+        phase = math.fmod(elapsed, self.period)
+        return self.loss if phase < self.duty * self.period else 0.0
+
+
+def switching_time_schedules(fault: FaultConfig) -> list[tuple[float, float]]:
+    """The discontinuities of ``fault`` in time as periodic schedules ``(offset, period)``: its
+    onset, its clearance (if finite) and, for an intermittent fault, every on and off edge.
+
+    A one-shot time gets the period ``ONE_SHOT_PERIOD``. Only non-negative times are listed
+    (Drake's periodic events need a non-negative offset).
+    """
+    schedules = []
+    if fault.kind == "intermittent" and 0.0 < fault.duty < 1.0:
+        # On edges at start + n period, off edges at start + (n + duty) period.
+        schedules.append((fault.start_time, fault.period))
+        schedules.append((fault.start_time + fault.duty * fault.period, fault.period))
+    else:
+        schedules.append((fault.start_time, ONE_SHOT_PERIOD))
+    if math.isfinite(fault.end_time):
+        schedules.append((fault.end_time, ONE_SHOT_PERIOD))
+    return [(offset, period) for offset, period in schedules if offset >= 0.0]
+
+
+def paper_fault() -> FaultConfig:
+    """The paper's fault (Eq. 41): thruster 1 loses 50 % in a ramp, time constant 4 s, from 20 s."""
+    return FaultConfig(thruster=1, kind="ramp", start_time=20.0, end_time=math.inf, loss=0.5,
+                       time_constant=4.0)
+
+
+def effectiveness_loss(faults, t: float, num_thrusters: int = 4) -> np.ndarray:
+    """Diagonal of K(t): the effectiveness loss k_ii(t) in [0, 1] of each thruster.
+
+    Several faults on one thruster combine as independent losses, ``k = 1 - prod_i(1 - k_i)``
+    (a 50 % and a 20 % loss leave 0.5 * 0.8 = 40 % of the thrust: k = 0.6).
+    """
+    remaining = np.ones(num_thrusters)
+    for fault in faults:
+        remaining[fault.thruster - 1] *= 1.0 - fault.loss_at(t)
+    return 1.0 - remaining
+
+
+def stuck_thrust(faults, t: float, num_thrusters: int = 4) -> tuple[np.ndarray, np.ndarray]:
+    """Which thrusters are stuck at time t (bool mask), and the thrust they deliver (N; 0 if not).
+
+    If several stuck faults are active on one thruster, the one listed last wins.
+    """
+    mask = np.zeros(num_thrusters, dtype=bool)
+    values = np.zeros(num_thrusters)
+    for fault in faults:
+        if fault.kind == "stuck" and fault.is_active(t):
+            mask[fault.thruster - 1] = True
+            values[fault.thruster - 1] = fault.stuck_value
+    return mask, values
+
+
+def delivered_thrust(faults, t: float, commanded) -> np.ndarray:
+    """Thrust the thrusters deliver at time t for the command ``commanded`` (N):
+    ``(1 - k_ii(t)) u_i``, or the stuck value for a stuck thruster.
+
+    Works for float arrays and object arrays of AutoDiffXd or Expression (the schedule is float).
+    """
+    commanded = np.asarray(commanded)
+    loss = effectiveness_loss(faults, t, commanded.shape[0])
+    stuck, stuck_values = stuck_thrust(faults, t, commanded.shape[0])
+    # (I - K(t)) u, stuck thrusters overriding; element by element so that object arrays of
+    # AutoDiffXd or Expression never go through a numpy ufunc's floating-point error checks.
+    return np.array([stuck_value if is_stuck else (1.0 - k) * u
+                     for k, u, is_stuck, stuck_value in zip(loss, commanded, stuck, stuck_values)])
+
+
+def _time_value(context) -> float:
+    """The numeric value of the context's time for any scalar type (float, AutoDiffXd, Expression).
+
+    Fault schedules are functions of time; they are not differentiated with respect to it.
+    """
+    t = context.get_time()
+    if isinstance(t, AutoDiffXd):
+        return float(t.value())
+    if isinstance(t, Expression):
+        return float(t.Evaluate())  # Raises if the time is a free symbolic variable.
+    return float(t)
+
+
+@TemplateSystem.define("ThrusterFaultInjector_")
+def ThrusterFaultInjector_(T):
+
+    class Impl(LeafSystem_[T]):
+        """Thruster faults: ``delivered = (I - K(t)) commanded``, stuck thrusters overriding.
+
+        Input port:
+          - ``"commanded_thrust"`` (4, N): the (saturated) thrust command per horizontal thruster.
+        Output ports:
+          - ``"delivered_thrust"`` (4, N): ``(1 - k_ii(t)) u_i``, or ``stuck_value`` for a stuck
+            thruster. Depends on time and the input (direct feedthrough).
+          - ``"effectiveness_loss"`` (4, dimensionless): ``k_ii(t)`` in [0, 1] (1 for a stuck
+            thruster). Depends on time only (no feedthrough).
+
+        No state. Parameters: a list of ``FaultConfig`` (validated; an empty list means healthy
+        thrusters). Several faults on one thruster combine as ``k = 1 - prod(1 - k_i)``.
+
+        Discontinuities in time (onsets, clearances, intermittent edges) are declared as no-op
+        periodic publish events, so a simulator ends a step on each of them and an error-controlled
+        integrator never steps across a jump (``isolate_switching_times=False`` turns this off).
+        Events rather than witness functions: they need no accuracy set in the context and land
+        on the switching time exactly. The step that ends on a switching time still evaluates its
+        last stage there, after the jump (for RK3 an impulse error of at most h/6 times the jump,
+        h that step's size); the paper's ramp (Eq. 41) is continuous and has no jump at all.
+
+        Scalar-convertible. The schedule K(t) is evaluated at the numeric value of time: its
+        derivative with respect to time is not propagated (a Linearize differentiates with respect
+        to state and input, and delivered thrust is linear in the input).
+        """
+
+        def _construct(self, faults=(), num_thrusters: int = 4,
+                       isolate_switching_times: bool = True, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            if not isinstance(num_thrusters, numbers.Integral) or num_thrusters < 1:
+                raise ValueError(
+                    f"ThrusterFaultInjector num_thrusters must be >= 1, got {num_thrusters!r}")
+            faults = [copy.deepcopy(fault) for fault in faults]
+            for fault in faults:
+                if not isinstance(fault, FaultConfig):
+                    raise TypeError(f"ThrusterFaultInjector faults must be FaultConfig, got "
+                                    f"{type(fault).__name__}")
+                fault.validate(num_thrusters)
+            self._faults = faults
+            self._num_thrusters = int(num_thrusters)
+            self._isolate_switching_times = bool(isolate_switching_times)
+
+            self.commanded_thrust_input_port = self.DeclareVectorInputPort(
+                "commanded_thrust", num_thrusters)
+            self.delivered_thrust_output_port = self.DeclareVectorOutputPort(
+                "delivered_thrust", num_thrusters, self._calc_delivered_thrust,
+                prerequisites_of_calc={self.time_ticket(),
+                                       self.commanded_thrust_input_port.ticket()})
+            self.effectiveness_loss_output_port = self.DeclareVectorOutputPort(
+                "effectiveness_loss", num_thrusters, self._calc_effectiveness_loss,
+                prerequisites_of_calc={self.time_ticket()})
+
+            if self._isolate_switching_times:
+                # No-op timed events: a simulator ends a step on each, so an error-controlled
+                # integrator never steps across a jump of K(t).
+                for offset, period in sorted(set(
+                        schedule for fault in self._faults
+                        for schedule in switching_time_schedules(fault))):
+                    self.DeclarePeriodicPublishEvent(
+                        period_sec=period, offset_sec=offset, publish=self._mark_switching_time)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other._faults, other._num_thrusters,
+                            other._isolate_switching_times, converter=converter)
+
+        @property
+        def faults(self) -> list[FaultConfig]:
+            """A copy of the fault list."""
+            return copy.deepcopy(self._faults)
+
+        def get_commanded_thrust_input_port(self):
+            return self.commanded_thrust_input_port
+
+        def get_delivered_thrust_output_port(self):
+            return self.delivered_thrust_output_port
+
+        def get_effectiveness_loss_output_port(self):
+            return self.effectiveness_loss_output_port
+
+        def _mark_switching_time(self, context):
+            pass  # The event exists only to end the integrator's step here.
+
+        def _calc_delivered_thrust(self, context, output):
+            commanded = self.commanded_thrust_input_port.Eval(context)
+            output.SetFromVector(delivered_thrust(self._faults, _time_value(context), commanded))
+
+        def _calc_effectiveness_loss(self, context, output):
+            loss = effectiveness_loss(self._faults, _time_value(context), self._num_thrusters)
+            output.SetFromVector(np.array([T(value) for value in loss]) if T != float else loss)
+
+    return Impl
+
+
+ThrusterFaultInjector = ThrusterFaultInjector_[None]
