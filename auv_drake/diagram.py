@@ -1,0 +1,227 @@
+"""Wiring: the paper's closed loop (and an open-loop test rig) in one DiagramBuilder.
+
+The closed loop, with the paper's signal names::
+
+    path --desired--> reference model --reference--> controller --generalized_force--> allocation
+    allocation --thrust_command--> fault injector --delivered_thrust--> plant
+    allocation --thrust_command--> observer      (the observer is not told about faults)
+    allocation --unallocated_force--> hedge --hedge_acceleration--> reference model   (Sec. IV)
+    plant --pose--> observer, controller, hedge
+    observer --world_velocity_estimate--> controller
+    controller --unknown_dynamics_estimate (F_hat)--> observer
+    current --current--> plant
+
+Every output of the controller comes from its discrete state and no observer or plant output has
+direct feedthrough, so the loop has no algebraic loop (``tests/test_diagram.py`` checks each edge).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Dict, Optional
+
+import numpy as np
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, VectorLogSink
+
+from auv_drake.allocation import ThrusterAllocation, ThrusterAllocationConfig
+from auv_drake.controller import AdaptiveRnnController
+from auv_drake.current import GaussMarkovCurrent, GaussMarkovCurrentConfig
+from auv_drake.faults import FaultConfig, ThrusterFaultInjector
+from auv_drake.observer import SlidingModeObserver
+from auv_drake.paths import make_path
+from auv_drake.plant import OdinParameters, OdinPlant
+from auv_drake.reference import HedgeAcceleration, ReferenceModel
+from auv_drake.scenario import CurrentScenarioConfig, Scenario
+
+#: Signals logged by every closed-loop run: log name -> (block attribute, output port name).
+CLOSED_LOOP_LOGGED_SIGNALS = {
+    "state": ("plant", "state"),
+    "world_velocity": ("plant", "world_velocity"),
+    "desired": ("path", "desired"),
+    "reference": ("reference", "reference"),
+    "thrust_command": ("allocation", "thrust_command"),
+    "unallocated_force": ("allocation", "unallocated_force"),
+    "delivered_thrust": ("faults", "delivered_thrust"),
+    "effectiveness_loss": ("faults", "effectiveness_loss"),
+    "current": ("current", "current"),
+    "world_velocity_estimate": ("observer", "world_velocity_estimate"),
+    "unknown_dynamics_estimate": ("controller", "unknown_dynamics_estimate"),
+    "sliding_variable": ("controller", "sliding_variable"),
+    "generalized_force": ("controller", "generalized_force"),
+}
+
+
+@dataclasses.dataclass
+class ClosedLoop:
+    """The built diagram and handles on each block and logger."""
+
+    diagram: Diagram
+    scenario: Scenario
+    plant: OdinPlant
+    current: object
+    faults: ThrusterFaultInjector
+    allocation: ThrusterAllocation
+    path: object
+    reference: ReferenceModel
+    hedge: HedgeAcceleration
+    observer: SlidingModeObserver
+    controller: AdaptiveRnnController
+    loggers: Dict[str, VectorLogSink]
+    meshcat: Optional[object] = None
+
+    def set_initial_conditions(self, root_context):
+        """Vehicle at rest at the scenario's pose; reference model at that pose at rest (§4)."""
+        pose = np.asarray(self.scenario.initial_pose, dtype=float)
+        plant_context = self.plant.GetMyMutableContextFromRoot(root_context)
+        plant_context.SetContinuousState(np.concatenate([pose, np.zeros(3)]))
+        self.reference.set_initial_pose(
+            self.reference.GetMyMutableContextFromRoot(root_context), pose)
+
+
+def add_current(builder: DiagramBuilder, config: CurrentScenarioConfig):
+    """Add the scenario's ocean current; returns the block with output port "current"."""
+    if config.kind == "gauss_markov":
+        block = GaussMarkovCurrent(config.gauss_markov)
+    else:
+        velocity = (np.zeros(3) if config.kind == "none"
+                    else np.asarray(config.constant_velocity, dtype=float))
+        block = ConstantVectorSource(velocity)
+    block.set_name("current")
+    return builder.AddSystem(block)
+
+
+def current_output_port(block):
+    """The "current" output of whichever current block ``add_current`` made."""
+    if block.HasOutputPort("current"):
+        return block.GetOutputPort("current")
+    return block.get_output_port(0)
+
+
+def build_closed_loop(scenario: Scenario, meshcat=None) -> ClosedLoop:
+    """Build the paper's closed loop for ``scenario``; loggers on every signal of the log format.
+
+    ``meshcat``: a ``pydrake.geometry.Meshcat`` to draw the vehicle live, or None (no SceneGraph,
+    no server: analysis and campaigns pay nothing for visualisation).
+    """
+    scenario.validate()
+    current_config, controller_config = scenario.seeded_components()
+    vehicle = scenario.vehicle
+    builder = DiagramBuilder()
+
+    plant = builder.AddNamedSystem("plant", OdinPlant(vehicle))
+    current = add_current(builder, current_config)
+    faults = builder.AddNamedSystem("faults", ThrusterFaultInjector(list(scenario.faults)))
+    allocation = builder.AddNamedSystem(
+        "allocation", ThrusterAllocation(vehicle, scenario.allocation))
+    path = builder.AddNamedSystem("path", make_path(scenario.path))
+    reference = builder.AddNamedSystem(
+        "reference", ReferenceModel(scenario.reference, initial_pose=scenario.initial_pose))
+    hedge = builder.AddNamedSystem("hedge", HedgeAcceleration(vehicle))
+    observer = builder.AddNamedSystem("observer", SlidingModeObserver(vehicle, scenario.observer))
+    controller = builder.AddNamedSystem(
+        "controller", AdaptiveRnnController(vehicle, controller_config))
+
+    connect = builder.Connect
+    connect(path.GetOutputPort("desired"), reference.GetInputPort("desired"))
+    connect(reference.GetOutputPort("reference"), controller.GetInputPort("reference"))
+    connect(plant.GetOutputPort("pose"), controller.GetInputPort("measured_pose"))
+    connect(plant.GetOutputPort("pose"), observer.GetInputPort("measured_pose"))
+    connect(plant.GetOutputPort("pose"), hedge.GetInputPort("pose"))
+    connect(observer.GetOutputPort("world_velocity_estimate"),
+            controller.GetInputPort("world_velocity_estimate"))
+    connect(controller.GetOutputPort("generalized_force"),
+            allocation.GetInputPort("generalized_force"))
+    connect(controller.GetOutputPort("unknown_dynamics_estimate"),
+            observer.GetInputPort("unknown_dynamics_estimate"))
+    connect(allocation.GetOutputPort("thrust_command"), observer.GetInputPort("thrust_command"))
+    connect(allocation.GetOutputPort("thrust_command"), faults.GetInputPort("commanded_thrust"))
+    connect(allocation.GetOutputPort("unallocated_force"),
+            hedge.GetInputPort("unallocated_force"))
+    connect(hedge.GetOutputPort("hedge_acceleration"),
+            reference.GetInputPort("hedge_acceleration"))
+    connect(faults.GetOutputPort("delivered_thrust"), plant.GetInputPort("thrust"))
+    connect(current_output_port(current), plant.GetInputPort("current"))
+
+    blocks = dict(plant=plant, current=current, faults=faults, allocation=allocation, path=path,
+                  reference=reference, hedge=hedge, observer=observer, controller=controller)
+    loggers = {}
+    for log_name, (block_name, port_name) in CLOSED_LOOP_LOGGED_SIGNALS.items():
+        block = blocks[block_name]
+        port = (current_output_port(block) if block_name == "current"
+                else block.GetOutputPort(port_name))
+        loggers[log_name] = LogVectorOutput(port, builder, scenario.log_period)
+        loggers[log_name].set_name(f"log_{log_name}")
+
+    if meshcat is not None:
+        from auv_drake.visualization import add_closed_loop_visualization
+        add_closed_loop_visualization(builder, blocks, scenario, meshcat)
+
+    diagram = builder.Build()
+    diagram.set_name(f"closed_loop_{scenario.name}")
+    return ClosedLoop(diagram=diagram, scenario=scenario, loggers=loggers, meshcat=meshcat,
+                      **blocks)
+
+
+@dataclasses.dataclass
+class OpenLoop:
+    """Plant, current, faults and allocation driven by a force command (no controller)."""
+
+    diagram: Diagram
+    plant: OdinPlant
+    current: object
+    faults: ThrusterFaultInjector
+    allocation: ThrusterAllocation
+    force_source: object
+    loggers: Dict[str, VectorLogSink]
+
+
+def build_open_loop(vehicle: OdinParameters,
+                    force_command,
+                    current: CurrentScenarioConfig = None,
+                    faults=(),
+                    allocation: ThrusterAllocationConfig = None,
+                    log_period: float = 0.01) -> OpenLoop:
+    """Open-loop rig (issue 2 item 6): a body-frame force command through allocation and faults.
+
+    ``force_command``: a constant 3-vector [X N, Y N, N N m] or any Drake system whose output 0 is
+    the 3-vector command (e.g. a ``pydrake.systems.primitives.TrajectorySource`` for a schedule).
+    """
+    current = current or CurrentScenarioConfig()
+    allocation = allocation or ThrusterAllocationConfig()
+    current.validate()
+    builder = DiagramBuilder()
+    plant = builder.AddNamedSystem("plant", OdinPlant(vehicle))
+    current_block = add_current(builder, current)
+    fault_block = builder.AddNamedSystem("faults", ThrusterFaultInjector(list(faults)))
+    allocation_block = builder.AddNamedSystem("allocation",
+                                              ThrusterAllocation(vehicle, allocation))
+    if hasattr(force_command, "get_output_port"):
+        force_source = builder.AddSystem(force_command)
+    else:
+        force = np.asarray(force_command, dtype=float)
+        if force.shape != (3,):
+            raise ValueError(f"force_command must be 3 numbers [X, Y, N], got shape {force.shape}")
+        force_source = builder.AddSystem(ConstantVectorSource(force))
+    force_source.set_name("force_command")
+    builder.Connect(force_source.get_output_port(0),
+                    allocation_block.GetInputPort("generalized_force"))
+    builder.Connect(allocation_block.GetOutputPort("thrust_command"),
+                    fault_block.GetInputPort("commanded_thrust"))
+    builder.Connect(fault_block.GetOutputPort("delivered_thrust"), plant.GetInputPort("thrust"))
+    builder.Connect(current_output_port(current_block), plant.GetInputPort("current"))
+    ports = {
+        "state": plant.GetOutputPort("state"),
+        "world_velocity": plant.GetOutputPort("world_velocity"),
+        "generalized_force": force_source.get_output_port(0),
+        "thrust_command": allocation_block.GetOutputPort("thrust_command"),
+        "unallocated_force": allocation_block.GetOutputPort("unallocated_force"),
+        "delivered_thrust": fault_block.GetOutputPort("delivered_thrust"),
+        "effectiveness_loss": fault_block.GetOutputPort("effectiveness_loss"),
+        "current": current_output_port(current_block),
+    }
+    loggers = {name: LogVectorOutput(port, builder, log_period) for name, port in ports.items()}
+    diagram = builder.Build()
+    diagram.set_name("open_loop")
+    return OpenLoop(diagram=diagram, plant=plant, current=current_block, faults=fault_block,
+                    allocation=allocation_block, force_source=force_source, loggers=loggers)

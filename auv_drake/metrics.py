@@ -1,0 +1,64 @@
+"""Metrics of one run, computed from its logged signals (the log format of ``simulation``).
+
+Definitions (all per axis [x, y, psi], over every logged sample of the whole run unless stated):
+
+- ``mean_abs_error``: mean of |etaR - eta|, the error against the reference model's output, the
+  signal the paper's controller tracks (Eq. 26: e = etaR - eta).
+- ``std_error``: standard deviation of etaR - eta (the paper calls its spread "variance"; see the
+  README for why its numbers cannot be variances of errors with those means).
+- ``max_abs_error``: max of |etaR - eta|.
+- ``mean_abs_error_desired``: mean of |eta_d - eta|, against the path of Eq. 40 itself.
+- ``velocity_rms_error_relative_after_3s``: for samples with t >= 3 s, RMS of the world-frame
+  velocity estimate error (eta_dot_hat - eta_dot) over the RMS of eta_dot.
+- ``saturation_fraction``: fraction of samples at which at least one thruster command is at its
+  limit; ``saturation_fraction_per_thruster`` the same for each thruster.
+"""
+
+from __future__ import annotations
+
+from typing import Dict
+
+import numpy as np
+
+#: Relative tolerance for "at the limit".
+SATURATION_TOLERANCE = 1e-9
+#: Start of the window of the velocity-estimate metric, s (the paper's "about 3 seconds").
+VELOCITY_METRIC_START_TIME = 3.0
+
+
+def _list(values) -> list:
+    return [float(v) for v in np.asarray(values).ravel()]
+
+
+def tracking_metrics(log: Dict[str, np.ndarray]) -> dict:
+    """Tracking, velocity-estimate and saturation metrics from a log dict (see module doc)."""
+    t = log["t"]
+    pose = log["state"][:, :3]
+    error = log["reference"][:, :3] - pose
+    error_desired = log["desired"][:, :3] - pose
+    metrics = {
+        "mean_abs_error": _list(np.mean(np.abs(error), axis=0)),
+        "std_error": _list(np.std(error, axis=0)),
+        "max_abs_error": _list(np.max(np.abs(error), axis=0)),
+        "mean_abs_error_desired": _list(np.mean(np.abs(error_desired), axis=0)),
+        "std_error_desired": _list(np.std(error_desired, axis=0)),
+        "max_abs_error_desired": _list(np.max(np.abs(error_desired), axis=0)),
+    }
+    window = t >= VELOCITY_METRIC_START_TIME
+    if np.any(window):
+        velocity = log["world_velocity"][window]
+        velocity_error = log["world_velocity_estimate"][window] - velocity
+        rms_error = np.sqrt(np.mean(velocity_error ** 2, axis=0))
+        rms_velocity = np.sqrt(np.mean(velocity ** 2, axis=0))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            relative = np.where(rms_velocity > 0, rms_error / rms_velocity, np.inf)
+        metrics["velocity_rms_error_after_3s"] = _list(rms_error)
+        metrics["velocity_rms_error_relative_after_3s"] = _list(relative)
+    else:
+        metrics["velocity_rms_error_after_3s"] = None
+        metrics["velocity_rms_error_relative_after_3s"] = None
+    limits = np.asarray(log["thrust_limits"], dtype=float)
+    at_limit = np.abs(log["thrust_command"]) >= limits * (1.0 - SATURATION_TOLERANCE)
+    metrics["saturation_fraction"] = float(np.mean(np.any(at_limit, axis=1)))
+    metrics["saturation_fraction_per_thruster"] = _list(np.mean(at_limit, axis=0))
+    return metrics

@@ -1,0 +1,259 @@
+"""Run a scenario: simulate the closed loop, watch for divergence, and write every result.
+
+:func:`run_scenario` builds the diagram of a :class:`~auv_drake.scenario.Scenario`, simulates it
+with the error-controlled integrator of ``scenario.simulator`` (Drake's ``SimulatorConfig``), and
+returns a :class:`RunResult`. :func:`write_run` writes a run folder:
+
+- ``log.npz``: every logged signal (names in ``diagram.CLOSED_LOOP_LOGGED_SIGNALS``, plus ``t``
+  and ``thrust_limits``), so any figure can be redrawn without re-simulating;
+- ``metrics.json``: the metrics of ``auv_drake.metrics`` plus seed, status, wall time, real-time
+  factor and integrator statistics;
+- ``scenario.yaml``: the exact scenario, loadable with ``auv-drake run DIR/scenario.yaml``;
+- the paper's figures 2-5 and ``playback.html``.
+
+A run that diverges (a non-finite or runaway signal, or an integrator that gives up) stops with a
+:class:`DivergenceError` naming the time and the signal; what was logged until then is still
+written, with ``status: "diverged"`` in ``metrics.json``.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import json
+import os
+import sys
+import time
+from typing import Dict, Optional
+
+import numpy as np
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import EventStatus
+
+from auv_drake.diagram import ClosedLoop, build_closed_loop
+from auv_drake.metrics import tracking_metrics
+from auv_drake.scenario import Scenario
+
+
+@dataclasses.dataclass
+class DivergenceLimits:
+    """Bounds beyond which a run is declared diverged (far outside any sane ODIN motion)."""
+
+    # Distance from the origin, m.
+    max_position: float = 1.0e3
+    # Body-frame speed |u|, |v|, m/s (ODIN's top speed is of order 1 m/s).
+    max_speed: float = 20.0
+    # Yaw rate |r|, rad/s.
+    max_yaw_rate: float = 20.0
+    # Generalised force command, N or N m (finite check and runaway bound).
+    max_force: float = 1.0e6
+
+
+class DivergenceError(RuntimeError):
+    """The simulation blew up; ``time`` and ``signal`` say when and where."""
+
+    def __init__(self, time_s: float, signal: str, detail: str):
+        self.time = time_s
+        self.signal = signal
+        super().__init__(f"simulation diverged at t = {time_s:.4f} s: {signal} {detail}")
+
+
+@dataclasses.dataclass
+class RunResult:
+    """What one run produced. ``log`` holds the signals; ``metrics`` the figures of merit."""
+
+    scenario: Scenario
+    log: Dict[str, np.ndarray]
+    metrics: dict
+    status: str  # "ok" or "diverged"
+    message: str = ""
+
+
+class _Watch:
+    """Simulator monitor: divergence checks on the plant and controller, and progress lines."""
+
+    def __init__(self, loop: ClosedLoop, root_context, limits: DivergenceLimits,
+                 duration: float, progress_every: Optional[float], stream):
+        self.plant_context = loop.plant.GetMyContextFromRoot(root_context)
+        self.force_port = loop.controller.GetOutputPort("generalized_force")
+        self.controller_context = loop.controller.GetMyContextFromRoot(root_context)
+        self.limits = limits
+        self.duration = duration
+        self.progress_every = progress_every
+        self.next_progress = progress_every if progress_every else np.inf
+        self.stream = stream
+        self.wall_start = time.perf_counter()
+        self.failure: Optional[DivergenceError] = None
+
+    def __call__(self, root_context):
+        t = root_context.get_time()
+        state = self.plant_context.get_continuous_state_vector().CopyToVector()
+        problem = None
+        if not np.all(np.isfinite(state)):
+            problem = ("plant.state", f"is not finite: {state}")
+        elif np.hypot(state[0], state[1]) > self.limits.max_position:
+            problem = ("plant.state (x, y)",
+                       f"left {self.limits.max_position} m: ({state[0]:.3g}, {state[1]:.3g})")
+        elif max(abs(state[3]), abs(state[4])) > self.limits.max_speed:
+            problem = ("plant.state (u, v)",
+                       f"exceeds {self.limits.max_speed} m/s: ({state[3]:.3g}, {state[4]:.3g})")
+        elif abs(state[5]) > self.limits.max_yaw_rate:
+            problem = ("plant.state (r)",
+                       f"exceeds {self.limits.max_yaw_rate} rad/s: {state[5]:.3g}")
+        else:
+            force = self.force_port.Eval(self.controller_context)
+            if not np.all(np.isfinite(force)) or np.max(np.abs(force)) > self.limits.max_force:
+                problem = ("controller.generalized_force",
+                           f"is not finite or exceeds {self.limits.max_force}: {force}")
+        if problem is not None:
+            self.failure = DivergenceError(t, *problem)
+            return EventStatus.Failed(None, str(self.failure))
+        if t >= self.next_progress:
+            wall = time.perf_counter() - self.wall_start
+            print(f"  t = {t:6.1f} / {self.duration:.1f} s   wall {wall:6.2f} s",
+                  file=self.stream, flush=True)
+            while self.next_progress <= t:
+                self.next_progress += self.progress_every
+        return EventStatus.Succeeded()
+
+
+def collect_log(loop: ClosedLoop, root_context) -> Dict[str, np.ndarray]:
+    """The loggers' samples as arrays (rows are samples), plus ``t`` and ``thrust_limits``."""
+    log = {}
+    times = None
+    for name, logger in loop.loggers.items():
+        samples = logger.FindLog(root_context)
+        data = samples.data().T.copy()
+        sample_times = samples.sample_times().copy()
+        if times is None:
+            times = sample_times
+        # Loggers publish together, but a run stopped mid-step may leave one a sample short.
+        count = min(len(times), len(sample_times))
+        times = times[:count]
+        log[name] = data
+    for name in log:
+        log[name] = log[name][:len(times)]
+    log["t"] = times
+    log["thrust_limits"] = np.asarray(loop.scenario.allocation.thrust_limits, dtype=float)
+    return log
+
+
+def run_scenario(scenario: Scenario, progress_every: Optional[float] = None, stream=sys.stderr,
+                 limits: DivergenceLimits = None, meshcat=None,
+                 real_time_rate: float = 0.0) -> RunResult:
+    """Simulate ``scenario`` and return its log, metrics and status (never raises on divergence).
+
+    ``progress_every``: print a progress line every so many simulated seconds (None: silent).
+    ``meshcat``: draw live in this Meshcat; ``real_time_rate``: pace the run (0: as fast as
+    possible).
+    """
+    limits = limits or DivergenceLimits()
+    build_start = time.perf_counter()
+    loop = build_closed_loop(scenario, meshcat=meshcat)
+    simulator = Simulator(loop.diagram)
+    config = copy.copy(scenario.simulator)
+    config.target_realtime_rate = real_time_rate
+    ApplySimulatorConfig(config, simulator)
+    root_context = simulator.get_mutable_context()
+    loop.set_initial_conditions(root_context)
+    watch = _Watch(loop, root_context, limits, scenario.duration, progress_every, stream)
+    simulator.set_monitor(watch)
+    build_time = time.perf_counter() - build_start
+
+    status, message = "ok", ""
+    wall_start = time.perf_counter()
+    try:
+        simulator.Initialize()
+        simulator.AdvanceTo(scenario.duration)
+    except RuntimeError as error:
+        status = "diverged"
+        if watch.failure is not None:
+            message = str(watch.failure)
+        else:
+            message = (f"simulation diverged at t = {root_context.get_time():.4f} s: "
+                       f"the integrator failed ({error})")
+    wall_time = time.perf_counter() - wall_start
+    log = collect_log(loop, root_context)
+    integrator = simulator.get_integrator()
+    reached = float(root_context.get_time())
+    metrics = tracking_metrics(log) if len(log["t"]) > 1 else {}
+    metrics.update({
+        "scenario": scenario.name,
+        "status": status,
+        "message": message,
+        "seed": int(scenario.seed),
+        "duration_s": float(scenario.duration),
+        "simulated_time_s": reached,
+        "sim_wall_time_s": wall_time,
+        "build_time_s": build_time,
+        "real_time_factor": reached / wall_time if wall_time > 0 else float("inf"),
+        "integrator": {
+            "scheme": scenario.simulator.integration_scheme,
+            "accuracy": float(scenario.simulator.accuracy),
+            "max_step_size": float(scenario.simulator.max_step_size),
+            "steps_taken": int(integrator.get_num_steps_taken()),
+            "derivative_evaluations": int(integrator.get_num_derivative_evaluations()),
+        },
+        "controller_period_s": float(scenario.controller.period),
+        "log_period_s": float(scenario.log_period),
+        "samples": int(len(log["t"])),
+    })
+    return RunResult(scenario=scenario, log=log, metrics=metrics, status=status, message=message)
+
+
+#: Metrics that depend on the machine's speed, not the simulation; excluded from determinism checks.
+TIMING_METRICS = ("sim_wall_time_s", "build_time_s", "real_time_factor")
+
+
+def write_run(result: RunResult, out_dir: str, figures: bool = True, playback: bool = True,
+              stream=sys.stderr) -> dict:
+    """Write a run folder (see the module doc); returns {artifact: path}.
+
+    The log, metrics and scenario are written first, so a failure while drawing loses nothing.
+    """
+    os.makedirs(out_dir, exist_ok=True)
+    paths = {}
+    paths["log"] = os.path.join(out_dir, "log.npz")
+    np.savez_compressed(paths["log"], **result.log)
+    paths["scenario"] = os.path.join(out_dir, "scenario.yaml")
+    with open(paths["scenario"], "w") as handle:
+        handle.write(result.scenario.to_yaml())
+    paths["metrics"] = os.path.join(out_dir, "metrics.json")
+    metrics = dict(result.metrics)
+    _write_json(metrics, paths["metrics"])
+    artifact_errors = {}
+    if figures and len(result.log["t"]) > 1:
+        try:
+            from auv_drake.plots import write_paper_figures
+            paths.update(write_paper_figures(result.log, out_dir, title=result.scenario.name))
+        except Exception as error:  # A figure failing must not lose the run.
+            artifact_errors["figures"] = f"{type(error).__name__}: {error}"
+    if playback and len(result.log["t"]) > 1:
+        try:
+            from auv_drake.visualization import write_playback_html
+            paths["playback"] = os.path.join(out_dir, "playback.html")
+            write_playback_html(paths["log"], paths["playback"])
+        except Exception as error:
+            paths.pop("playback", None)
+            artifact_errors["playback"] = f"{type(error).__name__}: {error}"
+    if artifact_errors:
+        metrics["artifact_errors"] = artifact_errors
+        for name, text in artifact_errors.items():
+            print(f"warning: could not write {name}: {text}", file=stream)
+        _write_json(metrics, paths["metrics"])
+    return paths
+
+
+def _write_json(data: dict, path: str):
+    with open(path, "w") as handle:
+        json.dump(data, handle, indent=2)
+        handle.write("\n")
+
+
+def load_log(run_dir_or_file: str) -> Dict[str, np.ndarray]:
+    """Read a run's ``log.npz`` (give the folder or the file)."""
+    path = run_dir_or_file
+    if os.path.isdir(path):
+        path = os.path.join(path, "log.npz")
+    with np.load(path) as data:
+        return {name: data[name] for name in data.files}
