@@ -26,8 +26,9 @@ from auv_drake.plant import OdinParameters
 class ThrusterAllocationConfig:
     """Thrust limits of the allocation's saturation.
 
-    The paper saturates the thrust (``sat(u)``, Eq. 1-5) but gives no limit. 80 N per thruster is
-    our choice: it must be low enough that the start-up transient saturates (the figure-8 starts at
+    The paper saturates the thrust (``sat(u)``, Eq. 1-5) but gives no limit. 100 N per thruster
+    is our choice (the sweep in ``diagrams/sweep_gains.py`` compares 80 N: more saturation after
+    the fault and a larger yaw error): it must be low enough that the start-up transient saturates (the figure-8 starts at
     (0, -2) m while the vehicle starts near the origin, paper-notes §4), yet leave authority to
     track the path and reject the current after the transient.
 
@@ -37,13 +38,14 @@ class ThrusterAllocationConfig:
     start-up demand is far above that (a 2 m offset through the reference model, wn = 3, asks for
     about wn^2 * 2 m * 182 kg = 3.3 kN). But the figure-8 itself (Eq. 40) against the mean current
     already needs up to 72 N on one thruster (``|X| + |Y|`` up to 204 N; inverse dynamics along the
-    desired path), so 80 N leaves about 10 % margin for the current's fluctuations and for the
-    Eq. 41 loss of thruster 1: expect saturation after the fault as well as at start-up.
+    desired path), so 80 N would leave about 10 % margin for the current's fluctuations and for
+    the Eq. 41 loss of thruster 1; at 100 N the paper scenario saturates during the start-up
+    (about 70 % of the first 5 s) and only briefly after the fault (about 3 % of the last 15 s).
     """
 
     # Upper thrust limit of each thruster 1..4, N (each > 0). The lower limit is its negative
     # (the thrusters are reversible and symmetric).
-    thrust_limits: list[float] = dataclasses.field(default_factory=lambda: [80.0] * 4)
+    thrust_limits: list[float] = dataclasses.field(default_factory=lambda: [100.0] * 4)
 
     def validate(self, num_thrusters: int = 4) -> None:
         """Raises ValueError naming the field (and thruster) if a limit is unusable."""

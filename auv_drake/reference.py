@@ -8,8 +8,11 @@ desired pose, slowed by the acceleration the thrusters could not deliver::
 with ``wn = 3``, ``xi = 0.8`` (Eq. 37). The paper says its method "can modify the reference
 output path to meet the saturation constraint" and lists ``lambda = diag(0, 0, 0.2)`` without
 saying what it multiplies; we read it as this hedging gain (paper-notes §4). Our default hedges
-every axis with gain 1 (the start-up from the origin to the path at (0, -2) saturates the
-thrusters, and hedging only yaw let the adaptation wind up); ``hedging_gain`` is a parameter.
+every axis with gain 0.8 (the start-up from the origin to the path at (0, -2) saturates the
+thrusters, and hedging only yaw lets the adaptation wind up). The gain must stay below 1: the
+controller samples ``etaR_ddot`` and the hedge returns what saturation cut from it one period
+later, so while saturated the hedge obeys ``h_k = c - gain * h_(k-1)``, which oscillates
+undamped at gain 1 (measured: gain 1 diverged at t = 0.58 s in the paper scenario).
 
 ``HedgeAcceleration`` turns the allocation's unallocated body force into that world-frame
 acceleration, ``J(psi) M^-1 (tau - B sat(u))`` (pseudo-control hedging).
@@ -45,8 +48,9 @@ class ReferenceModelConfig:
     damping_ratio: float = 0.8
     # Pseudo-control-hedging gain per axis [x, y, psi], >= 0, multiplying the world-frame
     # acceleration the thrusters could not deliver. The paper's lambda = diag(0, 0, 0.2) is most
-    # likely this gain; hedging every axis with 1 kept the start-up stable (paper-notes §4).
-    hedging_gain: list[float] = dataclasses.field(default_factory=lambda: [1.0, 1.0, 1.0])
+    # likely this gain; hedging every axis with 0.8 keeps the start-up stable (module docstring;
+    # sweep in diagrams/sweep_gains.py). Values >= 1 make the sampled hedge loop oscillate.
+    hedging_gain: list[float] = dataclasses.field(default_factory=lambda: [0.8, 0.8, 0.8])
 
     def validate(self):
         """Raises ValueError naming the first bad field."""

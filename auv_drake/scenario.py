@@ -19,6 +19,7 @@ import math
 import os
 from typing import List
 
+import numpy as np
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.systems.analysis import SimulatorConfig
 
@@ -166,28 +167,69 @@ class Scenario:
         return yaml_dump_typed(self)
 
 
+#: The observer design request behind :func:`lmi_observer_parameters` (Eq. 25 with the paper's
+#: T2, eps0 = 1 and sigma = 0.5, decay rate 12 1/s, gains bounded by 5000). Reproduce with
+#: ``auv-drake observer-design --decay-rate 12 --max-gain 5000``; the numbers below are that
+#: design's output (SCS), stored so that a run needs no solver. ``tests/test_scenario.py`` checks
+#: them against the independent LMI check.
+LMI_OBSERVER_DESIGN_REQUEST = dict(eps0=1.0, sigma=0.5, decay_rate=12.0, max_gain=5000.0)
+LMI_OBSERVER_L1 = 57.640438443296986
+LMI_OBSERVER_L2 = 1380.6353365787486
+LMI_OBSERVER_P_BLOCKS = (16.78495973, -0.43241733, 0.01715158)  # (p1, p2, p3) per axis
+
+
+def lmi_observer_parameters() -> SlidingModeObserverParameters:
+    """Observer gains from our LMI design (decay rate 12), used by the ``paper`` scenario.
+
+    The paper's own gains (Eq. 38-39, the ``SlidingModeObserverParameters`` defaults) give a
+    slow observer (A_o eigenvalues -0.84, -2.87): the velocity estimate error is then about
+    1.5 times the network's estimation error, which the controller feeds back. The sweep in the
+    README shows the tracking error and the velocity-estimate error falling as the designed decay
+    rate rises; ``paper-observer-gains`` runs the paper's gains for comparison.
+    """
+    p1, p2, p3 = LMI_OBSERVER_P_BLOCKS
+    identity = np.eye(3)
+    P = np.block([[p1 * identity, p2 * identity], [p2 * identity, p3 * identity]])
+    return SlidingModeObserverParameters(
+        L1=[LMI_OBSERVER_L1] * 3, L2=[LMI_OBSERVER_L2] * 3, P=P.tolist())
+
+
 def paper_scenario() -> Scenario:
-    """Sec. IV of the paper: figure-8 (Eq. 40), current (Eq. 36), 50 % ramp on thruster 1 (Eq. 41)."""
+    """Sec. IV of the paper: figure-8 (Eq. 40), current (Eq. 36), 50 % ramp on thruster 1 (Eq. 41).
+
+    Observer gains from our LMI design (:func:`lmi_observer_parameters`).
+    """
     return Scenario(
         name="paper",
         description="Paper Sec. IV: figure-8, Gauss-Markov current, thruster 1 ramps to 50 % loss "
-                    "from t = 20 s",
+                    "from t = 20 s (LMI-designed observer gains)",
         faults=[paper_fault()],
+        observer=lmi_observer_parameters(),
     )
 
 
 def paper_no_fault_scenario() -> Scenario:
     """The paper's case with healthy thrusters (the paper's no-fault comparison)."""
-    return Scenario(
-        name="paper-no-fault",
-        description="Paper Sec. IV without the thruster fault",
-        faults=[],
-    )
+    scenario = paper_scenario()
+    scenario.name = "paper-no-fault"
+    scenario.description = "Paper Sec. IV without the thruster fault (LMI-designed observer gains)"
+    scenario.faults = []
+    return scenario
+
+
+def paper_observer_gains_scenario() -> Scenario:
+    """The paper's case with the paper's own observer gains (Eq. 38-39)."""
+    scenario = paper_scenario()
+    scenario.name = "paper-observer-gains"
+    scenario.description = "Paper Sec. IV with the paper's printed observer gains (Eq. 38-39)"
+    scenario.observer = SlidingModeObserverParameters()
+    return scenario
 
 
 BUILTIN_SCENARIOS = {
     "paper": paper_scenario,
     "paper-no-fault": paper_no_fault_scenario,
+    "paper-observer-gains": paper_observer_gains_scenario,
 }
 
 
