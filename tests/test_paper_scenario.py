@@ -1,0 +1,102 @@
+"""The paper's scenario end to end: the acceptance bar, determinism, another seed, divergence.
+
+The bar (issue 4): with the Eq. 41 fault, mean |etaR - eta| at or below the paper's
+[0.0042 m, 0.0031 m, 0.0012 rad]; velocity-estimate relative RMS after 3 s at most 0.10 on x, y.
+"""
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from auv_drake.scenario import load_scenario
+from auv_drake.simulation import TIMING_METRICS, run_scenario, write_run
+
+PAPER_MEAN_ABS_ERROR = np.array([0.0042, 0.0031, 0.0012])
+VELOCITY_RELATIVE_RMS_BAR = 0.10
+
+pytestmark = pytest.mark.slow
+
+
+def _assert_meets_bar(metrics):
+    assert metrics["status"] == "ok", metrics["message"]
+    mean_abs_error = np.array(metrics["mean_abs_error"])
+    assert np.all(mean_abs_error <= PAPER_MEAN_ABS_ERROR), mean_abs_error
+    velocity = np.array(metrics["velocity_rms_error_relative_after_3s"])
+    assert np.all(velocity[:2] <= VELOCITY_RELATIVE_RMS_BAR), velocity
+    assert np.isfinite(velocity[2])
+
+
+@pytest.fixture(scope="module")
+def paper_run():
+    return run_scenario(load_scenario("paper"))
+
+
+def test_paper_scenario_meets_the_acceptance_bar(paper_run):
+    _assert_meets_bar(paper_run.metrics)
+    # The run covers the whole horizon at the logging period, and the fault really acted.
+    assert paper_run.log["t"][-1] == pytest.approx(60.0, abs=0.011)
+    loss = paper_run.log["effectiveness_loss"]
+    assert loss[-1, 0] == pytest.approx(0.5 * (1 - np.exp(-(paper_run.log["t"][-1] - 20) / 4)),
+                                        rel=1e-6)
+    assert np.all(loss[:, 1:] == 0)
+    # The start-up saturates the thrusters (the reason for hedging), and later it mostly does not.
+    assert 0.02 < paper_run.metrics["saturation_fraction"] < 0.5
+
+
+def test_paper_run_writes_every_artifact(paper_run, tmp_path):
+    paths = write_run(paper_run, str(tmp_path), playback=False)
+    for name in ("fig2_path.png", "fig3_thrust.png", "fig4_errors.png", "fig5_velocity.png",
+                 "metrics.json", "log.npz", "scenario.yaml"):
+        assert os.path.getsize(tmp_path / name) > 0, name
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    for key in ("mean_abs_error", "std_error", "max_abs_error", "mean_abs_error_desired",
+                "velocity_rms_error_relative_after_3s", "saturation_fraction", "seed",
+                "sim_wall_time_s", "real_time_factor", "integrator"):
+        assert key in metrics, key
+    assert set(metrics["integrator"]) >= {"scheme", "accuracy", "steps_taken",
+                                          "derivative_evaluations"}
+    with np.load(paths["log"]) as log:
+        np.testing.assert_array_equal(log["state"], paper_run.log["state"])
+    # The written scenario reproduces itself.
+    assert load_scenario(paths["scenario"]).to_yaml() == paper_run.scenario.to_yaml()
+
+
+def test_same_seed_gives_identical_results_bit_for_bit():
+    def short_paper():
+        scenario = load_scenario("paper")
+        scenario.duration = 8.0
+        return scenario
+
+    first = run_scenario(short_paper())
+    second = run_scenario(short_paper())
+    for name in first.log:
+        np.testing.assert_array_equal(first.log[name], second.log[name], err_msg=name)
+    strip = lambda m: {k: v for k, v in m.items() if k not in TIMING_METRICS}  # noqa: E731
+    assert strip(first.metrics) == strip(second.metrics)
+
+
+def test_another_seed_changes_the_current_and_still_meets_the_bar(paper_run):
+    scenario = load_scenario("paper")
+    scenario.seed = 1
+    other = run_scenario(scenario)
+    assert not np.array_equal(other.log["current"], paper_run.log["current"])
+    _assert_meets_bar(other.metrics)
+
+
+def test_a_diverging_gain_stops_with_a_clear_message_and_keeps_its_results(tmp_path):
+    scenario = load_scenario("paper")
+    scenario.controller.k = 0.5
+    result = run_scenario(scenario)
+    assert result.status == "diverged"
+    assert "diverged at t = " in result.message
+    assert any(name in result.message for name in ("plant.state", "controller.generalized_force",
+                                                   "integrator"))
+    assert result.metrics["simulated_time_s"] < scenario.duration
+    write_run(result, str(tmp_path), playback=False)
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["status"] == "diverged" and metrics["message"] == result.message
+    with np.load(tmp_path / "log.npz") as log:
+        assert len(log["t"]) == metrics["samples"] > 10
+        assert log["t"][-1] <= metrics["simulated_time_s"]
