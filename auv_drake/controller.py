@@ -1,0 +1,369 @@
+"""The paper's model-inverse controller with an adaptive recurrent network (Eq. 12, 26-29, 37).
+
+:class:`AdaptiveRnnController` is a sampled (discrete-time) Drake system: the sliding surface, the
+virtual command, the network estimate of the unknown dynamics and its adaptation all run once per
+``period``; the weights, the recurrent memory and the integral of the error live in discrete state.
+The network math is in :mod:`auv_drake.network` (plain numpy).
+"""
+
+# No `from __future__ import annotations`: yaml_load_typed needs real (not string) type hints
+# on AdaptiveRnnControllerParameters.
+import copy
+import dataclasses
+import math
+from typing import List
+
+import numpy as np
+
+from pydrake.systems.framework import EventStatus, LeafSystem
+
+from auv_drake.network import (
+    PAPER_NUM_INPUTS,
+    PAPER_NUM_OUTPUTS,
+    AdaptationGains,
+    RecurrentNetworkWeights,
+    apply_update,
+    forward,
+    initial_weights,
+    unknown_dynamics_estimate,
+    update_rates,
+    weight_vector_size,
+    weights_from_vector,
+    weights_to_vector,
+)
+from auv_drake.plant import OdinParameters, mass_matrix, rotation_matrix
+
+
+@dataclasses.dataclass
+class AdaptiveRnnControllerParameters:
+    """Gains, network size and sampling of :class:`AdaptiveRnnController`.
+
+    Paper values are from Eq. 37 and Sec. IV; the values the paper does not give (``k``, the
+    sample ``period``) are our choices, marked as such.
+    """
+
+    # Lambda of the sliding surface and the virtual command (Eq. 26, 28), diagonal, one entry per
+    # DOF [x, y, psi], 1/s. Paper Eq. 37: 5 I (printed as a 4x4 matrix; 3x3 is meant).
+    Lambda: List[float] = dataclasses.field(default_factory=lambda: [5.0, 5.0, 5.0])
+    # k of the virtual command (Eq. 28), 1/s. The paper says only "a positive constant"; 40 is
+    # our choice from the sweep in diagrams/sweep_gains.py (README, "Unspecified parameters"):
+    # with the paper's observer gains k = 20 sits on the stability boundary of the linearised
+    # loop, larger k rejects the Eq. 41 fault's yaw coupling better, and k >= 60 winds up and
+    # diverges during the saturated start-up.
+    k: float = 40.0
+    # Learning rate of the output weights W (Eq. 29; Eq. 37: 0.5).
+    lambda_W: float = 0.5
+    # Learning rate of the input weights alpha (Eq. 29; Eq. 37: 0.5).
+    lambda_alpha: float = 0.5
+    # Learning rate of the self-feedback weights beta (Eq. 29; Eq. 37: 0.5).
+    lambda_beta: float = 0.5
+    # Learning rate of the output-feedback weights gamma (Eq. 29; Eq. 37: 0.5).
+    lambda_gamma: float = 0.5
+    # Diagonal learning rate of the adaptive bias Psi_hat (Eq. 29; Eq. 37: diag(5, 5, 15)).
+    lambda_Psi: List[float] = dataclasses.field(default_factory=lambda: [5.0, 5.0, 15.0])
+    # Sample period of the controller, s (not given in the paper; 100 Hz, paper-notes §7). The
+    # integral of e and every weight advance by one explicit-Euler step of this length.
+    period: float = 0.01
+    # Number of hidden units (Sec. IV: 6). Inputs (4: psi, eta_dot_hat) and outputs (3) are fixed.
+    num_hidden: int = 6
+    # Lower bound of the uniform initial weights W, alpha, beta, gamma (Sec. IV: [0, 0.5]).
+    initial_weight_low: float = 0.0
+    # Upper bound of the uniform initial weights (Sec. IV: [0, 0.5]).
+    initial_weight_high: float = 0.5
+    # Seed of numpy.random.default_rng for the initial weights (the scenario overwrites it from
+    # its master seed).
+    seed: int = 0
+
+    def adaptation_gains(self) -> AdaptationGains:
+        """The learning rates of Eq. 29 as a network.AdaptationGains."""
+        return AdaptationGains(self.lambda_W, self.lambda_alpha, self.lambda_beta,
+                               self.lambda_gamma, np.array(self.lambda_Psi, dtype=float))
+
+    def initial_weights(self) -> RecurrentNetworkWeights:
+        """The seeded initial weights (Psi_hat = 0), see network.initial_weights."""
+        return initial_weights(self.seed, self.initial_weight_low, self.initial_weight_high,
+                               PAPER_NUM_INPUTS, self.num_hidden, PAPER_NUM_OUTPUTS)
+
+    def validate(self) -> None:
+        """Raise ValueError naming the field if a parameter is unusable."""
+        name = "AdaptiveRnnControllerParameters"
+
+        def check_number(field, value):
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(f"{name}.{field} must be a number, got {value!r}")
+            if not math.isfinite(value):
+                raise ValueError(f"{name}.{field} must be finite, got {value!r}")
+
+        def check_list(field, values):
+            if not isinstance(values, (list, tuple, np.ndarray)) or len(values) != 3:
+                raise ValueError(
+                    f"{name}.{field} must have 3 entries (x, y, psi), got {values!r}")
+            for value in values:
+                check_number(field, value)
+
+        check_list("Lambda", self.Lambda)
+        if not all(value > 0 for value in self.Lambda):
+            raise ValueError(
+                f"{name}.Lambda entries must be > 0 (Eq. 26 needs a Hurwitz error polynomial), "
+                f"got {list(self.Lambda)!r}")
+        check_number("k", self.k)
+        if not self.k > 0:
+            raise ValueError(f"{name}.k must be > 0 (Eq. 28: a positive constant), got {self.k!r}")
+        for field in ("lambda_W", "lambda_alpha", "lambda_beta", "lambda_gamma"):
+            value = getattr(self, field)
+            check_number(field, value)
+            if value < 0:
+                raise ValueError(
+                    f"{name}.{field} must be >= 0 (0 freezes that weight), got {value!r}")
+        check_list("lambda_Psi", self.lambda_Psi)
+        if not all(value >= 0 for value in self.lambda_Psi):
+            raise ValueError(
+                f"{name}.lambda_Psi entries must be >= 0 (0 freezes that entry), got "
+                f"{list(self.lambda_Psi)!r}")
+        check_number("period", self.period)
+        if not self.period > 0:
+            raise ValueError(f"{name}.period must be > 0 s, got {self.period!r}")
+        if isinstance(self.num_hidden, bool) or not isinstance(self.num_hidden, int):
+            raise ValueError(f"{name}.num_hidden must be an int, got {self.num_hidden!r}")
+        if self.num_hidden < 1:
+            raise ValueError(f"{name}.num_hidden must be >= 1, got {self.num_hidden!r}")
+        check_number("initial_weight_low", self.initial_weight_low)
+        check_number("initial_weight_high", self.initial_weight_high)
+        if self.initial_weight_low > self.initial_weight_high:
+            raise ValueError(
+                f"{name}.initial_weight_low ({self.initial_weight_low!r}) must be <= "
+                f"initial_weight_high ({self.initial_weight_high!r})")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"{name}.seed must be an int >= 0, got {self.seed!r}")
+
+
+@dataclasses.dataclass
+class ControlStep:
+    """Everything one sample of the controller computes (see AdaptiveRnnController)."""
+
+    # e = etaR - eta (m, m, rad).
+    error: np.ndarray
+    # e_dot_hat = etaR_dot - eta_dot_hat (m/s, m/s, rad/s).
+    error_rate: np.ndarray
+    # int e dt up to this sample, used in s (m s, m s, rad s).
+    error_integral: np.ndarray
+    # s of Eq. 26 (m/s, m/s, rad/s).
+    sliding_variable: np.ndarray
+    # Network input x = [psi, eta_dot_hat] (4).
+    network_input: np.ndarray
+    # Hidden output Q(N) and network output f(N) (Eq. 6, 8).
+    hidden_output: np.ndarray
+    network_output: np.ndarray
+    # F_hat = f + Psi_hat (Eq. 12), world frame (m/s^2, m/s^2, rad/s^2).
+    unknown_dynamics_estimate: np.ndarray
+    # eta_ddot_cmd of Eq. 28, world frame (m/s^2, m/s^2, rad/s^2).
+    acceleration_command: np.ndarray
+    # tau = M J(psi)^-1 (eta_ddot_cmd - F_hat), body frame [X N, Y N, N N m].
+    generalized_force: np.ndarray
+    # The state for the next sample: weights after one Euler step of Eq. 29, and the integral.
+    next_weights: RecurrentNetworkWeights
+    next_error_integral: np.ndarray
+
+
+class AdaptiveRnnController(LeafSystem):
+    """Model-inverse sliding-surface controller with an adaptive recurrent network (Eq. 26-29).
+
+    Once per ``period`` (sample N at t = N * period, N = 0, 1, ...)::
+
+        e       = etaR - eta,   e_dot_hat = etaR_dot - eta_dot_hat
+        s       = e_dot_hat + 2 Lam e + Lam^2 I_N                          # Eq. 26
+        Q, f    = network(x = [psi, eta_dot_hat], Q(N-1), f(N-1))          # Eq. 6, 8
+        F_hat   = f + Psi_hat                                              # Eq. 12
+        cmd     = etaR_ddot + Lam^2 e + 2 Lam e_dot_hat + k s              # Eq. 28
+        tau     = M J(psi)^-1 (cmd - F_hat)                                # Eq. 29, first line
+        weights <- weights + period * (Eq. 29 rates at s, x, Q, Q(N-1), f(N-1))
+        I_{N+1} = I_N + period * e
+
+    ``tau`` is the body-frame generalized force; ThrusterAllocation then applies B^+ (and the
+    saturation), so that together ``u = G^+ (cmd - F_hat)`` with ``G^+ = B^+ M J^-1``. The velocity
+    is never measured: ``e_dot_hat`` uses the observer's estimate (Eq. 27), as does Eq. 28's
+    ``2 Lam e_dot``.
+
+    Update order and integration. Every integrator here (the integral of e and all weights) is
+    explicit Euler: sample N reads the state at t_N, computes its outputs from it, and writes the
+    state for t_{N+1}. So ``I_N = period * sum_{n<N} e_n`` (I_0 = 0, the exact integral at t = 0)
+    and the weights used at sample N are those after N Euler steps. The recurrent memory holds
+    Q(N-1) and f(N-1) (network output without Psi_hat), zero before the first sample.
+
+    Events. A periodic discrete update with offset 0 computes sample N at t = N * period (on the
+    same time grid as any other periodic block). An initialization discrete update computes the
+    sample-0 outputs (tau, F_hat, s) from the inputs at t = 0 and writes only those held outputs,
+    without advancing the weights, memory or integral; the periodic update at t = 0 (which Drake
+    runs before the first integration step) then recomputes the same sample 0 and takes the
+    single Euler step. So the held outputs are never the zero default after Initialize() (a t = 0
+    log sample or the observer's first derivative see the real command, no zero-then-jump), and
+    there is exactly one Euler step per period. If another block's initialization event changes
+    this block's inputs at t = 0, the periodic update at t = 0 sees the changed inputs.
+
+    Input ports:
+      measured_pose (3): eta = [x, y, psi] (m, m, rad), world frame.
+      world_velocity_estimate (3): eta_dot_hat (m/s, m/s, rad/s), world frame, from the observer.
+      reference (9): [etaR, etaR_dot, etaR_ddot], world frame, from the reference model.
+
+    Output ports (all read held discrete state: no direct feedthrough):
+      generalized_force (3): tau, body frame [X (N), Y (N), N (N m)].
+      unknown_dynamics_estimate (3): F_hat (Eq. 12), world frame (m/s^2, m/s^2, rad/s^2).
+      sliding_variable (3): s (Eq. 26) (m/s, m/s, rad/s).
+
+    Discrete state groups (see the ``*_state_index`` attributes):
+      weights (69 for 6 hidden units): W, alpha, beta, gamma, Psi_hat
+        (network.weights_to_vector order); default: the seeded initial weights, Psi_hat = 0.
+      hidden_memory (num_hidden): Q(N-1); default 0.
+      output_memory (3): f(N-1); default 0.
+      error_integral (3): I_N = int e dt (m s, m s, rad s); default 0.
+      generalized_force, unknown_dynamics_estimate, sliding_variable (3 each): held outputs of
+        the latest sample; default 0 (overwritten at initialization).
+
+    Parameters: ``vehicle`` (OdinParameters; only the mass matrix M is used, the rest of the
+    dynamics is what the network learns) and ``params`` (AdaptiveRnnControllerParameters). Both
+    are validated and copied on construction. Double only (no scalar conversion: the controller
+    is sampled and the analysis linearises the plant alone).
+    """
+
+    def __init__(self, vehicle: OdinParameters | None = None,
+                 params: AdaptiveRnnControllerParameters | None = None):
+        super().__init__()
+        vehicle = OdinParameters() if vehicle is None else vehicle
+        params = AdaptiveRnnControllerParameters() if params is None else params
+        vehicle.validate()
+        params.validate()
+        self.vehicle = copy.deepcopy(vehicle)
+        self.params = copy.deepcopy(params)
+
+        self._mass_matrix = mass_matrix(self.vehicle)
+        self._Lambda = np.array(self.params.Lambda, dtype=float)
+        self._gains = self.params.adaptation_gains()
+        self._num_hidden = self.params.num_hidden
+
+        self.measured_pose_input_port = self.DeclareVectorInputPort("measured_pose", 3)
+        self.world_velocity_estimate_input_port = self.DeclareVectorInputPort(
+            "world_velocity_estimate", 3)
+        self.reference_input_port = self.DeclareVectorInputPort("reference", 9)
+
+        self.weights_state_index = self.DeclareDiscreteState(
+            weights_to_vector(self.params.initial_weights()))
+        self.hidden_memory_state_index = self.DeclareDiscreteState(np.zeros(self._num_hidden))
+        self.output_memory_state_index = self.DeclareDiscreteState(np.zeros(PAPER_NUM_OUTPUTS))
+        self.error_integral_state_index = self.DeclareDiscreteState(np.zeros(3))
+        self.generalized_force_state_index = self.DeclareDiscreteState(np.zeros(3))
+        self.unknown_dynamics_estimate_state_index = self.DeclareDiscreteState(np.zeros(3))
+        self.sliding_variable_state_index = self.DeclareDiscreteState(np.zeros(3))
+
+        self.generalized_force_output_port = self.DeclareStateOutputPort(
+            "generalized_force", self.generalized_force_state_index)
+        self.unknown_dynamics_estimate_output_port = self.DeclareStateOutputPort(
+            "unknown_dynamics_estimate", self.unknown_dynamics_estimate_state_index)
+        self.sliding_variable_output_port = self.DeclareStateOutputPort(
+            "sliding_variable", self.sliding_variable_state_index)
+
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize_held_outputs)
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=self.params.period, offset_sec=0.0, update=self._sample)
+
+    # -- port getters -------------------------------------------------------------------------
+    def get_measured_pose_input_port(self):
+        return self.measured_pose_input_port
+
+    def get_world_velocity_estimate_input_port(self):
+        return self.world_velocity_estimate_input_port
+
+    def get_reference_input_port(self):
+        return self.reference_input_port
+
+    def get_generalized_force_output_port(self):
+        return self.generalized_force_output_port
+
+    def get_unknown_dynamics_estimate_output_port(self):
+        return self.unknown_dynamics_estimate_output_port
+
+    def get_sliding_variable_output_port(self):
+        return self.sliding_variable_output_port
+
+    # -- state access -------------------------------------------------------------------------
+    def _group(self, context, index) -> np.ndarray:
+        return context.get_discrete_state(index).CopyToVector()
+
+    def get_weights(self, context) -> RecurrentNetworkWeights:
+        """The network weights held in ``context`` (a copy)."""
+        return weights_from_vector(self._group(context, self.weights_state_index),
+                                   PAPER_NUM_INPUTS, self._num_hidden, PAPER_NUM_OUTPUTS)
+
+    def set_weights(self, context, weights: RecurrentNetworkWeights) -> None:
+        """Overwrite the network weights in ``context`` (shapes must match this controller)."""
+        if (weights.num_inputs, weights.num_hidden, weights.num_outputs) != (
+                PAPER_NUM_INPUTS, self._num_hidden, PAPER_NUM_OUTPUTS):
+            raise ValueError(
+                f"AdaptiveRnnController.set_weights: expected a {PAPER_NUM_INPUTS}-"
+                f"{self._num_hidden}-{PAPER_NUM_OUTPUTS} network, got {weights.num_inputs}-"
+                f"{weights.num_hidden}-{weights.num_outputs}")
+        context.SetDiscreteState(self.weights_state_index, weights_to_vector(weights))
+
+    def get_recurrent_memory(self, context) -> tuple[np.ndarray, np.ndarray]:
+        """(Q(N-1), f(N-1)) held in ``context``."""
+        return (self._group(context, self.hidden_memory_state_index),
+                self._group(context, self.output_memory_state_index))
+
+    def get_error_integral(self, context) -> np.ndarray:
+        """The integral of e held in ``context`` (I_N for the next sample)."""
+        return self._group(context, self.error_integral_state_index)
+
+    # -- the control law ----------------------------------------------------------------------
+    def calc_control_step(self, context) -> ControlStep:
+        """Compute one sample from the inputs and state in ``context`` (changes nothing)."""
+        eta = self.measured_pose_input_port.Eval(context)
+        eta_dot_hat = self.world_velocity_estimate_input_port.Eval(context)
+        reference = self.reference_input_port.Eval(context)
+        eta_R, eta_R_dot, eta_R_ddot = reference[0:3], reference[3:6], reference[6:9]
+        weights = self.get_weights(context)
+        Q_prev, f_prev = self.get_recurrent_memory(context)
+        integral = self.get_error_integral(context)
+        Lam = self._Lambda
+        period = self.params.period
+
+        error = eta_R - eta
+        error_rate = eta_R_dot - eta_dot_hat
+        s = error_rate + 2.0 * Lam * error + Lam**2 * integral  # Eq. 26
+        psi = eta[2]
+        x = np.concatenate([[psi], eta_dot_hat])
+        Q, f = forward(weights, x, Q_prev, f_prev)  # Eq. 6, 8
+        F_hat = unknown_dynamics_estimate(weights, f)  # Eq. 12
+        command = eta_R_ddot + Lam**2 * error + 2.0 * Lam * error_rate + self.params.k * s  # Eq. 28
+        # Eq. 29 first line up to B^+: J is a rotation, so J^-1 = J^T.
+        tau = self._mass_matrix @ (rotation_matrix(psi).T @ (command - F_hat))
+        rates = update_rates(weights, s, x, Q, Q_prev, f_prev, self._gains)  # Eq. 29
+        return ControlStep(
+            error=error, error_rate=error_rate, error_integral=integral, sliding_variable=s,
+            network_input=x, hidden_output=Q, network_output=f, unknown_dynamics_estimate=F_hat,
+            acceleration_command=command, generalized_force=tau,
+            next_weights=apply_update(weights, rates, period),
+            next_error_integral=integral + period * error,
+        )
+
+    def _write_held_outputs(self, step: ControlStep, discrete_state) -> None:
+        discrete_state.set_value(self.generalized_force_state_index, step.generalized_force)
+        discrete_state.set_value(self.unknown_dynamics_estimate_state_index,
+                                 step.unknown_dynamics_estimate)
+        discrete_state.set_value(self.sliding_variable_state_index, step.sliding_variable)
+
+    def _initialize_held_outputs(self, context, discrete_state):
+        self._write_held_outputs(self.calc_control_step(context), discrete_state)
+        return EventStatus.Succeeded()
+
+    def _sample(self, context, discrete_state):
+        step = self.calc_control_step(context)
+        self._write_held_outputs(step, discrete_state)
+        discrete_state.set_value(self.weights_state_index, weights_to_vector(step.next_weights))
+        discrete_state.set_value(self.hidden_memory_state_index, step.hidden_output)
+        discrete_state.set_value(self.output_memory_state_index, step.network_output)
+        discrete_state.set_value(self.error_integral_state_index, step.next_error_integral)
+        return EventStatus.Succeeded()
+
+
+def weight_state_size(params: AdaptiveRnnControllerParameters) -> int:
+    """Size of the controller's weights state group for ``params``."""
+    return weight_vector_size(PAPER_NUM_INPUTS, params.num_hidden, PAPER_NUM_OUTPUTS)
