@@ -308,3 +308,101 @@ def make_current_source(config: GaussMarkovCurrentConfig | ConstantCurrentConfig
     raise TypeError(
         f"make_current_source needs a GaussMarkovCurrentConfig, ConstantCurrentConfig or None, "
         f"got {type(config).__name__}")
+
+
+@dataclasses.dataclass
+class CurrentTurningConfig:
+    """A current whose direction turns at a constant rate over a time window.
+
+    The direction offset is ``delta(t) = rate * clamp(t - start_time, 0, end_time - start_time)``:
+    zero before ``start_time``, growing linearly, then held from ``end_time`` on. The world-frame
+    current of the source is rotated about the vertical by ``delta(t)`` (see
+    ``CurrentDirectionTurn``). The default (``rate = 0``) turns nothing and adds no block.
+    """
+
+    # Turning rate of the current's direction, rad/s (positive: from world x towards world y).
+    # 0 disables the turn.
+    rate: float = 0.0
+    # Time the turn starts, s (>= 0).
+    start_time: float = 0.0
+    # Time the turn stops, s (> start_time); .inf: it never stops.
+    end_time: float = math.inf
+
+    def validate(self) -> None:
+        """Raises ValueError naming the field if a value is out of range."""
+        name = type(self).__name__
+        for field in ("rate", "start_time"):
+            value = getattr(self, field)
+            if not _is_finite_number(value):
+                raise ValueError(f"{name}.{field} must be a finite number, got {value!r}")
+        if self.start_time < 0.0:
+            raise ValueError(f"{name}.start_time must be >= 0, got {self.start_time}")
+        if not (isinstance(self.end_time, numbers.Real) and not math.isnan(self.end_time)):
+            raise ValueError(f"{name}.end_time must be a number (or .inf), got {self.end_time!r}")
+        if not self.end_time > self.start_time:
+            raise ValueError(f"{name}.end_time must be > start_time ({self.start_time}), "
+                             f"got {self.end_time}")
+
+    @property
+    def enabled(self) -> bool:
+        """Whether the direction turns at all (rate != 0)."""
+        return self.rate != 0.0
+
+    def angle_at(self, t: float) -> float:
+        """Direction offset delta(t), rad."""
+        elapsed = min(max(t - self.start_time, 0.0), self.end_time - self.start_time)
+        return self.rate * elapsed
+
+
+@TemplateSystem.define("CurrentDirectionTurn_")
+def CurrentDirectionTurn_(T):
+
+    class Impl(LeafSystem_[T]):
+        """Turns a world-frame current about the vertical by ``delta(t)`` (CurrentTurningConfig).
+
+        Put it after any current source: the speed and its statistics are unchanged, only the
+        direction turns. With ``GaussMarkovCurrent`` (direction beta) the output direction is
+        ``beta + delta(t)``.
+
+        Input port ``"current"`` (3, world frame, m/s): the source's current ``[Vx, Vy, Vz]``.
+        Output port ``"current"`` (3, world frame, m/s): ``Rz(delta(t)) [Vx, Vy, Vz]``; depends on
+        time and the input (direct feedthrough).
+
+        No state. Scalar-convertible; ``delta`` is evaluated at the numeric value of time.
+        """
+
+        def _construct(self, config: CurrentTurningConfig = None, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            config = CurrentTurningConfig() if config is None else config
+            config.validate()
+            self._config = copy.deepcopy(config)
+            self.current_input_port = self.DeclareVectorInputPort("current", 3)
+            self.current_output_port = self.DeclareVectorOutputPort(
+                "current", 3, self._calc_current,
+                prerequisites_of_calc={self.time_ticket(), self.current_input_port.ticket()})
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other._config, converter=converter)
+
+        @property
+        def config(self) -> CurrentTurningConfig:
+            return copy.deepcopy(self._config)
+
+        def get_current_input_port(self):
+            return self.current_input_port
+
+        def get_current_output_port(self):
+            return self.current_output_port
+
+        def _calc_current(self, context, output):
+            current = self.current_input_port.Eval(context)
+            delta = self._config.angle_at(_time_value(context))
+            c, s = math.cos(delta), math.sin(delta)
+            output.SetFromVector(np.array([c * current[0] - s * current[1],
+                                           s * current[0] + c * current[1],
+                                           current[2]]))
+
+    return Impl
+
+
+CurrentDirectionTurn = CurrentDirectionTurn_[None]

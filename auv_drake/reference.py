@@ -12,7 +12,8 @@ every axis with gain 0.8 (the start-up from the origin to the path at (0, -2) sa
 thrusters, and hedging only yaw lets the adaptation wind up). The gain must stay below 1: the
 controller samples ``etaR_ddot`` and the hedge returns what saturation cut from it one period
 later, so while saturated the hedge obeys ``h_k = c - gain * h_(k-1)``, which oscillates
-undamped at gain 1 (measured: gain 1 diverged at t = 0.58 s in the paper scenario).
+undamped at gain 1 (measured: gain 1 diverges at t = 0.26 s in the paper scenario;
+see the sweep in the README).
 
 ``HedgeAcceleration`` turns the allocation's unallocated body force into that world-frame
 acceleration, ``J(psi) M^-1 (tau - B sat(u))`` (pseudo-control hedging).
