@@ -37,9 +37,9 @@ def evaluate(allocation, force):
 def test_default_limits():
     config = ThrusterAllocationConfig()
     config.validate()
-    assert config.thrust_limits == [80.0] * 4
+    assert config.thrust_limits == [100.0] * 4
     np.testing.assert_array_equal(ThrusterAllocation(OdinParameters(), config).thrust_limits,
-                                  [80.0] * 4)
+                                  [100.0] * 4)
 
 
 def test_pseudo_inverse():
