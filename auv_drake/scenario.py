@@ -24,15 +24,32 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.systems.analysis import SimulatorConfig
 
 from auv_drake.allocation import ThrusterAllocationConfig
+from auv_drake.baselines import BaselineControllersConfig
 from auv_drake.controller import AdaptiveRnnControllerParameters
-from auv_drake.current import GaussMarkovCurrentConfig
+from auv_drake.current import CurrentTurningConfig, GaussMarkovCurrentConfig
 from auv_drake.faults import FaultConfig, paper_fault
 from auv_drake.observer import SlidingModeObserverParameters
 from auv_drake.paths import PathConfig
 from auv_drake.plant import OdinParameters
 from auv_drake.reference import ReferenceModelConfig
+from auv_drake.sensors import PositionSensorConfig, VelocitySensorConfig
 
 CURRENT_KINDS = ("gauss_markov", "constant", "none")
+
+#: The controllers ``Scenario.controller_kind`` selects (the paper's first; baselines.py).
+CONTROLLER_KINDS = ("adaptive_rnn", "rnn_measured_velocity", "pid", "computed_torque", "lqr")
+
+#: Where the controller's velocity input comes from (``Scenario.controller_velocity_source``).
+VELOCITY_SOURCES = ("auto", "observer", "sensor", "true")
+
+#: The velocity source "auto" resolves to, per controller kind.
+DEFAULT_VELOCITY_SOURCE = {
+    "adaptive_rnn": "observer",          # the paper: velocity never measured
+    "rnn_measured_velocity": "sensor",   # the paper's motivation: a measured velocity log
+    "pid": "sensor",
+    "computed_torque": "true",           # the ideal bound: true pose, velocity, F and fault
+    "lqr": "sensor",
+}
 
 
 @dataclasses.dataclass
@@ -49,6 +66,8 @@ class CurrentScenarioConfig:
     # World-frame current [Vx, Vy, 0] in m/s, used when kind == "constant".
     constant_velocity: List[float] = dataclasses.field(
         default_factory=lambda: [0.0, 0.0, 0.0])
+    # Turn the current's direction over time (rate 0, the default: no turn, no extra block).
+    turning: CurrentTurningConfig = dataclasses.field(default_factory=CurrentTurningConfig)
 
     def validate(self):
         if self.kind not in CURRENT_KINDS:
@@ -62,6 +81,10 @@ class CurrentScenarioConfig:
             raise ValueError("current.constant_velocity must be finite")
         if self.kind == "gauss_markov":
             self.gauss_markov.validate()
+        try:
+            self.turning.validate()
+        except ValueError as error:
+            raise ValueError(f"current.turning: {error}") from None
 
 
 def default_simulator_config() -> SimulatorConfig:
@@ -113,6 +136,23 @@ class Scenario:
         default_factory=SlidingModeObserverParameters)
     controller: AdaptiveRnnControllerParameters = dataclasses.field(
         default_factory=AdaptiveRnnControllerParameters)
+    # Which controller fills the controller slot: one of CONTROLLER_KINDS. "adaptive_rnn" is the
+    # paper's (parameters in ``controller``, as is "rnn_measured_velocity"); the baselines take
+    # theirs from ``baselines``.
+    controller_kind: str = "adaptive_rnn"
+    # The controller's velocity input: "observer" (the paper's estimate), "sensor" (the
+    # velocity_sensor's measurement), "true" (the plant's; also true pose) or "auto"
+    # (DEFAULT_VELOCITY_SOURCE of the controller kind).
+    controller_velocity_source: str = "auto"
+    # Baseline controllers' parameters (auv_drake.baselines).
+    baselines: BaselineControllersConfig = dataclasses.field(
+        default_factory=BaselineControllersConfig)
+    # Sampled noisy pose measurement between the plant and its readers (off: exact, as the paper).
+    position_sensor: PositionSensorConfig = dataclasses.field(
+        default_factory=PositionSensorConfig)
+    # Velocity measurement for controllers fed measured velocity (built only when one is).
+    velocity_sensor: VelocitySensorConfig = dataclasses.field(
+        default_factory=VelocitySensorConfig)
     simulator: SimulatorConfig = dataclasses.field(default_factory=default_simulator_config)
     # Period of the signal loggers, s; metrics and figures are computed on these samples.
     log_period: float = 0.01
@@ -141,10 +181,23 @@ class Scenario:
         if not self.simulator.accuracy > 0:
             raise ValueError(f"scenario.simulator.accuracy must be > 0, got "
                              f"{self.simulator.accuracy}")
+        if self.controller_kind not in CONTROLLER_KINDS:
+            raise ValueError(f"scenario.controller_kind must be one of {CONTROLLER_KINDS}, "
+                             f"got {self.controller_kind!r}")
+        if self.controller_velocity_source not in VELOCITY_SOURCES:
+            raise ValueError(f"scenario.controller_velocity_source must be one of "
+                             f"{VELOCITY_SOURCES}, got {self.controller_velocity_source!r}")
+        if self.controller_kind == "rnn_measured_velocity" and \
+                self.controller_velocity_source not in ("auto", "sensor"):
+            raise ValueError("scenario.controller_velocity_source must be 'auto' or 'sensor' "
+                             "for controller_kind 'rnn_measured_velocity' (use 'adaptive_rnn' "
+                             f"for other sources), got {self.controller_velocity_source!r}")
         for label, part in (("vehicle", self.vehicle), ("current", self.current),
                             ("allocation", self.allocation), ("path", self.path),
                             ("reference", self.reference), ("observer", self.observer),
-                            ("controller", self.controller)):
+                            ("controller", self.controller), ("baselines", self.baselines),
+                            ("position_sensor", self.position_sensor),
+                            ("velocity_sensor", self.velocity_sensor)):
             try:
                 part.validate()
             except ValueError as error:
@@ -154,6 +207,12 @@ class Scenario:
                 fault.validate()
             except ValueError as error:
                 raise ValueError(f"scenario.faults[{index}]: {error}") from None
+
+    def velocity_source(self) -> str:
+        """The controller's velocity source with "auto" resolved (see VELOCITY_SOURCES)."""
+        if self.controller_velocity_source == "auto":
+            return DEFAULT_VELOCITY_SOURCE[self.controller_kind]
+        return self.controller_velocity_source
 
     def seeded_components(self):
         """The current and controller configs with their seeds set from ``self.seed``."""
@@ -234,7 +293,10 @@ BUILTIN_SCENARIOS = {
 
 
 def load_scenario(name_or_path: str) -> Scenario:
-    """A built-in scenario by name, or a YAML file loaded over the paper's defaults.
+    """A built-in scenario by name, or a YAML file loaded over ``paper-no-fault``.
+
+    A file states only what differs from the paper's case without its fault (so a file lists
+    every fault it wants; ``diagrams/scenarios/paper.yaml`` adds the Eq. 41 ramp).
 
     Raises ValueError naming the file, the key and the reason for an unknown key, a wrong type or
     an impossible value.

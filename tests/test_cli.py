@@ -1,0 +1,84 @@
+"""The ``auv-drake`` command: each sub-command's contract and its exit status."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from auv_drake.cli import EXIT_BAD_INPUT, EXIT_DIVERGED, main
+
+
+def test_scenarios_lists_the_builtins(capsys):
+    assert main(["scenarios"]) == 0
+    out = capsys.readouterr().out
+    assert "paper " in out and "paper-no-fault" in out
+
+
+def test_linearize_json_has_a_b_and_rank_for_each_point(capsys):
+    assert main(["linearize", "--json"]) == 0
+    results = json.loads(capsys.readouterr().out)
+    assert set(results) == {"at_rest", "surge_0.5", "station_keeping_mean_current"}
+    for result in results.values():
+        assert np.array(result["A"]).shape == (6, 6)
+        assert np.array(result["B"]).shape == (6, 4)
+        assert result["controllability_rank"] == 6
+
+
+def test_observer_design_json_has_the_issue_keys(capsys):
+    assert main(["observer-design", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["paper_gains_feasible"] is True
+    assert report["paper_margin"] < 0
+    assert 0.8 < report["paper_sigma_max"] < 0.85
+    assert report["designed"]["L1"]
+
+
+def test_open_loop_writes_its_log(tmp_path, capsys):
+    out = tmp_path / "open_loop"
+    assert main(["open-loop", "--out", str(out), "--duration", "3", "--fault"]) == 0
+    with np.load(out / "open_loop_log.npz") as log:
+        assert log["state"].shape[1] == 6 and len(log["t"]) > 100
+    summary = json.loads((out / "open_loop_summary.json").read_text())
+    assert summary["integrator"]["steps_taken"] > 0
+
+
+def _short_scenario(tmp_path, extra=""):
+    path = tmp_path / "short.yaml"
+    path.write_text("name: short\nduration: 2.0\n" + extra)
+    return str(path)
+
+
+def test_run_a_yaml_scenario_writes_results_and_plot_redraws_them(tmp_path):
+    out = tmp_path / "run"
+    assert main(["run", _short_scenario(tmp_path), "--out", str(out), "--quiet",
+                 "--no-playback"]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["status"] == "ok" and metrics["scenario"] == "short"
+    for name in ("fig2_path.png", "fig3_thrust.png", "fig4_errors.png", "fig5_velocity.png"):
+        os.remove(out / name)
+    assert main(["plot", str(out)]) == 0
+    assert (out / "fig4_errors.png").stat().st_size > 0
+
+
+def test_run_with_a_bad_file_exits_2_naming_the_problem(tmp_path, capsys):
+    assert main(["run", _short_scenario(tmp_path, "controller: {k: -1.0}\n")]) == EXIT_BAD_INPUT
+    assert "k must be > 0" in capsys.readouterr().err
+
+
+def test_run_that_diverges_exits_3_and_keeps_results(tmp_path, capsys):
+    out = tmp_path / "diverged"
+    path = tmp_path / "diverge.yaml"
+    # Hedging gain 1 makes the sampled hedge loop oscillate (README): diverges within 1 s.
+    path.write_text("name: diverge\nduration: 3.0\nreference: {hedging_gain: [1.0, 1.0, 1.0]}\n")
+    assert main(["run", str(path), "--out", str(out), "--quiet", "--no-playback"]) \
+        == EXIT_DIVERGED
+    assert "diverged at t = " in capsys.readouterr().err
+    assert json.loads((out / "metrics.json").read_text())["status"] == "diverged"
+
+
+@pytest.mark.parametrize("argv", [["run"], ["no-such-command"]])
+def test_usage_errors_exit_nonzero(argv):
+    with pytest.raises(SystemExit) as error:
+        main(argv)
+    assert error.value.code != 0
