@@ -1,0 +1,18 @@
+"""Replay a saved run without re-simulating.
+
+Usage: python diagrams/playback.py DIR [--live] [--out FILE] [--rate R] [--port P] [--fps F]
+(the same as `auv-drake playback DIR`): writes DIR/playback.html (or FILE), or with --live draws
+the run in a Meshcat server at R x real time.
+"""
+
+import sys
+
+from auv_drake.visualization import main as visualization_main
+
+
+def main(argv=None) -> int:
+    return visualization_main(argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
