@@ -24,32 +24,15 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.systems.analysis import SimulatorConfig
 
 from auv_drake.allocation import ThrusterAllocationConfig
-from auv_drake.baselines import BaselineControllersConfig
 from auv_drake.controller import AdaptiveRnnControllerParameters
-from auv_drake.current import CurrentTurningConfig, GaussMarkovCurrentConfig
+from auv_drake.current import GaussMarkovCurrentConfig
 from auv_drake.faults import FaultConfig, paper_fault
 from auv_drake.observer import SlidingModeObserverParameters
 from auv_drake.paths import PathConfig
 from auv_drake.plant import OdinParameters
 from auv_drake.reference import ReferenceModelConfig
-from auv_drake.sensors import PositionSensorConfig, VelocitySensorConfig
 
 CURRENT_KINDS = ("gauss_markov", "constant", "none")
-
-#: The controllers ``Scenario.controller_kind`` selects (the paper's first; baselines.py).
-CONTROLLER_KINDS = ("adaptive_rnn", "rnn_measured_velocity", "pid", "computed_torque", "lqr")
-
-#: Where the controller's velocity input comes from (``Scenario.controller_velocity_source``).
-VELOCITY_SOURCES = ("auto", "observer", "sensor", "true")
-
-#: The velocity source "auto" resolves to, per controller kind.
-DEFAULT_VELOCITY_SOURCE = {
-    "adaptive_rnn": "observer",          # the paper: velocity never measured
-    "rnn_measured_velocity": "sensor",   # the paper's motivation: a measured velocity log
-    "pid": "sensor",
-    "computed_torque": "true",           # the ideal bound: true pose, velocity, F and fault
-    "lqr": "sensor",
-}
 
 
 @dataclasses.dataclass
@@ -66,8 +49,6 @@ class CurrentScenarioConfig:
     # World-frame current [Vx, Vy, 0] in m/s, used when kind == "constant".
     constant_velocity: List[float] = dataclasses.field(
         default_factory=lambda: [0.0, 0.0, 0.0])
-    # Turn the current's direction over time (rate 0, the default: no turn, no extra block).
-    turning: CurrentTurningConfig = dataclasses.field(default_factory=CurrentTurningConfig)
 
     def validate(self):
         if self.kind not in CURRENT_KINDS:
@@ -81,10 +62,6 @@ class CurrentScenarioConfig:
             raise ValueError("current.constant_velocity must be finite")
         if self.kind == "gauss_markov":
             self.gauss_markov.validate()
-        try:
-            self.turning.validate()
-        except ValueError as error:
-            raise ValueError(f"current.turning: {error}") from None
 
 
 def default_simulator_config() -> SimulatorConfig:
@@ -136,23 +113,6 @@ class Scenario:
         default_factory=SlidingModeObserverParameters)
     controller: AdaptiveRnnControllerParameters = dataclasses.field(
         default_factory=AdaptiveRnnControllerParameters)
-    # Which controller fills the controller slot: one of CONTROLLER_KINDS. "adaptive_rnn" is the
-    # paper's (parameters in ``controller``, as is "rnn_measured_velocity"); the baselines take
-    # theirs from ``baselines``.
-    controller_kind: str = "adaptive_rnn"
-    # The controller's velocity input: "observer" (the paper's estimate), "sensor" (the
-    # velocity_sensor's measurement), "true" (the plant's; also true pose) or "auto"
-    # (DEFAULT_VELOCITY_SOURCE of the controller kind).
-    controller_velocity_source: str = "auto"
-    # Baseline controllers' parameters (auv_drake.baselines).
-    baselines: BaselineControllersConfig = dataclasses.field(
-        default_factory=BaselineControllersConfig)
-    # Sampled noisy pose measurement between the plant and its readers (off: exact, as the paper).
-    position_sensor: PositionSensorConfig = dataclasses.field(
-        default_factory=PositionSensorConfig)
-    # Velocity measurement for controllers fed measured velocity (built only when one is).
-    velocity_sensor: VelocitySensorConfig = dataclasses.field(
-        default_factory=VelocitySensorConfig)
     simulator: SimulatorConfig = dataclasses.field(default_factory=default_simulator_config)
     # Period of the signal loggers, s; metrics and figures are computed on these samples.
     log_period: float = 0.01
@@ -181,23 +141,10 @@ class Scenario:
         if not self.simulator.accuracy > 0:
             raise ValueError(f"scenario.simulator.accuracy must be > 0, got "
                              f"{self.simulator.accuracy}")
-        if self.controller_kind not in CONTROLLER_KINDS:
-            raise ValueError(f"scenario.controller_kind must be one of {CONTROLLER_KINDS}, "
-                             f"got {self.controller_kind!r}")
-        if self.controller_velocity_source not in VELOCITY_SOURCES:
-            raise ValueError(f"scenario.controller_velocity_source must be one of "
-                             f"{VELOCITY_SOURCES}, got {self.controller_velocity_source!r}")
-        if self.controller_kind == "rnn_measured_velocity" and \
-                self.controller_velocity_source not in ("auto", "sensor"):
-            raise ValueError("scenario.controller_velocity_source must be 'auto' or 'sensor' "
-                             "for controller_kind 'rnn_measured_velocity' (use 'adaptive_rnn' "
-                             f"for other sources), got {self.controller_velocity_source!r}")
         for label, part in (("vehicle", self.vehicle), ("current", self.current),
                             ("allocation", self.allocation), ("path", self.path),
                             ("reference", self.reference), ("observer", self.observer),
-                            ("controller", self.controller), ("baselines", self.baselines),
-                            ("position_sensor", self.position_sensor),
-                            ("velocity_sensor", self.velocity_sensor)):
+                            ("controller", self.controller)):
             try:
                 part.validate()
             except ValueError as error:
@@ -207,12 +154,6 @@ class Scenario:
                 fault.validate()
             except ValueError as error:
                 raise ValueError(f"scenario.faults[{index}]: {error}") from None
-
-    def velocity_source(self) -> str:
-        """The controller's velocity source with "auto" resolved (see VELOCITY_SOURCES)."""
-        if self.controller_velocity_source == "auto":
-            return DEFAULT_VELOCITY_SOURCE[self.controller_kind]
-        return self.controller_velocity_source
 
     def seeded_components(self):
         """The current and controller configs with their seeds set from ``self.seed``."""
