@@ -100,3 +100,15 @@ def test_a_diverging_gain_stops_with_a_clear_message_and_keeps_its_results(tmp_p
     with np.load(tmp_path / "log.npz") as log:
         assert len(log["t"]) == metrics["samples"] > 10
         assert log["t"][-1] <= metrics["simulated_time_s"]
+
+
+def test_playback_from_the_saved_run_equals_the_one_written_during_it(paper_run, tmp_path):
+    from auv_drake.cli import main
+
+    paths = write_run(paper_run, str(tmp_path), figures=False, playback=True)
+    during = (tmp_path / "playback.html").read_text()
+    assert paths["playback"].endswith("playback.html") and len(during) > 100_000
+    replayed = tmp_path / "replayed.html"
+    assert main(["playback", str(tmp_path), "--out", str(replayed)]) == 0
+    # The HTML holds no timestamps (tests/test_visualization.py masks ids for the same check).
+    assert replayed.read_text() == during
