@@ -9,6 +9,10 @@ Sub-commands::
     auv-drake open-loop --out DIR                plant + current + faults + allocation, no control
     auv-drake linearize [--json]                 Drake Linearize at named operating points
     auv-drake observer-design [--json]           LMI check of the paper's gains and a new design
+    auv-drake sweep SCENARIO... [--seeds 0-99] [--set KEY=V1,V2] [--scheduler ADDR]
+                                                 campaign, one results table (auv_drake.campaign)
+    auv-drake compare SCENARIO... [--controllers a,b]
+                                                 controllers x scenarios: table and bar plot
 
 Exit status: 0 success, 2 bad input, 3 the simulation diverged (results are still written).
 """
@@ -176,6 +180,9 @@ def make_parser() -> argparse.ArgumentParser:
     open_loop.add_argument("--accuracy", type=float, default=1e-4)
     open_loop.add_argument("--parameters", help="OdinParameters YAML file")
     open_loop.set_defaults(func=_cmd_open_loop)
+
+    from auv_drake.campaign import add_commands as add_campaign_commands
+    add_campaign_commands(sub)
 
     for name, (_, text) in DELEGATED_COMMANDS.items():
         sub.add_parser(name, help=text + f" (see `auv-drake {name} --help`)")

@@ -21,12 +21,9 @@ from auv_drake.network import (
     PAPER_NUM_INPUTS,
     PAPER_NUM_OUTPUTS,
     AdaptationGains,
+    FlatRecurrentNetwork,
     RecurrentNetworkWeights,
-    apply_update,
-    forward,
     initial_weights,
-    unknown_dynamics_estimate,
-    update_rates,
     weight_vector_size,
     weights_from_vector,
     weights_to_vector,
@@ -237,8 +234,13 @@ class AdaptiveRnnController(LeafSystem):
 
         self._mass_matrix = mass_matrix(self.vehicle)
         self._Lambda = np.array(self.params.Lambda, dtype=float)
+        # Constant factors of Eq. 26 and 28, computed once (the same products as Lam**2, 2 Lam).
+        self._Lambda_squared = self._Lambda**2
+        self._two_Lambda = 2.0 * self._Lambda
         self._gains = self.params.adaptation_gains()
         self._num_hidden = self.params.num_hidden
+        self._network = FlatRecurrentNetwork(PAPER_NUM_INPUTS, self._num_hidden,
+                                             PAPER_NUM_OUTPUTS, self._gains)
 
         self.measured_pose_input_port = self.DeclareVectorInputPort("measured_pose", 3)
         self.world_velocity_estimate_input_port = self.DeclareVectorInputPort(
@@ -313,54 +315,71 @@ class AdaptiveRnnController(LeafSystem):
         return self._group(context, self.error_integral_state_index)
 
     # -- the control law ----------------------------------------------------------------------
-    def calc_control_step(self, context) -> ControlStep:
-        """Compute one sample from the inputs and state in ``context`` (changes nothing)."""
+    def _control_law(self, context):
+        """One sample on plain arrays (see the class docstring); the weights stay a flat vector.
+
+        Returns (error, error_rate, integral, s, x, Q, f, F_hat, command, tau, next weight
+        vector, next integral).
+        """
         eta = self.measured_pose_input_port.Eval(context)
         eta_dot_hat = self.world_velocity_estimate_input_port.Eval(context)
         reference = self.reference_input_port.Eval(context)
         eta_R, eta_R_dot, eta_R_ddot = reference[0:3], reference[3:6], reference[6:9]
-        weights = self.get_weights(context)
-        Q_prev, f_prev = self.get_recurrent_memory(context)
-        integral = self.get_error_integral(context)
-        Lam = self._Lambda
+        weights = self._group(context, self.weights_state_index)
+        Q_prev = self._group(context, self.hidden_memory_state_index)
+        f_prev = self._group(context, self.output_memory_state_index)
+        integral = self._group(context, self.error_integral_state_index)
         period = self.params.period
 
         error = eta_R - eta
         error_rate = eta_R_dot - eta_dot_hat
-        s = error_rate + 2.0 * Lam * error + Lam**2 * integral  # Eq. 26
+        s = error_rate + self._two_Lambda * error + self._Lambda_squared * integral  # Eq. 26
         psi = eta[2]
-        x = np.concatenate([[psi], eta_dot_hat])
-        Q, f = forward(weights, x, Q_prev, f_prev)  # Eq. 6, 8
-        F_hat = unknown_dynamics_estimate(weights, f)  # Eq. 12
-        command = eta_R_ddot + Lam**2 * error + 2.0 * Lam * error_rate + self.params.k * s  # Eq. 28
+        x = np.empty(PAPER_NUM_INPUTS)  # [psi, eta_dot_hat]
+        x[0] = psi
+        x[1:] = eta_dot_hat
+        views = self._network.views(weights)
+        Q, f = self._network.forward(weights, x, Q_prev, f_prev, views)  # Eq. 6, 8
+        F_hat = f + views[4]  # Eq. 12: f + Psi_hat
+        command = (eta_R_ddot + self._Lambda_squared * error + self._two_Lambda * error_rate
+                   + self.params.k * s)  # Eq. 28
         # Eq. 29 first line up to B^+: J is a rotation, so J^-1 = J^T.
         tau = self._mass_matrix @ (rotation_matrix(psi).T @ (command - F_hat))
-        rates = update_rates(weights, s, x, Q, Q_prev, f_prev, self._gains)  # Eq. 29
+        next_weights = self._network.next_weights(
+            weights, s, x, Q, Q_prev, f_prev, period, views)  # Eq. 29, one Euler step
+        return (error, error_rate, integral, s, x, Q, f, F_hat, command, tau, next_weights,
+                integral + period * error)
+
+    def calc_control_step(self, context) -> ControlStep:
+        """Compute one sample from the inputs and state in ``context`` (changes nothing)."""
+        (error, error_rate, integral, s, x, Q, f, F_hat, command, tau, next_weights,
+         next_integral) = self._control_law(context)
         return ControlStep(
             error=error, error_rate=error_rate, error_integral=integral, sliding_variable=s,
             network_input=x, hidden_output=Q, network_output=f, unknown_dynamics_estimate=F_hat,
             acceleration_command=command, generalized_force=tau,
-            next_weights=apply_update(weights, rates, period),
-            next_error_integral=integral + period * error,
+            next_weights=weights_from_vector(next_weights, PAPER_NUM_INPUTS, self._num_hidden,
+                                             PAPER_NUM_OUTPUTS),
+            next_error_integral=next_integral,
         )
 
-    def _write_held_outputs(self, step: ControlStep, discrete_state) -> None:
-        discrete_state.set_value(self.generalized_force_state_index, step.generalized_force)
-        discrete_state.set_value(self.unknown_dynamics_estimate_state_index,
-                                 step.unknown_dynamics_estimate)
-        discrete_state.set_value(self.sliding_variable_state_index, step.sliding_variable)
-
     def _initialize_held_outputs(self, context, discrete_state):
-        self._write_held_outputs(self.calc_control_step(context), discrete_state)
+        (_, _, _, s, _, _, _, F_hat, _, tau, _, _) = self._control_law(context)
+        discrete_state.set_value(self.generalized_force_state_index, tau)
+        discrete_state.set_value(self.unknown_dynamics_estimate_state_index, F_hat)
+        discrete_state.set_value(self.sliding_variable_state_index, s)
         return EventStatus.Succeeded()
 
     def _sample(self, context, discrete_state):
-        step = self.calc_control_step(context)
-        self._write_held_outputs(step, discrete_state)
-        discrete_state.set_value(self.weights_state_index, weights_to_vector(step.next_weights))
-        discrete_state.set_value(self.hidden_memory_state_index, step.hidden_output)
-        discrete_state.set_value(self.output_memory_state_index, step.network_output)
-        discrete_state.set_value(self.error_integral_state_index, step.next_error_integral)
+        (_, _, _, s, _, Q, f, F_hat, _, tau, next_weights,
+         next_integral) = self._control_law(context)
+        discrete_state.set_value(self.generalized_force_state_index, tau)
+        discrete_state.set_value(self.unknown_dynamics_estimate_state_index, F_hat)
+        discrete_state.set_value(self.sliding_variable_state_index, s)
+        discrete_state.set_value(self.weights_state_index, next_weights)
+        discrete_state.set_value(self.hidden_memory_state_index, Q)
+        discrete_state.set_value(self.output_memory_state_index, f)
+        discrete_state.set_value(self.error_integral_state_index, next_integral)
         return EventStatus.Succeeded()
 
 

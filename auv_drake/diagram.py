@@ -13,6 +13,17 @@ The closed loop, with the paper's signal names::
 
 Every output of the controller comes from its discrete state and no observer or plant output has
 direct feedthrough, so the loop has no algebraic loop (``tests/test_diagram.py`` checks each edge).
+
+Variations a scenario selects (the paper's case uses none of them, and is wired exactly as above):
+
+- ``controller_kind``: a baseline of ``auv_drake.baselines`` in the controller slot (same ports,
+  sampled, no feedthrough); the computed-torque bound also reads ``plant --unknown_dynamics-->``.
+- ``controller_velocity_source``: the controller's ``world_velocity_estimate`` input from the
+  observer (the paper), a ``VelocitySensor`` on ``plant --world_velocity-->``, or the plant's true
+  velocity (with the true pose: the oracle).
+- ``position_sensor.enabled``: ``plant --pose--> PoseSensor --measured_pose-->`` observer,
+  controller, hedge.
+- ``current.turning``: ``current source --> CurrentDirectionTurn --current--> plant``.
 """
 
 from __future__ import annotations
@@ -25,14 +36,20 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, VectorLogSink
 
 from auv_drake.allocation import ThrusterAllocation, ThrusterAllocationConfig
+from auv_drake.baselines import ComputedTorqueController, LqrController, PidController
 from auv_drake.controller import AdaptiveRnnController
-from auv_drake.current import GaussMarkovCurrent, GaussMarkovCurrentConfig
+from auv_drake.current import CurrentDirectionTurn, GaussMarkovCurrent, GaussMarkovCurrentConfig
 from auv_drake.faults import FaultConfig, ThrusterFaultInjector
 from auv_drake.observer import SlidingModeObserver
 from auv_drake.paths import make_path
 from auv_drake.plant import OdinParameters, OdinPlant
-from auv_drake.reference import HedgeAcceleration, ReferenceModel
+from auv_drake.reference import (
+    HedgeAcceleration,
+    ReferenceModelLinearSystem,
+    make_reference_model_linear_system,
+)
 from auv_drake.scenario import CurrentScenarioConfig, Scenario
+from auv_drake.sensors import PoseSensor, VelocitySensor
 
 #: Signals logged by every closed-loop run: log name -> (block attribute, output port name).
 CLOSED_LOOP_LOGGED_SIGNALS = {
@@ -63,12 +80,16 @@ class ClosedLoop:
     faults: ThrusterFaultInjector
     allocation: ThrusterAllocation
     path: object
-    reference: ReferenceModel
+    # Drake's LinearSystem form of ReferenceModel (same ports, state and numbers, C++ speed).
+    reference: ReferenceModelLinearSystem
     hedge: HedgeAcceleration
     observer: SlidingModeObserver
     controller: AdaptiveRnnController
     loggers: Dict[str, VectorLogSink]
     meshcat: Optional[object] = None
+    # The sensors, when the scenario has them (None: the plant's signals are wired directly).
+    position_sensor: Optional[PoseSensor] = None
+    velocity_sensor: Optional[VelocitySensor] = None
 
     def set_initial_conditions(self, root_context):
         """Vehicle at rest at the scenario's pose; reference model at that pose at rest (§4)."""
@@ -87,6 +108,13 @@ def add_current(builder: DiagramBuilder, config: CurrentScenarioConfig):
         velocity = (np.zeros(3) if config.kind == "none"
                     else np.asarray(config.constant_velocity, dtype=float))
         block = ConstantVectorSource(velocity)
+    if config.turning.enabled:
+        # The source, then the turn of its direction (CurrentTurningConfig); the turn is "current".
+        block.set_name("current_source")
+        source = builder.AddSystem(block)
+        turn = builder.AddNamedSystem("current", CurrentDirectionTurn(config.turning))
+        builder.Connect(current_output_port(source), turn.GetInputPort("current"))
+        return turn
     block.set_name("current")
     return builder.AddSystem(block)
 
@@ -96,6 +124,28 @@ def current_output_port(block):
     if block.HasOutputPort("current"):
         return block.GetOutputPort("current")
     return block.get_output_port(0)
+
+
+def make_controller(scenario: Scenario, controller_config=None):
+    """The controller of ``scenario.controller_kind`` (not yet added to a builder).
+
+    ``controller_config``: the seeded AdaptiveRnnControllerParameters (``seeded_components``).
+    """
+    kind = scenario.controller_kind
+    vehicle = scenario.vehicle
+    if kind in ("adaptive_rnn", "rnn_measured_velocity"):
+        if controller_config is None:
+            controller_config = scenario.seeded_components()[1]
+        return AdaptiveRnnController(vehicle, controller_config)
+    if kind == "pid":
+        return PidController(vehicle, scenario.baselines.pid)
+    if kind == "computed_torque":
+        return ComputedTorqueController(vehicle, scenario.baselines.computed_torque,
+                                        faults=list(scenario.faults),
+                                        thrust_limits=scenario.allocation.thrust_limits)
+    if kind == "lqr":
+        return LqrController(vehicle, scenario.baselines.lqr)
+    raise ValueError(f"scenario.controller_kind {kind!r} is not a known controller")
 
 
 def build_closed_loop(scenario: Scenario, meshcat=None) -> ClosedLoop:
@@ -115,21 +165,45 @@ def build_closed_loop(scenario: Scenario, meshcat=None) -> ClosedLoop:
     allocation = builder.AddNamedSystem(
         "allocation", ThrusterAllocation(vehicle, scenario.allocation))
     path = builder.AddNamedSystem("path", make_path(scenario.path))
-    reference = builder.AddNamedSystem(
-        "reference", ReferenceModel(scenario.reference, initial_pose=scenario.initial_pose))
+    reference = builder.AddNamedSystem("reference", make_reference_model_linear_system(
+        scenario.reference, initial_pose=scenario.initial_pose))
     hedge = builder.AddNamedSystem("hedge", HedgeAcceleration(vehicle))
     observer = builder.AddNamedSystem("observer", SlidingModeObserver(vehicle, scenario.observer))
-    controller = builder.AddNamedSystem(
-        "controller", AdaptiveRnnController(vehicle, controller_config))
+    controller = builder.AddNamedSystem("controller", make_controller(scenario, controller_config))
 
     connect = builder.Connect
+    # Pose readers get the plant's pose, or the pose sensor's sample when the scenario has one.
+    pose_port = plant.GetOutputPort("pose")
+    position_sensor = velocity_sensor = None
+    if scenario.position_sensor.enabled:
+        position_sensor = builder.AddNamedSystem(
+            "position_sensor", PoseSensor(scenario.position_sensor, seed=scenario.seed))
+        connect(plant.GetOutputPort("pose"), position_sensor.GetInputPort("pose"))
+        pose_port = position_sensor.GetOutputPort("measured_pose")
+    # The controller's velocity: the observer's estimate (the paper), a velocity sensor, or the
+    # truth (then the true pose as well: the oracle of the computed-torque bound).
+    controller_pose_port = pose_port
+    velocity_source = scenario.velocity_source()
+    if velocity_source == "observer":
+        velocity_port = observer.GetOutputPort("world_velocity_estimate")
+    elif velocity_source == "sensor":
+        velocity_sensor = builder.AddNamedSystem(
+            "velocity_sensor", VelocitySensor(scenario.velocity_sensor, seed=scenario.seed))
+        connect(plant.GetOutputPort("world_velocity"),
+                velocity_sensor.GetInputPort("world_velocity"))
+        velocity_port = velocity_sensor.GetOutputPort("measured_velocity")
+    else:
+        velocity_port = plant.GetOutputPort("world_velocity")
+        controller_pose_port = plant.GetOutputPort("pose")
+    if controller.HasInputPort("unknown_dynamics"):
+        connect(plant.GetOutputPort("unknown_dynamics"),
+                controller.GetInputPort("unknown_dynamics"))
     connect(path.GetOutputPort("desired"), reference.GetInputPort("desired"))
     connect(reference.GetOutputPort("reference"), controller.GetInputPort("reference"))
-    connect(plant.GetOutputPort("pose"), controller.GetInputPort("measured_pose"))
-    connect(plant.GetOutputPort("pose"), observer.GetInputPort("measured_pose"))
-    connect(plant.GetOutputPort("pose"), hedge.GetInputPort("pose"))
-    connect(observer.GetOutputPort("world_velocity_estimate"),
-            controller.GetInputPort("world_velocity_estimate"))
+    connect(controller_pose_port, controller.GetInputPort("measured_pose"))
+    connect(pose_port, observer.GetInputPort("measured_pose"))
+    connect(pose_port, hedge.GetInputPort("pose"))
+    connect(velocity_port, controller.GetInputPort("world_velocity_estimate"))
     connect(controller.GetOutputPort("generalized_force"),
             allocation.GetInputPort("generalized_force"))
     connect(controller.GetOutputPort("unknown_dynamics_estimate"),
@@ -152,6 +226,16 @@ def build_closed_loop(scenario: Scenario, meshcat=None) -> ClosedLoop:
                 else block.GetOutputPort(port_name))
         loggers[log_name] = LogVectorOutput(port, builder, scenario.log_period)
         loggers[log_name].set_name(f"log_{log_name}")
+    # Sensor outputs, logged only when the scenario has the sensor.
+    sensor_ports = {}
+    if position_sensor is not None:
+        sensor_ports["measured_pose"] = position_sensor.GetOutputPort("measured_pose")
+    if velocity_sensor is not None:
+        sensor_ports["measured_velocity"] = velocity_sensor.GetOutputPort("measured_velocity")
+        sensor_ports["measured_velocity_valid"] = velocity_sensor.GetOutputPort("valid")
+    for log_name, port in sensor_ports.items():
+        loggers[log_name] = LogVectorOutput(port, builder, scenario.log_period)
+        loggers[log_name].set_name(f"log_{log_name}")
 
     if meshcat is not None:
         from auv_drake.visualization import add_closed_loop_visualization
@@ -160,7 +244,7 @@ def build_closed_loop(scenario: Scenario, meshcat=None) -> ClosedLoop:
     diagram = builder.Build()
     diagram.set_name(f"closed_loop_{scenario.name}")
     return ClosedLoop(diagram=diagram, scenario=scenario, loggers=loggers, meshcat=meshcat,
-                      **blocks)
+                      position_sensor=position_sensor, velocity_sensor=velocity_sensor, **blocks)
 
 
 @dataclasses.dataclass

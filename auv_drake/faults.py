@@ -181,6 +181,23 @@ def delivered_thrust(faults, t: float, commanded) -> np.ndarray:
                      for k, u, is_stuck, stuck_value in zip(loss, commanded, stuck, stuck_values)])
 
 
+def _delivered_thrust_float(faults, t: float, commanded: np.ndarray) -> np.ndarray:
+    """``delivered_thrust`` for a float array of commands, in plain Python (the injector's fast
+    path for T = float): the same arithmetic, without numpy's per-call overhead on 4-vectors.
+    With no fault active at t the command passes through unchanged, as ``(1 - 0) u = u``."""
+    if not any(fault.is_active(t) for fault in faults):
+        return commanded
+    commanded = commanded.tolist()
+    remaining = [1.0] * len(commanded)
+    stuck = [None] * len(commanded)
+    for fault in faults:
+        remaining[fault.thruster - 1] *= 1.0 - fault.loss_at(t)
+        if fault.kind == "stuck" and fault.is_active(t):
+            stuck[fault.thruster - 1] = fault.stuck_value
+    return np.array([(1.0 - (1.0 - kept)) * u if stuck_value is None else stuck_value
+                     for kept, u, stuck_value in zip(remaining, commanded, stuck)])
+
+
 def _time_value(context) -> float:
     """The numeric value of the context's time for any scalar type (float, AutoDiffXd, Expression).
 
@@ -282,6 +299,10 @@ def ThrusterFaultInjector_(T):
 
         def _calc_delivered_thrust(self, context, output):
             commanded = self.commanded_thrust_input_port.Eval(context)
+            if T == float:
+                output.SetFromVector(
+                    _delivered_thrust_float(self._faults, context.get_time(), commanded))
+                return
             output.SetFromVector(delivered_thrust(self._faults, _time_value(context), commanded))
 
         def _calc_effectiveness_loss(self, context, output):

@@ -311,3 +311,67 @@ def weights_from_vector(vector, num_inputs: int = PAPER_NUM_INPUTS,
         parts.append(vector[start:start + count].reshape(shape).copy())
         start += count
     return RecurrentNetworkWeights(*parts)
+
+
+class FlatRecurrentNetwork:
+    """The network of :func:`forward` and the adaptation of :func:`update_rates` /
+    :func:`apply_update`, on the flat weight vector of :func:`weights_to_vector`.
+
+    The controller calls these once per sample (100 times a simulated second): they slice views
+    of the vector instead of building and validating a :class:`RecurrentNetworkWeights` three
+    times per sample, and they run the same numpy operations in the same order, so the numbers
+    are bit for bit those of the dataclass functions (``tests/test_fast_paths.py`` checks it).
+    Inputs are float arrays of the right sizes (not checked here: the callers own them).
+    """
+
+    def __init__(self, num_inputs: int, num_hidden: int, num_outputs: int,
+                 gains: AdaptationGains):
+        self.num_inputs, self.num_hidden, self.num_outputs = num_inputs, num_hidden, num_outputs
+        self.size = weight_vector_size(num_inputs, num_hidden, num_outputs)
+        self.gains = gains
+        self.lambda_Psi = _vector(gains.lambda_Psi, num_outputs, "AdaptationGains.lambda_Psi")
+        shapes = [(num_outputs, num_hidden), (num_hidden, num_inputs), (num_hidden,),
+                  (num_hidden, num_outputs), (num_outputs,)]
+        self._slices = []
+        start = 0
+        for shape in shapes:
+            count = int(np.prod(shape))
+            self._slices.append((start, start + count, shape))
+            start += count
+
+    def views(self, vector: np.ndarray):
+        """(W, alpha, beta, gamma, Psi_hat) as views of ``vector`` (no copies)."""
+        return tuple(vector[start:stop].reshape(shape) for start, stop, shape in self._slices)
+
+    def forward(self, vector, x, Q_prev, f_prev, views=None):
+        """(Q(N), f(N)) as :func:`forward` (Eq. 6, 8); ``views``: ``self.views(vector)`` if the
+        caller has it already."""
+        W, alpha, beta, gamma, _ = views or self.views(vector)
+        Q = logistic(alpha @ x + beta * Q_prev + gamma @ f_prev)
+        return Q, W @ Q
+
+    def next_weights(self, vector, s, x, Q, Q_prev, f_prev, dt, views=None) -> np.ndarray:
+        """The weight vector after one explicit-Euler step of Eq. 29 (:func:`update_rates` then
+        :func:`apply_update`), as a new vector.
+
+        Each rate is written into its slice of one buffer: ``np.outer(a, b)`` is
+        ``a[:, None] * b``, and the in-place scalings are the same IEEE products and sums
+        (multiplication and addition are commutative), so every entry equals
+        ``weights + dt * rates`` of the dataclass functions.
+        """
+        W = (views or self.views(vector))[0]
+        gains = self.gains
+        hidden_sensitivity = Q * (1.0 - Q) * (W.T @ s)
+        rates = np.empty(self.size)
+        (W_rate, alpha_rate, beta_rate, gamma_rate, Psi_rate) = self.views(rates)
+        np.multiply(s[:, None], Q, out=W_rate)
+        W_rate *= -gains.lambda_W  # Eq. 29
+        np.multiply(hidden_sensitivity[:, None], x, out=alpha_rate)
+        alpha_rate *= -gains.lambda_alpha  # Eq. 29
+        np.multiply(-gains.lambda_beta * hidden_sensitivity, Q_prev, out=beta_rate)  # Eq. 29
+        np.multiply(hidden_sensitivity[:, None], f_prev, out=gamma_rate)
+        gamma_rate *= -gains.lambda_gamma  # Eq. 29
+        np.multiply(-self.lambda_Psi, s, out=Psi_rate)  # Eq. 29
+        rates *= dt
+        rates += vector
+        return rates

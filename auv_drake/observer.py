@@ -191,6 +191,66 @@ def switching_direction(D1, boundary_layer):
     return D1 * 0.0
 
 
+class _FloatObserverMath:
+    """Eq. 17-18 for T = float in plain Python arithmetic (the observer's fast path).
+
+    The same expressions as ``SlidingModeObserver.estimate_derivatives``, with every constant
+    matrix computed once: T2, L1, L2 and rho ||P|| are diagonal, Pbar1 and Pbar3 are full 3x3,
+    and ``G(psi) u = J(psi) (M^-1 B u)`` (Eq. 3).
+    """
+
+    def __init__(self, observer, vehicle: OdinParameters):
+        self.T2 = np.diag(observer._T2).tolist()
+        self.T2_squared = (np.diag(observer._T2 @ observer._T2)).tolist()
+        self.L1 = np.diag(observer._L1).tolist()
+        self.L2 = np.diag(observer._L2).tolist()
+        self.switching_gain = np.diag(observer._switching_gain).tolist()
+        self.Pbar1 = observer._Pbar1.tolist()
+        self.Pbar3 = observer._Pbar3.tolist()
+        self.boundary_layer_squared = observer._boundary_layer**2
+        # M^-1 B (3x4): thrust to body acceleration.
+        self.body_input_matrix = (input_matrix_world(vehicle, 0.0)).tolist()
+
+    def derivatives(self, estimate, pose, thrust, unknown_dynamics_estimate):
+        """[zeta1_hat_dot; zeta2_hat_dot] as a list of 6 floats (Eq. 17)."""
+        a1, a2, a3, b1, b2, b3 = estimate
+        x, y, psi = pose
+        d1, d2, d3 = a1 - x, a2 - y, a3 - psi  # Eq. 18: D1 = zeta1_hat - zeta1
+        squared_norm = d1 * d1 + d2 * d2 + d3 * d3
+        # D1 / sqrt(||D1||^2 + w^2), or the exact D1 / ||D1|| (0 at D1 = 0) when w = 0.
+        if self.boundary_layer_squared > 0:
+            norm = math.sqrt(squared_norm + self.boundary_layer_squared)
+        else:
+            norm = math.sqrt(squared_norm) if squared_norm > 0 else math.inf
+        k1, k2, k3 = self.switching_gain
+        v1, v2, v3 = -k1 * (d1 / norm), -k2 * (d2 / norm), -k3 * (d3 / norm)  # Eq. 18
+        # G(psi) u = J(psi) M^-1 B u (Eq. 3), at the measured heading.
+        t1, t2, t3, t4 = thrust
+        (g1, g2, g3), F = self.body_input_matrix, unknown_dynamics_estimate
+        body1 = g1[0] * t1 + g1[1] * t2 + g1[2] * t3 + g1[3] * t4
+        body2 = g2[0] * t1 + g2[1] * t2 + g2[2] * t3 + g2[3] * t4
+        body3 = g3[0] * t1 + g3[1] * t2 + g3[2] * t3 + g3[3] * t4
+        c = math.cos(psi)
+        s = math.sin(psi)
+        T2x, T2y, T2p = self.T2
+        S2x, S2y, S2p = self.T2_squared
+        L1x, L1y, L1p = self.L1
+        L2x, L2y, L2p = self.L2
+        (p11, p12, p13), (p21, p22, p23), (p31, p32, p33) = self.Pbar1
+        (q11, q12, q13), (q21, q22, q23), (q31, q32, q33) = self.Pbar3
+        return [  # Eq. 17
+            T2x * a1 + b1 - L1x * d1 + (p11 * v1 + p12 * v2 + p13 * v3),
+            T2y * a2 + b2 - L1y * d2 + (p21 * v1 + p22 * v2 + p23 * v3),
+            T2p * a3 + b3 - L1p * d3 + (p31 * v1 + p32 * v2 + p33 * v3),
+            (-S2x * a1 - T2x * b1 + F[0] + (c * body1 - s * body2) - L2x * d1
+             + (q11 * v1 + q12 * v2 + q13 * v3)),
+            (-S2y * a2 - T2y * b2 + F[1] + (s * body1 + c * body2) - L2y * d2
+             + (q21 * v1 + q22 * v2 + q23 * v3)),
+            (-S2p * a3 - T2p * b3 + F[2] + body3 - L2p * d3
+             + (q31 * v1 + q32 * v2 + q33 * v3)),
+        ]
+
+
 @TemplateSystem.define("SlidingModeObserver_")
 def SlidingModeObserver_(T):
 
@@ -263,6 +323,8 @@ def SlidingModeObserver_(T):
             # rho ||P|| (Eq. 18); ||P|| is the spectral norm (largest singular value).
             self._switching_gain = np.diag(self.params.rho) * np.linalg.norm(P, 2)
             self._boundary_layer = float(self.params.boundary_layer)
+            # T = float takes a plain-Python path (same math; other scalars the generic one).
+            self._float_math = _FloatObserverMath(self, self.vehicle) if T == float else None
 
             self.measured_pose_input_port = self.DeclareVectorInputPort("measured_pose", 3)
             self.thrust_command_input_port = self.DeclareVectorInputPort("thrust_command", 4)
@@ -316,6 +378,15 @@ def SlidingModeObserver_(T):
             return np.concatenate([zeta1_hat_dot, zeta2_hat_dot])
 
         def DoCalcTimeDerivatives(self, context, derivatives):
+            if self._float_math is not None:
+                F_hat_port = self.unknown_dynamics_estimate_input_port
+                F_hat = (F_hat_port.Eval(context).tolist() if F_hat_port.HasValue(context)
+                         else (0.0, 0.0, 0.0))
+                derivatives.SetFromVector(np.array(self._float_math.derivatives(
+                    context.get_continuous_state_vector().CopyToVector().tolist(),
+                    self.measured_pose_input_port.Eval(context).tolist(),
+                    self.thrust_command_input_port.Eval(context).tolist(), F_hat)))
+                return
             estimate = context.get_continuous_state_vector().CopyToVector()
             if self.unknown_dynamics_estimate_input_port.HasValue(context):
                 unknown_dynamics_estimate = self.unknown_dynamics_estimate_input_port.Eval(context)

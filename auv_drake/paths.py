@@ -212,9 +212,26 @@ def straight_line(t, start=(0.0, 0.0), direction=0.0, speed=0.5, heading_mode="t
         0 * t, 0 * t, 0 * t)
 
 
-def _declare_desired_output(system, path_function, config):
+def _figure_eight_float(t, x_amplitude, x_frequency, y_amplitude, y_frequency, yaw_rate):
+    """``figure_eight`` for a float t in plain Python (the source's fast path; same math)."""
+    ax, wx, ay, wy = x_amplitude, x_frequency, y_amplitude, y_frequency
+    sx, cx = math.sin(wx * t), math.cos(wx * t)
+    sy, cy = math.sin(wy * t), math.cos(wy * t)
+    return np.array([
+        ax * sx, -ay * cy, yaw_rate * t,  # Eq. 40
+        ax * wx * cx, ay * wy * sy, yaw_rate + 0 * t,
+        -ax * wx**2 * sx, ay * wy**2 * cy, 0 * t])
+
+
+#: Plain-Python versions of the path functions for a float time, where one exists.
+_FLOAT_PATH_FUNCTIONS = {figure_eight: _figure_eight_float}
+
+
+def _declare_desired_output(system, path_function, config, is_float=False):
     """Declares the "desired" output of a path source, computed from time alone."""
     parameters = dataclasses.asdict(config)
+    if is_float:
+        path_function = _FLOAT_PATH_FUNCTIONS.get(path_function, path_function)
 
     def calc_desired(context, output):
         output.SetFromVector(path_function(context.get_time(), **parameters))
@@ -241,7 +258,7 @@ def FigureEightPath_(T):
             LeafSystem_[T].__init__(self, converter=converter)
             self.config = copy.deepcopy(config or FigureEightPathConfig())
             self.config.validate()
-            _declare_desired_output(self, figure_eight, self.config)
+            _declare_desired_output(self, figure_eight, self.config, is_float=T == float)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.config, converter=converter)

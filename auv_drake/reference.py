@@ -12,7 +12,7 @@ every axis with gain 0.8 (the start-up from the origin to the path at (0, -2) sa
 thrusters, and hedging only yaw lets the adaptation wind up). The gain must stay below 1: the
 controller samples ``etaR_ddot`` and the hedge returns what saturation cut from it one period
 later, so while saturated the hedge obeys ``h_k = c - gain * h_(k-1)``, which oscillates
-undamped at gain 1 (measured: gain 1 diverges at t = 0.26 s in the paper scenario;
+undamped at gain 1 (measured: gain 1 diverges at t = 0.25 s in the paper scenario;
 see the sweep in the README).
 
 ``HedgeAcceleration`` turns the allocation's unallocated body force into that world-frame
@@ -131,6 +131,9 @@ def ReferenceModel_(T):
             self._stiffness = wn**2
             self._damping = 2.0 * xi * wn
             self._hedging_gain = np.asarray(self.config.hedging_gain, dtype=float)
+            # T = float takes a plain-Python path (_state_and_acceleration_float, same math).
+            self._is_float = T == float
+            self._hedging_gain_list = self._hedging_gain.tolist()
 
             self.desired_input_port = self.DeclareVectorInputPort("desired", DESIRED_SIZE)
             self.hedge_acceleration_input_port = self.DeclareVectorInputPort(
@@ -176,12 +179,36 @@ def ReferenceModel_(T):
                 - self._hedging_gain * self._hedge_acceleration(context))  # hedging, §4
             return state, eta_reference_ddot
 
+        def _state_and_acceleration_float(self, context):
+            # _state_and_acceleration on Python floats (lists), for T = float.
+            state = context.get_continuous_state_vector().CopyToVector().tolist()
+            eta_desired = self.desired_input_port.Eval(context).tolist()
+            if self.hedge_acceleration_input_port.HasValue(context):
+                hedge = self.hedge_acceleration_input_port.Eval(context).tolist()
+            else:
+                hedge = (0.0, 0.0, 0.0)
+            stiffness, damping, gain = self._stiffness, self._damping, self._hedging_gain_list
+            eta_reference_ddot = [
+                stiffness * (eta_desired[i] - state[i])  # Eq. 37
+                - damping * state[3 + i]
+                - gain[i] * hedge[i]  # hedging, §4
+                for i in range(3)]
+            return state, eta_reference_ddot
+
         def DoCalcTimeDerivatives(self, context, derivatives):
+            if self._is_float:
+                state, eta_reference_ddot = self._state_and_acceleration_float(context)
+                derivatives.SetFromVector(np.array(state[3:] + eta_reference_ddot))
+                return
             state, eta_reference_ddot = self._state_and_acceleration(context)
             derivatives.get_mutable_vector().SetFromVector(
                 np.concatenate([state[3:], eta_reference_ddot]))
 
         def _calc_reference(self, context, output):
+            if self._is_float:
+                state, eta_reference_ddot = self._state_and_acceleration_float(context)
+                output.SetFromVector(np.array(state + eta_reference_ddot))
+                return
             state, eta_reference_ddot = self._state_and_acceleration(context)
             output.SetFromVector(np.concatenate([state, eta_reference_ddot]))
 
@@ -265,6 +292,9 @@ def HedgeAcceleration_(T):
             self.vehicle = copy.deepcopy(vehicle or OdinParameters())
             self.vehicle.validate()
             self._inverse_mass_matrix = np.linalg.inv(mass_matrix(self.vehicle))
+            # T = float: M is diagonal, so M^-1 force is three products (plain Python).
+            self._inverse_mass_diagonal = (
+                np.diag(self._inverse_mass_matrix).tolist() if T == float else None)
             self.pose_input_port = self.DeclareVectorInputPort("pose", 3)
             self.unallocated_force_input_port = self.DeclareVectorInputPort(
                 "unallocated_force", 3)
@@ -288,6 +318,14 @@ def HedgeAcceleration_(T):
             return self.hedge_acceleration_output_port
 
         def _calc_hedge_acceleration(self, context, output):
+            if self._inverse_mass_diagonal is not None:
+                psi = self.pose_input_port.Eval(context)[2]
+                X, Y, N = self.unallocated_force_input_port.Eval(context).tolist()
+                m1, m2, m3 = self._inverse_mass_diagonal
+                a, b = m1 * X, m2 * Y  # M^-1 force, then J(psi) (Eq. 3)
+                c, s = math.cos(psi), math.sin(psi)
+                output.SetFromVector(np.array([c * a - s * b, s * a + c * b, m3 * N]))
+                return
             psi = self.pose_input_port.Eval(context)[2]
             force = self.unallocated_force_input_port.Eval(context)
             # G (u - sat(u)) = J(psi) M^-1 (tau - B sat(u))   (Eq. 3)

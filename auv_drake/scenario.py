@@ -7,9 +7,17 @@ Eq. 41 ramp fault on thruster 1) and ``paper-no-fault`` are defined here; YAML f
 Drake's typed YAML loader into the same dataclasses, so an unknown key, a wrong type or an
 impossible value is an error that names the file, the key and the reason.
 
+A scenario also selects the controller in the controller slot (``controller_kind``: the paper's
+``adaptive_rnn`` or a baseline of ``auv_drake.baselines``), where that controller's velocity comes
+from (``controller_velocity_source``), and the sensors of ``auv_drake.sensors`` (a sampled noisy
+pose, off in the paper's case; a noisy, biased, failing velocity log for the baselines). Shipped
+scenario files are in ``diagrams/scenarios/``; :func:`load_scenario_text` loads YAML text (what a
+campaign worker receives).
+
 Seeds: the scenario's ``seed`` is the only one a user sets. It seeds the ocean-current noise and
 the network's initial weights (the ``seed`` fields of those two configs are overwritten from it by
-:func:`Scenario.seeded_components`) so that one number reproduces a run bit for bit.
+:func:`Scenario.seeded_components`), and the sensors' noise (each on its own derived stream,
+``auv_drake.sensors``), so that one number reproduces a run bit for bit.
 """
 
 
@@ -17,22 +25,40 @@ import copy
 import dataclasses
 import math
 import os
-from typing import List
+import typing
+from typing import Dict, List
 
 import numpy as np
-from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_data, yaml_load_typed
 from pydrake.systems.analysis import SimulatorConfig
 
 from auv_drake.allocation import ThrusterAllocationConfig
+from auv_drake.baselines import BaselineControllersConfig
 from auv_drake.controller import AdaptiveRnnControllerParameters
-from auv_drake.current import GaussMarkovCurrentConfig
+from auv_drake.current import CurrentTurningConfig, GaussMarkovCurrentConfig
 from auv_drake.faults import FaultConfig, paper_fault
 from auv_drake.observer import SlidingModeObserverParameters
 from auv_drake.paths import PathConfig
 from auv_drake.plant import OdinParameters
 from auv_drake.reference import ReferenceModelConfig
+from auv_drake.sensors import PositionSensorConfig, VelocitySensorConfig
 
 CURRENT_KINDS = ("gauss_markov", "constant", "none")
+
+#: The controllers ``Scenario.controller_kind`` selects (the paper's first; baselines.py).
+CONTROLLER_KINDS = ("adaptive_rnn", "rnn_measured_velocity", "pid", "computed_torque", "lqr")
+
+#: Where the controller's velocity input comes from (``Scenario.controller_velocity_source``).
+VELOCITY_SOURCES = ("auto", "observer", "sensor", "true")
+
+#: The velocity source "auto" resolves to, per controller kind.
+DEFAULT_VELOCITY_SOURCE = {
+    "adaptive_rnn": "observer",          # the paper: velocity never measured
+    "rnn_measured_velocity": "sensor",   # the paper's motivation: a measured velocity log
+    "pid": "sensor",
+    "computed_torque": "true",           # the ideal bound: true pose, velocity, F and fault
+    "lqr": "sensor",
+}
 
 
 @dataclasses.dataclass
@@ -49,6 +75,8 @@ class CurrentScenarioConfig:
     # World-frame current [Vx, Vy, 0] in m/s, used when kind == "constant".
     constant_velocity: List[float] = dataclasses.field(
         default_factory=lambda: [0.0, 0.0, 0.0])
+    # Turn the current's direction over time (rate 0, the default: no turn, no extra block).
+    turning: CurrentTurningConfig = dataclasses.field(default_factory=CurrentTurningConfig)
 
     def validate(self):
         if self.kind not in CURRENT_KINDS:
@@ -62,6 +90,10 @@ class CurrentScenarioConfig:
             raise ValueError("current.constant_velocity must be finite")
         if self.kind == "gauss_markov":
             self.gauss_markov.validate()
+        try:
+            self.turning.validate()
+        except ValueError as error:
+            raise ValueError(f"current.turning: {error}") from None
 
 
 def default_simulator_config() -> SimulatorConfig:
@@ -113,6 +145,23 @@ class Scenario:
         default_factory=SlidingModeObserverParameters)
     controller: AdaptiveRnnControllerParameters = dataclasses.field(
         default_factory=AdaptiveRnnControllerParameters)
+    # Which controller fills the controller slot: one of CONTROLLER_KINDS. "adaptive_rnn" is the
+    # paper's (parameters in ``controller``, as is "rnn_measured_velocity"); the baselines take
+    # theirs from ``baselines``.
+    controller_kind: str = "adaptive_rnn"
+    # The controller's velocity input: "observer" (the paper's estimate), "sensor" (the
+    # velocity_sensor's measurement), "true" (the plant's; also true pose) or "auto"
+    # (DEFAULT_VELOCITY_SOURCE of the controller kind).
+    controller_velocity_source: str = "auto"
+    # Baseline controllers' parameters (auv_drake.baselines).
+    baselines: BaselineControllersConfig = dataclasses.field(
+        default_factory=BaselineControllersConfig)
+    # Sampled noisy pose measurement between the plant and its readers (off: exact, as the paper).
+    position_sensor: PositionSensorConfig = dataclasses.field(
+        default_factory=PositionSensorConfig)
+    # Velocity measurement for controllers fed measured velocity (built only when one is).
+    velocity_sensor: VelocitySensorConfig = dataclasses.field(
+        default_factory=VelocitySensorConfig)
     simulator: SimulatorConfig = dataclasses.field(default_factory=default_simulator_config)
     # Period of the signal loggers, s; metrics and figures are computed on these samples.
     log_period: float = 0.01
@@ -141,10 +190,23 @@ class Scenario:
         if not self.simulator.accuracy > 0:
             raise ValueError(f"scenario.simulator.accuracy must be > 0, got "
                              f"{self.simulator.accuracy}")
+        if self.controller_kind not in CONTROLLER_KINDS:
+            raise ValueError(f"scenario.controller_kind must be one of {CONTROLLER_KINDS}, "
+                             f"got {self.controller_kind!r}")
+        if self.controller_velocity_source not in VELOCITY_SOURCES:
+            raise ValueError(f"scenario.controller_velocity_source must be one of "
+                             f"{VELOCITY_SOURCES}, got {self.controller_velocity_source!r}")
+        if self.controller_kind == "rnn_measured_velocity" and \
+                self.controller_velocity_source not in ("auto", "sensor"):
+            raise ValueError("scenario.controller_velocity_source must be 'auto' or 'sensor' "
+                             "for controller_kind 'rnn_measured_velocity' (use 'adaptive_rnn' "
+                             f"for other sources), got {self.controller_velocity_source!r}")
         for label, part in (("vehicle", self.vehicle), ("current", self.current),
                             ("allocation", self.allocation), ("path", self.path),
                             ("reference", self.reference), ("observer", self.observer),
-                            ("controller", self.controller)):
+                            ("controller", self.controller), ("baselines", self.baselines),
+                            ("position_sensor", self.position_sensor),
+                            ("velocity_sensor", self.velocity_sensor)):
             try:
                 part.validate()
             except ValueError as error:
@@ -154,6 +216,12 @@ class Scenario:
                 fault.validate()
             except ValueError as error:
                 raise ValueError(f"scenario.faults[{index}]: {error}") from None
+
+    def velocity_source(self) -> str:
+        """The controller's velocity source with "auto" resolved (see VELOCITY_SOURCES)."""
+        if self.controller_velocity_source == "auto":
+            return DEFAULT_VELOCITY_SOURCE[self.controller_kind]
+        return self.controller_velocity_source
 
     def seeded_components(self):
         """The current and controller configs with their seeds set from ``self.seed``."""
@@ -168,18 +236,18 @@ class Scenario:
 
 
 #: The observer design request behind :func:`lmi_observer_parameters` (Eq. 25 with the paper's
-#: T2, eps0 = 1 and sigma = 0.5, decay rate 12 1/s, gains bounded by 5000). Reproduce with
-#: ``auv-drake observer-design --decay-rate 12 --max-gain 5000``; the numbers below are that
+#: T2, eps0 = 1 and sigma = 0.5, decay rate 15 1/s, gains bounded by 20000). Reproduce with
+#: ``auv-drake observer-design --decay-rate 15 --max-gain 20000``; the numbers below are that
 #: design's output (SCS), stored so that a run needs no solver. ``tests/test_scenario.py`` checks
 #: them against the independent LMI check.
-LMI_OBSERVER_DESIGN_REQUEST = dict(eps0=1.0, sigma=0.5, decay_rate=12.0, max_gain=5000.0)
-LMI_OBSERVER_L1 = 57.640438443296986
-LMI_OBSERVER_L2 = 1380.6353365787486
-LMI_OBSERVER_P_BLOCKS = (16.78495973, -0.43241733, 0.01715158)  # (p1, p2, p3) per axis
+LMI_OBSERVER_DESIGN_REQUEST = dict(eps0=1.0, sigma=0.5, decay_rate=15.0, max_gain=20000.0)
+LMI_OBSERVER_L1 = 73.40282509300893
+LMI_OBSERVER_L2 = 2310.339807899533
+LMI_OBSERVER_P_BLOCKS = (21.466754630140297, -0.42622857529714475, 0.01312337282965037)  # p1, p2, p3
 
 
 def lmi_observer_parameters() -> SlidingModeObserverParameters:
-    """Observer gains from our LMI design (decay rate 12), used by the ``paper`` scenario.
+    """Observer gains from our LMI design (decay rate 15), used by the ``paper`` scenario.
 
     The paper's own gains (Eq. 38-39, the ``SlidingModeObserverParameters`` defaults) give a
     slow observer (A_o eigenvalues -0.84, -2.87): the velocity estimate error is then about
@@ -233,11 +301,113 @@ BUILTIN_SCENARIOS = {
 }
 
 
-def load_scenario(name_or_path: str) -> Scenario:
-    """A built-in scenario by name, or a YAML file loaded over ``paper-no-fault``.
+def _type_name(schema) -> str:
+    origin = typing.get_origin(schema)
+    if origin in (list, List):
+        (item,) = typing.get_args(schema)
+        plural = {float: "numbers", int: "integers", bool: "booleans", str: "strings"}
+        if item in plural:
+            return f"a list of {plural[item]}"
+        return f"a list (of {_type_name(item)})"
+    if schema is float:
+        return "a number"
+    if schema is int:
+        return "an integer"
+    if schema is bool:
+        return "true or false"
+    if schema is str:
+        return "a string"
+    return f"a mapping ({schema.__name__})"
 
-    A file states only what differs from the paper's case without its fault (so a file lists
-    every fault it wants; ``diagrams/scenarios/paper.yaml`` adds the Eq. 41 ramp).
+
+def schema_fields(schema) -> Dict[str, object]:
+    """{field name: type} of a dataclass or of a Drake config binding (``__fields__``)."""
+    if dataclasses.is_dataclass(schema):
+        hints = typing.get_type_hints(schema)
+        return {field.name: hints[field.name] for field in dataclasses.fields(schema)}
+    return {field.name: field.type for field in schema.__fields__}
+
+
+def _is_number_text(value) -> bool:
+    try:
+        float(value)
+        return True
+    except ValueError:
+        return False
+
+
+def check_yaml_data(data, schema, key: str = "") -> None:
+    """Check parsed YAML ``data`` against ``schema`` (a dataclass, Drake config or field type).
+
+    Raises ValueError ``"key 'a.b[2].c': reason"`` for the first unknown key or value of the wrong
+    type (yaml_load_typed's own errors do not always say which key). Values are range-checked
+    afterwards by ``Scenario.validate``.
+    """
+    where = f"key {key!r}" if key else "the top level"
+    origin = typing.get_origin(schema)
+    if origin in (list, List):
+        (item_schema,) = typing.get_args(schema)
+        if not isinstance(data, list):
+            raise ValueError(f"{where}: expected {_type_name(schema)}, got {data!r}")
+        for index, item in enumerate(data):
+            check_yaml_data(item, item_schema, f"{key}[{index}]")
+        return
+    if schema in (float, int, bool, str):
+        if data is None:
+            raise ValueError(f"{where}: has no value (expected {_type_name(schema)})")
+        if schema is float:
+            good = (isinstance(data, (int, float)) and not isinstance(data, bool)) or (
+                isinstance(data, str) and _is_number_text(data))
+        elif schema is int:
+            good = isinstance(data, int) and not isinstance(data, bool)
+        elif schema is bool:
+            good = isinstance(data, bool)
+        else:
+            good = isinstance(data, (str, int, float)) and not isinstance(data, bool)
+        if not good:
+            raise ValueError(f"{where}: expected {_type_name(schema)}, got {data!r}")
+        return
+    # A nested config.
+    if not isinstance(data, dict):
+        raise ValueError(f"{where}: expected {_type_name(schema)}, got {data!r}")
+    fields = schema_fields(schema)
+    for name, value in data.items():
+        child = f"{key}.{name}" if key else str(name)
+        if name not in fields:
+            raise ValueError(f"key {child!r}: unknown key (the keys of "
+                             f"{key or 'a scenario'} are {', '.join(fields)})")
+        check_yaml_data(value, fields[name], child)
+
+
+def load_scenario_text(text: str, source: str = "<scenario text>") -> Scenario:
+    """A scenario from YAML text, loaded over the paper's defaults (see :func:`load_scenario`).
+
+    ``source`` names the text in error messages (a file name, or where the text came from).
+    """
+    try:
+        data = yaml_load_data(data=text)
+    except RuntimeError as error:
+        raise ValueError(f"{source}: not valid YAML: {error}") from None
+    if data is None:
+        data = {}
+    try:
+        check_yaml_data(data, Scenario)
+    except ValueError as error:
+        raise ValueError(f"{source}: {error}") from None
+    try:
+        scenario = yaml_load_typed(schema=Scenario, data=text,
+                                   defaults=paper_no_fault_scenario())
+    except (RuntimeError, ValueError, TypeError) as error:
+        raise ValueError(f"{source}: {error}") from None
+    try:
+        scenario.validate()
+    except ValueError as error:
+        raise ValueError(f"{source}: {error}") from None
+    return scenario
+
+
+def load_scenario(name_or_path: str) -> Scenario:
+    """A built-in scenario by name, or a YAML file loaded over the paper's defaults.
 
     Raises ValueError naming the file, the key and the reason for an unknown key, a wrong type or
     an impossible value.
@@ -250,13 +420,6 @@ def load_scenario(name_or_path: str) -> Scenario:
         raise ValueError(
             f"{name_or_path!r} is neither a built-in scenario ({', '.join(BUILTIN_SCENARIOS)}) "
             "nor an existing YAML file")
-    try:
-        scenario = yaml_load_typed(schema=Scenario, filename=name_or_path,
-                                   defaults=paper_no_fault_scenario())
-    except (RuntimeError, ValueError, TypeError) as error:
-        raise ValueError(f"{name_or_path}: {error}") from None
-    try:
-        scenario.validate()
-    except ValueError as error:
-        raise ValueError(f"{name_or_path}: {error}") from None
-    return scenario
+    with open(name_or_path) as handle:
+        text = handle.read()
+    return load_scenario_text(text, source=name_or_path)

@@ -21,6 +21,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import json
+import math
 import os
 import sys
 import time
@@ -47,6 +48,11 @@ class DivergenceLimits:
     max_yaw_rate: float = 20.0
     # Generalised force command, N or N m (finite check and runaway bound).
     max_force: float = 1.0e6
+
+
+#: Relative slack on the integrator's maximum step, so that a full step can end on an event
+#: (see run_scenario).
+MAX_STEP_SLACK = 1e-9
 
 
 class DivergenceError(RuntimeError):
@@ -86,23 +92,28 @@ class _Watch:
         self.failure: Optional[DivergenceError] = None
 
     def __call__(self, root_context):
+        # Runs after every step: plain-Python checks on lists (numpy's per-call overhead on
+        # 6-vectors would be most of this monitor's cost).
         t = root_context.get_time()
         state = self.plant_context.get_continuous_state_vector().CopyToVector()
+        x, y, _, u, v, r = values = state.tolist()
         problem = None
-        if not np.all(np.isfinite(state)):
+        if not all(map(math.isfinite, values)):
             problem = ("plant.state", f"is not finite: {state}")
-        elif np.hypot(state[0], state[1]) > self.limits.max_position:
+        elif math.hypot(x, y) > self.limits.max_position:
             problem = ("plant.state (x, y)",
-                       f"left {self.limits.max_position} m: ({state[0]:.3g}, {state[1]:.3g})")
-        elif max(abs(state[3]), abs(state[4])) > self.limits.max_speed:
+                       f"left {self.limits.max_position} m: ({x:.3g}, {y:.3g})")
+        elif max(abs(u), abs(v)) > self.limits.max_speed:
             problem = ("plant.state (u, v)",
-                       f"exceeds {self.limits.max_speed} m/s: ({state[3]:.3g}, {state[4]:.3g})")
-        elif abs(state[5]) > self.limits.max_yaw_rate:
+                       f"exceeds {self.limits.max_speed} m/s: ({u:.3g}, {v:.3g})")
+        elif abs(r) > self.limits.max_yaw_rate:
             problem = ("plant.state (r)",
-                       f"exceeds {self.limits.max_yaw_rate} rad/s: {state[5]:.3g}")
+                       f"exceeds {self.limits.max_yaw_rate} rad/s: {r:.3g}")
         else:
             force = self.force_port.Eval(self.controller_context)
-            if not np.all(np.isfinite(force)) or np.max(np.abs(force)) > self.limits.max_force:
+            force_values = force.tolist()
+            if (not all(map(math.isfinite, force_values))
+                    or max(map(abs, force_values)) > self.limits.max_force):
                 problem = ("controller.generalized_force",
                            f"is not finite or exceeds {self.limits.max_force}: {force}")
         if problem is not None:
@@ -154,6 +165,15 @@ def run_scenario(scenario: Scenario, progress_every: Optional[float] = None, str
     config = copy.copy(scenario.simulator)
     config.target_realtime_rate = real_time_rate
     ApplySimulatorConfig(config, simulator)
+    if config.use_error_control:
+        # Drake times the periodic events at k * period, but a full step of max_step_size from
+        # the previous event ends at t + h, which in floating point can fall one ulp short of the
+        # next event (2.05 + 0.01 = 2.0599999999999996 < 2.06); the error-controlled integrator
+        # then takes a second step of ~1e-16 s to reach it (1116 of 7170 steps, 15 % of the
+        # derivative evaluations, in the paper scenario). A relative slack of 1e-9 on the
+        # limit lets such a step land on the event itself.
+        simulator.get_mutable_integrator().set_maximum_step_size(
+            config.max_step_size * (1.0 + MAX_STEP_SLACK))
     root_context = simulator.get_mutable_context()
     loop.set_initial_conditions(root_context)
     watch = _Watch(loop, root_context, limits, scenario.duration, progress_every, stream)

@@ -27,7 +27,7 @@ def _apply(scenario, key, value):
 
 def _observer_for_decay_rate(decay_rate):
     from auv_drake.observer_design import design_observer_gains
-    design = design_observer_gains(T2=1.2, eps0=1.0, sigma=0.5, max_gain=5000.0,
+    design = design_observer_gains(T2=1.2, eps0=1.0, sigma=0.5, max_gain=20000.0,
                                    decay_rate=decay_rate)
     return design.observer_parameters()
 
@@ -62,7 +62,7 @@ def run_case(case):
 
 
 def cases(quick=False):
-    k_values = [10.0, 40.0, 60.0] if quick else [5.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0]
+    k_values = [10.0, 40.0, 60.0] if quick else [5.0, 10.0, 20.0, 30.0, 40.0, 45.0, 50.0, 60.0]
     rows = []
     for k in k_values:
         rows.append(("k, LMI observer", f"k = {k:g}", {"controller.k": k}))
@@ -72,7 +72,7 @@ def cases(quick=False):
         rows.append(("hedging gain", f"{gain}", {"reference.hedging_gain": list(gain)}))
     for limit in (80.0, 100.0, 150.0):
         rows.append(("thrust limit", f"{limit:g} N", {"allocation.thrust_limits": [limit] * 4}))
-    for decay in ([3.0, 12.0] if quick else [3.0, 5.0, 8.0, 10.0, 12.0]):
+    for decay in ([3.0, 15.0] if quick else [3.0, 5.0, 8.0, 10.0, 12.0, 15.0]):
         rows.append(("observer decay rate", f"{decay:g} 1/s", {"observer_decay_rate": decay}))
     return rows
 

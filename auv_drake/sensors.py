@@ -1,0 +1,282 @@
+"""Sensors: a sampled, noisy pose measurement and a sampled, noisy, biased, failing velocity log.
+
+The paper measures the pose exactly and continuously and has no velocity sensor at all (its point:
+the observer replaces it). These two blocks let a scenario be less kind:
+
+- :class:`PoseSensor` sits between the plant's ``pose`` and everything that reads the pose
+  (observer, controller, hedge). Off in the paper's case: the plant's pose port is then wired
+  directly, exactly as before.
+- :class:`VelocitySensor` measures the world-frame velocity ``eta_dot`` for the baseline
+  controllers that feed back a measured velocity (``auv_drake.baselines``), with noise, a bias
+  and dropouts (a failing velocity log, the paper's motivation).
+
+Both are zero-order holds: every ``sample_period`` a periodic discrete update takes a sample and
+holds it; the output is that held state (no direct feedthrough, so a sensor never closes an
+algebraic loop). Noise sample ``k`` of a sensor is a pure function of (scenario seed, the sensor's
+stream number, k) (:func:`standard_normal_sample`): the same seed gives the same noise bit for bit,
+samples can be redrawn in any order, and the pose sensor's noise is independent of the velocity
+sensor's and of the ocean current's (a different SeedSequence entropy).
+
+Sampling and the controller. The sensors and the sampled controllers update on the same time grid
+(offset 0); Drake runs simultaneous discrete updates on the state from before the update, so a
+controller sampling at ``t_N`` reads the measurement taken at ``t_N - sample_period``: one sample
+of delay, as a real sampled sensor would have.
+"""
+
+# No `from __future__ import annotations`: yaml_load_typed needs real type hints on the configs.
+import copy
+import dataclasses
+import math
+from typing import List
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
+
+#: SeedSequence stream numbers, so each random signal of a scenario has its own stream.
+POSITION_SENSOR_STREAM = 101
+VELOCITY_SENSOR_STREAM = 102
+VELOCITY_DROPOUT_STREAM = 103
+
+#: The ``dropout_mode`` values of VelocitySensorConfig.
+DROPOUT_MODES = ("hold", "zero")
+
+
+def _check_number(name, value, minimum=None, strict=False):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ValueError(f"{name} must be a finite number, got {value!r}")
+    if minimum is not None:
+        if strict and not value > minimum:
+            raise ValueError(f"{name} must be > {minimum}, got {value!r}")
+        if not strict and not value >= minimum:
+            raise ValueError(f"{name} must be >= {minimum}, got {value!r}")
+
+
+def _check_vector(name, values, minimum=None):
+    if not isinstance(values, (list, tuple)) or len(values) != 3:
+        raise ValueError(f"{name} must have 3 entries (x, y, psi), got {values!r}")
+    for index, value in enumerate(values):
+        _check_number(f"{name}[{index}]", value, minimum)
+
+
+def standard_normal_sample(seed: int, stream: int, k: int, size: int = 3) -> np.ndarray:
+    """``size`` standard normal numbers for sample ``k`` of ``stream``: a pure function of
+    (seed, stream, k) through its own PCG64 generator (SeedSequence entropy [seed, stream, k])."""
+    entropy = np.random.SeedSequence([int(seed), int(stream), int(k)])
+    return np.random.Generator(np.random.PCG64(entropy)).standard_normal(size)
+
+
+def uniform_sample(seed: int, stream: int, k: int) -> float:
+    """One uniform number in [0, 1) for sample ``k`` of ``stream`` (same scheme as above)."""
+    entropy = np.random.SeedSequence([int(seed), int(stream), int(k)])
+    return float(np.random.Generator(np.random.PCG64(entropy)).random())
+
+
+def sample_index(time: float, period: float) -> int:
+    """Index k of the sample taken at ``time`` = k * period, robust to rounding."""
+    return int(math.floor(time / period + 1e-6))
+
+
+@dataclasses.dataclass
+class PositionSensorConfig:
+    """A sampled pose measurement ``[x, y, psi] + noise`` (``PoseSensor``).
+
+    Off by default (``enabled: false``): the plant's pose is then wired straight to the observer,
+    controller and hedge, as in the paper. The noise seed comes from the scenario's seed.
+    """
+
+    # Put a PoseSensor between the plant and its readers. False: exact, continuous pose (paper).
+    enabled: bool = False
+    # Sample period of the zero-order hold, s (> 0).
+    sample_period: float = 0.01
+    # Standard deviation of the Gaussian noise per axis [x m, y m, psi rad] (>= 0).
+    noise_std: List[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
+
+    def validate(self):
+        """Raises ValueError naming the field if a value is out of range."""
+        name = "PositionSensorConfig"
+        if not isinstance(self.enabled, bool):
+            raise ValueError(f"{name}.enabled must be true or false, got {self.enabled!r}")
+        _check_number(f"{name}.sample_period", self.sample_period, 0.0, strict=True)
+        _check_vector(f"{name}.noise_std", self.noise_std, 0.0)
+
+
+@dataclasses.dataclass
+class DropoutWindow:
+    """A time window during which the velocity sensor delivers no new sample."""
+
+    # Start of the dropout, s.
+    start_time: float = 0.0
+    # End of the dropout, s (> start_time).
+    end_time: float = 1.0
+
+    def validate(self, name="DropoutWindow"):
+        _check_number(f"{name}.start_time", self.start_time)
+        _check_number(f"{name}.end_time", self.end_time)
+        if not self.end_time > self.start_time:
+            raise ValueError(f"{name}.end_time must be > start_time ({self.start_time}), "
+                             f"got {self.end_time}")
+
+    def contains(self, t: float) -> bool:
+        return self.start_time <= t < self.end_time
+
+
+@dataclasses.dataclass
+class VelocitySensorConfig:
+    """A sampled world-frame velocity measurement (``VelocitySensor``): noise, bias, dropouts.
+
+    It measures ``eta_dot = J(psi) nu`` (m/s, m/s, rad/s; think of a DVL rotated by a compass) and
+    is built only when a controller feeds back measured velocity. During a dropout (a listed
+    window, or a random sample lost with ``dropout_probability``) the output holds its last value
+    (``dropout_mode: hold``) or reads zero (``zero``).
+    """
+
+    # Sample period of the zero-order hold, s (> 0).
+    sample_period: float = 0.01
+    # Standard deviation of the Gaussian noise per axis [m/s, m/s, rad/s] (>= 0).
+    noise_std: List[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
+    # Constant bias added to every sample, per axis [m/s, m/s, rad/s].
+    bias: List[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
+    # Windows with no measurement.
+    dropouts: List[DropoutWindow] = dataclasses.field(default_factory=list)
+    # Probability that any one sample is lost, in [0, 1) (seeded like the noise).
+    dropout_probability: float = 0.0
+    # What a lost sample reads: "hold" (the last good sample) or "zero".
+    dropout_mode: str = "hold"
+
+    def validate(self):
+        """Raises ValueError naming the field if a value is out of range."""
+        name = "VelocitySensorConfig"
+        _check_number(f"{name}.sample_period", self.sample_period, 0.0, strict=True)
+        _check_vector(f"{name}.noise_std", self.noise_std, 0.0)
+        _check_vector(f"{name}.bias", self.bias)
+        for index, window in enumerate(self.dropouts):
+            window.validate(f"{name}.dropouts[{index}]")
+        _check_number(f"{name}.dropout_probability", self.dropout_probability, 0.0)
+        if not self.dropout_probability < 1.0:
+            raise ValueError(f"{name}.dropout_probability must be < 1, got "
+                             f"{self.dropout_probability!r}")
+        if self.dropout_mode not in DROPOUT_MODES:
+            raise ValueError(f"{name}.dropout_mode must be one of {DROPOUT_MODES}, got "
+                             f"{self.dropout_mode!r}")
+
+
+class PoseSensor(LeafSystem):
+    """Sampled, noisy pose measurement: ``measured = pose(t_k) + N(0, diag(noise_std^2))``.
+
+    Input port ``"pose"`` (3): ``[x, y, psi]`` (m, m, rad), world frame, from the plant.
+    Output port ``"measured_pose"`` (3): the held sample (same units), from discrete state: no
+    direct feedthrough.
+
+    State: discrete ``measured_pose`` (3), set by an initialization update (sample 0 at the start
+    time) and by a periodic update every ``sample_period`` (offset 0). Noise sample k is
+    ``noise_std * standard_normal_sample(seed, POSITION_SENSOR_STREAM, k)``.
+
+    Parameters: ``PositionSensorConfig`` (validated, copied) and ``seed`` (the scenario's).
+    """
+
+    def __init__(self, config: PositionSensorConfig = None, seed: int = 0):
+        super().__init__()
+        config = PositionSensorConfig() if config is None else config
+        config.validate()
+        self.config = copy.deepcopy(config)
+        self.seed = int(seed)
+        self._noise_std = np.asarray(config.noise_std, dtype=float)
+        self.pose_input_port = self.DeclareVectorInputPort("pose", 3)
+        self._state_index = self.DeclareDiscreteState(BasicVector(np.zeros(3)))
+        self.measured_pose_output_port = self.DeclareStateOutputPort(
+            "measured_pose", self._state_index)
+        self.DeclareInitializationDiscreteUpdateEvent(self._sample)
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=config.sample_period, offset_sec=0.0, update=self._sample)
+
+    def get_pose_input_port(self):
+        return self.pose_input_port
+
+    def get_measured_pose_output_port(self):
+        return self.measured_pose_output_port
+
+    def noise(self, k: int) -> np.ndarray:
+        """The noise added to sample k (m, m, rad)."""
+        if not np.any(self._noise_std):
+            return np.zeros(3)
+        return self._noise_std * standard_normal_sample(self.seed, POSITION_SENSOR_STREAM, k)
+
+    def _sample(self, context, discrete_state):
+        k = sample_index(context.get_time(), self.config.sample_period)
+        pose = self.pose_input_port.Eval(context)
+        discrete_state.set_value(self._state_index, pose + self.noise(k))
+        return EventStatus.Succeeded()
+
+
+class VelocitySensor(LeafSystem):
+    """Sampled world-frame velocity with noise, bias and dropouts (a failing velocity log).
+
+    ``measured = eta_dot(t_k) + bias + N(0, diag(noise_std^2))`` at each good sample; at a lost
+    sample (inside a dropout window, or lost at random with ``dropout_probability``) the output
+    holds the last good value (``dropout_mode = "hold"``) or reads zero (``"zero"``).
+
+    Input port ``"world_velocity"`` (3): ``eta_dot`` (m/s, m/s, rad/s), world frame (plant).
+    Output ports (from discrete state: no direct feedthrough):
+      ``"measured_velocity"`` (3): the held measurement (same units).
+      ``"valid"`` (1): 1 if the held value is a fresh sample, 0 during a dropout.
+
+    State: discrete ``measured_velocity`` (3) and ``valid`` (1); initialization and periodic
+    updates as in ``PoseSensor``. A dropout at the very first sample holds zero.
+
+    Parameters: ``VelocitySensorConfig`` (validated, copied) and ``seed`` (the scenario's).
+    """
+
+    def __init__(self, config: VelocitySensorConfig = None, seed: int = 0):
+        super().__init__()
+        config = VelocitySensorConfig() if config is None else config
+        config.validate()
+        self.config = copy.deepcopy(config)
+        self.seed = int(seed)
+        self._noise_std = np.asarray(config.noise_std, dtype=float)
+        self._bias = np.asarray(config.bias, dtype=float)
+        self.world_velocity_input_port = self.DeclareVectorInputPort("world_velocity", 3)
+        self._measurement_index = self.DeclareDiscreteState(BasicVector(np.zeros(3)))
+        self._valid_index = self.DeclareDiscreteState(BasicVector(np.zeros(1)))
+        self.measured_velocity_output_port = self.DeclareStateOutputPort(
+            "measured_velocity", self._measurement_index)
+        self.valid_output_port = self.DeclareStateOutputPort("valid", self._valid_index)
+        self.DeclareInitializationDiscreteUpdateEvent(self._sample)
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=config.sample_period, offset_sec=0.0, update=self._sample)
+
+    def get_world_velocity_input_port(self):
+        return self.world_velocity_input_port
+
+    def get_measured_velocity_output_port(self):
+        return self.measured_velocity_output_port
+
+    def get_valid_output_port(self):
+        return self.valid_output_port
+
+    def is_dropped(self, t: float, k: int) -> bool:
+        """Whether sample k (taken at time t) is lost."""
+        if any(window.contains(t) for window in self.config.dropouts):
+            return True
+        probability = self.config.dropout_probability
+        return probability > 0.0 and uniform_sample(
+            self.seed, VELOCITY_DROPOUT_STREAM, k) < probability
+
+    def noise(self, k: int) -> np.ndarray:
+        """The noise added to sample k (m/s, m/s, rad/s), without the bias."""
+        if not np.any(self._noise_std):
+            return np.zeros(3)
+        return self._noise_std * standard_normal_sample(self.seed, VELOCITY_SENSOR_STREAM, k)
+
+    def _sample(self, context, discrete_state):
+        t = context.get_time()
+        k = sample_index(t, self.config.sample_period)
+        if self.is_dropped(t, k):
+            if self.config.dropout_mode == "zero":
+                discrete_state.set_value(self._measurement_index, np.zeros(3))
+            discrete_state.set_value(self._valid_index, np.zeros(1))
+        else:
+            velocity = self.world_velocity_input_port.Eval(context)
+            discrete_state.set_value(self._measurement_index,
+                                     velocity + self._bias + self.noise(k))
+            discrete_state.set_value(self._valid_index, np.ones(1))
+        return EventStatus.Succeeded()

@@ -1,0 +1,468 @@
+"""Benchmark of the closed loop: speed, accuracy and memory of a scenario (default: the paper's).
+
+Prints, for the scenario (60 s for the paper's):
+
+1. one run: build time, simulation wall time (imports and diagram build excluded), real-time
+   factor, integrator steps and derivative evaluations, tracking metrics against the acceptance
+   bar (best of ``--repeat`` runs, so that a busy machine disturbs it less);
+2. where the time goes: a cProfile of one run with every function's own time charged to the block
+   of the diagram it belongs to (numpy and pydrake calls are charged to the block that made them;
+   "Drake C++" is the simulator, integrator, event dispatch, loggers and C++ primitives);
+3. peak resident memory (``ru_maxrss``) of one run in a fresh process;
+4. the same run across integrators (runge_kutta3, runge_kutta5, radau3, implicit_euler) and
+   accuracies (1e-3, 1e-4, 1e-5), and fixed-step explicit_euler, runge_kutta2, runge_kutta3 at
+   the scenario's max_step_size, each with its tracking errors, so that speed is never bought
+   with accuracy (each in a fresh process, with a wall-time limit);
+5. campaign throughput: runs per minute over several seeds with a pool of worker processes.
+
+Usage::
+
+    python diagrams/benchmark.py                 # everything (several minutes)
+    python diagrams/benchmark.py --quick         # one run, profile, memory, a small sweep
+    python diagrams/benchmark.py --only run,profile --repeat 5
+    python diagrams/benchmark.py --json out/benchmark.json
+
+Timings depend on the machine and its load; the CPU time printed beside each wall time shows
+whether other processes were competing for the core.
+"""
+
+import argparse
+import copy
+import cProfile
+import json
+import multiprocessing
+import os
+import pstats
+import resource
+import sys
+import time
+
+#: Acceptance bar of the paper scenario (issue 7; README): mean |etaR - eta| per axis [x, y, psi]
+#: and the relative RMS of the velocity-estimate error after 3 s on x and y.
+MEAN_ABS_ERROR_BAR = (0.0042, 0.0031, 0.0012)
+VELOCITY_ERROR_BAR = 0.10
+
+SWEEP_SCHEMES = ("runge_kutta3", "runge_kutta5", "radau3", "implicit_euler")
+SWEEP_ACCURACIES = (1e-3, 1e-4, 1e-5)
+#: Fixed-step candidates (no error control; step = the scenario's max_step_size, which for the
+#: paper equals the controller period, so every step ends on a controller sample anyway).
+FIXED_STEP_SCHEMES = ("explicit_euler", "runge_kutta2", "runge_kutta3")
+#: (scheme, accuracy, error control) of --quick.
+QUICK_SWEEP = (("runge_kutta3", 1e-3, True), ("runge_kutta3", 1e-4, True),
+               ("runge_kutta5", 1e-4, True), ("explicit_euler", None, False))
+SECTIONS = ("run", "profile", "memory", "sweep", "campaign")
+
+
+# ---------------------------------------------------------------------------------------------
+# One run.
+# ---------------------------------------------------------------------------------------------
+
+def make_scenario(name, duration=None, seed=None, scheme=None, accuracy=None,
+                  error_control=None):
+    from auv_drake.scenario import load_scenario
+
+    scenario = load_scenario(name)
+    if duration is not None:
+        scenario.duration = float(duration)
+    if seed is not None:
+        scenario.seed = int(seed)
+    if scheme is not None:
+        scenario.simulator = copy.copy(scenario.simulator)
+        scenario.simulator.integration_scheme = scheme
+    if accuracy is not None:
+        scenario.simulator.accuracy = float(accuracy)
+    if error_control is not None:
+        scenario.simulator = copy.copy(scenario.simulator)
+        scenario.simulator.use_error_control = bool(error_control)
+    scenario.validate()
+    return scenario
+
+
+def meets_bar(metrics) -> bool:
+    """Whether a run's metrics meet the acceptance bar (see ``MEAN_ABS_ERROR_BAR``)."""
+    mean_abs = metrics.get("mean_abs_error")
+    velocity = metrics.get("velocity_rms_error_relative_after_3s")
+    if metrics.get("status") != "ok" or mean_abs is None or velocity is None:
+        return False
+    return (all(value <= bar for value, bar in zip(mean_abs, MEAN_ABS_ERROR_BAR))
+            and all(value <= VELOCITY_ERROR_BAR for value in velocity[:2]))
+
+
+def timed_run(scenario) -> dict:
+    """Run ``scenario`` once with ``run_scenario``; the figures of one run as a flat dict."""
+    from auv_drake.simulation import run_scenario
+
+    cpu_start = time.process_time()
+    result = run_scenario(scenario)
+    cpu_time = time.process_time() - cpu_start
+    metrics = result.metrics
+    integrator = metrics["integrator"]
+    return {
+        "scenario": scenario.name,
+        "seed": int(scenario.seed),
+        "scheme": integrator["scheme"],
+        "accuracy": integrator["accuracy"],
+        "error_control": bool(scenario.simulator.use_error_control),
+        "max_step_size": float(scenario.simulator.max_step_size),
+        "status": result.status,
+        "message": result.message,
+        "simulated_time_s": metrics["simulated_time_s"],
+        "build_time_s": metrics["build_time_s"],
+        "sim_wall_time_s": metrics["sim_wall_time_s"],
+        "cpu_time_s": cpu_time,  # build + simulation + metrics, this process only
+        "real_time_factor": metrics["real_time_factor"],
+        "steps": integrator["steps_taken"],
+        "derivative_evaluations": integrator["derivative_evaluations"],
+        "mean_abs_error": metrics.get("mean_abs_error"),
+        "velocity_rms_error_relative_after_3s": metrics.get(
+            "velocity_rms_error_relative_after_3s"),
+        "meets_bar": meets_bar(metrics),
+        "max_rss_mb": max_rss_mb(),
+    }
+
+
+def max_rss_mb() -> float:
+    """Peak resident set size of this process so far, MB (Linux reports kB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _run_job(job):
+    """Worker entry point: (scenario, duration, seed, scheme, accuracy, error control) ->
+    timed_run dict."""
+    return timed_run(make_scenario(*job))
+
+
+def _fresh_process_run(job, timeout):
+    """``_run_job(job)`` in a new process (clean memory figures); None after ``timeout`` s."""
+    context = multiprocessing.get_context("spawn")
+    pool = context.Pool(1)
+    try:
+        return pool.apply_async(_run_job, (job,)).get(timeout)
+    except multiprocessing.TimeoutError:
+        return None
+    finally:
+        pool.terminate()
+        pool.join()
+
+
+# ---------------------------------------------------------------------------------------------
+# Profile, grouped by block.
+# ---------------------------------------------------------------------------------------------
+
+DRAKE = "Drake C++ (integrator, events, loggers, C++ blocks)"
+#: Blocks of package functions called only from C++ (callback closures), by module.
+MODULE_BLOCKS = {"paths.py": "path", "network.py": "controller"}
+#: Package functions that are stages of a run rather than blocks.
+STAGE_FUNCTIONS = {"build_closed_loop": "diagram build", "collect_log": "log and metrics",
+                   "tracking_metrics": "log and metrics",
+                   # Its own time: whatever ran in its frame outside any profiled call (the
+                   # garbage collector, mostly).
+                   "run_scenario": "run_scenario (unattributed)"}
+
+
+def _block_methods(loop):
+    """{(file, first line): block name} for the methods of the classes of the diagram's blocks
+    (and of the run's monitor), so that profile entries can be told apart by block."""
+    from auv_drake import simulation
+
+    classes = [(name, type(block)) for name, block in (
+        ("plant", loop.plant), ("current", loop.current), ("faults", loop.faults),
+        ("allocation", loop.allocation), ("path", loop.path), ("reference", loop.reference),
+        ("hedge", loop.hedge), ("observer", loop.observer), ("controller", loop.controller))]
+    classes.append(("monitor", simulation._Watch))
+    methods = {}
+    for name, cls in classes:
+        for klass in cls.__mro__:
+            if not klass.__module__.startswith("auv_drake"):
+                continue  # pydrake's own classes (LeafSystem, Diagram, C++ blocks)
+            for member in vars(klass).values():
+                function = getattr(member, "__func__", member)
+                code = getattr(function, "__code__", None)
+                if code is not None:
+                    methods[(os.path.realpath(code.co_filename), code.co_firstlineno)] = name
+    return methods
+
+
+def group_profile_by_block(stats: pstats.Stats, loop) -> dict:
+    """{block: seconds}: each function's own time charged to a block of ``loop``.
+
+    A function of a block's class belongs to that block. A package function called from Python
+    (a vehicle-math helper, the network math) and any library function (numpy, pydrake bindings
+    such as ``Eval``) is charged to its callers in proportion to the time spent under each
+    caller. A package function called only from C++ (a callback closure) belongs to its module.
+    The simulator's own time (``AdvanceTo``, ``Initialize``) is Drake's.
+    """
+    package_dir = os.path.dirname(os.path.realpath(
+        sys.modules["auv_drake"].__file__))
+    methods = _block_methods(loop)
+    table = stats.stats
+    memo = {}
+
+    def owners(function, depth=0):
+        """{block: fraction} of ``function``'s time."""
+        if function in memo:
+            return memo[function]
+        filename, line, name = function
+        real = os.path.realpath(filename) if filename != "~" else filename
+        result = None
+        if filename == "~" and ("AdvanceTo" in name or "Initialize" in name):
+            result = {DRAKE: 1.0}
+        elif real.startswith(package_dir):
+            block = methods.get((real, line)) or STAGE_FUNCTIONS.get(name)
+            if block is not None:
+                result = {block: 1.0}
+        if result is None:
+            callers = table.get(function, (0, 0, 0, 0, {}))[4]
+            python_callers = {c: v for c, v in callers.items() if c[0] != "~"}
+            if real.startswith(package_dir) and not python_callers:
+                result = {MODULE_BLOCKS.get(os.path.basename(real),
+                                            os.path.basename(real)[:-3]): 1.0}
+            elif not python_callers and callers and all(
+                    "AdvanceTo" in c[2] or "Initialize" in c[2] for c in callers):
+                result = {DRAKE: 1.0}
+            elif not callers or depth > 30:
+                result = {"other": 1.0}
+            else:
+                memo[function] = {"other": 1.0}  # cycle guard
+                # This function's own time while called from each caller.
+                weights = {c: v[2] for c, v in callers.items()}
+                if not any(weights.values()):
+                    weights = {c: v[1] for c, v in callers.items()}  # calls, if too fast to time
+                total = sum(weights.values())
+                result = {}
+                for caller, weight in weights.items():
+                    share = weight / total if total > 0 else 1.0 / len(weights)
+                    for block, fraction in owners(caller, depth + 1).items():
+                        result[block] = result.get(block, 0.0) + share * fraction
+        memo[function] = result
+        return result
+
+    seconds = {}
+    for function, (_, _, own_time, _, _) in table.items():
+        for block, fraction in owners(function).items():
+            seconds[block] = seconds.get(block, 0.0) + own_time * fraction
+    return dict(sorted(seconds.items(), key=lambda item: -item[1]))
+
+
+def profile_run(scenario) -> dict:
+    """A cProfile of one ``run_scenario`` (build included), grouped by block."""
+    from auv_drake import diagram as diagram_module
+    from auv_drake.simulation import run_scenario
+
+    built = []
+    original_build = diagram_module.build_closed_loop
+
+    def recording_build(*args, **kwargs):
+        loop = original_build(*args, **kwargs)
+        built.append(loop)
+        return loop
+
+    import auv_drake.simulation as simulation_module
+    simulation_module.build_closed_loop = recording_build
+    profiler = cProfile.Profile()
+    try:
+        profiler.enable()
+        result = run_scenario(scenario)
+        profiler.disable()
+    finally:
+        simulation_module.build_closed_loop = original_build
+    stats = pstats.Stats(profiler)
+    blocks = group_profile_by_block(stats, built[0])
+    top = sorted(stats.stats.items(), key=lambda item: -item[1][2])[:15]
+    return {
+        "profiled_total_s": sum(blocks.values()),
+        "sim_wall_time_s_profiled": result.metrics["sim_wall_time_s"],
+        "derivative_evaluations": result.metrics["integrator"]["derivative_evaluations"],
+        "blocks_s": blocks,
+        "top_functions": [
+            {"function": f"{os.path.basename(f[0])}:{f[1]}({f[2]})", "calls": v[1],
+             "own_s": v[2], "cumulative_s": v[3]} for f, v in top],
+    }
+
+
+# ---------------------------------------------------------------------------------------------
+# Printing.
+# ---------------------------------------------------------------------------------------------
+
+def _fmt_list(values, digits=5):
+    if values is None:
+        return "-"
+    return "[" + ", ".join(f"{v:.{digits}f}" for v in values) + "]"
+
+
+def print_run(figures, stream=sys.stdout):
+    print(f"  build time              {figures['build_time_s']:.3f} s", file=stream)
+    print(f"  simulation wall time    {figures['sim_wall_time_s']:.3f} s  for "
+          f"{figures['simulated_time_s']:g} s simulated (cpu of the whole call "
+          f"{figures['cpu_time_s']:.3f} s)", file=stream)
+    print(f"  real-time factor        {figures['real_time_factor']:.1f}", file=stream)
+    print(f"  integrator              {figures['scheme']} accuracy {figures['accuracy']:g}: "
+          f"{figures['steps']} steps, {figures['derivative_evaluations']} derivative "
+          f"evaluations", file=stream)
+    print(f"  mean_abs_error          {_fmt_list(figures['mean_abs_error'])}  (bar "
+          f"{_fmt_list(MEAN_ABS_ERROR_BAR, 4)})", file=stream)
+    print(f"  velocity rel. RMS >3 s  "
+          f"{_fmt_list(figures['velocity_rms_error_relative_after_3s'], 4)}  (bar x, y <= "
+          f"{VELOCITY_ERROR_BAR})", file=stream)
+    print(f"  meets the bar           {figures['meets_bar']}  (status {figures['status']})",
+          file=stream)
+
+
+def print_profile(profile, stream=sys.stdout):
+    total = profile["profiled_total_s"]
+    evaluations = profile["derivative_evaluations"]
+    print(f"  profiled run: {total:.2f} s under cProfile (its overhead inflates Python time); "
+          f"{evaluations} derivative evaluations", file=stream)
+    print(f"  {'block':52s} {'s':>7s} {'share':>6s} {'us/deriv.eval':>13s}", file=stream)
+    for block, seconds in profile["blocks_s"].items():
+        if seconds < 0.0005:
+            continue
+        print(f"  {block:52s} {seconds:7.3f} {100 * seconds / total:5.1f}% "
+              f"{1e6 * seconds / max(evaluations, 1):13.1f}", file=stream)
+    print("  top functions by own time:", file=stream)
+    for entry in profile["top_functions"][:10]:
+        print(f"    {entry['own_s']:7.3f} s own  {entry['cumulative_s']:7.3f} s cum  "
+              f"{entry['calls']:8d} calls  {entry['function']}", file=stream)
+
+
+def _step_label(row):
+    if row.get("error_control", True):
+        return f"{row['accuracy']:7.0e}" if row.get("accuracy") is not None else "default"
+    step = row.get("max_step_size")
+    return f"fixed {step:g}" if step is not None else "fixed"
+
+
+def print_sweep_row(row, stream=sys.stdout):
+    if row.get("status") == "timeout":
+        print(f"  {row['scheme']:15s} {_step_label(row):>10s}  timed out after "
+              f"{row['timeout_s']:.0f} s", file=stream)
+        return
+    velocity = row["velocity_rms_error_relative_after_3s"]
+    print(f"  {row['scheme']:15s} {_step_label(row):>10s} {row['sim_wall_time_s']:8.2f} "
+          f"{row['real_time_factor']:7.1f} {row['steps']:7d} {row['derivative_evaluations']:8d} "
+          f"{_fmt_list(row['mean_abs_error'], 5):>28s} "
+          f"{_fmt_list(velocity[:2] if velocity else None, 3):>15s} "
+          f"{'yes' if row['meets_bar'] else 'NO':>4s}", file=stream)
+
+
+# ---------------------------------------------------------------------------------------------
+# main
+# ---------------------------------------------------------------------------------------------
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", default="paper", help="built-in scenario or YAML file")
+    parser.add_argument("--duration", type=float, default=None,
+                        help="simulated time, s (default: the scenario's)")
+    parser.add_argument("--quick", action="store_true",
+                        help="a subset: one run, profile, memory, a 3-point sweep, no campaign")
+    parser.add_argument("--only", default=None,
+                        help=f"comma-separated sections to run, of {','.join(SECTIONS)}")
+    parser.add_argument("--repeat", type=int, default=None,
+                        help="runs of the single-run section, best wall time kept "
+                             "(default 3, --quick 1)")
+    parser.add_argument("--seeds", type=int, default=4, help="campaign: number of seeds")
+    parser.add_argument("--workers", type=int, default=2, help="campaign: worker processes")
+    parser.add_argument("--timeout", type=float, default=300.0,
+                        help="sweep: wall-time limit of one run, s")
+    parser.add_argument("--json", default=None, help="also write every figure to this file")
+    args = parser.parse_args(argv)
+
+    sections = set(SECTIONS)
+    if args.quick:
+        sections.discard("campaign")
+    if args.only:
+        sections = {s.strip() for s in args.only.split(",") if s.strip()}
+        unknown = sections - set(SECTIONS)
+        if unknown:
+            parser.error(f"unknown sections {sorted(unknown)}; choose from {SECTIONS}")
+    repeat = args.repeat if args.repeat is not None else (1 if args.quick else 3)
+    report = {"scenario": args.scenario, "cores": os.cpu_count(),
+              "machine_load_1min": os.getloadavg()[0]}
+    out = sys.stdout
+
+    import_start = time.perf_counter()
+    from auv_drake.simulation import run_scenario  # noqa: F401  (import time is excluded)
+    report["import_time_s"] = time.perf_counter() - import_start
+    base = make_scenario(args.scenario, args.duration)
+    print(f"benchmark: scenario {base.name!r}, {base.duration:g} s simulated, "
+          f"{base.simulator.integration_scheme} accuracy {base.simulator.accuracy:g}, "
+          f"{os.cpu_count()} cores, load {report['machine_load_1min']:.2f}; imports "
+          f"{report['import_time_s']:.2f} s (excluded)", file=out)
+
+    if "run" in sections:
+        runs = [timed_run(make_scenario(args.scenario, args.duration)) for _ in range(repeat)]
+        best = min(runs, key=lambda figures: figures["sim_wall_time_s"])
+        report["run"] = best
+        report["run_wall_times_s"] = [r["sim_wall_time_s"] for r in runs]
+        print(f"\n1. one run (best of {repeat}; wall times "
+              f"{', '.join(f'{w:.3f}' for w in report['run_wall_times_s'])} s)", file=out)
+        print_run(best, out)
+
+    if "profile" in sections:
+        report["profile"] = profile_run(make_scenario(args.scenario, args.duration))
+        print("\n2. time per block (cProfile, own time charged to blocks)", file=out)
+        print_profile(report["profile"], out)
+
+    if "memory" in sections:
+        figures = _fresh_process_run(
+            (args.scenario, args.duration, None, None, None, None), args.timeout)
+        report["memory"] = figures
+        print("\n3. peak memory of one run in a fresh process", file=out)
+        if figures is None:
+            print(f"  timed out after {args.timeout:.0f} s", file=out)
+        else:
+            print(f"  peak resident set size  {figures['max_rss_mb']:.0f} MB "
+                  f"(imports, build, run, log and metrics)", file=out)
+
+    if "sweep" in sections:
+        points = (QUICK_SWEEP if args.quick else
+                  [(s, a, True) for s in SWEEP_SCHEMES for a in SWEEP_ACCURACIES]
+                  + [(s, None, False) for s in FIXED_STEP_SCHEMES])
+        print("\n4. integrators and accuracies (each in a fresh process)", file=out)
+        print(f"  {'scheme':15s} {'accuracy':>10s} {'wall s':>8s} {'RTF':>7s} {'steps':>7s} "
+              f"{'evals':>8s} {'mean_abs_error [x, y, psi]':>28s} {'vel. rel x,y':>15s} "
+              f"{'bar':>4s}", file=out)
+        rows = []
+        for scheme, accuracy, error_control in points:
+            row = _fresh_process_run(
+                (args.scenario, args.duration, None, scheme, accuracy, error_control),
+                args.timeout)
+            if row is None:
+                row = {"scheme": scheme, "accuracy": accuracy, "error_control": error_control,
+                       "status": "timeout", "timeout_s": args.timeout}
+            rows.append(row)
+            print_sweep_row(row, out)
+            out.flush()
+        report["sweep"] = rows
+
+    if "campaign" in sections:
+        jobs = [(args.scenario, args.duration, seed, None, None, None)
+                for seed in range(args.seeds)]
+        context = multiprocessing.get_context("spawn")
+        start = time.perf_counter()
+        with context.Pool(args.workers) as pool:
+            results = pool.map(_run_job, jobs)
+        elapsed = time.perf_counter() - start
+        report["campaign"] = {
+            "workers": args.workers, "runs": len(jobs), "elapsed_s": elapsed,
+            "runs_per_minute": 60.0 * len(jobs) / elapsed, "results": results}
+        print(f"\n5. campaign: {len(jobs)} seeds on {args.workers} worker processes", file=out)
+        print(f"  {len(jobs)} runs in {elapsed:.1f} s (worker start-up and imports included): "
+              f"{60.0 * len(jobs) / elapsed:.1f} runs per minute", file=out)
+        for figures in results:
+            print(f"  seed {figures['seed']}: wall {figures['sim_wall_time_s']:.2f} s, "
+                  f"mean_abs_error {_fmt_list(figures['mean_abs_error'])}, meets the bar "
+                  f"{figures['meets_bar']}", file=out)
+
+    if args.json:
+        os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
+        with open(args.json, "w") as handle:
+            json.dump(report, handle, indent=2, default=str)
+            handle.write("\n")
+        print(f"\nwrote {args.json}", file=out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

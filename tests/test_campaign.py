@@ -1,0 +1,176 @@
+"""Campaigns: building the run list, one row per run with its status, the same results on local
+processes and on a Dask cluster, resuming, and the comparison outputs."""
+
+import json
+import os
+
+import pandas
+import pytest
+
+from auv_drake import campaign
+from auv_drake.campaign import (
+    TIMING_COLUMNS,
+    apply_override,
+    execute_run,
+    expand_campaign,
+    parse_assignment,
+    parse_seeds,
+    run_campaign,
+    run_key,
+    split_top_level,
+)
+from auv_drake.cli import main as cli_main
+from auv_drake.scenario import load_scenario_text, paper_scenario
+
+#: The 4-run sweep of the backend tests: 2 seeds x k in {40, 500}, 5 s each. k = 40 tracks;
+#: k = 500 blows the command past the divergence watch's 1e6 N within 0.1 s (with the paper's own
+#: observer gains k = 0.5 also diverges, at t = 4 s; with our LMI gains it takes 21 s).
+SWEEP = dict(scenarios=["paper"], seeds=[0, 1], grid={"controller.k": [40, 500]}, duration=5.0)
+
+
+def without_timing(rows):
+    return [{key: value for key, value in row.items() if key not in TIMING_COLUMNS}
+            for row in rows]
+
+
+# -- building the campaign -----------------------------------------------------------------
+
+def test_parsers():
+    assert split_top_level("1,[2, 3],4") == ["1", "[2, 3]", "4"]
+    assert parse_assignment("controller.k=20,40") == ("controller.k", [20, 40])
+    assert parse_assignment("controller.Lambda=[5,5,5],[4,4,4]") == (
+        "controller.Lambda", [[5, 5, 5], [4, 4, 4]])
+    assert parse_assignment("controller_kind=pid,lqr") == ("controller_kind", ["pid", "lqr"])
+    assert parse_seeds("0-3,7") == [0, 1, 2, 3, 7]
+    for bad in ("3-1", "x", "-2"):
+        with pytest.raises(ValueError, match="--seeds"):
+            parse_seeds(bad)
+    with pytest.raises(ValueError, match="KEY=VALUE"):
+        parse_assignment("controller.k")
+
+
+def test_overrides_check_the_key_and_the_type():
+    scenario = paper_scenario()
+    apply_override(scenario, "controller.k", 20)
+    apply_override(scenario, "faults[0].loss", 0.25)
+    apply_override(scenario, "velocity_sensor.noise_std", [0.1, 0.1, 0.0])
+    assert scenario.controller.k == 20.0 and isinstance(scenario.controller.k, float)
+    assert scenario.faults[0].loss == 0.25
+    assert scenario.velocity_sensor.noise_std == [0.1, 0.1, 0.0]
+    with pytest.raises(ValueError, match="'kk' is not a key of controller"):
+        apply_override(scenario, "controller.kk", 1)
+    with pytest.raises(ValueError, match="key 'controller.k': expected a number"):
+        apply_override(scenario, "controller.k", "fast")
+    with pytest.raises(ValueError, match=r"faults has no entry \[3\]"):
+        apply_override(scenario, "faults[3].loss", 0.1)
+
+
+def test_expansion_is_every_combination_with_unique_keys():
+    specs = expand_campaign(**SWEEP)
+    assert len(specs) == 4 and len({spec.run_id for spec in specs}) == 4
+    for spec in specs:
+        scenario = load_scenario_text(spec.yaml_text)
+        assert scenario.seed == spec.seed and scenario.duration == 5.0
+        assert scenario.controller.k == spec.overrides["controller.k"]
+        assert spec.run_id == run_key(spec.yaml_text, spec.seed)
+    assert run_key("a", 0) != run_key("a", 1) != run_key("b", 1)
+    with pytest.raises(ValueError, match="controller.k=-1.*k must be > 0"):
+        expand_campaign(["paper"], grid={"controller.k": [-1]})
+
+
+def test_a_run_that_raises_is_a_failed_row():
+    spec = expand_campaign(["paper"], duration=1.0)[0].to_dict()
+    spec["yaml_text"] = "controller_kind: nonsense\n"
+    row = execute_run(spec)
+    assert row["status"] == "failed"
+    assert "controller_kind" in row["message"] and row["mean_abs_error_x"] is None
+
+
+# -- backends, divergence, resuming ----------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def local_sweep(tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("local"))
+    return out, run_campaign(expand_campaign(**SWEEP), out, workers=2, stream=None)
+
+
+def test_local_sweep_records_one_row_per_run_with_divergence(local_sweep):
+    out, rows = local_sweep
+    assert len(rows) == 4
+    status = {(row["seed"], row["set:controller.k"]): row["status"] for row in rows}
+    assert status == {(0, 40): "ok", (1, 40): "ok", (0, 500): "diverged", (1, 500): "diverged"}
+    for row in rows:
+        if row["status"] == "diverged":
+            assert "diverged at t =" in row["message"]
+            assert row["simulated_time_s"] < 1.0
+        else:
+            assert row["simulated_time_s"] == pytest.approx(5.0)
+            assert row["mean_abs_error_x"] < 0.01
+    # One table: CSV and Parquet with the same rows, in the campaign's order.
+    csv = pandas.read_csv(os.path.join(out, "results.csv"))
+    parquet = pandas.read_parquet(os.path.join(out, "results.parquet"))
+    assert list(csv["run_id"]) == list(parquet["run_id"]) == [row["run_id"] for row in rows]
+    assert list(parquet["status"]) == [row["status"] for row in rows]
+
+
+def test_dask_cluster_gives_the_same_results_as_local_processes(local_sweep, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    _, local_rows = local_sweep
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        dask_rows = run_campaign(expand_campaign(**SWEEP), str(tmp_path),
+                                 scheduler=cluster.scheduler_address, stream=None)
+    assert without_timing(dask_rows) == without_timing(local_rows)
+
+
+def test_resume_skips_finished_runs_and_redoes_a_cut_line(local_sweep, tmp_path, monkeypatch):
+    out, rows = local_sweep
+    resumed = str(tmp_path / "resumed")
+    os.makedirs(resumed)
+    with open(os.path.join(out, "results.jsonl")) as handle:
+        lines = handle.read().splitlines()
+    # Three runs recorded, then a line cut short by an interruption.
+    with open(os.path.join(resumed, "results.jsonl"), "w") as handle:
+        handle.write("\n".join(lines[:3]) + "\n" + lines[3][:40])
+    calls = []
+
+    def counting_execute_run(spec):
+        calls.append(spec["run_id"])
+        return execute_run(spec)
+
+    monkeypatch.setattr(campaign, "execute_run", counting_execute_run)
+    again = run_campaign(expand_campaign(**SWEEP), resumed, workers=0, stream=None)
+    recorded = {json.loads(line)["run_id"] for line in lines[:3]}
+    (redone,) = calls
+    assert redone not in recorded
+    assert without_timing(again) == without_timing(rows)
+    # Nothing left: a third call simulates nothing.
+    calls.clear()
+    run_campaign(expand_campaign(**SWEEP), resumed, workers=0, stream=None)
+    assert calls == []
+
+
+# -- comparison and the command line ---------------------------------------------------------
+
+def test_compare_writes_table_markdown_and_plot(tmp_path):
+    rows, paths = campaign.compare(["paper-no-fault"], ["adaptive_rnn", "pid"], str(tmp_path),
+                                   duration=1.0, workers=0, stream=None)
+    assert [row["controller_kind"] for row in rows] == ["adaptive_rnn", "pid"]
+    assert all(os.path.getsize(path) > 0 for path in paths.values())
+    markdown = open(paths["markdown"]).read().splitlines()
+    assert len(markdown) == 4 and markdown[2].startswith("| paper-no-fault | adaptive_rnn | ok")
+    table = pandas.read_csv(paths["csv"])
+    assert list(table["controller"]) == ["adaptive_rnn", "pid"]
+    with pytest.raises(ValueError, match="'magic' is not one of"):
+        campaign.compare(["paper"], ["magic"], str(tmp_path))
+
+
+def test_cli_sweep_and_its_bad_input(tmp_path, capsys):
+    out = str(tmp_path / "cli")
+    assert cli_main(["sweep", "paper", "--seeds", "3", "--duration", "0.5", "--workers", "0",
+                     "--set", "controller.k=30", "--out", out]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["runs"] == 1 and summary["status"] == {"ok": 1}
+    assert os.path.exists(os.path.join(out, "results.parquet"))
+    assert cli_main(["sweep", "paper", "--set", "controller.nope=1", "--out", out]) == 2
+    assert "'nope' is not a key of controller" in capsys.readouterr().err
