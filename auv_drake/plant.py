@@ -396,10 +396,11 @@ def plant_state_derivatives(
 class _FloatPlantMath:
     """Eq. 1 for T = float in plain Python arithmetic (the plant's fast path).
 
-    The same expressions as :func:`plant_state_derivatives` and its helpers, written out for
-    floats: on 3-vectors numpy's per-call overhead is several times the arithmetic. M is
-    diagonal (:meth:`OdinParameters.mass_matrix`), so M^-1 is kept as its diagonal, computed
-    once with ``np.linalg.inv`` as the generic path does.
+    The same expressions as :func:`plant_state_derivatives` and its helpers,
+    written out for floats: on 3-vectors numpy's per-call overhead is several
+    times the arithmetic. M is diagonal (:meth:`OdinParameters.mass_matrix`),
+    so M^-1 is kept as its diagonal, computed once with ``np.linalg.inv`` as
+    the generic path does.
     """
 
     def __init__(self, params: OdinParameters):
@@ -409,7 +410,8 @@ class _FloatPlantMath:
         self.mass = float(params.mass)
         self.added_mass_surge = float(params.added_mass_surge)
         self.added_mass_sway = float(params.added_mass_sway)
-        self.linear_drag = [float(params.linear_drag_surge), float(params.linear_drag_sway),
+        self.linear_drag = [float(params.linear_drag_surge),
+                            float(params.linear_drag_sway),
                             float(params.linear_drag_yaw)]
         self.quadratic_drag = [float(params.quadratic_drag_surge),
                                float(params.quadratic_drag_sway),
@@ -424,21 +426,25 @@ class _FloatPlantMath:
         u_r = u - (c * Vx + s * Vy)  # nu_r = nu - J^T V_c
         v_r = v - (-s * Vx + c * Vy)
         r_r = r - Vz
-        (X1, X2, X3, X4), (Y1, Y2, Y3, Y4), (N1, N2, N3, N4) = self.thruster_rows
+        X_row, Y_row, N_row = self.thruster_rows
         t1, t2, t3, t4 = thrust
         m = self.mass
         Xud = -self.added_mass_surge
         Yvd = -self.added_mass_sway
         lin_u, lin_v, lin_r = self.linear_drag
         quad_u, quad_v, quad_r = self.quadratic_drag
-        # tau + (-C_RB(nu) nu - C_A(nu_r) nu_r - D(nu_r) nu_r)   (Eq. 1)
-        X = ((X1 * t1 + X2 * t2 + X3 * t3 + X4 * t4)
-             + ((m * v * r) - (Yvd * v_r * r_r) - (lin_u + quad_u * abs(u_r)) * u_r))
-        Y = ((Y1 * t1 + Y2 * t2 + Y3 * t3 + Y4 * t4)
-             + ((-m * u * r) - (-Xud * u_r * r_r) - (lin_v + quad_v * abs(v_r)) * v_r))
-        N = ((N1 * t1 + N2 * t2 + N3 * t3 + N4 * t4)
-             + (-(m * v * u - m * u * v) - (-Yvd * v_r * u_r + Xud * u_r * v_r)
-                - (lin_r + quad_r * abs(r_r)) * r_r))
+        # tau = B thrust
+        X = X_row[0] * t1 + X_row[1] * t2 + X_row[2] * t3 + X_row[3] * t4
+        Y = Y_row[0] * t1 + Y_row[1] * t2 + Y_row[2] * t3 + Y_row[3] * t4
+        N = N_row[0] * t1 + N_row[1] * t2 + N_row[2] * t3 + N_row[3] * t4
+        # + (-C_RB(nu) nu - C_A(nu_r) nu_r - D(nu_r) nu_r)   (Eq. 1)
+        X = X + ((m * v * r) - (Yvd * v_r * r_r)
+                 - (lin_u + quad_u * abs(u_r)) * u_r)
+        Y = Y + ((-m * u * r) - (-Xud * u_r * r_r)
+                 - (lin_v + quad_v * abs(v_r)) * v_r)
+        N = N + (-(m * v * u - m * u * v)
+                 - (-Yvd * v_r * u_r + Xud * u_r * v_r)
+                 - (lin_r + quad_r * abs(r_r)) * r_r)
         inverse_mass = self.inverse_mass
         # eta_dot = J(psi) nu; nu_dot = M^-1 (...)
         return [c * u - s * v, s * u + c * v, r,
@@ -500,9 +506,10 @@ def OdinPlant_(T):
                 thruster_matrix=[list(row) for row in params.thruster_matrix],
             )
             self._thruster_matrix = self.params.thruster_matrix_array()
-            # T = float takes a plain-Python path (same math; AutoDiffXd and Expression the
-            # scalar-generic helpers).
-            self._float_math = _FloatPlantMath(self.params) if T == float else None
+            # T = float takes a plain-Python path (same math); AutoDiffXd and
+            # Expression take the scalar-generic helpers.
+            self._float_math = (
+                _FloatPlantMath(self.params) if T == float else None)
 
             self.thrust_input_port = self.DeclareVectorInputPort("thrust", 4)
             self.current_input_port = self.DeclareVectorInputPort(
@@ -584,11 +591,13 @@ def OdinPlant_(T):
         # -- dynamics and outputs ------------------------------------------
         def DoCalcTimeDerivatives(self, context, derivatives):
             if self._float_math is not None:
-                current = (self.current_input_port.Eval(context).tolist()
-                           if self.current_input_port.HasValue(context) else (0.0, 0.0, 0.0))
-                derivatives.SetFromVector(np.array(self._float_math.state_derivatives(
-                    context.get_continuous_state_vector().CopyToVector().tolist(),
-                    self.thrust_input_port.Eval(context).tolist(), current)))
+                current = (0.0, 0.0, 0.0)
+                if self.current_input_port.HasValue(context):
+                    current = self.current_input_port.Eval(context).tolist()
+                xdot = self._float_math.state_derivatives(
+                    self._state(context).tolist(),
+                    self.thrust_input_port.Eval(context).tolist(), current)
+                derivatives.SetFromVector(np.array(xdot))
                 return
             state = self._state(context)
             thrust = self.thrust_input_port.Eval(context)
@@ -605,7 +614,8 @@ def OdinPlant_(T):
             if self._float_math is not None:
                 _, _, psi, u, v, r = self._state(context).tolist()
                 c, s = math.cos(psi), math.sin(psi)
-                output.SetFromVector(np.array([c * u - s * v, s * u + c * v, r]))
+                output.SetFromVector(
+                    np.array([c * u - s * v, s * u + c * v, r]))
                 return
             state = OdinState(self._state(context))
             with self._numpy_errstate():

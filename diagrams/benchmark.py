@@ -29,6 +29,7 @@ whether other processes were competing for the core.
 import argparse
 import copy
 import cProfile
+import importlib
 import json
 import multiprocessing
 import os
@@ -382,7 +383,7 @@ def main(argv=None) -> int:
     out = sys.stdout
 
     import_start = time.perf_counter()
-    from auv_drake.simulation import run_scenario  # noqa: F401  (import time is excluded)
+    importlib.import_module("auv_drake.simulation")  # timed here, excluded from the run
     report["import_time_s"] = time.perf_counter() - import_start
     base = make_scenario(args.scenario, args.duration)
     print(f"benchmark: scenario {base.name!r}, {base.duration:g} s simulated, "

@@ -240,3 +240,23 @@ def test_controller_sample_writes_the_control_step():
     pose = controller.GetInputPort("measured_pose").Eval(context)
     velocity = controller.GetInputPort("world_velocity_estimate").Eval(context)
     np.testing.assert_array_equal(step.network_input, np.concatenate([[pose[2]], velocity]))
+
+
+def test_max_step_slack_removes_sub_ulp_steps_without_changing_the_run(monkeypatch):
+    # With max_step_size equal to the controller period, a full step from one sample ends one
+    # ulp short of the next and the integrator used to add a ~1e-16 s step (simulation.py).
+    from auv_drake import simulation
+    from auv_drake.scenario import load_scenario
+
+    scenario = load_scenario("paper")
+    scenario.duration = 4.0
+    with_slack = simulation.run_scenario(scenario).metrics
+    monkeypatch.setattr(simulation, "MAX_STEP_SLACK", 0.0)
+    without_slack = simulation.run_scenario(scenario).metrics
+    steps = with_slack["integrator"]["steps_taken"]
+    assert steps < 0.9 * without_slack["integrator"]["steps_taken"]
+    # At most one step per controller sample plus the current's samples (0.1 s) and the
+    # error-controlled start-up.
+    assert steps <= 1.3 * scenario.duration / scenario.controller.period
+    for name in ("mean_abs_error", "velocity_rms_error_relative_after_3s"):
+        np.testing.assert_allclose(with_slack[name], without_slack[name], rtol=1e-6)
