@@ -39,6 +39,7 @@ import numpy as np
 from pydrake.systems.controllers import LinearQuadraticRegulator
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
+from auv_drake.controller import ControllerSlotPorts
 from auv_drake.faults import FaultConfig, effectiveness_loss, stuck_thrust
 from auv_drake.plant import OdinParameters, mass_matrix, rotation_matrix
 
@@ -183,7 +184,7 @@ class BaselineControllersConfig:
                 raise ValueError(f"baselines.{label}: {error}") from None
 
 
-class SampledTrackingController(LeafSystem):
+class SampledTrackingController(ControllerSlotPorts, LeafSystem):
     """Common frame of the baselines: the slot's ports, a sampled law, held outputs.
 
     Each sample N (t = N * period): read the inputs, compute ``e = etaR - eta``,
@@ -234,25 +235,6 @@ class SampledTrackingController(LeafSystem):
 
     def declare_extra_inputs(self):
         """Subclasses declare further input ports here."""
-
-    # -- port getters -------------------------------------------------------------------------
-    def get_measured_pose_input_port(self):
-        return self.measured_pose_input_port
-
-    def get_world_velocity_estimate_input_port(self):
-        return self.world_velocity_estimate_input_port
-
-    def get_reference_input_port(self):
-        return self.reference_input_port
-
-    def get_generalized_force_output_port(self):
-        return self.generalized_force_output_port
-
-    def get_unknown_dynamics_estimate_output_port(self):
-        return self.unknown_dynamics_estimate_output_port
-
-    def get_sliding_variable_output_port(self):
-        return self.sliding_variable_output_port
 
     # -- the sample ---------------------------------------------------------------------------
     def control_law(self, context, eta, eta_dot, reference, error, error_rate, integral):

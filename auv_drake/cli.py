@@ -62,14 +62,8 @@ def _cmd_run(args) -> int:
               file=sys.stderr)
         return EXIT_DIVERGED
     if meshcat is not None and not args.quiet:
-        print(f"meshcat still serving at {meshcat.web_url()}; press Ctrl-C to exit",
-              file=sys.stderr)
-        try:
-            import time
-            while True:
-                time.sleep(1.0)
-        except KeyboardInterrupt:
-            pass
+        from auv_drake.visualization import serve_until_interrupted
+        serve_until_interrupted(meshcat)
     return 0
 
 

@@ -162,7 +162,33 @@ class ControlStep:
     next_error_integral: np.ndarray
 
 
-class AdaptiveRnnController(LeafSystem):
+class ControllerSlotPorts:
+    """Getters of the controller slot's ports, shared by this controller and the baselines.
+
+    A class using it declares the port handles named below (``self.<name>_input_port`` and
+    ``self.<name>_output_port``).
+    """
+
+    def get_measured_pose_input_port(self):
+        return self.measured_pose_input_port
+
+    def get_world_velocity_estimate_input_port(self):
+        return self.world_velocity_estimate_input_port
+
+    def get_reference_input_port(self):
+        return self.reference_input_port
+
+    def get_generalized_force_output_port(self):
+        return self.generalized_force_output_port
+
+    def get_unknown_dynamics_estimate_output_port(self):
+        return self.unknown_dynamics_estimate_output_port
+
+    def get_sliding_variable_output_port(self):
+        return self.sliding_variable_output_port
+
+
+class AdaptiveRnnController(ControllerSlotPorts, LeafSystem):
     """Model-inverse sliding-surface controller with an adaptive recurrent network (Eq. 26-29).
 
     Once per ``period`` (sample N at t = N * period, N = 0, 1, ...)::
@@ -266,25 +292,6 @@ class AdaptiveRnnController(LeafSystem):
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize_held_outputs)
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=self.params.period, offset_sec=0.0, update=self._sample)
-
-    # -- port getters -------------------------------------------------------------------------
-    def get_measured_pose_input_port(self):
-        return self.measured_pose_input_port
-
-    def get_world_velocity_estimate_input_port(self):
-        return self.world_velocity_estimate_input_port
-
-    def get_reference_input_port(self):
-        return self.reference_input_port
-
-    def get_generalized_force_output_port(self):
-        return self.generalized_force_output_port
-
-    def get_unknown_dynamics_estimate_output_port(self):
-        return self.unknown_dynamics_estimate_output_port
-
-    def get_sliding_variable_output_port(self):
-        return self.sliding_variable_output_port
 
     # -- state access -------------------------------------------------------------------------
     def _group(self, context, index) -> np.ndarray:

@@ -11,27 +11,14 @@ import numbers
 
 import numpy as np
 
-from pydrake.autodiffutils import AutoDiffXd
-from pydrake.symbolic import Expression
 from pydrake.systems.framework import BasicVector_, LeafSystem_, NumericParameterIndex
 from pydrake.systems.scalar_conversion import TemplateSystem
+
+from auv_drake.scalars import numeric_time
 
 
 def _is_finite_number(value) -> bool:
     return isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
-
-
-def _time_value(context) -> float:
-    """The numeric value of the context's time for any scalar type (float, AutoDiffXd, Expression).
-
-    Random samples are indexed by time; they are not differentiated with respect to it.
-    """
-    t = context.get_time()
-    if isinstance(t, AutoDiffXd):
-        return float(t.value())
-    if isinstance(t, Expression):
-        return float(t.Evaluate())  # Raises if the time is a free symbolic variable.
-    return float(t)
 
 
 @dataclasses.dataclass
@@ -212,7 +199,7 @@ def GaussMarkovCurrent_(T):
             return int(math.floor(time / self._config.sampling_period + 1e-6))
 
         def _hold_noise_sample(self, context, discrete_state):
-            k = self.sample_index(_time_value(context))
+            k = self.sample_index(numeric_time(context))
             discrete_state.get_mutable_vector(self._noise_state_index).SetAtIndex(
                 0, T(noise_sample(self._config, k)))
 
@@ -396,7 +383,7 @@ def CurrentDirectionTurn_(T):
 
         def _calc_current(self, context, output):
             current = self.current_input_port.Eval(context)
-            delta = self._config.angle_at(_time_value(context))
+            delta = self._config.angle_at(numeric_time(context))
             c, s = math.cos(delta), math.sin(delta)
             output.SetFromVector(np.array([c * current[0] - s * current[1],
                                            s * current[0] + c * current[1],

@@ -38,8 +38,8 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Ve
 from auv_drake.allocation import ThrusterAllocation, ThrusterAllocationConfig
 from auv_drake.baselines import ComputedTorqueController, LqrController, PidController
 from auv_drake.controller import AdaptiveRnnController
-from auv_drake.current import CurrentDirectionTurn, GaussMarkovCurrent, GaussMarkovCurrentConfig
-from auv_drake.faults import FaultConfig, ThrusterFaultInjector
+from auv_drake.current import CurrentDirectionTurn, GaussMarkovCurrent
+from auv_drake.faults import ThrusterFaultInjector
 from auv_drake.observer import SlidingModeObserver
 from auv_drake.paths import make_path
 from auv_drake.plant import OdinParameters, OdinPlant

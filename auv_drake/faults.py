@@ -14,10 +14,10 @@ import numbers
 
 import numpy as np
 
-from pydrake.autodiffutils import AutoDiffXd
-from pydrake.symbolic import Expression
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
+
+from auv_drake.scalars import numeric_time
 
 #: The fault kinds ``FaultConfig.kind`` accepts.
 FAULT_KINDS = ("ramp", "step", "total", "stuck", "intermittent")
@@ -198,19 +198,6 @@ def _delivered_thrust_float(faults, t: float, commanded: np.ndarray) -> np.ndarr
                      for kept, u, stuck_value in zip(remaining, commanded, stuck)])
 
 
-def _time_value(context) -> float:
-    """The numeric value of the context's time for any scalar type (float, AutoDiffXd, Expression).
-
-    Fault schedules are functions of time; they are not differentiated with respect to it.
-    """
-    t = context.get_time()
-    if isinstance(t, AutoDiffXd):
-        return float(t.value())
-    if isinstance(t, Expression):
-        return float(t.Evaluate())  # Raises if the time is a free symbolic variable.
-    return float(t)
-
-
 @TemplateSystem.define("ThrusterFaultInjector_")
 def ThrusterFaultInjector_(T):
 
@@ -303,10 +290,10 @@ def ThrusterFaultInjector_(T):
                 output.SetFromVector(
                     _delivered_thrust_float(self._faults, context.get_time(), commanded))
                 return
-            output.SetFromVector(delivered_thrust(self._faults, _time_value(context), commanded))
+            output.SetFromVector(delivered_thrust(self._faults, numeric_time(context), commanded))
 
         def _calc_effectiveness_loss(self, context, output):
-            loss = effectiveness_loss(self._faults, _time_value(context), self._num_thrusters)
+            loss = effectiveness_loss(self._faults, numeric_time(context), self._num_thrusters)
             output.SetFromVector(np.array([T(value) for value in loss]) if T != float else loss)
 
     return Impl

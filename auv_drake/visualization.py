@@ -47,6 +47,7 @@ import dataclasses
 import math
 import os
 import sys
+import time
 from typing import Dict, List, Optional
 
 import numpy as np
@@ -168,6 +169,17 @@ def start_meshcat(port: Optional[int] = None, stream=sys.stderr) -> Meshcat:
     meshcat = Meshcat(port=port)
     print(f"meshcat: open {meshcat.web_url()} in a browser", file=stream, flush=True)
     return meshcat
+
+
+def serve_until_interrupted(meshcat: Meshcat, stream=sys.stderr) -> None:
+    """Keep the process (and so the Meshcat server) alive until Ctrl-C."""
+    print(f"meshcat still serving at {meshcat.web_url()}; press Ctrl-C to exit",
+          file=stream, flush=True)
+    try:
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        pass
 
 
 # ----------------------------------------------------------------------------------------------
@@ -1120,14 +1132,7 @@ def main(argv=None) -> int:
     meshcat = start_meshcat(args.port)
     playback_live(log_path, meshcat, rate=args.rate)
     if not args.no_wait:
-        print(f"meshcat still serving at {meshcat.web_url()}; press Ctrl-C to exit",
-              file=sys.stderr, flush=True)
-        try:
-            import time
-            while True:
-                time.sleep(1.0)
-        except KeyboardInterrupt:
-            pass
+        serve_until_interrupted(meshcat)
     return 0
 
 
