@@ -27,20 +27,20 @@ class ThrusterAllocationConfig:
     """Thrust limits of the allocation's saturation.
 
     The paper saturates the thrust (``sat(u)``, Eq. 1-5) but gives no limit. 100 N per thruster
-    is our choice (the sweep in ``diagrams/sweep_gains.py`` compares 80 N: more saturation after
-    the fault and a larger yaw error): it must be low enough that the start-up transient saturates (the figure-8 starts at
-    (0, -2) m while the vehicle starts near the origin, paper-notes §4), yet leave authority to
+    is our choice: low enough that the start-up transient saturates (the figure-8 starts at
+    (0, -2) m while the vehicle starts near the origin, paper-notes §4), with authority left to
     track the path and reject the current after the transient.
 
-    What 80 N buys with ODIN's B and the pseudo-inverse allocation: each thruster gets
-    ``0.3536 (+-X +-Y) +- 0.7022 N``, so with no yaw moment the command stays unsaturated while
-    ``|X| + |Y| <= 80 / 0.3536 = 226 N`` (pure surge or sway: 226 N; pure yaw: 114 N m). The
+    What 100 N buys with ODIN's B and the pseudo-inverse allocation: each thruster gets
+    ``0.3536 (+-X +-Y) +- 0.7022 N`` (N the yaw moment in N m), so with no yaw moment the command
+    stays unsaturated while ``|X| + |Y| <= 100 / 0.3536 = 283 N`` (pure yaw: 142 N m). The
     start-up demand is far above that (a 2 m offset through the reference model, wn = 3, asks for
-    about wn^2 * 2 m * 182 kg = 3.3 kN). But the figure-8 itself (Eq. 40) against the mean current
-    already needs up to 72 N on one thruster (``|X| + |Y|`` up to 204 N; inverse dynamics along the
-    desired path), so 80 N would leave about 10 % margin for the current's fluctuations and for
-    the Eq. 41 loss of thruster 1; at 100 N the paper scenario saturates during the start-up
-    (about 70 % of the first 5 s) and only briefly after the fault (about 3 % of the last 15 s).
+    about wn^2 * 2 m * 182 kg = 3.3 kN). The figure-8 itself (Eq. 40) against the mean current
+    needs up to 72 N on one thruster (``|X| + |Y|`` up to 204 N; inverse dynamics along the
+    desired path), which leaves margin for the current's fluctuations and for the Eq. 41 loss of
+    thruster 1. Measured on the paper scenario: saturated during about 70 % of the first 5 s and
+    about 3 % of the last 15 s; at 80 N the saturated time doubles and the yaw error grows
+    (sweep in ``diagrams/sweep_gains.py``, README).
     """
 
     # Upper thrust limit of each thruster 1..4, N (each > 0). The lower limit is its negative

@@ -112,6 +112,9 @@ def _cmd_open_loop(args) -> int:
     np.savez_compressed(os.path.join(args.out, "open_loop_log.npz"), **log)
     integrator = simulator.get_integrator()
     summary = {
+        "inputs": {"force": [float(v) for v in args.force], "duration_s": args.duration,
+                   "current": args.current, "seed": args.seed, "fault": bool(args.fault),
+                   "parameters": args.parameters},
         "final_state": [float(v) for v in log["state"][-1]],
         "integrator": {"scheme": args.integrator, "accuracy": args.accuracy,
                        "steps_taken": integrator.get_num_steps_taken(),

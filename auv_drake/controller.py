@@ -44,9 +44,9 @@ class AdaptiveRnnControllerParameters:
     Lambda: List[float] = dataclasses.field(default_factory=lambda: [5.0, 5.0, 5.0])
     # k of the virtual command (Eq. 28), 1/s. The paper says only "a positive constant"; 40 is
     # our choice from the sweep in diagrams/sweep_gains.py (README, "Unspecified parameters"):
-    # with the paper's observer gains k = 20 sits on the stability boundary of the linearised
-    # loop, larger k rejects the Eq. 41 fault's yaw coupling better, and k >= 60 winds up and
-    # diverges during the saturated start-up.
+    # with the paper scenario's LMI observer the loop is stable for k = 5..45 and k = 50 winds up
+    # in the saturated start-up and diverges (with the paper's printed observer gains: stable for
+    # k = 20..50, k = 5 and 10 diverge); within the band a larger k lowers the yaw error.
     k: float = 40.0
     # Learning rate of the output weights W (Eq. 29; Eq. 37: 0.5).
     lambda_W: float = 0.5

@@ -31,14 +31,13 @@ from auv_drake.observer_design import (
     PAPER_P_BLOCKS,
     PAPER_T2,
     observer_matrices,
+    per_axis_P,
 )
 from auv_drake.plant import OdinParameters, input_matrix_world
 
 
 def _paper_P():
-    p1, p2, p3 = PAPER_P_BLOCKS
-    P = np.block([[p1 * np.eye(3), p2 * np.eye(3)], [p2 * np.eye(3), p3 * np.eye(3)]])
-    return P.tolist()
+    return per_axis_P(*PAPER_P_BLOCKS).tolist()
 
 
 #: Default boundary-layer width w of the switching term, m. Measured on the 60 s open-loop run of

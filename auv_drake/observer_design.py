@@ -55,12 +55,17 @@ PAPER_P_BLOCKS = (0.9760, -0.6078, 1.1705)  # [[p1 I, p2 I], [p2 I, p3 I]]
 DEFAULT_SOLVERS = ("CLARABEL", "SCS")
 
 
+def per_axis_P(p1, p2, p3) -> np.ndarray:
+    """The 6x6 ``P = [[p1 I, p2 I], [p2 I, p3 I]]`` of the paper's per-axis structure (Eq. 39)."""
+    identity = np.eye(3)
+    return np.block([[p1 * identity, p2 * identity], [p2 * identity, p3 * identity]])
+
+
 def paper_gains():
     """The paper's (P, L1, L2, T2) of Eq. 38-39 as numpy arrays (6x6, 3x3, 3x3, 3x3)."""
     identity = np.eye(3)
-    p1, p2, p3 = PAPER_P_BLOCKS
-    P = np.block([[p1 * identity, p2 * identity], [p2 * identity, p3 * identity]])
-    return P, PAPER_L1 * identity, PAPER_L2 * identity, PAPER_T2 * identity
+    return (per_axis_P(*PAPER_P_BLOCKS), PAPER_L1 * identity, PAPER_L2 * identity,
+            PAPER_T2 * identity)
 
 
 class ObserverDesignError(ValueError):

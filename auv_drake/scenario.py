@@ -28,7 +28,6 @@ import os
 import typing
 from typing import Dict, List
 
-import numpy as np
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_data, yaml_load_typed
 from pydrake.systems.analysis import SimulatorConfig
 
@@ -38,6 +37,7 @@ from auv_drake.controller import AdaptiveRnnControllerParameters
 from auv_drake.current import CurrentTurningConfig, GaussMarkovCurrentConfig
 from auv_drake.faults import FaultConfig, paper_fault
 from auv_drake.observer import SlidingModeObserverParameters
+from auv_drake.observer_design import per_axis_P
 from auv_drake.paths import PathConfig
 from auv_drake.plant import OdinParameters
 from auv_drake.reference import ReferenceModelConfig
@@ -94,6 +94,24 @@ class CurrentScenarioConfig:
             self.turning.validate()
         except ValueError as error:
             raise ValueError(f"current.turning: {error}") from None
+
+
+#: Where each component config sits in a scenario file, for error messages (class -> YAML key
+#: relative to the scenario section being validated; "" means the section itself).
+_CONFIG_KEYS = {
+    "OdinParameters": "", "ThrusterAllocationConfig": "", "PathConfig": "",
+    "ReferenceModelConfig": "", "SlidingModeObserverParameters": "",
+    "AdaptiveRnnControllerParameters": "", "FaultConfig": "",
+    "GaussMarkovCurrentConfig": "gauss_markov", "CurrentTurningConfig": "turning",
+}
+
+
+def _with_yaml_keys(message: str, section: str) -> str:
+    """Rewrite ``ClassName.field`` in a component's error as the YAML key ``section.field``."""
+    for class_name, key in _CONFIG_KEYS.items():
+        prefix = f"{section}.{key}." if key else f"{section}."
+        message = message.replace(f"{class_name}.", prefix)
+    return message
 
 
 def default_simulator_config() -> SimulatorConfig:
@@ -178,8 +196,10 @@ class Scenario:
         if len(self.initial_pose) != 3 or not all(math.isfinite(v) for v in self.initial_pose):
             raise ValueError("scenario.initial_pose must be 3 finite numbers [x, y, psi], got "
                              f"{self.initial_pose}")
-        if not self.log_period > 0:
-            raise ValueError(f"scenario.log_period must be > 0, got {self.log_period}")
+        if not (self.log_period > 0 and math.isfinite(self.log_period)
+                and self.log_period < self.duration):
+            raise ValueError(f"scenario.log_period must be > 0 and below the duration "
+                             f"({self.duration} s), got {self.log_period}")
         if self.simulator.integration_scheme not in INTEGRATION_SCHEMES:
             raise ValueError(
                 f"scenario.simulator.integration_scheme {self.simulator.integration_scheme!r} "
@@ -210,12 +230,15 @@ class Scenario:
             try:
                 part.validate()
             except ValueError as error:
-                raise ValueError(f"scenario.{label}: {error}") from None
+                raise ValueError(f"scenario.{label}: {_with_yaml_keys(str(error), label)}") \
+                    from None
         for index, fault in enumerate(self.faults):
             try:
                 fault.validate()
             except ValueError as error:
-                raise ValueError(f"scenario.faults[{index}]: {error}") from None
+                label = f"faults[{index}]"
+                raise ValueError(f"scenario.{label}: {_with_yaml_keys(str(error), label)}") \
+                    from None
 
     def velocity_source(self) -> str:
         """The controller's velocity source with "auto" resolved (see VELOCITY_SOURCES)."""
@@ -255,11 +278,9 @@ def lmi_observer_parameters() -> SlidingModeObserverParameters:
     README shows the tracking error and the velocity-estimate error falling as the designed decay
     rate rises; ``paper-observer-gains`` runs the paper's gains for comparison.
     """
-    p1, p2, p3 = LMI_OBSERVER_P_BLOCKS
-    identity = np.eye(3)
-    P = np.block([[p1 * identity, p2 * identity], [p2 * identity, p3 * identity]])
     return SlidingModeObserverParameters(
-        L1=[LMI_OBSERVER_L1] * 3, L2=[LMI_OBSERVER_L2] * 3, P=P.tolist())
+        L1=[LMI_OBSERVER_L1] * 3, L2=[LMI_OBSERVER_L2] * 3,
+        P=per_axis_P(*LMI_OBSERVER_P_BLOCKS).tolist())
 
 
 def paper_scenario() -> Scenario:

@@ -275,5 +275,7 @@ def load_log(run_dir_or_file: str) -> Dict[str, np.ndarray]:
     path = run_dir_or_file
     if os.path.isdir(path):
         path = os.path.join(path, "log.npz")
+    if not os.path.isfile(path):
+        raise ValueError(f"no run log at {path!r} (expected a run folder holding log.npz)")
     with np.load(path) as data:
         return {name: data[name] for name in data.files}

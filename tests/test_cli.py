@@ -77,6 +77,11 @@ def test_run_that_diverges_exits_3_and_keeps_results(tmp_path, capsys):
     assert json.loads((out / "metrics.json").read_text())["status"] == "diverged"
 
 
+def test_plot_of_a_missing_run_folder_exits_2(tmp_path, capsys):
+    assert main(["plot", str(tmp_path / "nowhere")]) == EXIT_BAD_INPUT
+    assert "no run log" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("argv", [["run"], ["no-such-command"]])
 def test_usage_errors_exit_nonzero(argv):
     with pytest.raises(SystemExit) as error:

@@ -52,6 +52,12 @@ def test_seed_reaches_the_current_and_the_network():
     ("current: {kind: gauss_markov, gauss_markov: {sampling_period: -0.1}}\n", "sampling_period"),
     ("duration: sixty\n", "sixty"),
     ("simulator: {integration_scheme: magic}\n", "integration_scheme"),
+    ("log_period: .inf\n", "log_period"),
+    ("duration: 5.0\nlog_period: 5.0\n", "below the duration"),
+    # Errors inside a component name the YAML key, not the config class.
+    ("current: {gauss_markov: {mu: -1.0}}\n", "current.gauss_markov.mu"),
+    ("controller: {period: 0.0}\n", "controller.period"),
+    ("faults: [{thruster: 1, kind: ramp}, {thruster: 9, kind: ramp}]\n", "faults[1].thruster"),
 ])
 def test_bad_scenario_files_name_the_file_and_the_problem(tmp_path, text, fragment):
     path = tmp_path / "bad.yaml"
