@@ -87,6 +87,7 @@ def _cmd_open_loop(args) -> int:
     from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
     from auv_drake.diagram import build_open_loop
+    from auv_drake.simulation import logged_samples
     from auv_drake.faults import paper_fault
     from auv_drake.scenario import CurrentScenarioConfig, default_simulator_config
     from auv_drake.plant import OdinParameters
@@ -102,12 +103,7 @@ def _cmd_open_loop(args) -> int:
     config.accuracy = args.accuracy
     ApplySimulatorConfig(config, simulator)
     simulator.AdvanceTo(args.duration)
-    context = simulator.get_context()
-    log = {}
-    for name, logger in rig.loggers.items():
-        samples = logger.FindLog(context)
-        log[name] = samples.data().T
-        log["t"] = samples.sample_times()
+    log = logged_samples(rig.loggers, simulator.get_context())
     os.makedirs(args.out, exist_ok=True)
     np.savez_compressed(os.path.join(args.out, "open_loop_log.npz"), **log)
     integrator = simulator.get_integrator()

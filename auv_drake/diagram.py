@@ -38,7 +38,7 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Ve
 from auv_drake.allocation import ThrusterAllocation, ThrusterAllocationConfig
 from auv_drake.baselines import ComputedTorqueController, LqrController, PidController
 from auv_drake.controller import AdaptiveRnnController
-from auv_drake.current import CurrentDirectionTurn, GaussMarkovCurrent
+from auv_drake.current import ConstantCurrentConfig, CurrentDirectionTurn, make_current_source
 from auv_drake.faults import ThrusterFaultInjector
 from auv_drake.observer import SlidingModeObserver
 from auv_drake.paths import make_path
@@ -103,11 +103,11 @@ class ClosedLoop:
 def add_current(builder: DiagramBuilder, config: CurrentScenarioConfig):
     """Add the scenario's ocean current; returns the block with output port "current"."""
     if config.kind == "gauss_markov":
-        block = GaussMarkovCurrent(config.gauss_markov)
+        block = make_current_source(config.gauss_markov)
+    elif config.kind == "constant":
+        block = make_current_source(ConstantCurrentConfig(list(config.constant_velocity)))
     else:
-        velocity = (np.zeros(3) if config.kind == "none"
-                    else np.asarray(config.constant_velocity, dtype=float))
-        block = ConstantVectorSource(velocity)
+        block = make_current_source(None)
     if config.turning.enabled:
         # The source, then the turn of its direction (CurrentTurningConfig); the turn is "current".
         block.set_name("current_source")
@@ -120,10 +120,8 @@ def add_current(builder: DiagramBuilder, config: CurrentScenarioConfig):
 
 
 def current_output_port(block):
-    """The "current" output of whichever current block ``add_current`` made."""
-    if block.HasOutputPort("current"):
-        return block.GetOutputPort("current")
-    return block.get_output_port(0)
+    """The "current" output (3, world, m/s) of the block ``add_current`` made."""
+    return block.GetOutputPort("current")
 
 
 def make_controller(scenario: Scenario, controller_config=None):

@@ -128,11 +128,11 @@ class _Watch:
         return EventStatus.Succeeded()
 
 
-def collect_log(loop: ClosedLoop, root_context) -> Dict[str, np.ndarray]:
-    """The loggers' samples as arrays (rows are samples), plus ``t`` and ``thrust_limits``."""
+def logged_samples(loggers: Dict[str, object], root_context) -> Dict[str, np.ndarray]:
+    """Every logger's samples as an array (rows are samples) and their times as ``t``."""
     log = {}
     times = None
-    for name, logger in loop.loggers.items():
+    for name, logger in loggers.items():
         samples = logger.FindLog(root_context)
         data = samples.data().T.copy()
         sample_times = samples.sample_times().copy()
@@ -145,6 +145,12 @@ def collect_log(loop: ClosedLoop, root_context) -> Dict[str, np.ndarray]:
     for name in log:
         log[name] = log[name][:len(times)]
     log["t"] = times
+    return log
+
+
+def collect_log(loop: ClosedLoop, root_context) -> Dict[str, np.ndarray]:
+    """The closed loop's logged signals (``logged_samples``) plus ``thrust_limits``."""
+    log = logged_samples(loop.loggers, root_context)
     log["thrust_limits"] = np.asarray(loop.scenario.allocation.thrust_limits, dtype=float)
     return log
 
