@@ -643,6 +643,14 @@ def compare(scenarios: Sequence[str], controllers: Sequence[str], out_dir: str,
             raise ValueError(f"--controllers: {kind!r} is not one of {CONTROLLER_KINDS}")
     specs = expand_campaign(scenarios, seeds=None if seed is None else [seed],
                             grid={"controller_kind": list(controllers)}, duration=duration)
+    # The table and plot group rows by scenario name: two sources with one name would merge.
+    sources_by_name = {}
+    for spec in specs:
+        sources_by_name.setdefault(spec.scenario, set()).add(spec.source)
+    for name, sources in sources_by_name.items():
+        if len(sources) > 1:
+            raise ValueError(f"compare: {sorted(sources)} are all named {name!r}; give each "
+                             "scenario file its own `name:`")
     rows = run_campaign(specs, out_dir, workers=workers, scheduler=scheduler, stream=stream)
     order = {kind: index for index, kind in enumerate(controllers)}
     scenario_order = {spec.scenario: index for index, spec in reversed(list(enumerate(specs)))}

@@ -174,3 +174,12 @@ def test_cli_sweep_and_its_bad_input(tmp_path, capsys):
     assert os.path.exists(os.path.join(out, "results.parquet"))
     assert cli_main(["sweep", "paper", "--set", "controller.nope=1", "--out", out]) == 2
     assert "'nope' is not a key of controller" in capsys.readouterr().err
+
+
+def test_compare_rejects_two_scenarios_with_one_name(tmp_path):
+    from auv_drake.campaign import compare
+    first, second = tmp_path / "a.yaml", tmp_path / "b.yaml"
+    first.write_text("duration: 1.0\n")
+    second.write_text("duration: 1.5\n")
+    with pytest.raises(ValueError, match="give each scenario file its own"):
+        compare([str(first), str(second)], ["pid"], str(tmp_path / "out"), workers=0)
