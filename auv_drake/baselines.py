@@ -218,16 +218,7 @@ class SampledTrackingController(ControllerSlotPorts, LeafSystem):
         self.declare_extra_inputs()
 
         self.error_integral_state_index = self.DeclareDiscreteState(BasicVector(np.zeros(3)))
-        self.generalized_force_state_index = self.DeclareDiscreteState(BasicVector(np.zeros(3)))
-        self.unknown_dynamics_estimate_state_index = self.DeclareDiscreteState(
-            BasicVector(np.zeros(3)))
-        self.sliding_variable_state_index = self.DeclareDiscreteState(BasicVector(np.zeros(3)))
-        self.generalized_force_output_port = self.DeclareStateOutputPort(
-            "generalized_force", self.generalized_force_state_index)
-        self.unknown_dynamics_estimate_output_port = self.DeclareStateOutputPort(
-            "unknown_dynamics_estimate", self.unknown_dynamics_estimate_state_index)
-        self.sliding_variable_output_port = self.DeclareStateOutputPort(
-            "sliding_variable", self.sliding_variable_state_index)
+        self.declare_held_outputs()
 
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(

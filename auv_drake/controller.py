@@ -169,6 +169,15 @@ class ControllerSlotPorts:
     ``self.<name>_output_port``).
     """
 
+    def declare_held_outputs(self):
+        """Declare the slot's three outputs as held discrete state (3 each; no feedthrough):
+        ``generalized_force`` (body [N, N, N m]), ``unknown_dynamics_estimate`` (world, m/s^2) and
+        ``sliding_variable``."""
+        for name in ("generalized_force", "unknown_dynamics_estimate", "sliding_variable"):
+            index = self.DeclareDiscreteState(np.zeros(3))
+            setattr(self, f"{name}_state_index", index)
+            setattr(self, f"{name}_output_port", self.DeclareStateOutputPort(name, index))
+
     def get_measured_pose_input_port(self):
         return self.measured_pose_input_port
 
@@ -278,16 +287,7 @@ class AdaptiveRnnController(ControllerSlotPorts, LeafSystem):
         self.hidden_memory_state_index = self.DeclareDiscreteState(np.zeros(self._num_hidden))
         self.output_memory_state_index = self.DeclareDiscreteState(np.zeros(PAPER_NUM_OUTPUTS))
         self.error_integral_state_index = self.DeclareDiscreteState(np.zeros(3))
-        self.generalized_force_state_index = self.DeclareDiscreteState(np.zeros(3))
-        self.unknown_dynamics_estimate_state_index = self.DeclareDiscreteState(np.zeros(3))
-        self.sliding_variable_state_index = self.DeclareDiscreteState(np.zeros(3))
-
-        self.generalized_force_output_port = self.DeclareStateOutputPort(
-            "generalized_force", self.generalized_force_state_index)
-        self.unknown_dynamics_estimate_output_port = self.DeclareStateOutputPort(
-            "unknown_dynamics_estimate", self.unknown_dynamics_estimate_state_index)
-        self.sliding_variable_output_port = self.DeclareStateOutputPort(
-            "sliding_variable", self.sliding_variable_state_index)
+        self.declare_held_outputs()
 
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize_held_outputs)
         self.DeclarePeriodicDiscreteUpdateEvent(
