@@ -11,7 +11,16 @@ import numbers
 
 import numpy as np
 
-from pydrake.systems.framework import BasicVector_, LeafSystem_, NumericParameterIndex
+from pydrake.systems.framework import (
+    BasicVector,
+    BasicVector_,
+    Diagram,
+    DiagramBuilder,
+    LeafSystem,
+    LeafSystem_,
+    NumericParameterIndex,
+)
+from pydrake.systems.primitives import Demultiplexer, LinearSystem
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from auv_drake.scalars import numeric_time
@@ -112,6 +121,11 @@ def noise_sample(config: GaussMarkovCurrentConfig, k: int) -> float:
     return config.noise_mean + math.sqrt(config.held_sample_variance()) * standard_normal
 
 
+def noise_sample_index(config: GaussMarkovCurrentConfig, time: float) -> int:
+    """Index k of the sample held at ``time``: floor(t / h), robust to rounding at k h."""
+    return int(math.floor(time / config.sampling_period + 1e-6))
+
+
 @TemplateSystem.define("GaussMarkovCurrent_")
 def GaussMarkovCurrent_(T):
 
@@ -196,7 +210,7 @@ def GaussMarkovCurrent_(T):
 
         def sample_index(self, time: float) -> int:
             """Index k of the sample held at ``time``: floor(t / h), robust to rounding at k h."""
-            return int(math.floor(time / self._config.sampling_period + 1e-6))
+            return noise_sample_index(self._config, time)
 
         def _hold_noise_sample(self, context, discrete_state):
             k = self.sample_index(numeric_time(context))
@@ -218,6 +232,82 @@ def GaussMarkovCurrent_(T):
 
 
 GaussMarkovCurrent = GaussMarkovCurrent_[None]
+
+
+class HeldNoiseSamples(LeafSystem):
+    """The held noise samples ``w_k`` of ``GaussMarkovCurrent`` on their own (double only).
+
+    Output port ``"noise"`` (1, m/s^2): the discrete state, read by Drake's C++ state output port
+    (no Python call when a simulator evaluates it). The same events as ``GaussMarkovCurrent``: a
+    periodic discrete update every ``sampling_period`` from t = 0 and an initialization update
+    hold ``noise_sample(config, k)`` with ``k = noise_sample_index(config, t)``.
+    """
+
+    def __init__(self, config: GaussMarkovCurrentConfig):
+        super().__init__()
+        config.validate()
+        self._config = copy.deepcopy(config)
+        self._noise_state_index = self.DeclareDiscreteState(
+            BasicVector([noise_sample(config, 0)]))
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=config.sampling_period, offset_sec=0.0, update=self._hold_noise_sample)
+        self.DeclareInitializationDiscreteUpdateEvent(update=self._hold_noise_sample)
+        self.noise_output_port = self.DeclareStateOutputPort("noise", self._noise_state_index)
+
+    def _hold_noise_sample(self, context, discrete_state):
+        k = noise_sample_index(self._config, context.get_time())
+        discrete_state.get_mutable_vector(self._noise_state_index).SetAtIndex(
+            0, noise_sample(self._config, k))
+
+
+class GaussMarkovCurrentLinearSystem(Diagram):
+    """``GaussMarkovCurrent`` built from Drake's C++ ``LinearSystem``: a drop-in replacement with
+    the same output ports ("current" (3, world, m/s), "speed" (1, m/s), "noise" (1, m/s^2)), the
+    same state, the same noise samples and the same numbers (``tests/test_current.py``).
+
+    Inside: ``HeldNoiseSamples`` (the Python part, one call per sample period) drives a
+    ``LinearSystem`` with ``A = -mu``, ``B = 1`` (Eq. 36: ``V_c_dot = -mu V_c + w``) and output
+    ``[cos(beta); sin(beta); 0; 1] V_c``, split by a ``Demultiplexer`` into "current" and
+    "speed". A simulator evaluates the current at every integrator stage; here that costs no
+    Python call (the LeafSystem form costs two).
+    """
+
+    def __init__(self, config: GaussMarkovCurrentConfig):
+        super().__init__()
+        config.validate()
+        self._config = copy.deepcopy(config)
+        direction = [[math.cos(config.direction)], [math.sin(config.direction)], [0.0], [1.0]]
+        builder = DiagramBuilder()
+        self.noise_samples = builder.AddNamedSystem("noise_samples", HeldNoiseSamples(config))
+        self.linear_system = builder.AddNamedSystem("linear_system", LinearSystem(
+            A=[[-config.mu]], B=[[1.0]], C=direction, D=np.zeros((4, 1))))  # Eq. 36
+        self.linear_system.configure_default_state([config.initial_speed])
+        split = builder.AddNamedSystem("split", Demultiplexer([3, 1]))
+        builder.Connect(self.noise_samples.get_output_port(), self.linear_system.get_input_port())
+        builder.Connect(self.linear_system.get_output_port(), split.get_input_port())
+        self.current_output_port_index = builder.ExportOutput(split.get_output_port(0), "current")
+        self.speed_output_port_index = builder.ExportOutput(split.get_output_port(1), "speed")
+        self.noise_output_port_index = builder.ExportOutput(
+            self.noise_samples.get_output_port(), "noise")
+        builder.BuildInto(self)
+
+    @property
+    def config(self) -> GaussMarkovCurrentConfig:
+        """A copy of the configuration (including the seed) this block was built with."""
+        return copy.deepcopy(self._config)
+
+    def get_current_output_port(self):
+        return self.get_output_port(self.current_output_port_index)
+
+    def get_speed_output_port(self):
+        return self.get_output_port(self.speed_output_port_index)
+
+    def get_noise_output_port(self):
+        return self.get_output_port(self.noise_output_port_index)
+
+    def sample_index(self, time: float) -> int:
+        """Index k of the sample held at ``time`` (``noise_sample_index``)."""
+        return noise_sample_index(self._config, time)
 
 
 @dataclasses.dataclass
@@ -284,12 +374,14 @@ ConstantCurrent = ConstantCurrent_[None]
 
 
 def make_current_source(config: GaussMarkovCurrentConfig | ConstantCurrentConfig | None = None):
-    """Builds the current block for ``config``: a GaussMarkovCurrent, a ConstantCurrent, or
-    (``None``) the zero current. Every result has the output port ``"current"`` (3, world, m/s)."""
+    """Builds the current block for ``config``: a Gauss-Markov current (as
+    ``GaussMarkovCurrentLinearSystem``, the C++ form of ``GaussMarkovCurrent``), a
+    ConstantCurrent, or (``None``) the zero current. Every result has the output port
+    ``"current"`` (3, world, m/s)."""
     if config is None:
         return ConstantCurrent()
     if isinstance(config, GaussMarkovCurrentConfig):
-        return GaussMarkovCurrent(config)
+        return GaussMarkovCurrentLinearSystem(config)
     if isinstance(config, ConstantCurrentConfig):
         return ConstantCurrent(config.velocity_world)
     raise TypeError(

@@ -19,6 +19,7 @@ from auv_drake.current import (
     ConstantCurrentConfig,
     GaussMarkovCurrent,
     GaussMarkovCurrentConfig,
+    GaussMarkovCurrentLinearSystem,
     make_current_source,
     noise_sample,
 )
@@ -27,10 +28,10 @@ from auv_drake.current import (
 RK3 = SimulatorConfig(integration_scheme="runge_kutta3", accuracy=1e-4, max_step_size=0.1)
 
 
-def simulate_speed(config: GaussMarkovCurrentConfig, duration: float):
+def simulate_speed(config: GaussMarkovCurrentConfig, duration: float, form=GaussMarkovCurrent):
     """Simulates the current alone; returns the speed V_c and the held noise logged every h."""
     builder = DiagramBuilder()
-    current = builder.AddSystem(GaussMarkovCurrent(config))
+    current = builder.AddSystem(form(config))
     speed_log = builder.AddSystem(VectorLogSink(1, publish_period=config.sampling_period))
     noise_log = builder.AddSystem(VectorLogSink(1, publish_period=config.sampling_period))
     builder.Connect(current.get_speed_output_port(), speed_log.get_input_port())
@@ -217,8 +218,36 @@ def test_constant_current():
         ConstantCurrent([1.0, math.inf, 0.0])
 
 
+def test_linear_system_form_equals_the_leaf_system():
+    # The C++ form the diagrams use: the same samples and, bit for bit, the same trajectory.
+    config = GaussMarkovCurrentConfig(seed=4, direction=0.7, initial_speed=0.2)
+    times, speed, noise = simulate_speed(config, 30.0)
+    linear_times, linear_speed, linear_noise = simulate_speed(
+        config, 30.0, form=GaussMarkovCurrentLinearSystem)
+    np.testing.assert_array_equal(times, linear_times)
+    np.testing.assert_array_equal(noise, linear_noise)
+    np.testing.assert_array_equal(speed, linear_speed)
+    leaf, linear = GaussMarkovCurrent(config), GaussMarkovCurrentLinearSystem(config)
+    assert [linear.get_output_port(i).get_name() for i in range(linear.num_output_ports())] == [
+        leaf.get_output_port(i).get_name() for i in range(leaf.num_output_ports())]
+    assert linear.num_input_ports() == 0
+    context = linear.CreateDefaultContext()
+    np.testing.assert_array_equal(linear.get_current_output_port().Eval(context),
+                                  leaf.get_current_output_port().Eval(leaf.CreateDefaultContext()))
+    assert linear.get_noise_output_port().Eval(context)[0] == noise_sample(config, 0)
+    assert linear.config == config and linear.sample_index(12.34) == 123
+    simulator = Simulator(linear)
+    simulator.get_mutable_context().SetTime(12.34)
+    simulator.Initialize()
+    assert linear.get_noise_output_port().Eval(simulator.get_context())[0] == noise_sample(
+        config, 123)
+    with pytest.raises(ValueError, match="GaussMarkovCurrentConfig.mu must be > 0"):
+        GaussMarkovCurrentLinearSystem(dataclasses.replace(config, mu=0.0))
+
+
 def test_make_current_source():
-    assert isinstance(make_current_source(GaussMarkovCurrentConfig()), GaussMarkovCurrent)
+    assert isinstance(make_current_source(GaussMarkovCurrentConfig()),
+                      GaussMarkovCurrentLinearSystem)
     constant = make_current_source(ConstantCurrentConfig(velocity_world=[0.1, 0.0, 0.0]))
     np.testing.assert_array_equal(
         constant.get_current_output_port().Eval(constant.CreateDefaultContext()), [0.1, 0.0, 0.0])

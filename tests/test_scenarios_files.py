@@ -141,7 +141,7 @@ def test_turning_current_block_turns_the_direction_and_keeps_the_speed():
 
 
 def test_only_a_turning_current_adds_the_turn_block():
-    from auv_drake.current import CurrentDirectionTurn, GaussMarkovCurrent
+    from auv_drake.current import CurrentDirectionTurn, GaussMarkovCurrentLinearSystem
 
-    assert isinstance(build_closed_loop(paper_scenario()).current, GaussMarkovCurrent)
+    assert isinstance(build_closed_loop(paper_scenario()).current, GaussMarkovCurrentLinearSystem)
     assert isinstance(build_closed_loop(shipped("turning_current")).current, CurrentDirectionTurn)
