@@ -38,6 +38,8 @@ def _cmd_run(args) -> int:
         scenario.seed = args.seed
     if args.duration is not None:
         scenario.duration = args.duration
+    if args.blocks is not None:
+        scenario.block_implementation = args.blocks
     scenario.validate()
     out_dir = args.out or os.path.join("runs", scenario.name)
     meshcat = None
@@ -46,7 +48,8 @@ def _cmd_run(args) -> int:
         meshcat = start_meshcat(port=args.meshcat_port)
     print(f"auv-drake: running scenario {scenario.name!r} for {scenario.duration:g} s "
           f"(seed {scenario.seed}, {scenario.simulator.integration_scheme} "
-          f"accuracy {scenario.simulator.accuracy:g}) -> {out_dir}", file=sys.stderr)
+          f"accuracy {scenario.simulator.accuracy:g}, {scenario.block_implementation} blocks) "
+          f"-> {out_dir}", file=sys.stderr)
     result = run_scenario(scenario, progress_every=None if args.quiet else 5.0,
                           meshcat=meshcat, real_time_rate=args.rate if args.meshcat else 0.0)
     paths = write_run(result, out_dir, playback=not args.no_playback)
@@ -143,6 +146,9 @@ def make_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", help="output folder (default runs/NAME)")
     run.add_argument("--seed", type=int, help="override the scenario's seed")
     run.add_argument("--duration", type=float, help="override the simulated time, s")
+    run.add_argument("--blocks", choices=("symbolic", "python"),
+                     help="override the scenario's block_implementation (python: the Python "
+                          "LeafSystems themselves, e.g. to debug a block)")
     run.add_argument("--meshcat", action="store_true", help="serve a live meshcat view")
     run.add_argument("--meshcat-port", type=int, default=None)
     run.add_argument("--rate", type=float, default=1.0,

@@ -24,15 +24,19 @@ Variations a scenario selects (the paper's case uses none of them, and is wired 
 - ``position_sensor.enabled``: ``plant --pose--> PoseSensor --measured_pose-->`` observer,
   controller, hedge.
 - ``current.turning``: ``current source --> CurrentDirectionTurn --current--> plant``.
+
+Any block can be swapped for another Drake system with the same port names
+(``build_closed_loop(..., block_replacements={"observer": make_my_observer})``; see
+``CLOSED_LOOP_BLOCK_PORTS`` for the ports each slot must have).
 """
 
 from __future__ import annotations
 
 import dataclasses
-from typing import Dict, Optional
+from typing import Callable, Dict, Mapping, Optional
 
 import numpy as np
-from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder, System
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, VectorLogSink
 
 from auv_drake.allocation import ThrusterAllocation, ThrusterAllocationConfig
@@ -50,6 +54,7 @@ from auv_drake.reference import (
 )
 from auv_drake.scenario import CurrentScenarioConfig, Scenario
 from auv_drake.sensors import PoseSensor, VelocitySensor
+from auv_drake.symbolic_blocks import to_symbolic_vector_system
 
 #: Signals logged by every closed-loop run: log name -> (block attribute, output port name).
 CLOSED_LOOP_LOGGED_SIGNALS = {
@@ -69,9 +74,96 @@ CLOSED_LOOP_LOGGED_SIGNALS = {
 }
 
 
+#: The replaceable blocks of the closed loop: name -> (input ports, output ports) the wiring uses
+#: (by name). A replacement must have at least these; the sizes must match the default block's.
+#: The plant's continuous state must stay [x, y, psi, u, v, r] (initial conditions and the
+#: divergence watch read it); the controller's "unknown_dynamics" input is wired only if it has one.
+CLOSED_LOOP_BLOCK_PORTS = {
+    "plant": (("thrust", "current"), ("state", "pose", "world_velocity")),
+    "current": ((), ("current",)),
+    "faults": (("commanded_thrust",), ("delivered_thrust", "effectiveness_loss")),
+    "allocation": (("generalized_force",), ("thrust_command", "unallocated_force")),
+    "path": ((), ("desired",)),
+    "reference": (("desired", "hedge_acceleration"), ("reference",)),
+    "hedge": (("pose", "unallocated_force"), ("hedge_acceleration",)),
+    "observer": (("measured_pose", "thrust_command", "unknown_dynamics_estimate"),
+                 ("world_velocity_estimate",)),
+    "controller": (("measured_pose", "world_velocity_estimate", "reference"),
+                   ("generalized_force", "unknown_dynamics_estimate", "sliding_variable")),
+}
+
+
+def check_block_replacements(block_replacements: Optional[Mapping[str, Callable]]) -> None:
+    """Raises ValueError if a key is not a block of ``CLOSED_LOOP_BLOCK_PORTS`` or a value is
+    not callable (checked before anything is built)."""
+    for name, replace in (block_replacements or {}).items():
+        if name not in CLOSED_LOOP_BLOCK_PORTS:
+            raise ValueError(f"block_replacements: {name!r} is not a block of the closed loop "
+                             f"(one of {', '.join(CLOSED_LOOP_BLOCK_PORTS)})")
+        if not callable(replace):
+            raise ValueError(f"block_replacements[{name!r}] must be a callable taking the default "
+                             f"block and returning a system, got {type(replace).__name__}")
+
+
+def _replace_block(name: str, default, block_replacements):
+    """``default``, or what ``block_replacements[name](default)`` returns, after checking that it
+    is a Drake system with the ports of ``CLOSED_LOOP_BLOCK_PORTS[name]``."""
+    if not block_replacements or name not in block_replacements:
+        return default
+    block = block_replacements[name](default)
+    if not isinstance(block, System):
+        raise ValueError(f"block_replacements[{name!r}] returned {type(block).__name__}, not a "
+                         f"Drake system")
+    inputs, outputs = CLOSED_LOOP_BLOCK_PORTS[name]
+    for kind, names, has_port, count, get_port in (
+            ("input", inputs, block.HasInputPort, block.num_input_ports, block.get_input_port),
+            ("output", outputs, block.HasOutputPort, block.num_output_ports,
+             block.get_output_port)):
+        for port_name in names:
+            if not has_port(port_name):
+                present = [get_port(i).get_name() for i in range(count())]
+                raise ValueError(f"block_replacements[{name!r}] returned a system without the "
+                                 f"{kind} port {port_name!r} (it has {present})")
+    return block
+
+
+#: Blocks whose equations depend on time (traced with a symbolic time).
+_TIME_DEPENDENT_BLOCKS = ("path", "faults")
+
+
+def symbolic_block_replacements(scenario: Scenario) -> Dict[str, Callable]:
+    """The ``block_replacements`` of ``scenario.block_implementation == "symbolic"``: the plant,
+    observer, hedge, allocation, path and fault injector traced into Drake's C++
+    ``SymbolicVectorSystem`` (``auv_drake.symbolic_blocks``), each with only the outputs the
+    closed loop reads, the fault injector with its switching-time events.
+
+    The observer stays a Python block if its initial estimate is not zero (a traced block
+    starts at zero). The current and reference model are C++ LinearSystems already; the
+    controller and sensors are sampled (discrete state) and stay Python.
+    """
+    def traced(name, extra_outputs=()):
+        output_names = list(CLOSED_LOOP_BLOCK_PORTS[name][1]) + list(extra_outputs)
+
+        def trace(block):
+            timed_events = block.step_boundaries() if name == "faults" else ()
+            return to_symbolic_vector_system(
+                block, time_dependent=name in _TIME_DEPENDENT_BLOCKS,
+                output_names=output_names, timed_events=timed_events)
+        return trace
+
+    plant_extra = ("unknown_dynamics",) if scenario.controller_kind == "computed_torque" else ()
+    replacements = {"plant": traced("plant", plant_extra)}
+    for name in ("hedge", "allocation", "path", "faults"):
+        replacements[name] = traced(name)
+    if not any(scenario.observer.initial_estimate):
+        replacements["observer"] = traced("observer")
+    return replacements
+
+
 @dataclasses.dataclass
 class ClosedLoop:
-    """The built diagram and handles on each block and logger."""
+    """The built diagram and handles on each block and logger (a block's type is the default's
+    below unless ``build_closed_loop`` was given a replacement for it)."""
 
     diagram: Diagram
     scenario: Scenario
@@ -96,18 +188,24 @@ class ClosedLoop:
         pose = np.asarray(self.scenario.initial_pose, dtype=float)
         plant_context = self.plant.GetMyMutableContextFromRoot(root_context)
         plant_context.SetContinuousState(np.concatenate([pose, np.zeros(3)]))
-        self.reference.set_initial_pose(
-            self.reference.GetMyMutableContextFromRoot(root_context), pose)
+        if hasattr(self.reference, "set_initial_pose"):  # a replacement keeps its own default
+            self.reference.set_initial_pose(
+                self.reference.GetMyMutableContextFromRoot(root_context), pose)
 
 
-def add_current(builder: DiagramBuilder, config: CurrentScenarioConfig):
-    """Add the scenario's ocean current; returns the block with output port "current"."""
+def add_current(builder: DiagramBuilder, config: CurrentScenarioConfig, replace=None):
+    """Add the scenario's ocean current; returns the block with output port "current".
+
+    ``replace``: called with the current source, returns the system to add in its place (the turn
+    of ``config.turning``, if enabled, then applies to the replacement's current)."""
     if config.kind == "gauss_markov":
         block = make_current_source(config.gauss_markov)
     elif config.kind == "constant":
         block = make_current_source(ConstantCurrentConfig(list(config.constant_velocity)))
     else:
         block = make_current_source(None)
+    if replace is not None:
+        block = replace(block)
     if config.turning.enabled:
         # The source, then the turn of its direction (CurrentTurningConfig); the turn is "current".
         block.set_name("current_source")
@@ -146,28 +244,43 @@ def make_controller(scenario: Scenario, controller_config=None):
     raise ValueError(f"scenario.controller_kind {kind!r} is not a known controller")
 
 
-def build_closed_loop(scenario: Scenario, meshcat=None) -> ClosedLoop:
+def build_closed_loop(scenario: Scenario, meshcat=None,
+                      block_replacements: Optional[Mapping[str, Callable]] = None) -> ClosedLoop:
     """Build the paper's closed loop for ``scenario``; loggers on every signal of the log format.
 
     ``meshcat``: a ``pydrake.geometry.Meshcat`` to draw the vehicle live, or None (no SceneGraph,
     no server: analysis and campaigns pay nothing for visualisation).
+    ``block_replacements``: block name -> callable taking the default block (built from the
+    scenario) and returning the Drake system to use instead, with the ports of
+    ``CLOSED_LOOP_BLOCK_PORTS`` (e.g. a wrapped, traced or rewritten block). Checked before
+    anything is built; a replacement without a needed port raises ValueError naming it.
     """
     scenario.validate()
+    check_block_replacements(block_replacements)
+    if scenario.block_implementation == "symbolic":
+        block_replacements = {**symbolic_block_replacements(scenario),
+                              **(block_replacements or {})}
     current_config, controller_config = scenario.seeded_components()
     vehicle = scenario.vehicle
     builder = DiagramBuilder()
 
-    plant = builder.AddNamedSystem("plant", OdinPlant(vehicle))
-    current = add_current(builder, current_config)
-    faults = builder.AddNamedSystem("faults", ThrusterFaultInjector(list(scenario.faults)))
-    allocation = builder.AddNamedSystem(
-        "allocation", ThrusterAllocation(vehicle, scenario.allocation))
-    path = builder.AddNamedSystem("path", make_path(scenario.path))
-    reference = builder.AddNamedSystem("reference", make_reference_model_linear_system(
+    def add(name, default):
+        block = _replace_block(name, default, block_replacements)
+        block.set_name(name)
+        return builder.AddSystem(block)
+
+    plant = add("plant", OdinPlant(vehicle))
+    current = add_current(builder, current_config, replace=(
+        (lambda source: _replace_block("current", source, block_replacements))
+        if block_replacements and "current" in block_replacements else None))
+    faults = add("faults", ThrusterFaultInjector(list(scenario.faults)))
+    allocation = add("allocation", ThrusterAllocation(vehicle, scenario.allocation))
+    path = add("path", make_path(scenario.path))
+    reference = add("reference", make_reference_model_linear_system(
         scenario.reference, initial_pose=scenario.initial_pose))
-    hedge = builder.AddNamedSystem("hedge", HedgeAcceleration(vehicle))
-    observer = builder.AddNamedSystem("observer", SlidingModeObserver(vehicle, scenario.observer))
-    controller = builder.AddNamedSystem("controller", make_controller(scenario, controller_config))
+    hedge = add("hedge", HedgeAcceleration(vehicle))
+    observer = add("observer", SlidingModeObserver(vehicle, scenario.observer))
+    controller = add("controller", make_controller(scenario, controller_config))
 
     connect = builder.Connect
     # Pose readers get the plant's pose, or the pose sensor's sample when the scenario has one.

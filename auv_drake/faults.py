@@ -14,6 +14,7 @@ import numbers
 
 import numpy as np
 
+from pydrake.symbolic import Expression, exp, floor, if_then_else, logical_and
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
@@ -181,6 +182,58 @@ def delivered_thrust(faults, t: float, commanded) -> np.ndarray:
                      for k, u, is_stuck, stuck_value in zip(loss, commanded, stuck, stuck_values)])
 
 
+def _symbolic_is_active(fault: FaultConfig, t: Expression):
+    """``fault.is_active`` for a symbolic time: a Formula in t."""
+    started = t >= fault.start_time
+    return started if math.isinf(fault.end_time) else logical_and(started, t < fault.end_time)
+
+
+def symbolic_loss_at(fault: FaultConfig, t: Expression) -> Expression:
+    """``fault.loss_at(t)`` for a symbolic time t: the same schedule as an Expression in t
+    (``if_then_else`` for the onset and clearance; the intermittent phase as
+    ``elapsed - period floor(elapsed / period)``)."""
+    elapsed = t - fault.start_time
+    if fault.kind == "ramp":
+        value = (Expression(fault.loss) if fault.time_constant == 0.0
+                 else fault.loss * (1.0 - exp(-elapsed / fault.time_constant)))  # Eq. 41
+    elif fault.kind == "step":
+        value = Expression(fault.loss)
+    elif fault.kind in ("total", "stuck"):
+        value = Expression(1.0)
+    else:  # intermittent
+        phase = elapsed - fault.period * floor(elapsed / fault.period)
+        value = if_then_else(phase < fault.duty * fault.period, Expression(fault.loss),
+                             Expression(0.0))
+    return if_then_else(_symbolic_is_active(fault, t), value, Expression(0.0))
+
+
+def symbolic_effectiveness_loss(faults, t: Expression, num_thrusters: int = 4) -> np.ndarray:
+    """``effectiveness_loss`` for a symbolic time t (object array of Expressions in t)."""
+    remaining = [Expression(1.0)] * num_thrusters
+    for fault in faults:
+        remaining[fault.thruster - 1] = remaining[fault.thruster - 1] * (
+            1.0 - symbolic_loss_at(fault, t))
+    return np.array([1.0 - kept for kept in remaining])
+
+
+def symbolic_delivered_thrust(faults, t: Expression, commanded) -> np.ndarray:
+    """``delivered_thrust`` for a symbolic time t: ``(1 - k_ii(t)) u_i``, a stuck thruster's
+    value while its fault is active (the one listed last winning, as ``stuck_thrust``)."""
+    loss = symbolic_effectiveness_loss(faults, t, len(commanded))
+    delivered = [(1.0 - k) * u for k, u in zip(loss, commanded)]
+    for fault in faults:
+        if fault.kind == "stuck":
+            i = fault.thruster - 1
+            delivered[i] = if_then_else(_symbolic_is_active(fault, t),
+                                        Expression(fault.stuck_value), delivered[i])
+    return np.array(delivered)
+
+
+def _is_free_time(t) -> bool:
+    """Whether a context time is a symbolic expression with variables (a traced time)."""
+    return isinstance(t, Expression) and not t.GetVariables().empty()
+
+
 def _delivered_thrust_float(faults, t: float, commanded: np.ndarray) -> np.ndarray:
     """``delivered_thrust`` for a float array of commands, in plain Python (the injector's fast
     path for T = float): the same arithmetic, without numpy's per-call overhead on 4-vectors.
@@ -225,7 +278,9 @@ def ThrusterFaultInjector_(T):
 
         Scalar-convertible. The schedule K(t) is evaluated at the numeric value of time: its
         derivative with respect to time is not propagated (a Linearize differentiates with respect
-        to state and input, and delivered thrust is linear in the input).
+        to state and input, and delivered thrust is linear in the input). For T = Expression with
+        a free symbolic time (a traced block, ``auv_drake.symbolic_blocks``) both outputs are
+        Expressions in t (``symbolic_delivered_thrust``).
         """
 
         def _construct(self, faults=(), num_thrusters: int = 4,
@@ -254,14 +309,15 @@ def ThrusterFaultInjector_(T):
                 "effectiveness_loss", num_thrusters, self._calc_effectiveness_loss,
                 prerequisites_of_calc={self.time_ticket()})
 
-            if self._isolate_switching_times:
-                # No-op timed events: a simulator ends a step on each, so an error-controlled
-                # integrator never steps across a jump of K(t).
-                for offset, period in sorted(set(
-                        schedule for fault in self._faults
-                        for schedule in switching_time_schedules(fault))):
-                    self.DeclarePeriodicPublishEvent(
-                        period_sec=period, offset_sec=offset, publish=self._mark_switching_time)
+            # No-op timed events: a simulator ends a step on each, so an error-controlled
+            # integrator never steps across a jump of K(t).
+            self._step_boundaries = sorted(set(
+                schedule for fault in self._faults
+                for schedule in switching_time_schedules(fault))) \
+                if self._isolate_switching_times else []
+            for offset, period in self._step_boundaries:
+                self.DeclarePeriodicPublishEvent(
+                    period_sec=period, offset_sec=offset, publish=self._mark_switching_time)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other._faults, other._num_thrusters,
@@ -271,6 +327,10 @@ def ThrusterFaultInjector_(T):
         def faults(self) -> list[FaultConfig]:
             """A copy of the fault list."""
             return copy.deepcopy(self._faults)
+
+        def step_boundaries(self) -> list[tuple[float, float]]:
+            """The ``(offset, period)`` schedules of the switching-time events declared here."""
+            return list(self._step_boundaries)
 
         def get_commanded_thrust_input_port(self):
             return self.commanded_thrust_input_port
@@ -290,9 +350,17 @@ def ThrusterFaultInjector_(T):
                 output.SetFromVector(
                     _delivered_thrust_float(self._faults, context.get_time(), commanded))
                 return
+            if _is_free_time(context.get_time()):  # traced (auv_drake.symbolic_blocks)
+                output.SetFromVector(symbolic_delivered_thrust(
+                    self._faults, context.get_time(), commanded))
+                return
             output.SetFromVector(delivered_thrust(self._faults, numeric_time(context), commanded))
 
         def _calc_effectiveness_loss(self, context, output):
+            if _is_free_time(context.get_time()):
+                output.SetFromVector(symbolic_effectiveness_loss(
+                    self._faults, context.get_time(), self._num_thrusters))
+                return
             loss = effectiveness_loss(self._faults, numeric_time(context), self._num_thrusters)
             output.SetFromVector(np.array([T(value) for value in loss]) if T != float else loss)
 

@@ -51,6 +51,9 @@ CONTROLLER_KINDS = ("adaptive_rnn", "rnn_measured_velocity", "pid", "computed_to
 #: Where the controller's velocity input comes from (``Scenario.controller_velocity_source``).
 VELOCITY_SOURCES = ("auto", "observer", "sensor", "true")
 
+#: How the continuous-time blocks run (``Scenario.block_implementation``).
+BLOCK_IMPLEMENTATIONS = ("symbolic", "python")
+
 #: The velocity source "auto" resolves to, per controller kind.
 DEFAULT_VELOCITY_SOURCE = {
     "adaptive_rnn": "observer",          # the paper: velocity never measured
@@ -183,6 +186,12 @@ class Scenario:
     simulator: SimulatorConfig = dataclasses.field(default_factory=default_simulator_config)
     # Period of the signal loggers, s; metrics and figures are computed on these samples.
     log_period: float = 0.01
+    # How the continuous-time blocks run: "symbolic" traces the plant, observer, hedge,
+    # allocation, path and fault injector (their scalar-generic Python equations) into Drake's C++
+    # SymbolicVectorSystem (auv_drake.symbolic_blocks; ~1.4x faster, the same numbers to ~1e-15);
+    # "python" runs the Python LeafSystems themselves (for stepping through a block in a
+    # debugger, or profiling it).
+    block_implementation: str = "symbolic"
 
     def validate(self):
         """Raise ValueError naming the first impossible value."""
@@ -210,6 +219,9 @@ class Scenario:
         if not self.simulator.accuracy > 0:
             raise ValueError(f"scenario.simulator.accuracy must be > 0, got "
                              f"{self.simulator.accuracy}")
+        if self.block_implementation not in BLOCK_IMPLEMENTATIONS:
+            raise ValueError(f"scenario.block_implementation must be one of "
+                             f"{BLOCK_IMPLEMENTATIONS}, got {self.block_implementation!r}")
         if self.controller_kind not in CONTROLLER_KINDS:
             raise ValueError(f"scenario.controller_kind must be one of {CONTROLLER_KINDS}, "
                              f"got {self.controller_kind!r}")

@@ -157,16 +157,16 @@ def collect_log(loop: ClosedLoop, root_context) -> Dict[str, np.ndarray]:
 
 def run_scenario(scenario: Scenario, progress_every: Optional[float] = None, stream=sys.stderr,
                  limits: DivergenceLimits = None, meshcat=None,
-                 real_time_rate: float = 0.0) -> RunResult:
+                 real_time_rate: float = 0.0, block_replacements=None) -> RunResult:
     """Simulate ``scenario`` and return its log, metrics and status (never raises on divergence).
 
     ``progress_every``: print a progress line every so many simulated seconds (None: silent).
     ``meshcat``: draw live in this Meshcat; ``real_time_rate``: pace the run (0: as fast as
-    possible).
+    possible). ``block_replacements``: swapped blocks, as ``build_closed_loop`` takes them.
     """
     limits = limits or DivergenceLimits()
     build_start = time.perf_counter()
-    loop = build_closed_loop(scenario, meshcat=meshcat)
+    loop = build_closed_loop(scenario, meshcat=meshcat, block_replacements=block_replacements)
     simulator = Simulator(loop.diagram)
     config = copy.copy(scenario.simulator)
     config.target_realtime_rate = real_time_rate

@@ -13,13 +13,22 @@ Prints, for the scenario (60 s for the paper's):
    accuracies (1e-3, 1e-4, 1e-5), and fixed-step explicit_euler, runge_kutta2, runge_kutta3 at
    the scenario's max_step_size, each with its tracking errors, so that speed is never bought
    with accuracy (each in a fresh process, with a wall-time limit);
-5. campaign throughput: runs per minute over several seeds with a pool of worker processes.
+5. campaign throughput: runs per minute over several seeds with a pool of worker processes;
+6. the floor of this stack: the run with a controller that reads its inputs and computes nothing
+   (the same events, every other block as in the run), error-controlled and fixed-step, beside
+   the 0.6 s that a real-time factor of 100 needs.
+
+Sections 1, 4, 5 and 6 run the scenario's ``block_implementation`` ("symbolic" for the built-in
+scenarios: the continuous-time blocks traced into Drake's C++ SymbolicVectorSystem); section 1
+also runs "python" (``--blocks`` chooses). Section 2 profiles the "python" blocks, whose time it
+can charge block by block (a traced block is C++ and shows up as "Drake C++").
 
 Usage::
 
     python diagrams/benchmark.py                 # everything (several minutes)
     python diagrams/benchmark.py --quick         # one run, profile, memory, a small sweep
     python diagrams/benchmark.py --only run,profile --repeat 5
+    python diagrams/benchmark.py --only floor
     python diagrams/benchmark.py --json out/benchmark.json
 
 Timings depend on the machine and its load; the CPU time printed beside each wall time shows
@@ -51,7 +60,9 @@ FIXED_STEP_SCHEMES = ("explicit_euler", "runge_kutta2", "runge_kutta3")
 #: (scheme, accuracy, error control) of --quick.
 QUICK_SWEEP = (("runge_kutta3", 1e-3, True), ("runge_kutta3", 1e-4, True),
                ("runge_kutta5", 1e-4, True), ("explicit_euler", None, False))
-SECTIONS = ("run", "profile", "memory", "sweep", "campaign")
+SECTIONS = ("run", "profile", "memory", "sweep", "campaign", "floor")
+#: Wall time of the 60 s paper run at a real-time factor of 100 (issue 7's target).
+TARGET_WALL_TIME_S = 0.6
 
 
 # ---------------------------------------------------------------------------------------------
@@ -59,10 +70,12 @@ SECTIONS = ("run", "profile", "memory", "sweep", "campaign")
 # ---------------------------------------------------------------------------------------------
 
 def make_scenario(name, duration=None, seed=None, scheme=None, accuracy=None,
-                  error_control=None):
+                  error_control=None, blocks=None):
     from auv_drake.scenario import load_scenario
 
     scenario = load_scenario(name)
+    if blocks is not None:
+        scenario.block_implementation = blocks
     if duration is not None:
         scenario.duration = float(duration)
     if seed is not None:
@@ -89,12 +102,12 @@ def meets_bar(metrics) -> bool:
             and all(value <= VELOCITY_ERROR_BAR for value in velocity[:2]))
 
 
-def timed_run(scenario) -> dict:
+def timed_run(scenario, block_replacements=None) -> dict:
     """Run ``scenario`` once with ``run_scenario``; the figures of one run as a flat dict."""
     from auv_drake.simulation import run_scenario
 
     cpu_start = time.process_time()
-    result = run_scenario(scenario)
+    result = run_scenario(scenario, block_replacements=block_replacements)
     cpu_time = time.process_time() - cpu_start
     metrics = result.metrics
     integrator = metrics["integrator"]
@@ -104,6 +117,7 @@ def timed_run(scenario) -> dict:
         "scheme": integrator["scheme"],
         "accuracy": integrator["accuracy"],
         "error_control": bool(scenario.simulator.use_error_control),
+        "block_implementation": scenario.block_implementation,
         "max_step_size": float(scenario.simulator.max_step_size),
         "status": result.status,
         "message": result.message,
@@ -128,9 +142,38 @@ def max_rss_mb() -> float:
 
 
 def _run_job(job):
-    """Worker entry point: (scenario, duration, seed, scheme, accuracy, error control) ->
-    timed_run dict."""
+    """Worker entry point: (scenario, duration, seed, scheme, accuracy, error control[, blocks])
+    -> timed_run dict."""
     return timed_run(make_scenario(*job))
+
+
+def null_controller(default_controller):
+    """A controller-slot block that computes nothing: each period it reads its three inputs (so
+    every block upstream is evaluated as for the real controller) and holds zero outputs. Built
+    from ``default_controller``'s period; a ``block_replacements`` entry for the floor section."""
+    import numpy as np
+    from pydrake.systems.framework import LeafSystem
+
+    from auv_drake.controller import ControllerSlotPorts
+
+    class NullController(ControllerSlotPorts, LeafSystem):
+        def __init__(self, period):
+            LeafSystem.__init__(self)
+            self.measured_pose_input_port = self.DeclareVectorInputPort("measured_pose", 3)
+            self.world_velocity_estimate_input_port = self.DeclareVectorInputPort(
+                "world_velocity_estimate", 3)
+            self.reference_input_port = self.DeclareVectorInputPort("reference", 9)
+            self.declare_held_outputs()
+            self.DeclarePeriodicDiscreteUpdateEvent(period_sec=period, offset_sec=0.0,
+                                                    update=self._sample)
+
+        def _sample(self, context, discrete_state):
+            for port in (self.measured_pose_input_port, self.world_velocity_estimate_input_port,
+                         self.reference_input_port):
+                port.Eval(context)
+            discrete_state.set_value(self.generalized_force_state_index, np.zeros(3))
+
+    return NullController(default_controller.params.period)
 
 
 def _fresh_process_run(job, timeout):
@@ -292,6 +335,7 @@ def _fmt_list(values, digits=5):
 
 
 def print_run(figures, stream=sys.stdout):
+    print(f"  blocks                  {figures['block_implementation']}", file=stream)
     print(f"  build time              {figures['build_time_s']:.3f} s", file=stream)
     print(f"  simulation wall time    {figures['sim_wall_time_s']:.3f} s  for "
           f"{figures['simulated_time_s']:g} s simulated (cpu of the whole call "
@@ -366,6 +410,9 @@ def main(argv=None) -> int:
     parser.add_argument("--workers", type=int, default=2, help="campaign: worker processes")
     parser.add_argument("--timeout", type=float, default=300.0,
                         help="sweep: wall-time limit of one run, s")
+    parser.add_argument("--blocks", choices=("both", "symbolic", "python"), default="both",
+                        help="section 1: the block implementations to run (default both; the "
+                             "other sections run the scenario's)")
     parser.add_argument("--json", default=None, help="also write every figure to this file")
     args = parser.parse_args(argv)
 
@@ -392,17 +439,24 @@ def main(argv=None) -> int:
           f"{report['import_time_s']:.2f} s (excluded)", file=out)
 
     if "run" in sections:
-        runs = [timed_run(make_scenario(args.scenario, args.duration)) for _ in range(repeat)]
-        best = min(runs, key=lambda figures: figures["sim_wall_time_s"])
-        report["run"] = best
-        report["run_wall_times_s"] = [r["sim_wall_time_s"] for r in runs]
-        print(f"\n1. one run (best of {repeat}; wall times "
-              f"{', '.join(f'{w:.3f}' for w in report['run_wall_times_s'])} s)", file=out)
-        print_run(best, out)
+        implementations = (("symbolic", "python") if args.blocks == "both" else (args.blocks,))
+        report["run"] = {}
+        for number, blocks in enumerate(implementations):
+            runs = [timed_run(make_scenario(args.scenario, args.duration, blocks=blocks))
+                    for _ in range(repeat)]
+            best = min(runs, key=lambda figures: figures["sim_wall_time_s"])
+            best["wall_times_s"] = [r["sim_wall_time_s"] for r in runs]
+            report["run"][blocks] = best
+            print(f"\n1{'ab'[number] if len(implementations) > 1 else ''}. one run, "
+                  f"{blocks} blocks (best of {repeat}; wall times "
+                  f"{', '.join(f'{w:.3f}' for w in best['wall_times_s'])} s)", file=out)
+            print_run(best, out)
 
     if "profile" in sections:
-        report["profile"] = profile_run(make_scenario(args.scenario, args.duration))
-        print("\n2. time per block (cProfile, own time charged to blocks)", file=out)
+        report["profile"] = profile_run(
+            make_scenario(args.scenario, args.duration, blocks="python"))
+        print("\n2. time per block, python blocks (cProfile, own time charged to blocks)",
+              file=out)
         print_profile(report["profile"], out)
 
     if "memory" in sections:
@@ -455,6 +509,28 @@ def main(argv=None) -> int:
             print(f"  seed {figures['seed']}: wall {figures['sim_wall_time_s']:.2f} s, "
                   f"mean_abs_error {_fmt_list(figures['mean_abs_error'])}, meets the bar "
                   f"{figures['meets_bar']}", file=out)
+
+    if "floor" in sections:
+        print(f"\n6. the floor: a controller that computes nothing (target for RTF 100: "
+              f"{TARGET_WALL_TIME_S} s)", file=out)
+        print(f"  {'variant':58s} {'wall s':>7s} {'RTF':>6s} {'steps':>6s} {'evals':>6s}",
+              file=out)
+        report["floor"] = []
+        for label, scheme, error_control, replace in (
+                ("as built (real controller)", None, None, None),
+                ("controller computes nothing", None, None, null_controller),
+                ("controller computes nothing, fixed-step explicit Euler", "explicit_euler",
+                 False, null_controller)):
+            scenario = make_scenario(args.scenario, args.duration, scheme=scheme,
+                                     error_control=error_control)
+            replacements = {"controller": replace} if replace else None
+            runs = [timed_run(scenario, block_replacements=replacements) for _ in range(repeat)]
+            best = min(runs, key=lambda figures: figures["sim_wall_time_s"])
+            best["variant"] = label
+            report["floor"].append(best)
+            print(f"  {label + ', ' + best['block_implementation'] + ' blocks':58s} "
+                  f"{best['sim_wall_time_s']:7.3f} {best['real_time_factor']:6.1f} "
+                  f"{best['steps']:6d} {best['derivative_evaluations']:6d}", file=out)
 
     if args.json:
         os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)

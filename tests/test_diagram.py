@@ -10,9 +10,12 @@ from auv_drake.plant import OdinParameters
 from auv_drake.scenario import CurrentScenarioConfig, paper_scenario
 
 
-@pytest.fixture(scope="module")
-def loop():
-    return build_closed_loop(paper_scenario())
+@pytest.fixture(scope="module", params=["symbolic", "python"])
+def loop(request):
+    # Both block implementations (Scenario.block_implementation) must wire the same loop.
+    scenario = paper_scenario()
+    scenario.block_implementation = request.param
+    return build_closed_loop(scenario)
 
 
 def _feedthrough(system, input_name, output_name):

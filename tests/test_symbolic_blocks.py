@@ -1,0 +1,228 @@
+"""Blocks traced into Drake's C++ SymbolicVectorSystem (auv_drake.symbolic_blocks): the same
+derivatives and outputs as the Python blocks, the same closed-loop run, the checks that refuse
+what cannot be traced, and the block-replacement hook of build_closed_loop."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from auv_drake.allocation import ThrusterAllocation, ThrusterAllocationConfig
+from auv_drake.current import ConstantCurrent
+from auv_drake.diagram import build_closed_loop, symbolic_block_replacements
+from auv_drake.faults import FaultConfig, ThrusterFaultInjector
+from auv_drake.observer import SlidingModeObserver
+from auv_drake.paths import CirclePathConfig, PathConfig, make_path
+from auv_drake.plant import OdinParameters, OdinPlant
+from auv_drake.reference import HedgeAcceleration
+from auv_drake.scenario import paper_scenario
+from auv_drake.simulation import run_scenario
+from auv_drake.symbolic_blocks import SymbolicBlock, to_symbolic_vector_system, trace_block
+
+VEHICLE = OdinParameters()
+#: Faults of every kind, overlapping on thruster 1 (the combination rule is traced too).
+MIXED_FAULTS = [
+    FaultConfig(thruster=1, kind="ramp", start_time=2.0, loss=0.5, time_constant=4.0),
+    FaultConfig(thruster=1, kind="step", start_time=5.0, end_time=8.0, loss=0.2),
+    FaultConfig(thruster=2, kind="intermittent", start_time=1.0, period=2.0, duty=0.3, loss=0.4),
+    FaultConfig(thruster=3, kind="stuck", start_time=3.0, end_time=7.0, stuck_value=7.5),
+    FaultConfig(thruster=4, kind="total", start_time=6.0),
+]
+
+
+def _evaluate(system, time, state, inputs):
+    """(derivatives or None, {output name: value}) of ``system`` at one point."""
+    context = system.CreateDefaultContext()
+    context.SetTime(time)
+    if context.num_continuous_states() and state is not None:
+        context.SetContinuousState(state)
+    for i, value in enumerate(inputs):
+        system.get_input_port(i).FixValue(context, value)
+    derivatives = (system.EvalTimeDerivatives(context).CopyToVector()
+                   if state is not None else None)
+    outputs = {system.get_output_port(i).get_name(): system.get_output_port(i).Eval(context)
+               for i in range(system.num_output_ports())}
+    return derivatives, outputs
+
+
+BLOCKS = {
+    "plant": (lambda: OdinPlant(VEHICLE), False, 6, [4, 3]),
+    "observer": (lambda: SlidingModeObserver(VEHICLE, paper_scenario().observer), False, 6,
+                 [3, 4, 3]),
+    "hedge": (lambda: HedgeAcceleration(VEHICLE), False, 0, [3, 3]),
+    "allocation": (lambda: ThrusterAllocation(VEHICLE, ThrusterAllocationConfig()), False, 0,
+                   [3]),
+    "figure_eight": (lambda: make_path(PathConfig()), True, 0, []),
+    "circle": (lambda: make_path(PathConfig(kind="circle", circle=CirclePathConfig(
+        heading_mode="tangent"))), True, 0, []),
+    "faults": (lambda: ThrusterFaultInjector(MIXED_FAULTS), True, 0, [4]),
+}
+
+
+@pytest.mark.parametrize("name", BLOCKS)
+def test_traced_block_computes_what_the_python_block_computes(name):
+    make, time_dependent, num_states, input_sizes = BLOCKS[name]
+    block = make()
+    traced = to_symbolic_vector_system(block, time_dependent=time_dependent)
+    assert isinstance(traced, SymbolicBlock)
+    assert [traced.get_input_port(i).get_name() for i in range(traced.num_input_ports())] == [
+        block.get_input_port(i).get_name() for i in range(block.num_input_ports())]
+    rng = np.random.default_rng(7)
+    for _ in range(40):
+        # Inputs large enough to saturate the allocation (+-100 N) some of the time.
+        inputs = [rng.normal(scale=60.0, size=size) for size in input_sizes]
+        time = rng.uniform(0.0, 12.0) if time_dependent else 0.0
+        state = rng.normal(size=num_states) if num_states else None
+        expected_derivatives, expected = _evaluate(block, time, state, inputs)
+        derivatives, outputs = _evaluate(traced, time, state, inputs)
+        if num_states:
+            np.testing.assert_allclose(derivatives, expected_derivatives, rtol=1e-12,
+                                       atol=1e-12)
+        for port_name, value in expected.items():
+            np.testing.assert_allclose(outputs[port_name], value, rtol=1e-12, atol=1e-12,
+                                       err_msg=f"{name}.{port_name} at t = {time}")
+
+
+def test_stateless_block_carries_one_constant_placeholder_state():
+    traced = to_symbolic_vector_system(HedgeAcceleration(VEHICLE))
+    context = traced.CreateDefaultContext()
+    assert context.num_continuous_states() == 1
+    traced.get_input_port(0).FixValue(context, [0.0, 0.0, 1.0])
+    traced.get_input_port(1).FixValue(context, [10.0, 0.0, 0.0])
+    np.testing.assert_array_equal(traced.EvalTimeDerivatives(context).CopyToVector(), [0.0])
+    # Feedthrough is found from the expressions: the hedge is algebraic in both inputs.
+    assert traced.HasDirectFeedthrough(0, 0) and traced.HasDirectFeedthrough(1, 0)
+    closed_loop_plant = to_symbolic_vector_system(
+        OdinPlant(VEHICLE), output_names=["state", "pose", "world_velocity"])
+    assert not any(closed_loop_plant.HasDirectFeedthrough(i, j) for i in range(2)
+                   for j in range(3))
+    # Per block, not per port pair: unknown_dynamics reads the current, so Drake sees every input
+    # feed every output (conservative: it can only report an algebraic loop, never change a value).
+    full_plant = to_symbolic_vector_system(OdinPlant(VEHICLE))
+    assert full_plant.HasDirectFeedthrough(0, 0)
+
+
+def test_output_subset_and_refusals():
+    traced = trace_block(OdinPlant(VEHICLE), output_names=["pose"])
+    assert traced.output_names == ["pose"] and len(traced.dynamics) == 6
+    with pytest.raises(ValueError, match="no output port 'posture'"):
+        trace_block(OdinPlant(VEHICLE), output_names=["posture"])
+    from auv_drake.diagram import make_controller
+    with pytest.raises(ValueError, match="discrete or abstract state"):
+        trace_block(make_controller(paper_scenario()))
+    params = dataclasses.replace(paper_scenario().observer, initial_estimate=[0.1] + [0.0] * 5)
+    with pytest.raises(ValueError, match="default continuous state .* is not zero"):
+        trace_block(SlidingModeObserver(VEHICLE, params))
+
+
+def _step_end_times(faults_block):
+    """Times at which an RK3 simulation of a plant driven through ``faults_block`` ends steps."""
+    builder = DiagramBuilder()
+    thrust = builder.AddSystem(ConstantVectorSource([20.0, -20.0, -20.0, 20.0]))
+    faults = builder.AddSystem(faults_block)
+    plant = builder.AddSystem(OdinPlant(VEHICLE))
+    builder.Connect(thrust.get_output_port(), faults.get_input_port(0))
+    builder.Connect(faults.GetOutputPort("delivered_thrust"), plant.get_input_port(0))
+    simulator = Simulator(builder.Build())
+    ApplySimulatorConfig(SimulatorConfig(integration_scheme="runge_kutta3", accuracy=1e-3,
+                                         max_step_size=1.0), simulator)
+    times = []
+    simulator.set_monitor(lambda context: times.append(context.get_time()))
+    simulator.AdvanceTo(4.0)
+    return times
+
+
+def test_fault_switching_times_still_end_steps():
+    faults = [FaultConfig(thruster=1, kind="step", start_time=2.3456, loss=0.5)]
+    block = ThrusterFaultInjector(faults)
+    assert block.step_boundaries() == [(2.3456, 1e9)]
+    with_events = to_symbolic_vector_system(block, time_dependent=True,
+                                            timed_events=block.step_boundaries())
+    assert any(abs(t - 2.3456) < 1e-12 for t in _step_end_times(with_events))
+    assert any(abs(t - 2.3456) < 1e-12 for t in _step_end_times(ThrusterFaultInjector(faults)))
+    without = to_symbolic_vector_system(block, time_dependent=True)
+    assert not any(abs(t - 2.3456) < 1e-12 for t in _step_end_times(without))
+
+
+def test_closed_loop_run_is_the_same_with_either_implementation():
+    runs = {}
+    for implementation in ("symbolic", "python"):
+        scenario = paper_scenario()
+        scenario.duration = 25.0  # through the fault's onset at 20 s
+        scenario.block_implementation = implementation
+        runs[implementation] = run_scenario(scenario)
+    symbolic, python = runs["symbolic"], runs["python"]
+    assert symbolic.status == python.status == "ok"
+    assert (symbolic.metrics["integrator"]["steps_taken"]
+            == python.metrics["integrator"]["steps_taken"])
+    for name in ("state", "world_velocity_estimate", "generalized_force", "delivered_thrust",
+                 "reference", "desired"):
+        # The two evaluate the same expressions in another order: rounding differences only
+        # (measured over 60 s: 8e-14 m in the state, 2e-10 N in forces of up to 1.2e4 N).
+        scale = np.abs(python.log[name]).max()
+        np.testing.assert_allclose(symbolic.log[name], python.log[name], rtol=0,
+                                   atol=1e-11 * scale, err_msg=name)
+    np.testing.assert_allclose(symbolic.metrics["mean_abs_error"],
+                               python.metrics["mean_abs_error"], rtol=1e-9)
+
+
+def test_symbolic_replacements_follow_the_scenario():
+    scenario = paper_scenario()
+    assert set(symbolic_block_replacements(scenario)) == {
+        "plant", "observer", "hedge", "allocation", "path", "faults"}
+    loop = build_closed_loop(scenario)
+    assert isinstance(loop.plant, SymbolicBlock) and isinstance(loop.faults, SymbolicBlock)
+    assert not loop.plant.HasOutputPort("unknown_dynamics")  # not read: not traced
+    scenario.controller_kind = "computed_torque"
+    assert build_closed_loop(scenario).plant.HasOutputPort("unknown_dynamics")
+    scenario = paper_scenario()
+    scenario.observer.initial_estimate = [0.05, 0.05, 0.01, 0.0, 0.0, 0.0]
+    assert "observer" not in symbolic_block_replacements(scenario)
+    assert isinstance(build_closed_loop(scenario).observer, SlidingModeObserver)
+    scenario.block_implementation = "python"
+    loop = build_closed_loop(scenario)
+    assert isinstance(loop.plant, OdinPlant) and isinstance(loop.faults, ThrusterFaultInjector)
+
+
+def test_block_replacements_swap_a_block():
+    scenario = paper_scenario()
+    seen = {}
+
+    def slower_observer(default):
+        seen["default"] = default
+        params = dataclasses.replace(scenario.observer, L1=[5.0] * 3, L2=[6.0] * 3)
+        return SlidingModeObserver(scenario.vehicle, params)
+
+    loop = build_closed_loop(scenario, block_replacements={"observer": slower_observer})
+    # A caller's replacement wins over the symbolic one; it is given the default block.
+    assert isinstance(seen["default"], SlidingModeObserver)
+    assert isinstance(loop.observer, SlidingModeObserver)
+    assert loop.observer.params.L1 == [5.0] * 3
+    assert loop.observer.get_name() == "observer"
+    still_water = build_closed_loop(
+        scenario, block_replacements={"current": lambda default: ConstantCurrent([0.2, 0, 0])})
+    context = still_water.diagram.CreateDefaultContext()
+    np.testing.assert_array_equal(still_water.current.GetOutputPort("current").Eval(
+        still_water.current.GetMyContextFromRoot(context)), [0.2, 0.0, 0.0])
+
+
+@pytest.mark.parametrize("replacements, message", [
+    ({"observr": lambda block: block}, "'observr' is not a block of the closed loop"),
+    ({"plant": 3}, r"block_replacements\['plant'\] must be a callable"),
+    ({"plant": lambda block: "a plant"}, r"returned str, not a Drake system"),
+    ({"hedge": lambda block: OdinPlant(VEHICLE)},
+     r"block_replacements\['hedge'\] returned a system without the input port 'pose'"),
+])
+def test_bad_block_replacements_name_the_problem(replacements, message):
+    with pytest.raises(ValueError, match=message):
+        build_closed_loop(paper_scenario(), block_replacements=replacements)
+
+
+def test_bad_block_implementation_names_the_key():
+    scenario = paper_scenario()
+    scenario.block_implementation = "cuda"
+    with pytest.raises(ValueError, match="scenario.block_implementation must be one of"):
+        scenario.validate()
