@@ -184,6 +184,11 @@ class BaselineControllersConfig:
                 raise ValueError(f"baselines.{label}: {error}") from None
 
 
+def sliding_surface(error, error_rate, integral, Lam):
+    """The paper's sliding surface s = e_dot + 2 Lam e + Lam^2 int e (Eq. 26), elementwise."""
+    return error_rate + 2.0 * Lam * error + Lam**2 * integral  # Eq. 26
+
+
 class SampledTrackingController(ControllerSlotPorts, LeafSystem):
     """Common frame of the baselines: the slot's ports, a sampled law, held outputs.
 
@@ -240,8 +245,7 @@ class SampledTrackingController(ControllerSlotPorts, LeafSystem):
         integral = context.get_discrete_state(self.error_integral_state_index).CopyToVector()
         error = reference[0:3] - eta
         error_rate = reference[3:6] - eta_dot
-        Lam = self._surface_lambda
-        s = error_rate + 2.0 * Lam * error + Lam**2 * integral  # Eq. 26
+        s = sliding_surface(error, error_rate, integral, self._surface_lambda)
         tau, F_hat = self.control_law(context, eta, eta_dot, reference, error, error_rate,
                                       integral)
         next_integral = np.clip(integral + self.period * error,
@@ -365,7 +369,7 @@ class ComputedTorqueController(SampledTrackingController):
     def control_law(self, context, eta, eta_dot, reference, error, error_rate, integral):
         F = self.unknown_dynamics_input_port.Eval(context)
         Lam = self._Lambda
-        s = error_rate + 2.0 * Lam * error + Lam**2 * integral  # Eq. 26
+        s = sliding_surface(error, error_rate, integral, Lam)
         command = reference[6:9] + Lam**2 * error + 2.0 * Lam * error_rate + self.params.k * s
         tau_needed = self._mass_matrix @ (rotation_matrix(eta[2]).T @ (command - F))
         return self.commanded_force(context.get_time(), tau_needed), F

@@ -90,7 +90,7 @@ def _cmd_open_loop(args) -> int:
     from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
     from auv_drake.diagram import build_open_loop
-    from auv_drake.simulation import logged_samples
+    from auv_drake.logs import logged_samples
     from auv_drake.faults import paper_fault
     from auv_drake.scenario import CurrentScenarioConfig, default_simulator_config
     from auv_drake.plant import OdinParameters

@@ -24,6 +24,7 @@ from pydrake.systems.primitives import Demultiplexer, LinearSystem
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from auv_drake.scalars import numeric_time
+from auv_drake.seeding import sample_index, seeded_generator
 
 
 def _is_finite_number(value) -> bool:
@@ -116,14 +117,13 @@ def noise_sample(config: GaussMarkovCurrentConfig, k: int) -> float:
     context is reset) and the trajectory is the same bit for bit.
     """
     k = int(k)
-    entropy = np.random.SeedSequence([config.seed, int(k < 0), abs(k)])
-    standard_normal = float(np.random.Generator(np.random.PCG64(entropy)).standard_normal())
+    standard_normal = float(seeded_generator(config.seed, int(k < 0), abs(k)).standard_normal())
     return config.noise_mean + math.sqrt(config.held_sample_variance()) * standard_normal
 
 
 def noise_sample_index(config: GaussMarkovCurrentConfig, time: float) -> int:
     """Index k of the sample held at ``time``: floor(t / h), robust to rounding at k h."""
-    return int(math.floor(time / config.sampling_period + 1e-6))
+    return sample_index(time, config.sampling_period)
 
 
 @TemplateSystem.define("GaussMarkovCurrent_")

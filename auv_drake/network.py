@@ -279,11 +279,18 @@ def apply_update(weights: RecurrentNetworkWeights, rates: RecurrentNetworkWeight
     )
 
 
+def weight_shapes(num_inputs: int = PAPER_NUM_INPUTS, num_hidden: int = PAPER_NUM_HIDDEN,
+                  num_outputs: int = PAPER_NUM_OUTPUTS) -> list:
+    """Shapes of W, alpha, beta, gamma, Psi_hat: the order of :func:`weights_to_vector`."""
+    return [(num_outputs, num_hidden), (num_hidden, num_inputs), (num_hidden,),
+            (num_hidden, num_outputs), (num_outputs,)]
+
+
 def weight_vector_size(num_inputs: int = PAPER_NUM_INPUTS, num_hidden: int = PAPER_NUM_HIDDEN,
                        num_outputs: int = PAPER_NUM_OUTPUTS) -> int:
     """Length of :func:`weights_to_vector` (69 for the paper's 4-6-3 network)."""
-    return (num_outputs * num_hidden + num_hidden * num_inputs + num_hidden
-            + num_hidden * num_outputs + num_outputs)
+    return sum(int(np.prod(shape))
+               for shape in weight_shapes(num_inputs, num_hidden, num_outputs))
 
 
 def weights_to_vector(weights: RecurrentNetworkWeights) -> np.ndarray:
@@ -302,8 +309,7 @@ def weights_from_vector(vector, num_inputs: int = PAPER_NUM_INPUTS,
         raise ValueError(
             f"weights_from_vector: a {num_inputs}-{num_hidden}-{num_outputs} network has {size} "
             f"weights, got a vector of {vector.shape[0]}")
-    shapes = [(num_outputs, num_hidden), (num_hidden, num_inputs), (num_hidden,),
-              (num_hidden, num_outputs), (num_outputs,)]
+    shapes = weight_shapes(num_inputs, num_hidden, num_outputs)
     parts = []
     start = 0
     for shape in shapes:
@@ -330,11 +336,9 @@ class FlatRecurrentNetwork:
         self.size = weight_vector_size(num_inputs, num_hidden, num_outputs)
         self.gains = gains
         self.lambda_Psi = _vector(gains.lambda_Psi, num_outputs, "AdaptationGains.lambda_Psi")
-        shapes = [(num_outputs, num_hidden), (num_hidden, num_inputs), (num_hidden,),
-                  (num_hidden, num_outputs), (num_outputs,)]
         self._slices = []
         start = 0
-        for shape in shapes:
+        for shape in weight_shapes(num_inputs, num_hidden, num_outputs):
             count = int(np.prod(shape))
             self._slices.append((start, start + count, shape))
             start += count

@@ -25,6 +25,7 @@ from pydrake.symbolic import Expression, if_then_else
 from pydrake.systems.framework import BasicVector_, ContinuousStateIndex, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from auv_drake.logs import logged_samples
 from auv_drake.observer_design import (
     PAPER_L1,
     PAPER_L2,
@@ -541,8 +542,5 @@ def simulate_observer_open_loop(duration=60.0, initial_pose=(0.05, 0.05, 0.01),
     result = {"integration_scheme": integration_scheme, "accuracy": accuracy,
               "steps": integrator.get_num_steps_taken(),
               "derivative_evaluations": integrator.get_num_derivative_evaluations()}
-    for name, logger in loggers.items():
-        log = logger.FindLog(context)
-        result[name] = log.data().T.copy()
-        result["t"] = log.sample_times().copy()
+    result.update(logged_samples(loggers, context))
     return result

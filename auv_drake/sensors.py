@@ -32,6 +32,8 @@ from typing import List
 import numpy as np
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
+from auv_drake.seeding import sample_index, seeded_generator
+
 #: SeedSequence stream numbers, so each random signal of a scenario has its own stream.
 POSITION_SENSOR_STREAM = 101
 VELOCITY_SENSOR_STREAM = 102
@@ -60,20 +62,14 @@ def _check_vector(name, values, minimum=None):
 
 def standard_normal_sample(seed: int, stream: int, k: int, size: int = 3) -> np.ndarray:
     """``size`` standard normal numbers for sample ``k`` of ``stream``: a pure function of
-    (seed, stream, k) through its own PCG64 generator (SeedSequence entropy [seed, stream, k])."""
-    entropy = np.random.SeedSequence([int(seed), int(stream), int(k)])
-    return np.random.Generator(np.random.PCG64(entropy)).standard_normal(size)
+    (seed, stream, k) through its own PCG64 generator (``seeding.seeded_generator``, entropy
+    [seed, stream, k])."""
+    return seeded_generator(seed, stream, k).standard_normal(size)
 
 
 def uniform_sample(seed: int, stream: int, k: int) -> float:
     """One uniform number in [0, 1) for sample ``k`` of ``stream`` (same scheme as above)."""
-    entropy = np.random.SeedSequence([int(seed), int(stream), int(k)])
-    return float(np.random.Generator(np.random.PCG64(entropy)).random())
-
-
-def sample_index(time: float, period: float) -> int:
-    """Index k of the sample taken at ``time`` = k * period, robust to rounding."""
-    return int(math.floor(time / period + 1e-6))
+    return float(seeded_generator(seed, stream, k).random())
 
 
 @dataclasses.dataclass

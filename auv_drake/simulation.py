@@ -32,6 +32,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import EventStatus
 
 from auv_drake.diagram import ClosedLoop, build_closed_loop
+from auv_drake.logs import logged_samples
 from auv_drake.metrics import tracking_metrics
 from auv_drake.scenario import Scenario
 
@@ -126,26 +127,6 @@ class _Watch:
             while self.next_progress <= t:
                 self.next_progress += self.progress_every
         return EventStatus.Succeeded()
-
-
-def logged_samples(loggers: Dict[str, object], root_context) -> Dict[str, np.ndarray]:
-    """Every logger's samples as an array (rows are samples) and their times as ``t``."""
-    log = {}
-    times = None
-    for name, logger in loggers.items():
-        samples = logger.FindLog(root_context)
-        data = samples.data().T.copy()
-        sample_times = samples.sample_times().copy()
-        if times is None:
-            times = sample_times
-        # Loggers publish together, but a run stopped mid-step may leave one a sample short.
-        count = min(len(times), len(sample_times))
-        times = times[:count]
-        log[name] = data
-    for name in log:
-        log[name] = log[name][:len(times)]
-    log["t"] = times
-    return log
 
 
 def collect_log(loop: ClosedLoop, root_context) -> Dict[str, np.ndarray]:

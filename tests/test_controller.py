@@ -12,7 +12,6 @@ from pydrake.systems.primitives import ConstantVectorSource, MatrixGain
 
 from auv_drake.controller import AdaptiveRnnController, AdaptiveRnnControllerParameters
 from auv_drake.network import (
-    RecurrentNetworkWeights,
     apply_update,
     forward,
     initial_weights,
