@@ -9,10 +9,14 @@ the block's port names (a ``Multiplexer`` in front, a ``Demultiplexer`` behind),
 evaluates the block in C++ without calling Python. It drops in through
 ``build_closed_loop(..., block_replacements={"observer": to_symbolic_vector_system})``.
 
-What it buys (``python diagrams/benchmark.py --only floor``, README "Performance"): Drake
-evaluates an Expression by walking its tree with a variable lookup per leaf, so a traced block
-costs ~2.5-4 us per evaluation against ~3.5-7 us for its Python form. It is an experiment and a
-measuring tool, not the default: the whole paper run gains ~15 %.
+``Scenario.block_implementation = "symbolic"`` (the default) has ``diagram.build_closed_loop``
+trace the plant, observer, hedge, allocation, path and fault injector this way.
+
+What it buys (``python diagrams/benchmark.py --only run``, README "Performance"): Drake evaluates
+an Expression by walking its tree with a variable lookup per leaf, so a traced block costs
+~2.5-4 us per evaluation against ~3.5-7 us for its Python form; with every continuous-time block
+traced no derivative evaluation enters Python, and the 60 s paper run takes 1.12 s instead of
+1.56 s, with the same numbers to rounding.
 
 Limits, checked:
 - Vector ports only; no discrete or abstract state (the current's held noise, the sampled

@@ -513,7 +513,7 @@ def main(argv=None) -> int:
     if "floor" in sections:
         print(f"\n6. the floor: a controller that computes nothing (target for RTF 100: "
               f"{TARGET_WALL_TIME_S} s)", file=out)
-        print(f"  {'variant':58s} {'wall s':>7s} {'RTF':>6s} {'steps':>6s} {'evals':>6s}",
+        print(f"  {'variant':72s} {'wall s':>7s} {'RTF':>6s} {'steps':>6s} {'evals':>6s}",
               file=out)
         report["floor"] = []
         for label, scheme, error_control, replace in (
@@ -528,7 +528,7 @@ def main(argv=None) -> int:
             best = min(runs, key=lambda figures: figures["sim_wall_time_s"])
             best["variant"] = label
             report["floor"].append(best)
-            print(f"  {label + ', ' + best['block_implementation'] + ' blocks':58s} "
+            print(f"  {label + ', ' + best['block_implementation'] + ' blocks':72s} "
                   f"{best['sim_wall_time_s']:7.3f} {best['real_time_factor']:6.1f} "
                   f"{best['steps']:6d} {best['derivative_evaluations']:6d}", file=out)
 

@@ -1,0 +1,42 @@
+"""The benchmark script runs and reports what it says (figures only; no timing is asserted)."""
+
+import importlib.util
+import json
+import os
+
+import pytest
+
+BENCHMARK = os.path.join(os.path.dirname(__file__), "..", "diagrams", "benchmark.py")
+
+
+@pytest.fixture(scope="module")
+def benchmark():
+    spec = importlib.util.spec_from_file_location("benchmark", BENCHMARK)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_run_and_floor_sections(benchmark, tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    assert benchmark.main(["--only", "run,floor", "--duration", "2", "--repeat", "1",
+                           "--json", str(out)]) == 0
+    report = json.loads(out.read_text())
+    assert set(report["run"]) == {"symbolic", "python"}
+    symbolic, python = report["run"]["symbolic"], report["run"]["python"]
+    assert symbolic["block_implementation"] == "symbolic"
+    assert python["block_implementation"] == "python"
+    # The same run either way: same steps, errors equal to rounding.
+    assert symbolic["steps"] == python["steps"]
+    assert symbolic["mean_abs_error"] == pytest.approx(python["mean_abs_error"], rel=1e-9)
+    floor = report["floor"]
+    assert [row["variant"] for row in floor] == [
+        "as built (real controller)", "controller computes nothing",
+        "controller computes nothing, fixed-step explicit Euler"]
+    # The do-nothing controller holds zero force: the vehicle does not track.
+    assert floor[1]["steps"] == floor[0]["steps"]
+    assert floor[1]["mean_abs_error"][0] > 10 * floor[0]["mean_abs_error"][0]
+    assert floor[2]["derivative_evaluations"] == floor[2]["steps"]
+    printed = capsys.readouterr().out
+    assert "the floor: a controller that computes nothing" in printed
+    assert "1a. one run, symbolic blocks" in printed and "1b. one run, python blocks" in printed
