@@ -16,7 +16,9 @@ Results are written as they come: one JSON line per finished run in ``results.js
 record a resumed campaign reads), and ``results.csv`` / ``results.parquet`` rewritten after each
 run (atomically). A diverged run (``status: diverged``) or a run that raised (``status:
 failed``) is a row with its reason in ``message``, never the end of the campaign. Interrupted,
-the same command resumes: runs whose ``run_id`` is in ``results.jsonl`` are skipped.
+the same command resumes: runs whose ``run_id`` is in ``results.jsonl`` with this code's
+``code_version`` (a hash of the package's source and Drake's version) are skipped; a run recorded
+by other code is run again (its old row stays in ``results.jsonl``).
 
 ``auv-drake sweep`` and ``auv-drake compare`` are the command-line faces (:func:`add_commands`).
 """
@@ -24,7 +26,9 @@ the same command resumes: runs whose ``run_id`` is in ``results.jsonl`` are skip
 import argparse
 import copy
 import dataclasses
+import functools
 import hashlib
+import importlib.metadata
 import itertools
 import json
 import math
@@ -75,6 +79,25 @@ class RunSpec:
 
 
 # -- building a campaign ---------------------------------------------------------------------
+
+@functools.lru_cache(maxsize=None)
+def code_version() -> str:
+    """What produced a row: the first 12 hex digits of sha256 over every ``auv_drake/*.py``
+    source (by name) and the installed Drake version. Recorded in each row; a resumed campaign
+    reruns the runs another code version recorded."""
+    package_dir = os.path.dirname(os.path.abspath(__file__))
+    digest = hashlib.sha256()
+    for name in sorted(os.listdir(package_dir)):
+        if name.endswith(".py"):
+            with open(os.path.join(package_dir, name), "rb") as handle:
+                digest.update(name.encode() + b"\0" + handle.read() + b"\0")
+    try:
+        drake = importlib.metadata.version("drake")
+    except importlib.metadata.PackageNotFoundError:
+        drake = "unknown"
+    digest.update(f"drake={drake}".encode())
+    return digest.hexdigest()[:12]
+
 
 def run_key(yaml_text: str, seed: int) -> str:
     """The run's key: the first 16 hex digits of sha256(seed, scenario YAML)."""
@@ -293,6 +316,7 @@ def execute_run(spec: dict) -> dict:
         row = metrics_row(spec, "failed", f"{type(error).__name__}: {error}{where}", {})
     row["run_wall_time_s"] = time.perf_counter() - start
     row["worker"] = f"{os.uname().nodename}:{os.getpid()}"
+    row["code_version"] = code_version()
     return row
 
 
@@ -325,9 +349,12 @@ class ResultStore:
                     continue  # A damaged line: that run is redone.
                 self.rows[row["run_id"]] = row
 
-    def done(self, run_id: str, retry_failed: bool = False) -> bool:
+    def done(self, run_id: str, retry_failed: bool = False, version: Optional[str] = None) -> bool:
+        """Whether ``run_id`` is recorded (by code ``version``, if given; not as "failed" if
+        ``retry_failed``)."""
         row = self.rows.get(run_id)
-        return row is not None and not (retry_failed and row["status"] == "failed")
+        return (row is not None and not (retry_failed and row["status"] == "failed")
+                and (version is None or row.get("code_version") == version))
 
     def add(self, row: dict, order: Sequence[str] = ()) -> None:
         """Record one finished run (flushed to disk before returning) and rewrite the tables."""
@@ -455,7 +482,13 @@ def run_campaign(specs: Sequence[RunSpec], out_dir: str, workers: int = 2,
     Raises CampaignInterrupted on Ctrl-C after recording what had finished.
     """
     store = ResultStore(out_dir)
-    todo = [spec for spec in specs if not store.done(spec.run_id, retry_failed)]
+    version = code_version()
+    todo = [spec for spec in specs if not store.done(spec.run_id, retry_failed, version)]
+    stale = [spec for spec in todo if store.done(spec.run_id, retry_failed)]
+    if stale and stream is not None:
+        print(f"campaign: {len(stale)} recorded runs came from other code (code_version "
+              f"{store.rows[stale[0].run_id].get('code_version')}; now {version}) and run again",
+              file=stream, flush=True)
     progress = _Progress(len(todo), len(specs) - len(todo), stream)
 
     order = [spec.run_id for spec in specs]
@@ -488,6 +521,7 @@ def _worker_failure_row(payload: dict, error: BaseException) -> dict:
     """The row of a run whose worker died or could not return (the run itself never raises)."""
     row = metrics_row(payload, "failed", f"worker failed: {type(error).__name__}: {error}", {})
     row["run_wall_time_s"], row["worker"] = None, None
+    row["code_version"] = code_version()
     return row
 
 

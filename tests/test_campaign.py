@@ -3,6 +3,7 @@ processes and on a Dask cluster, resuming, and the comparison outputs."""
 
 import json
 import os
+import sys
 
 import pandas
 import pytest
@@ -148,6 +149,32 @@ def test_resume_skips_finished_runs_and_redoes_a_cut_line(local_sweep, tmp_path,
     calls.clear()
     run_campaign(expand_campaign(**SWEEP), resumed, workers=0, stream=None)
     assert calls == []
+
+
+def test_runs_recorded_by_other_code_run_again(local_sweep, tmp_path, monkeypatch, capsys):
+    out, rows = local_sweep
+    assert {row["code_version"] for row in rows} == {campaign.code_version()}
+    resumed = str(tmp_path / "other_code")
+    os.makedirs(resumed)
+    with open(os.path.join(out, "results.jsonl")) as handle:
+        lines = [json.loads(line) for line in handle.read().splitlines()]
+    lines[1]["code_version"] = "0123456789ab"  # as if an earlier version of the code ran it
+    with open(os.path.join(resumed, "results.jsonl"), "w") as handle:
+        handle.write("".join(json.dumps(line) + "\n" for line in lines))
+    calls = []
+
+    def counting_execute_run(spec):
+        calls.append(spec["run_id"])
+        return execute_run(spec)
+
+    monkeypatch.setattr(campaign, "execute_run", counting_execute_run)
+    again = run_campaign(expand_campaign(**SWEEP), resumed, workers=0, stream=sys.stderr)
+    assert calls == [lines[1]["run_id"]]
+    assert "1 recorded runs came from other code (code_version 0123456789ab" in \
+        capsys.readouterr().err
+    assert without_timing(again) == without_timing(rows)
+    with open(os.path.join(resumed, "results.jsonl")) as handle:
+        assert len(handle.read().splitlines()) == len(lines) + 1  # the old row is kept
 
 
 # -- comparison and the command line ---------------------------------------------------------
