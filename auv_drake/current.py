@@ -261,9 +261,11 @@ class HeldNoiseSamples(LeafSystem):
 
 
 class GaussMarkovCurrentLinearSystem(Diagram):
-    """``GaussMarkovCurrent`` built from Drake's C++ ``LinearSystem``: a drop-in replacement with
-    the same output ports ("current" (3, world, m/s), "speed" (1, m/s), "noise" (1, m/s^2)), the
-    same state, the same noise samples and the same numbers (``tests/test_current.py``).
+    """``GaussMarkovCurrent`` built from Drake's C++ ``LinearSystem``: a drop-in replacement in a
+    double-valued diagram, with the same output ports ("current" (3, world, m/s), "speed" (1,
+    m/s), "noise" (1, m/s^2)), the same state, the same noise samples and the same numbers
+    (``tests/test_current.py``). Unlike the LeafSystem it is double only (``HeldNoiseSamples`` is
+    not scalar-convertible): to differentiate or trace the current, use ``GaussMarkovCurrent``.
 
     Inside: ``HeldNoiseSamples`` (the Python part, one call per sample period) drives a
     ``LinearSystem`` with ``A = -mu``, ``B = 1`` (Eq. 36: ``V_c_dot = -mu V_c + w``) and output

@@ -47,14 +47,10 @@ from auv_drake.faults import ThrusterFaultInjector
 from auv_drake.observer import SlidingModeObserver
 from auv_drake.paths import make_path
 from auv_drake.plant import OdinParameters, OdinPlant
-from auv_drake.reference import (
-    HedgeAcceleration,
-    ReferenceModelLinearSystem,
-    make_reference_model_linear_system,
-)
+from auv_drake.reference import HedgeAcceleration, make_reference_model_linear_system
 from auv_drake.scenario import CurrentScenarioConfig, Scenario
 from auv_drake.sensors import PoseSensor, VelocitySensor
-from auv_drake.symbolic_blocks import to_symbolic_vector_system
+from auv_drake.symbolic_blocks import SymbolicBlock, to_symbolic_vector_system
 
 #: Signals logged by every closed-loop run: log name -> (block attribute, output port name).
 CLOSED_LOOP_LOGGED_SIGNALS = {
@@ -75,9 +71,11 @@ CLOSED_LOOP_LOGGED_SIGNALS = {
 
 
 #: The replaceable blocks of the closed loop: name -> (input ports, output ports) the wiring uses
-#: (by name). A replacement must have at least these; the sizes must match the default block's.
-#: The plant's continuous state must stay [x, y, psi, u, v, r] (initial conditions and the
-#: divergence watch read it); the controller's "unknown_dynamics" input is wired only if it has one.
+#: (by name). A replacement must have at least these, of the default block's sizes (Drake's
+#: Connect rejects another size, naming both ports). The plant's continuous state must stay
+#: [x, y, psi, u, v, r] (initial conditions and the divergence watch read it); the controller's
+#: "unknown_dynamics" input is wired only if it has one; a reference model without
+#: ``set_initial_pose`` starts from its own default state, not the scenario's initial pose.
 CLOSED_LOOP_BLOCK_PORTS = {
     "plant": (("thrust", "current"), ("state", "pose", "world_velocity")),
     "current": ((), ("current",)),
@@ -127,67 +125,81 @@ def _replace_block(name: str, default, block_replacements):
     return block
 
 
-#: Blocks whose equations depend on time (traced with a symbolic time).
-_TIME_DEPENDENT_BLOCKS = ("path", "faults")
-
-
-def symbolic_block_replacements(scenario: Scenario) -> Dict[str, Callable]:
+def symbolic_block_replacements(scenario: Scenario,
+                                plant_unknown_dynamics: bool = False) -> Dict[str, Callable]:
     """The ``block_replacements`` of ``scenario.block_implementation == "symbolic"``: the plant,
     observer, hedge, allocation, path and fault injector traced into Drake's C++
     ``SymbolicVectorSystem`` (``auv_drake.symbolic_blocks``), each with only the outputs the
-    closed loop reads, the fault injector with its switching-time events.
+    closed loop reads (the plant's ``unknown_dynamics`` too if ``plant_unknown_dynamics``: the
+    controller reads it), the fault injector with its switching-time events.
 
-    The observer stays a Python block if its initial estimate is not zero (a traced block
-    starts at zero). The current and reference model are C++ LinearSystems already; the
-    controller and sensors are sampled (discrete state) and stay Python.
+    The current and reference model are C++ LinearSystems already; the controller and sensors are
+    sampled (discrete state) and stay Python.
     """
     def traced(name, extra_outputs=()):
         output_names = list(CLOSED_LOOP_BLOCK_PORTS[name][1]) + list(extra_outputs)
 
         def trace(block):
             timed_events = block.step_boundaries() if name == "faults" else ()
-            return to_symbolic_vector_system(
-                block, time_dependent=name in _TIME_DEPENDENT_BLOCKS,
-                output_names=output_names, timed_events=timed_events)
+            return to_symbolic_vector_system(block, output_names=output_names,
+                                             timed_events=timed_events)
         return trace
 
-    plant_extra = ("unknown_dynamics",) if scenario.controller_kind == "computed_torque" else ()
+    plant_extra = ("unknown_dynamics",) if plant_unknown_dynamics else ()
     replacements = {"plant": traced("plant", plant_extra)}
-    for name in ("hedge", "allocation", "path", "faults"):
+    for name in ("observer", "hedge", "allocation", "path", "faults"):
         replacements[name] = traced(name)
-    if not any(scenario.observer.initial_estimate):
-        replacements["observer"] = traced("observer")
     return replacements
 
 
 @dataclasses.dataclass
 class ClosedLoop:
-    """The built diagram and handles on each block and logger (a block's type is the default's
-    below unless ``build_closed_loop`` was given a replacement for it)."""
+    """The built diagram and handles on each block and logger.
+
+    Each block is a Drake system with the ports of ``CLOSED_LOOP_BLOCK_PORTS``: with
+    ``block_implementation: python`` the plant is an ``OdinPlant``, the observer a
+    ``SlidingModeObserver``, and so on; with ``symbolic`` (the default) those six continuous-time
+    blocks are ``SymbolicBlock``s traced from them; a ``block_replacements`` entry gives whatever
+    its function returned. The current is a ``GaussMarkovCurrentLinearSystem`` (or constant),
+    the reference a ``ReferenceModelLinearSystem``, the controller of ``controller_kind``.
+    """
 
     diagram: Diagram
     scenario: Scenario
-    plant: OdinPlant
-    current: object
-    faults: ThrusterFaultInjector
-    allocation: ThrusterAllocation
-    path: object
-    # Drake's LinearSystem form of ReferenceModel (same ports, state and numbers, C++ speed).
-    reference: ReferenceModelLinearSystem
-    hedge: HedgeAcceleration
-    observer: SlidingModeObserver
-    controller: AdaptiveRnnController
+    plant: System
+    current: System
+    faults: System
+    allocation: System
+    path: System
+    reference: System
+    hedge: System
+    observer: System
+    controller: System
     loggers: Dict[str, VectorLogSink]
     meshcat: Optional[object] = None
     # The sensors, when the scenario has them (None: the plant's signals are wired directly).
     position_sensor: Optional[PoseSensor] = None
     velocity_sensor: Optional[VelocitySensor] = None
 
+    def plant_state_context(self, root_context):
+        """The context whose continuous state is the plant's [x, y, psi, u, v, r] (for a traced
+        plant, its state system's: a SymbolicBlock also holds placeholder states)."""
+        context = self.plant.GetMyMutableContextFromRoot(root_context)
+        if isinstance(self.plant, SymbolicBlock):
+            return self.plant.state_context(context)
+        return context
+
     def set_initial_conditions(self, root_context):
-        """Vehicle at rest at the scenario's pose; reference model at that pose at rest (§4)."""
+        """Vehicle at rest at the scenario's pose; reference model at that pose at rest (§4);
+        every traced block (``SymbolicBlock``) at its block's default state (e.g. the observer's
+        initial estimate)."""
+        for block in (self.plant, self.current, self.faults, self.allocation, self.path,
+                      self.reference, self.hedge, self.observer, self.controller):
+            if isinstance(block, SymbolicBlock):
+                block.set_default_state(block.GetMyMutableContextFromRoot(root_context))
         pose = np.asarray(self.scenario.initial_pose, dtype=float)
-        plant_context = self.plant.GetMyMutableContextFromRoot(root_context)
-        plant_context.SetContinuousState(np.concatenate([pose, np.zeros(3)]))
+        self.plant_state_context(root_context).SetContinuousState(
+            np.concatenate([pose, np.zeros(3)]))
         if hasattr(self.reference, "set_initial_pose"):  # a replacement keeps its own default
             self.reference.set_initial_pose(
                 self.reference.GetMyMutableContextFromRoot(root_context), pose)
@@ -257,15 +269,21 @@ def build_closed_loop(scenario: Scenario, meshcat=None,
     """
     scenario.validate()
     check_block_replacements(block_replacements)
-    if scenario.block_implementation == "symbolic":
-        block_replacements = {**symbolic_block_replacements(scenario),
-                              **(block_replacements or {})}
     current_config, controller_config = scenario.seeded_components()
     vehicle = scenario.vehicle
+    # The controller first: whether it reads the plant's unknown_dynamics decides what a traced
+    # plant must output.
+    controller_block = _replace_block(
+        "controller", make_controller(scenario, controller_config), block_replacements)
+    if scenario.block_implementation == "symbolic":
+        block_replacements = {**symbolic_block_replacements(
+            scenario, plant_unknown_dynamics=controller_block.HasInputPort("unknown_dynamics")),
+            **(block_replacements or {})}
     builder = DiagramBuilder()
 
     def add(name, default):
-        block = _replace_block(name, default, block_replacements)
+        block = (default if name == "controller"
+                 else _replace_block(name, default, block_replacements))
         block.set_name(name)
         return builder.AddSystem(block)
 
@@ -280,7 +298,7 @@ def build_closed_loop(scenario: Scenario, meshcat=None,
         scenario.reference, initial_pose=scenario.initial_pose))
     hedge = add("hedge", HedgeAcceleration(vehicle))
     observer = add("observer", SlidingModeObserver(vehicle, scenario.observer))
-    controller = add("controller", make_controller(scenario, controller_config))
+    controller = add("controller", controller_block)
 
     connect = builder.Connect
     # Pose readers get the plant's pose, or the pose sensor's sample when the scenario has one.

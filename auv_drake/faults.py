@@ -111,8 +111,8 @@ class FaultConfig:
             return self.loss
         if self.kind in ("total", "stuck"):
             return 1.0
-        # intermittent
-        phase = math.fmod(elapsed, self.period)
+        # intermittent (the phase as symbolic_loss_at computes it, so both agree on the edges)
+        phase = elapsed - self.period * math.floor(elapsed / self.period)
         return self.loss if phase < self.duty * self.period else 0.0
 
 

@@ -188,9 +188,10 @@ class Scenario:
     log_period: float = 0.01
     # How the continuous-time blocks run: "symbolic" traces the plant, observer, hedge,
     # allocation, path and fault injector (their scalar-generic Python equations) into Drake's C++
-    # SymbolicVectorSystem (auv_drake.symbolic_blocks; ~1.4x faster, the same numbers to ~1e-15);
-    # "python" runs the Python LeafSystems themselves (for stepping through a block in a
-    # debugger, or profiling it).
+    # SymbolicVectorSystem (auv_drake.symbolic_blocks; ~1.4x faster, the same run to rounding);
+    # "python" runs those six Python LeafSystems themselves (for stepping through a block in a
+    # debugger, or profiling it). Either way the current and the reference model are Drake C++
+    # LinearSystems and the controller and sensors are Python.
     block_implementation: str = "symbolic"
 
     def validate(self):

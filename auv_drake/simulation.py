@@ -81,7 +81,7 @@ class _Watch:
 
     def __init__(self, loop: ClosedLoop, root_context, limits: DivergenceLimits,
                  duration: float, progress_every: Optional[float], stream):
-        self.plant_context = loop.plant.GetMyContextFromRoot(root_context)
+        self.plant_context = loop.plant_state_context(root_context)
         self.force_port = loop.controller.GetOutputPort("generalized_force")
         self.controller_context = loop.controller.GetMyContextFromRoot(root_context)
         self.limits = limits

@@ -18,10 +18,11 @@ Prints, for the scenario (60 s for the paper's):
    (the same events, every other block as in the run), error-controlled and fixed-step, beside
    the 0.6 s that a real-time factor of 100 needs.
 
-Sections 1, 4, 5 and 6 run the scenario's ``block_implementation`` ("symbolic" for the built-in
+Sections 3 to 6 run the scenario's ``block_implementation`` ("symbolic" for the built-in
 scenarios: the continuous-time blocks traced into Drake's C++ SymbolicVectorSystem); section 1
-also runs "python" (``--blocks`` chooses). Section 2 profiles the "python" blocks, whose time it
-can charge block by block (a traced block is C++ and shows up as "Drake C++").
+runs both "symbolic" and "python" (``--blocks`` chooses). Section 2 always profiles the "python"
+blocks, whose time it can charge block by block (a traced block is C++ and shows up as
+"Drake C++").
 
 Usage::
 
@@ -411,8 +412,8 @@ def main(argv=None) -> int:
     parser.add_argument("--timeout", type=float, default=300.0,
                         help="sweep: wall-time limit of one run, s")
     parser.add_argument("--blocks", choices=("both", "symbolic", "python"), default="both",
-                        help="section 1: the block implementations to run (default both; the "
-                             "other sections run the scenario's)")
+                        help="section 1: the block implementations to run (default both; "
+                             "section 2 profiles python, the others run the scenario's)")
     parser.add_argument("--json", default=None, help="also write every figure to this file")
     args = parser.parse_args(argv)
 

@@ -37,8 +37,10 @@ def _evaluate(system, time, state, inputs):
     """(derivatives or None, {output name: value}) of ``system`` at one point."""
     context = system.CreateDefaultContext()
     context.SetTime(time)
-    if context.num_continuous_states() and state is not None:
-        context.SetContinuousState(state)
+    if state is not None:
+        state_context = (system.state_context(context) if isinstance(system, SymbolicBlock)
+                         else context)
+        state_context.SetContinuousState(state)
     for i, value in enumerate(inputs):
         system.get_input_port(i).FixValue(context, value)
     derivatives = (system.EvalTimeDerivatives(context).CopyToVector()
@@ -49,63 +51,73 @@ def _evaluate(system, time, state, inputs):
 
 
 BLOCKS = {
-    "plant": (lambda: OdinPlant(VEHICLE), False, 6, [4, 3]),
-    "observer": (lambda: SlidingModeObserver(VEHICLE, paper_scenario().observer), False, 6,
-                 [3, 4, 3]),
-    "hedge": (lambda: HedgeAcceleration(VEHICLE), False, 0, [3, 3]),
-    "allocation": (lambda: ThrusterAllocation(VEHICLE, ThrusterAllocationConfig()), False, 0,
-                   [3]),
-    "figure_eight": (lambda: make_path(PathConfig()), True, 0, []),
+    "plant": (lambda: OdinPlant(VEHICLE), 6, [4, 3]),
+    "observer": (lambda: SlidingModeObserver(VEHICLE, paper_scenario().observer), 6, [3, 4, 3]),
+    "hedge": (lambda: HedgeAcceleration(VEHICLE), 0, [3, 3]),
+    "allocation": (lambda: ThrusterAllocation(VEHICLE, ThrusterAllocationConfig()), 0, [3]),
+    "figure_eight": (lambda: make_path(PathConfig()), 0, []),
     "circle": (lambda: make_path(PathConfig(kind="circle", circle=CirclePathConfig(
-        heading_mode="tangent"))), True, 0, []),
-    "faults": (lambda: ThrusterFaultInjector(MIXED_FAULTS), True, 0, [4]),
+        heading_mode="tangent"))), 0, []),
+    "faults": (lambda: ThrusterFaultInjector(MIXED_FAULTS), 0, [4]),
 }
+
+#: Times on every switching edge of MIXED_FAULTS (onsets, clearances, intermittent on and off
+#: edges, as a simulator lands on them), where the two forms must agree exactly.
+EDGE_TIMES = sorted({2.0, 3.0, 5.0, 6.0, 7.0, 8.0}
+                    | {1.0 + n * 2.0 for n in range(6)} | {1.0 + (n + 0.3) * 2.0 for n in range(6)})
 
 
 @pytest.mark.parametrize("name", BLOCKS)
 def test_traced_block_computes_what_the_python_block_computes(name):
-    make, time_dependent, num_states, input_sizes = BLOCKS[name]
+    make, num_states, input_sizes = BLOCKS[name]
     block = make()
-    traced = to_symbolic_vector_system(block, time_dependent=time_dependent)
+    traced = to_symbolic_vector_system(block)
     assert isinstance(traced, SymbolicBlock)
     assert [traced.get_input_port(i).get_name() for i in range(traced.num_input_ports())] == [
         block.get_input_port(i).get_name() for i in range(block.num_input_ports())]
+    # Feedthrough port by port, as the Python block declares it.
+    for i in range(block.num_input_ports()):
+        for j in range(block.num_output_ports()):
+            assert traced.HasDirectFeedthrough(i, j) == block.HasDirectFeedthrough(i, j), (
+                f"{name}: {block.get_input_port(i).get_name()} -> "
+                f"{block.get_output_port(j).get_name()}")
     rng = np.random.default_rng(7)
-    for _ in range(40):
+    times = list(rng.uniform(0.0, 12.0, size=40)) + (EDGE_TIMES if name == "faults" else [])
+    for time in times:
         # Inputs large enough to saturate the allocation (+-100 N) some of the time.
         inputs = [rng.normal(scale=60.0, size=size) for size in input_sizes]
-        time = rng.uniform(0.0, 12.0) if time_dependent else 0.0
         state = rng.normal(size=num_states) if num_states else None
         expected_derivatives, expected = _evaluate(block, time, state, inputs)
         derivatives, outputs = _evaluate(traced, time, state, inputs)
         if num_states:
-            np.testing.assert_allclose(derivatives, expected_derivatives, rtol=1e-12,
-                                       atol=1e-12)
+            # The traced state first, then the placeholders (zero derivative).
+            np.testing.assert_allclose(derivatives[:num_states], expected_derivatives,
+                                       rtol=1e-12, atol=1e-12)
+            np.testing.assert_array_equal(derivatives[num_states:], 0.0)
         for port_name, value in expected.items():
             np.testing.assert_allclose(outputs[port_name], value, rtol=1e-12, atol=1e-12,
                                        err_msg=f"{name}.{port_name} at t = {time}")
 
 
-def test_stateless_block_carries_one_constant_placeholder_state():
+def test_stateless_blocks_carry_constant_placeholder_states():
     traced = to_symbolic_vector_system(HedgeAcceleration(VEHICLE))
     context = traced.CreateDefaultContext()
+    # No state and no output free of inputs: one system, for its one output, with a placeholder.
+    assert traced.num_placeholder_states == 1 and traced.state_system is None
     assert context.num_continuous_states() == 1
     traced.get_input_port(0).FixValue(context, [0.0, 0.0, 1.0])
     traced.get_input_port(1).FixValue(context, [10.0, 0.0, 0.0])
-    np.testing.assert_array_equal(traced.EvalTimeDerivatives(context).CopyToVector(), [0.0])
-    # Feedthrough is found from the expressions: the hedge is algebraic in both inputs.
-    assert traced.HasDirectFeedthrough(0, 0) and traced.HasDirectFeedthrough(1, 0)
-    closed_loop_plant = to_symbolic_vector_system(
-        OdinPlant(VEHICLE), output_names=["state", "pose", "world_velocity"])
-    assert not any(closed_loop_plant.HasDirectFeedthrough(i, j) for i in range(2)
-                   for j in range(3))
-    # Per block, not per port pair: unknown_dynamics reads the current, so Drake sees every input
-    # feed every output (conservative: it can only report an algebraic loop, never change a value).
-    full_plant = to_symbolic_vector_system(OdinPlant(VEHICLE))
-    assert full_plant.HasDirectFeedthrough(0, 0)
+    np.testing.assert_array_equal(traced.EvalTimeDerivatives(context).CopyToVector(), [0])
+    # The faults: effectiveness_loss (time only) and delivered_thrust (reads the command).
+    faults = to_symbolic_vector_system(ThrusterFaultInjector(MIXED_FAULTS))
+    assert faults.num_placeholder_states == 2
+    assert not faults.HasDirectFeedthrough(0, faults.GetOutputPort("effectiveness_loss").get_index())
+    plant = to_symbolic_vector_system(OdinPlant(VEHICLE))
+    assert plant.num_placeholder_states == 1  # unknown_dynamics reads the current input
+    assert plant.CreateDefaultContext().num_continuous_states() == 7
 
 
-def test_output_subset_and_refusals():
+def test_output_subset_default_state_and_refusals():
     traced = trace_block(OdinPlant(VEHICLE), output_names=["pose"])
     assert traced.output_names == ["pose"] and len(traced.dynamics) == 6
     with pytest.raises(ValueError, match="no output port 'posture'"):
@@ -113,9 +125,19 @@ def test_output_subset_and_refusals():
     from auv_drake.diagram import make_controller
     with pytest.raises(ValueError, match="discrete or abstract state"):
         trace_block(make_controller(paper_scenario()))
-    params = dataclasses.replace(paper_scenario().observer, initial_estimate=[0.1] + [0.0] * 5)
-    with pytest.raises(ValueError, match="default continuous state .* is not zero"):
-        trace_block(SlidingModeObserver(VEHICLE, params))
+    from auv_drake.current import CurrentDirectionTurn, CurrentTurningConfig
+    with pytest.raises(ValueError, match=r"trace_block\(.*\): the block could not be evaluated"):
+        trace_block(CurrentDirectionTurn(CurrentTurningConfig(rate=0.1, end_time=10.0)))
+    # A nonzero default state is kept and written by set_default_state.
+    estimate = [0.1, 0.0, 0.0, 0.0, 0.2, 0.0]
+    params = dataclasses.replace(paper_scenario().observer, initial_estimate=estimate)
+    observer = to_symbolic_vector_system(SlidingModeObserver(VEHICLE, params))
+    context = observer.CreateDefaultContext()
+    np.testing.assert_array_equal(context.get_continuous_state_vector().CopyToVector(),
+                                  np.zeros(6))
+    observer.set_default_state(context)
+    np.testing.assert_array_equal(context.get_continuous_state_vector().CopyToVector(),
+                                  estimate)
 
 
 def _step_end_times(faults_block):
@@ -139,11 +161,10 @@ def test_fault_switching_times_still_end_steps():
     faults = [FaultConfig(thruster=1, kind="step", start_time=2.3456, loss=0.5)]
     block = ThrusterFaultInjector(faults)
     assert block.step_boundaries() == [(2.3456, 1e9)]
-    with_events = to_symbolic_vector_system(block, time_dependent=True,
-                                            timed_events=block.step_boundaries())
+    with_events = to_symbolic_vector_system(block, timed_events=block.step_boundaries())
     assert any(abs(t - 2.3456) < 1e-12 for t in _step_end_times(with_events))
     assert any(abs(t - 2.3456) < 1e-12 for t in _step_end_times(ThrusterFaultInjector(faults)))
-    without = to_symbolic_vector_system(block, time_dependent=True)
+    without = to_symbolic_vector_system(block)
     assert not any(abs(t - 2.3456) < 1e-12 for t in _step_end_times(without))
 
 
@@ -176,15 +197,40 @@ def test_symbolic_replacements_follow_the_scenario():
     loop = build_closed_loop(scenario)
     assert isinstance(loop.plant, SymbolicBlock) and isinstance(loop.faults, SymbolicBlock)
     assert not loop.plant.HasOutputPort("unknown_dynamics")  # not read: not traced
-    scenario.controller_kind = "computed_torque"
-    assert build_closed_loop(scenario).plant.HasOutputPort("unknown_dynamics")
-    scenario = paper_scenario()
+    # The traced observer starts at the scenario's initial estimate.
     scenario.observer.initial_estimate = [0.05, 0.05, 0.01, 0.0, 0.0, 0.0]
-    assert "observer" not in symbolic_block_replacements(scenario)
-    assert isinstance(build_closed_loop(scenario).observer, SlidingModeObserver)
+    loop = build_closed_loop(scenario)
+    context = loop.diagram.CreateDefaultContext()
+    loop.set_initial_conditions(context)
+    np.testing.assert_array_equal(loop.observer.GetOutputPort("world_velocity_estimate").Eval(
+        loop.observer.GetMyContextFromRoot(context)), [1.2 * 0.05, 1.2 * 0.05, 1.2 * 0.01])
     scenario.block_implementation = "python"
     loop = build_closed_loop(scenario)
     assert isinstance(loop.plant, OdinPlant) and isinstance(loop.faults, ThrusterFaultInjector)
+
+
+def _feedthrough(block, input_name, output_name):
+    return block.HasDirectFeedthrough(block.GetInputPort(input_name).get_index(),
+                                      block.GetOutputPort(output_name).get_index())
+
+
+def test_a_controller_reading_unknown_dynamics_gets_it_from_the_traced_plant():
+    from auv_drake.baselines import ComputedTorqueController
+
+    scenario = paper_scenario()
+    ideal = scenario.baselines.computed_torque
+    for loop in (
+            build_closed_loop(dataclasses.replace(scenario, controller_kind="computed_torque")),
+            build_closed_loop(scenario, block_replacements={"controller": lambda default:
+                                                            ComputedTorqueController(
+                                                                scenario.vehicle, ideal)})):
+        plant = loop.plant
+        assert isinstance(plant, SymbolicBlock) and plant.HasOutputPort("unknown_dynamics")
+        # Port by port: only the current feeds through, into unknown_dynamics.
+        for output_name in ("state", "pose", "world_velocity", "unknown_dynamics"):
+            assert not _feedthrough(plant, "thrust", output_name)
+        assert _feedthrough(plant, "current", "unknown_dynamics")
+        assert not _feedthrough(plant, "current", "pose")
 
 
 def test_block_replacements_swap_a_block():
