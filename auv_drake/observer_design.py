@@ -42,6 +42,7 @@ import dataclasses
 import json
 import math
 import sys
+import warnings
 
 import numpy as np
 
@@ -304,7 +305,14 @@ class _AxisProblem:
 
         self.gain_bound_squared.value = gain_bound**2
         try:
-            self.problem.solve(solver=solver)
+            # cvxpy warns when a solver reports an inaccurate solution (SCS does near the
+            # feasibility edge of the bisection). Such a result is never trusted as it stands:
+            # design_observer_gains accepts a solution only if the independent numpy check of
+            # Eq. 25 (_axis_check) confirms it, so the warning carries nothing for the caller.
+            with warnings.catch_warnings():
+                warnings.filterwarnings("ignore", message="Solution may be inaccurate",
+                                        category=UserWarning)
+                self.problem.solve(solver=solver)
         except cp.error.SolverError:
             return None
         if self.problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or self.P.value is None:
