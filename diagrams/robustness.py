@@ -13,8 +13,8 @@ Writes, under OUT:
   robustness.md every table above, and summary.json
 
 Every part is a resumable campaign (auv_drake.campaign): rerun the same command after an
-interruption and only the missing runs are simulated. About 160 runs of 60 s, 6 to 10 s each
-on one core: some 10 minutes on 2 cores.
+interruption and only the missing runs are simulated. About 160 runs of 60 s, 1 to 2 s each
+on one core: some 2 minutes on 2 cores (2 min 8 s measured).
 """
 
 import argparse
