@@ -1,10 +1,13 @@
 """Sweep the parameters the paper leaves unspecified and map where the loop is stable.
 
-Each row is one 60 s run of the ``paper`` scenario (fault on) with one parameter changed from the
-defaults: the gain k (Eq. 28) with our LMI observer and with the paper's observer gains, the
-hedging gain, the thrust limit, and the decay rate of the LMI observer design (Eq. 25).
+Each row is one 60 s run of the ``paper`` scenario (fault on; ``--scenario`` for another) with
+one parameter changed from the defaults: the gain k (Eq. 28) with our LMI observer and with the
+paper's observer gains, the hedging gain, the thrust limit, and the decay rate of the LMI observer
+design (Eq. 25). ``--groups`` keeps only some of these groups.
 
     python diagrams/sweep_gains.py --out runs/sweep_gains [--workers 2] [--quick]
+    python diagrams/sweep_gains.py --scenario diagrams/scenarios/noisy_sensors.yaml \
+        --groups "observer decay rate,k, paper observer" --out runs/decay_noisy_pose
 
 Writes ``sweep_gains.csv`` and ``sweep_gains.md`` in the output folder and prints the table.
 """
@@ -33,13 +36,13 @@ def _observer_for_decay_rate(decay_rate):
 
 
 def run_case(case):
-    """One sweep row: (group, label, overrides) -> metrics summary dict."""
-    group, label, overrides = case
+    """One sweep row: (scenario, group, label, overrides) -> metrics summary dict."""
+    scenario_name, group, label, overrides = case
     from auv_drake.observer import SlidingModeObserverParameters
     from auv_drake.scenario import load_scenario
     from auv_drake.simulation import run_scenario
 
-    scenario = load_scenario("paper")
+    scenario = load_scenario(scenario_name)
     for key, value in overrides.items():
         if key == "observer" and value == "paper":
             scenario.observer = SlidingModeObserverParameters()
@@ -77,6 +80,10 @@ def cases(quick=False):
     return rows
 
 
+GROUPS = ("k, LMI observer", "k, paper observer", "hedging gain", "thrust limit",
+          "observer decay rate")
+
+
 def _format(value):
     if isinstance(value, float):
         return "nan" if value != value else f"{value:.5f}"
@@ -88,8 +95,33 @@ def main(argv=None):
     parser.add_argument("--out", default="runs/sweep_gains")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--quick", action="store_true", help="a smaller grid")
+    parser.add_argument("--scenario", default="paper", help="built-in scenario or YAML file")
+    parser.add_argument("--groups", default=None,
+                        help=f"comma-separated groups to run, of: {'; '.join(GROUPS)}")
     args = parser.parse_args(argv)
-    todo = cases(args.quick)
+    from auv_drake.scenario import load_scenario
+    try:
+        load_scenario(args.scenario)
+    except (ValueError, FileNotFoundError, RuntimeError) as error:
+        parser.error(f"--scenario {args.scenario}: {error}")
+    groups = GROUPS
+    if args.groups:
+        groups = [group.strip() for group in args.groups.split(",")]
+        # "k, LMI observer" contains a comma: rejoin the pieces that only make sense together.
+        rejoined, pending = [], ""
+        for piece in groups:
+            candidate = f"{pending}, {piece}" if pending else piece
+            if candidate in GROUPS:
+                rejoined.append(candidate)
+                pending = ""
+            elif any(group.startswith(candidate) for group in GROUPS):
+                pending = candidate
+            else:
+                parser.error(f"--groups: {candidate!r} is not one of {list(GROUPS)}")
+        if pending:
+            parser.error(f"--groups: {pending!r} is not one of {list(GROUPS)}")
+        groups = rejoined
+    todo = [(args.scenario, *case) for case in cases(args.quick) if case[0] in groups]
     rows = []
     with concurrent.futures.ProcessPoolExecutor(args.workers) as pool:
         for done, row in enumerate(pool.map(run_case, todo), start=1):
