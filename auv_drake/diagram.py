@@ -125,9 +125,8 @@ def _replace_block(name: str, default, block_replacements):
     return block
 
 
-def symbolic_block_replacements(scenario: Scenario,
-                                plant_unknown_dynamics: bool = False) -> Dict[str, Callable]:
-    """The ``block_replacements`` of ``scenario.block_implementation == "symbolic"``: the plant,
+def symbolic_block_replacements(plant_unknown_dynamics: bool = False) -> Dict[str, Callable]:
+    """The ``block_replacements`` of ``Scenario.block_implementation == "symbolic"``: the plant,
     observer, hedge, allocation, path and fault injector traced into Drake's C++
     ``SymbolicVectorSystem`` (``auv_drake.symbolic_blocks``), each with only the outputs the
     closed loop reads (the plant's ``unknown_dynamics`` too if ``plant_unknown_dynamics``: the
@@ -277,7 +276,7 @@ def build_closed_loop(scenario: Scenario, meshcat=None,
         "controller", make_controller(scenario, controller_config), block_replacements)
     if scenario.block_implementation == "symbolic":
         block_replacements = {**symbolic_block_replacements(
-            scenario, plant_unknown_dynamics=controller_block.HasInputPort("unknown_dynamics")),
+            plant_unknown_dynamics=controller_block.HasInputPort("unknown_dynamics")),
             **(block_replacements or {})}
     builder = DiagramBuilder()
 

@@ -192,7 +192,7 @@ def test_closed_loop_run_is_the_same_with_either_implementation():
 
 def test_symbolic_replacements_follow_the_scenario():
     scenario = paper_scenario()
-    assert set(symbolic_block_replacements(scenario)) == {
+    assert set(symbolic_block_replacements()) == {
         "plant", "observer", "hedge", "allocation", "path", "faults"}
     loop = build_closed_loop(scenario)
     assert isinstance(loop.plant, SymbolicBlock) and isinstance(loop.faults, SymbolicBlock)
