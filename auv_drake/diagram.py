@@ -287,9 +287,8 @@ def build_closed_loop(scenario: Scenario, meshcat=None,
         return builder.AddSystem(block)
 
     plant = add("plant", OdinPlant(vehicle))
-    current = add_current(builder, current_config, replace=(
-        (lambda source: _replace_block("current", source, block_replacements))
-        if block_replacements and "current" in block_replacements else None))
+    current = add_current(builder, current_config, replace=lambda source: _replace_block(
+        "current", source, block_replacements))
     faults = add("faults", ThrusterFaultInjector(list(scenario.faults)))
     allocation = add("allocation", ThrusterAllocation(vehicle, scenario.allocation))
     path = add("path", make_path(scenario.path))
