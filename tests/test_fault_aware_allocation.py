@@ -101,3 +101,25 @@ def test_bad_config_names_the_field(field, value):
     config = FaultAwareAllocationConfig(**{field: value})
     with pytest.raises(ValueError, match=f"FaultAwareAllocationConfig.{field}"):
         config.validate()
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_active_set_equals_clarabel(seed):
+    # The exact active set (the default) and Drake's ClarabelSolver on the same QP: degraded,
+    # dead and saturated cases (forces up to 300 N push several thrusters to their limits).
+    rng = np.random.default_rng(100 + seed)
+    force = rng.normal(0.0, 150.0, 3)
+    k_hat = rng.uniform(0.0, 0.6, 4)
+    if seed % 3 == 0:
+        k_hat[seed % 4] = 1.0
+    exact = make().problem
+    clarabel = make(solver="clarabel").problem
+    u_exact, _ = exact.solve(force, k_hat, use_qp_only=True)
+    u_clarabel, _ = clarabel.solve(force, k_hat, use_qp_only=True)
+    np.testing.assert_allclose(u_exact, u_clarabel, atol=1e-5)
+    assert np.all(np.abs(u_exact) <= LIMITS)
+
+
+def test_unknown_solver_is_rejected():
+    with pytest.raises(ValueError, match="FaultAwareAllocationConfig.solver"):
+        FaultAwareAllocationConfig(solver="osqp").validate()

@@ -97,7 +97,7 @@ def test_ports_and_feedthrough():
                                           ("explained_fraction", 0.0),
                                           ("isolation_margin", -1.0),
                                           ("confirmation_time", 2.0),
-                                          ("maximum_loss_std", 0.05),
+                                          ("maximum_loss_std", 0.01),
                                           ("current_fluctuation_std", [0.1, -0.1]),
                                           # Outside the sane range (a hang, an overflow):
                                           ("period", 1e-300),
@@ -125,11 +125,12 @@ def simulate_vehicle(lost_thruster=None, loss_time=8.0, duration=12.0,
     """A hand-built run: Eq. 1 integrated with RK4 at 1 ms (``plant_state_derivatives``, a
     constant current) under commands that are sums of sines (each thruster its own frequencies,
     so every loss is excited), thruster ``lost_thruster`` (1-based) delivering nothing from
-    ``loss_time``, or ``ramp(t)`` the loss of thruster 1. Returns (t, command, pose, world
-    velocity, true k), sampled at 0.01 s as the estimator reads them (the command held over
-    the past period)."""
+    ``loss_time``, or ``ramp(t)`` the loss of thruster 1; ``current`` the world current (Vx,
+    Vy) in m/s, or a function of t giving it (held over each 0.01 s). Returns (t, command,
+    pose, world velocity, true k), sampled at 0.01 s as the estimator reads them (the command
+    held over the past period)."""
     vehicle = VehicleConfig()
-    current_world = np.array([current[0], current[1], 0.0])
+    current_of = current if callable(current) else (lambda t: current)
     substeps, period = 10, 0.01
     h = period / substeps
     state = np.zeros(6)
@@ -149,6 +150,7 @@ def simulate_vehicle(lost_thruster=None, loss_time=8.0, duration=12.0,
         if ramp is not None:
             k[0] = ramp(t)
         delivered = (1.0 - k) * command
+        current_world = np.array([*current_of(t), 0.0])
         for _ in range(substeps):
             f1 = plant_state_derivatives(vehicle, state, delivered, current_world)
             f2 = plant_state_derivatives(vehicle, state + 0.5 * h * f1, delivered,
@@ -208,6 +210,37 @@ def test_no_flag_without_a_fault():
     k_hat, flags, _, _, _ = estimate_over(samples)
     assert np.all(flags == 0.0)
     assert np.abs(k_hat).max() <= 0.05
+
+
+def test_no_flag_when_the_current_steps_before_detection_starts():
+    # The current along pi/4 steps from 0.2 to 0.68 m/s at 2 s and back to 0.45 m/s at 5 s, when
+    # detection starts (the no-fault paper run of seed 24 has such a window): the mean must keep
+    # learning (the estimator's old fluctuation model pinned it at 0.28 m/s) and the losses'
+    # prior must not take the mismatch (0.09 with the old prior and model).
+    def current(t):
+        speed = -0.2 if t < 2.0 else (-0.68 if t < 5.0 else -0.45)
+        return (speed / np.sqrt(2.0), speed / np.sqrt(2.0))
+    samples = simulate_vehicle(duration=10.0, current=current)
+    t = samples[0]
+    k_hat, flags, _, estimator, state = estimate_over(samples)
+    assert np.all(flags == 0.0)
+    assert np.abs(k_hat[t >= 5.0]).max() <= 0.05
+    mean = state[estimator._slices["x"]][4:6]
+    assert np.all(np.abs(mean - current(10.0)) <= 0.06)
+
+
+def test_fluctuation_widens_across_an_uncertain_direction():
+    estimator = ThrusterEffectivenessEstimator(VehicleConfig(), ThrusterEffectivenessEstimatorConfig())
+    along, across = estimator.config.current_fluctuation_std
+    mean = np.array([0.3, 0.0])
+    known = estimator._fluctuation_covariance(mean, 1e-12 * np.eye(2))
+    np.testing.assert_allclose(known, np.diag([along ** 2, across ** 2]), atol=1e-12)
+    # The direction known to 0.1 rad (mean's across std 0.03 m/s at 0.3 m/s).
+    widened = estimator._fluctuation_covariance(mean, np.diag([0.0, 0.03 ** 2]))
+    np.testing.assert_allclose(widened, np.diag([along ** 2, across ** 2 + (0.1 * along) ** 2]))
+    # No direction at all: isotropic at the along value.
+    unknown = estimator._fluctuation_covariance(mean, np.eye(2))
+    np.testing.assert_allclose(unknown, along ** 2 * np.eye(2) + np.diag([0, across ** 2]))
 
 
 def yaw_only_case(config):

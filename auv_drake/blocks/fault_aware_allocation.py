@@ -6,11 +6,15 @@ inputs change (they are held by the controller and estimator, both sampled):
 
     min_u ||W (tau - A u)||^2 + eps ||u||^2    subject to  |u_i| <= limit_i
 
-with Drake's ``MathematicalProgram`` and ``ClarabelSolver`` (an interior-point conic solver that
-ships with Drake; accurate to ~1e-8, where OSQP's default tolerance is ~1e-3). When the error-free
-minimum-norm allocation ``A^+ tau`` fits the limits it is returned directly: it is the eps -> 0
-limit of the QP's solution, and with healthy thrusters it is the paper's ``B^+ tau`` exactly (so
-this allocation equals ``sat(B^+ tau)`` whenever no thruster is degraded and tau fits).
+by default with an exact active-set method (``auv_drake.model.box_qp``: four variables, a few 4x4
+solves, the KKT conditions met to rounding), or, with ``solver: clarabel``, with Drake's
+``MathematicalProgram`` and ``ClarabelSolver`` (an interior-point conic solver that ships with
+Drake; accurate to ~1e-8, where OSQP's default tolerance is ~1e-3). The tests check that the two
+give the same answer and that both reach a brute-force solve's error; the active set is the
+cheaper per sample (README, issue 13 section). When the error-free minimum-norm
+allocation ``A^+ tau`` fits the limits it is returned directly: it is the eps -> 0 limit of the
+QP's solution, and with healthy thrusters it is the paper's ``B^+ tau`` (so this allocation
+equals ``sat(B^+ tau)`` whenever no thruster is degraded and tau fits).
 
 A thruster estimated to deliver less than ``dead_effectiveness`` of its command is switched off
 (its bounds set to 0): commanding a nearly dead thruster at its limit buys a few newtons.
@@ -25,13 +29,16 @@ from pydrake.solvers import ClarabelSolver, MathematicalProgram
 from pydrake.systems.framework import LeafSystem
 
 from auv_drake.blocks.allocation import ThrusterAllocationConfig
-from auv_drake.model.validation import check_number, check_vector
+from auv_drake.model.box_qp import solve_box_qp
+from auv_drake.model.validation import check_choice, check_number, check_vector
 from auv_drake.model.vehicle import VehicleConfig
 
 
 #: Sane ranges of a force-error weight and of the effort weight.
 MIN_WEIGHT, MAX_WEIGHT = 1e-3, 1e3
 MIN_EFFORT_WEIGHT, MAX_EFFORT_WEIGHT = 1e-9, 1e6
+#: The QP's solvers: the exact active set (``auv_drake.model.box_qp``) or Drake's Clarabel.
+SOLVERS = ("active_set", "clarabel")
 
 
 @dataclasses.dataclass
@@ -46,6 +53,9 @@ class FaultAwareAllocationConfig:
     effort_weight: float = 1e-4
     # A thruster with estimated effectiveness 1 - k_hat below this is switched off, in [0, 1).
     dead_effectiveness: float = 0.35
+    # The QP's solver: "active_set" (exact, ``auv_drake.model.box_qp``) or "clarabel" (Drake's
+    # ClarabelSolver through MathematicalProgram).
+    solver: str = "active_set"
 
     def validate(self) -> None:
         """Raises ValueError naming the field if a value is unusable."""
@@ -59,6 +69,7 @@ class FaultAwareAllocationConfig:
                      floor=MIN_EFFORT_WEIGHT, ceiling=MAX_EFFORT_WEIGHT)
         check_number(f"{name}.dead_effectiveness", self.dead_effectiveness, 0, maximum=1,
                      strict_maximum=True)
+        check_choice(f"{name}.solver", self.solver, SOLVERS)
 
 
 class BoxConstrainedAllocationProblem:
@@ -71,6 +82,7 @@ class BoxConstrainedAllocationProblem:
         self._W2 = np.diag(np.asarray(config.force_error_weights, dtype=float) ** 2)
         self._eps = config.effort_weight
         self._dead = config.dead_effectiveness
+        self._solver_name = config.solver
         n = self._B.shape[1]
         self._program = MathematicalProgram()
         self._u = self._program.NewContinuousVariables(n, "u")
@@ -103,13 +115,18 @@ class BoxConstrainedAllocationProblem:
         if not use_qp_only:
             u = np.zeros_like(e)
             A_alive = A[:, alive]
-            if A_alive.shape[1] and np.linalg.matrix_rank(A_alive) == A.shape[0]:
-                u[alive] = np.linalg.pinv(A_alive) @ tau
-                if np.all(np.abs(u) <= upper):
-                    return u, A
+            if A_alive.shape[1] >= A.shape[0]:
+                # A^+ tau from one SVD (the rank test of numpy's matrix_rank, then its pinv).
+                U, singular, Vt = np.linalg.svd(A_alive, full_matrices=False)
+                if np.all(singular > singular[0] * max(A_alive.shape) * np.finfo(float).eps):
+                    u[alive] = Vt.T @ ((U.T @ tau) / singular)
+                    if np.all(np.abs(u) <= upper):
+                        return u, A
         # 0.5 u^T Q u + b^T u = ||W (tau - A u)||^2 + eps ||u||^2 - const.
         Q = 2.0 * (A.T @ self._W2 @ A + self._eps * np.eye(len(e)))
         b = -2.0 * A.T @ self._W2 @ tau
+        if self._solver_name == "active_set":
+            return solve_box_qp(Q, b, -upper, upper), A
         self._cost.UpdateCoefficients(Q, b)
         self._bounds.set_bounds(-upper, upper)
         result = self._solver.Solve(self._program)

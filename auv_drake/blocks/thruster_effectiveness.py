@@ -109,8 +109,12 @@ class ThrusterEffectivenessEstimatorConfig:
     # random walk alone forgets).
     forgetting_factor: float = 1.0
     # Prior standard deviation of each loss when detection starts, and the cap on it (an
-    # unexcited thruster's variance grows to it, not beyond), (0, 1].
-    initial_loss_std: float = 0.1
+    # unexcited thruster's variance grows to it, not beyond), (0, 1]. The prior is small: at
+    # detection start the current's fluctuation estimate still carries errors of a few tenths
+    # of a m/s, and a wide loss prior takes them as losses (a false flag within 0.3 s on the
+    # no-fault run of seed 24 with 0.1); a real jump is the hypotheses' business, a drift the
+    # random walk's.
+    initial_loss_std: float = 0.02
     maximum_loss_std: float = 0.5
     # Prior standard deviation of each component of the current's mean, m/s (> 0), and its
     # random walk, m/s/sqrt(s) (>= 0; 0: a constant mean, the paper's current).
@@ -334,17 +338,26 @@ class ThrusterEffectivenessEstimator(LeafSystem):
     def config(self) -> ThrusterEffectivenessEstimatorConfig:
         return self._config
 
-    def _fluctuation_covariance(self, current_mean) -> np.ndarray:
-        """Stationary covariance of the fluctuation d (2x2): along/across the mean's direction
-        (isotropic at the larger value while the mean is too small to give a direction)."""
+    def _fluctuation_covariance(self, current_mean, mean_covariance=None) -> np.ndarray:
+        """Covariance of the fluctuation d (2x2): along/across the mean's direction, the
+        across part widened by the uncertainty of that direction (``mean_covariance``, the
+        mean's 2x2 covariance: a direction known to sigma_theta rad turns sigma_theta of the
+        along fluctuation across it); isotropic at the along value while the mean is too small
+        to give a direction. Without the widening, a direction still wrong in the first samples
+        makes the filter believe the fluctuation cannot move along the true one, the mean's
+        variance collapses there and the mean stops learning (README, issue 13 section)."""
         along, across = self._config.current_fluctuation_std
         speed = float(np.hypot(*current_mean))
         if speed < 0.05:
             return along ** 2 * np.eye(2)
         direction = np.asarray(current_mean) / speed
         normal = np.array([-direction[1], direction[0]])
-        return along ** 2 * np.outer(direction, direction) + across ** 2 * np.outer(normal,
-                                                                                    normal)
+        angle_variance = 0.0
+        if mean_covariance is not None:
+            angle_variance = min(float(normal @ mean_covariance @ normal) / speed ** 2, 1.0)
+        across_variance = across ** 2 + along ** 2 * angle_variance
+        return (along ** 2 * np.outer(direction, direction)
+                + across_variance * np.outer(normal, normal))
 
     def _part(self, context, key) -> np.ndarray:
         return context.get_discrete_state(self._state_index).get_value()[self._slices[key]]
@@ -382,17 +395,15 @@ class ThrusterEffectivenessEstimator(LeafSystem):
 
     def _hydrodynamics(self, psi, nu, current_world):
         """h(nu, nu_r) and J_c = dh/dV_c (3x2, forward differences) at the current estimate."""
-        rotation_t = rotation_matrix(psi).T
-
-        def h(current):
-            nu_r = nu - rotation_t @ np.array([current[0], current[1], 0.0])
-            return hydrodynamic_force(self._vehicle, nu, nu_r)
-        h0 = h(current_world)
         step = 1e-6
-        jacobian = np.column_stack([(h(current_world + delta) - h0) / step
-                                    for delta in (np.array([step, 0.0]),
-                                                  np.array([0.0, step]))])
-        return h0, jacobian
+        # The current and its two perturbations as one batch of three: rows of world currents.
+        currents = np.zeros((3, 3))
+        currents[:, :2] = current_world
+        currents[1, 0] += step
+        currents[2, 1] += step
+        nu_r = nu - currents @ rotation_matrix(psi)
+        forces = hydrodynamic_force(self._vehicle, np.broadcast_to(nu, (3, 3)), nu_r)
+        return forces[0], (forces[1:] - forces[0]).T / step
 
     def initial_state(self) -> np.ndarray:
         """The default discrete state (a copy)."""
@@ -462,13 +473,14 @@ class ThrusterEffectivenessEstimator(LeafSystem):
         # current's mean a random walk, its fluctuation first-order Gauss-Markov (Eq. 36).
         a = self._fluctuation_decay
         x[CURRENT_FLUCTUATION] *= a
-        transition = np.eye(n)
-        transition[CURRENT_FLUCTUATION, CURRENT_FLUCTUATION] *= a
-        covariance = transition @ covariance @ transition.T
+        # Transition diag(1, .., 1, a, a): covariance rows and columns of d scaled by a.
+        covariance[CURRENT_FLUCTUATION, :] *= a
+        covariance[:, CURRENT_FLUCTUATION] *= a
         noise = np.zeros((n, n))
         noise[CURRENT_MEAN, CURRENT_MEAN] = config.current_mean_random_walk ** 2 * T * np.eye(2)
         noise[CURRENT_FLUCTUATION, CURRENT_FLUCTUATION] = (
-            (1.0 - a * a) * self._fluctuation_covariance(x[CURRENT_MEAN]))
+            (1.0 - a * a) * self._fluctuation_covariance(
+                x[CURRENT_MEAN], covariance[CURRENT_MEAN, CURRENT_MEAN]))
         if detecting:
             if not np.any(np.diag(covariance)[LOSSES]):
                 # Detection starts: the losses' prior.

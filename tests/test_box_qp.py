@@ -1,0 +1,59 @@
+"""Tests of the exact active-set box-constrained QP (auv_drake.model.box_qp)."""
+
+import itertools
+
+import numpy as np
+import pytest
+
+from auv_drake.model.box_qp import BoxQpError, solve_box_qp
+
+
+def enumerate_active_sets(Q, b, lower, upper):
+    """The minimiser by brute force: every assignment of each variable to its lower bound, its
+    upper bound or free (3^n), the free ones solved exactly, the best feasible point kept."""
+    n = len(b)
+    best, best_cost = None, np.inf
+    for assignment in itertools.product((0, 1, 2), repeat=n):
+        x = np.where(np.array(assignment) == 0, lower, upper).astype(float)
+        free = np.array(assignment) == 2
+        if free.any():
+            fixed = ~free
+            x[free] = np.linalg.solve(Q[np.ix_(free, free)],
+                                      -(b[free] + Q[np.ix_(free, fixed)] @ x[fixed]))
+        if np.all(x >= lower - 1e-9) and np.all(x <= upper + 1e-9):
+            cost = 0.5 * x @ Q @ x + b @ x
+            if cost < best_cost:
+                best, best_cost = x, cost
+    return best
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_equals_the_brute_force_minimiser(seed):
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 6))
+    root = rng.normal(size=(n, n))
+    Q = root @ root.T + 1e-3 * np.eye(n)
+    b = rng.normal(0.0, 5.0, n)
+    lower = -rng.uniform(0.1, 2.0, n)
+    upper = rng.uniform(0.1, 2.0, n)
+    x = solve_box_qp(Q, b, lower, upper)
+    np.testing.assert_allclose(x, enumerate_active_sets(Q, b, lower, upper), atol=1e-8)
+
+
+def test_interior_minimiser_is_the_unconstrained_one():
+    Q = np.array([[2.0, 0.5], [0.5, 1.0]])
+    b = np.array([-0.1, 0.2])
+    np.testing.assert_allclose(solve_box_qp(Q, b, [-10, -10], [10, 10]),
+                               np.linalg.solve(Q, -b), atol=1e-14)
+
+
+def test_pinned_variable_stays_at_its_bound():
+    Q = np.eye(3)
+    b = np.array([-5.0, -5.0, -5.0])
+    x = solve_box_qp(Q, b, [-1.0, 0.0, -1.0], [1.0, 0.0, 1.0])
+    np.testing.assert_array_equal(x, [1.0, 0.0, 1.0])
+
+
+def test_indefinite_hessian_is_reported():
+    with pytest.raises(BoxQpError, match="not positive definite"):
+        solve_box_qp(np.array([[1.0, 0.0], [0.0, -1.0]]), np.zeros(2), [-1, -1], [1, 1])
