@@ -8,8 +8,8 @@ observer and the fault-aware QP allocation (``diagrams/scenarios/paper_estimated
 settings with ``allocation_kind: fault_aware``); ``--estimated-allocation pseudo_inverse`` keeps
 the paper's sat(B^+ tau) with the estimator on.
 
-Writes OUT/fault_campaign.md (yaw mean abs error, flags raised and their times, the faulty
-thrusters' k_hat at the end) and the campaign's results.csv (resumable: rerunning skips finished
+Writes OUT/fault_campaign.md (mean abs errors, flags raised and their times, the faulty
+thrusters' k_hat against k at the end, the mean |k_hat - k| from 5 s) and the campaign's results.csv (resumable: rerunning skips finished
 runs). Usage:
 
     PYTHONPATH=. python diagrams/fault_campaign.py --out runs/fault_campaign [--duration 60]
@@ -67,9 +67,17 @@ def write_scenarios(folder, allocation):
     return paths
 
 
+def _number(value, digits):
+    return f"{value:.{digits}f}" if isinstance(value, float) and np.isfinite(value) else "-"
+
+
 def markdown_table(rows):
-    header = ("| case | estimation | yaw mean abs error (rad) | flags (thruster @ s) | status |\n"
-              "|---|---|---|---|---|")
+    """One line per run: the tracking errors, the flags, and for the faulty thrusters (true k
+    above 0 at the end, or every thruster without a fault) k_hat against k at the end and the
+    mean |k_hat - k| from 5 s."""
+    header = ("| case | estimation | mean abs error x, y (m) | psi (rad) | flags (thruster @ s) "
+              "| k_hat / k at the end | mean \\|k_hat - k\\| from 5 s | status |\n"
+              "|---|---|---|---|---|---|---|---|")
     lines = [header]
     for row in sorted(rows, key=lambda r: r["scenario"]):
         case, _, mode = row["scenario"].rpartition("_")
@@ -79,9 +87,19 @@ def markdown_table(rows):
         else:
             events = json.loads(flags)
             flag_text = ", ".join(f"{e['thruster']} @ {e['time']:.2f}" for e in events) or "none"
-        yaw = row.get("mean_abs_error_psi")
-        yaw_text = f"{yaw:.5f}" if isinstance(yaw, float) and np.isfinite(yaw) else "-"
-        lines.append(f"| {case} | {mode} | {yaw_text} | {flag_text} | {row['status']} |")
+        errors = (f"{_number(row.get('mean_abs_error_x'), 5)}, "
+                  f"{_number(row.get('mean_abs_error_y'), 5)}")
+        estimate_text, error_text = "-", "-"
+        if row.get("effectiveness_estimate_final_1") is not None:
+            truth = [row.get(f"effectiveness_loss_final_{i}") for i in range(1, 5)]
+            faulty = [i for i in range(1, 5) if (truth[i - 1] or 0.0) > 0.0] or [1, 2, 3, 4]
+            estimate_text = ", ".join(
+                f"{i}: {_number(row.get(f'effectiveness_estimate_final_{i}'), 2)} / "
+                f"{_number(truth[i - 1], 2)}" for i in faulty)
+            error_text = ", ".join(_number(row.get(f"effectiveness_mean_abs_error_{i}"), 3)
+                                   for i in range(1, 5))
+        lines.append(f"| {case} | {mode} | {errors} | {_number(row.get('mean_abs_error_psi'), 5)}"
+                     f" | {flag_text} | {estimate_text} | {error_text} | {row['status']} |")
     return "\n".join(lines) + "\n"
 
 

@@ -47,6 +47,10 @@ AXES = ("x", "y", "psi")
 #: Per-thruster effort metrics copied into a row as NAME_1 .. NAME_4 (thrusters numbered as in
 #: the paper), with the sum over thrusters as NAME_total.
 THRUSTER_METRICS = ("thrust_rms", "thrust_total_variation_per_s", "thrust_at_limit_fraction")
+#: Per-thruster metrics of runs with the effectiveness estimator, copied as NAME_1 .. NAME_4
+#: when the run has them.
+ESTIMATOR_THRUSTER_METRICS = ("effectiveness_estimate_final", "effectiveness_loss_final",
+                              "effectiveness_mean_abs_error")
 #: Scalar metrics copied into a row.
 SCALAR_METRICS = ("saturation_fraction", "thrust_energy_proxy", "duration_s", "simulated_time_s",
                   "sim_wall_time_s", "build_time_s", "real_time_factor")
@@ -88,6 +92,11 @@ def metrics_row(spec: dict, status: str, message: str, metrics: dict) -> dict:
         flags = metrics["fault_flags"]
         row["fault_flag_count"] = len(flags)
         row["fault_flags"] = json.dumps(flags)
+    for name in ESTIMATOR_THRUSTER_METRICS:
+        values = metrics.get(name)
+        if values is not None:
+            for index, value in enumerate(values, start=1):
+                row[f"{name}_{index}"] = _finite_or_none(value)
     if "health" in metrics:  # The run's health verdict (ok, degraded, diverged) and why.
         row["health"] = metrics["health"]
         row["health_reasons"] = "; ".join(str(reason)

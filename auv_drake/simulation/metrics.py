@@ -12,6 +12,10 @@ Definitions (all per axis [x, y, psi], over every logged sample of the whole run
   velocity estimate error (eta_dot_hat - eta_dot) over the RMS of eta_dot.
 - ``fault_flags`` (runs with the effectiveness estimator): every rise of a fault flag as
   ``{thruster: i (1-based), time: t}``.
+- ``effectiveness_estimate_final`` and ``effectiveness_loss_final`` (runs with the estimator,
+  per thruster): k_hat and the true k at the last sample; ``effectiveness_mean_abs_error`` the
+  mean of |k_hat - k| over the samples from ``EFFECTIVENESS_METRIC_START_TIME`` (5 s, the
+  estimator's default detection start).
 - ``saturation_fraction``: fraction of samples at which at least one thruster command is at its
   limit (|u_i| >= (1 - 1e-9) limit_i); ``saturation_fraction_per_thruster`` the same for each
   thruster.
@@ -38,6 +42,9 @@ import numpy as np
 #: The paper's acceptance bar (Sec. IV, with the Eq. 41 fault): its reported mean absolute
 #: tracking errors [m, m, rad], the bound on ``mean_abs_error`` per axis.
 PAPER_MEAN_ABS_ERROR = (0.0042, 0.0031, 0.0012)
+#: Samples from this time on enter ``effectiveness_mean_abs_error``, s (the estimator's default
+#: ``detection_start_time``: before it the losses are held at 0).
+EFFECTIVENESS_METRIC_START_TIME = 5.0
 #: The bar's velocity part: ``velocity_rms_error_relative_after_3s`` on x and y at most this (the
 #: paper's estimate "reduces to zero quickly (about 3 s)").
 VELOCITY_RELATIVE_RMS_BAR = 0.10
@@ -96,6 +103,15 @@ def tracking_metrics(log: Dict[str, np.ndarray]) -> dict:
     metrics.update(effort_metrics(t, log["thrust_command"], at_limit))
     if "fault_flags" in log:
         metrics["fault_flags"] = fault_flag_events(t, log["fault_flags"])
+    if "effectiveness_estimate" in log:
+        estimate = np.asarray(log["effectiveness_estimate"], dtype=float)
+        truth = np.asarray(log["effectiveness_loss"], dtype=float)
+        metrics["effectiveness_estimate_final"] = _list(estimate[-1])
+        metrics["effectiveness_loss_final"] = _list(truth[-1])
+        late = t >= EFFECTIVENESS_METRIC_START_TIME
+        metrics["effectiveness_mean_abs_error"] = (
+            _list(np.mean(np.abs(estimate[late] - truth[late]), axis=0)) if np.any(late)
+            else None)
     return metrics
 
 

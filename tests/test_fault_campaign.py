@@ -1,0 +1,67 @@
+"""diagrams/fault_campaign.py: its scenarios and the table it writes (no simulation), and the
+estimator's metrics a campaign row carries."""
+
+import importlib.util
+import json
+import os
+
+import numpy as np
+import pytest
+
+from auv_drake.campaigns.store import metrics_row
+from auv_drake.simulation.metrics import tracking_metrics
+from auv_drake.simulation.scenario import load_scenario
+
+SCRIPT = os.path.join(os.path.dirname(__file__), os.pardir, "diagrams", "fault_campaign.py")
+
+
+@pytest.fixture(scope="module")
+def campaign():
+    spec = importlib.util.spec_from_file_location("fault_campaign", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_every_case_on_and_off_loads(campaign, tmp_path):
+    paths = campaign.write_scenarios(str(tmp_path), "fault_aware")
+    assert len(paths) == 2 * len(campaign.fault_cases())
+    for path in paths:
+        scenario = load_scenario(path)
+        estimated = path.endswith("_on.yaml")
+        assert scenario.effectiveness_estimator.enabled == estimated
+        assert scenario.allocation_kind == ("fault_aware" if estimated else "pseudo_inverse")
+
+
+def hand_log():
+    # 11 samples over 10 s; thruster 2 lost at 5 s, the estimate reaching it one sample later.
+    t = np.linspace(0.0, 10.0, 11)
+    truth = np.zeros((11, 4))
+    truth[t >= 5.0, 1] = 1.0
+    estimate = truth.copy()
+    estimate[5, 1] = 0.4
+    zeros3 = np.zeros((11, 3))
+    return {"t": t, "state": np.zeros((11, 6)), "reference": np.zeros((11, 9)),
+            "desired": np.zeros((11, 9)), "world_velocity": zeros3 + 1.0,
+            "world_velocity_estimate": zeros3 + 1.0, "thrust_command": np.zeros((11, 4)),
+            "thrust_limits": np.full(4, 100.0), "effectiveness_estimate": estimate,
+            "effectiveness_loss": truth, "fault_flags": (estimate > 0.5).astype(float)}
+
+
+def test_estimator_metrics_and_table_row(campaign):
+    metrics = tracking_metrics(hand_log())
+    assert metrics["effectiveness_estimate_final"] == [0.0, 1.0, 0.0, 0.0]
+    assert metrics["effectiveness_loss_final"] == [0.0, 1.0, 0.0, 0.0]
+    # From 5 s: 6 samples, one of them 0.6 off on thruster 2.
+    np.testing.assert_allclose(metrics["effectiveness_mean_abs_error"], [0, 0.1, 0, 0])
+    assert metrics["fault_flags"] == [{"thruster": 2, "time": 6.0}]
+    spec = {"run_id": "r", "scenario": "t2_lost_5s_on", "source": "x", "controller_kind": "rnn",
+            "seed": 0, "overrides": {}}
+    row = metrics_row(spec, "ok", "", metrics)
+    assert row["effectiveness_estimate_final_2"] == 1.0
+    assert row["effectiveness_mean_abs_error_2"] == pytest.approx(0.1)
+    table = campaign.markdown_table([row])
+    line = table.splitlines()[2]
+    assert "| t2_lost_5s | on |" in line
+    assert "2 @ 6.00" in line and "2: 1.00 / 1.00" in line and "0.000, 0.100, 0.000, 0.000" in line
+    assert json.loads(row["fault_flags"]) == metrics["fault_flags"]
