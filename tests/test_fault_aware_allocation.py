@@ -114,9 +114,17 @@ def test_active_set_equals_clarabel(seed):
         k_hat[seed % 4] = 1.0
     exact = make().problem
     clarabel = make(solver="clarabel").problem
-    u_exact, _ = exact.solve(force, k_hat, use_qp_only=True)
+    u_exact, A = exact.solve(force, k_hat, use_qp_only=True)
     u_clarabel, _ = clarabel.solve(force, k_hat, use_qp_only=True)
-    np.testing.assert_allclose(u_exact, u_clarabel, atol=1e-5)
+
+    def cost(u):  # The QP's objective, written out from its definition.
+        return (np.sum((WEIGHTS * (force - A @ u)) ** 2)
+                + FaultAwareAllocationConfig().effort_weight * np.sum(u ** 2))
+    # The exact solution is never worse; Clarabel is within its tolerance of it.
+    gap = cost(u_clarabel) - cost(u_exact)
+    assert -1e-9 * cost(u_exact) <= gap <= 1e-4 * max(1.0, cost(u_exact))
+    # u itself agrees except along the direction only the effort term weighs.
+    np.testing.assert_allclose(u_exact, u_clarabel, atol=0.5)
     assert np.all(np.abs(u_exact) <= LIMITS)
 
 

@@ -9,9 +9,10 @@ inputs change (they are held by the controller and estimator, both sampled):
 by default with an exact active-set method (``auv_drake.model.box_qp``: four variables, a few 4x4
 solves, the KKT conditions met to rounding), or, with ``solver: clarabel``, with Drake's
 ``MathematicalProgram`` and ``ClarabelSolver`` (an interior-point conic solver that ships with
-Drake; accurate to ~1e-8, where OSQP's default tolerance is ~1e-3). The tests check that the two
-give the same answer and that both reach a brute-force solve's error; the active set is the
-cheaper per sample (README, issue 13 section). When the error-free minimum-norm
+Drake; accurate to ~1e-8 in the cost, where OSQP's default tolerance is ~1e-3). The two give
+the same cost to ~1e-10 relative (the active set's never above Clarabel's); their u differ by up
+to ~0.1 N along the direction only the effort term weighs (Q's smallest eigenvalue is 2 eps),
+where Clarabel stops at its tolerance (tests; ``diagrams/allocation_benchmark.py``). When the error-free minimum-norm
 allocation ``A^+ tau`` fits the limits it is returned directly: it is the eps -> 0 limit of the
 QP's solution, and with healthy thrusters it is the paper's ``B^+ tau`` (so this allocation
 equals ``sat(B^+ tau)`` whenever no thruster is degraded and tau fits).
@@ -102,6 +103,12 @@ class BoxConstrainedAllocationProblem:
         """tau - B diag(e) u, e of :meth:`effectiveness_used` (exact, for the hedge)."""
         e = self.effectiveness_used(effectiveness_loss)
         return np.asarray(generalized_force, dtype=float) - self._B @ (e * np.asarray(thrust))
+
+    def cost(self, generalized_force, effectiveness_loss, thrust) -> float:
+        """The QP's objective ||W (tau - A u)||^2 + eps ||u||^2 at u = ``thrust``."""
+        error = self.unallocated_force(generalized_force, effectiveness_loss, thrust)
+        thrust = np.asarray(thrust, dtype=float)
+        return float(error @ self._W2 @ error + self._eps * thrust @ thrust)
 
     def solve(self, generalized_force, effectiveness_loss, use_qp_only: bool = False):
         """(u, A) for tau = ``generalized_force`` and k_hat = ``effectiveness_loss``.

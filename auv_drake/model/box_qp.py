@@ -40,37 +40,49 @@ def solve_box_qp(Q, b, lower, upper, max_iterations: int = MAX_ITERATIONS) -> np
     except np.linalg.LinAlgError:
         raise BoxQpError(f"box-constrained QP: Q is not positive definite (eigenvalues "
                          f"{np.linalg.eigvalsh(0.5 * (Q + Q.T))})") from None
-    pinned = lower >= upper
+    n = len(b)
+    low, high = lower.tolist(), upper.tolist()
+    pinned = [low[i] >= high[i] for i in range(n)]
     x = np.clip(np.linalg.solve(Q, -b), lower, upper)
-    held = pinned | (x <= lower) | (x >= upper)
+    held = [pinned[i] or x[i] <= low[i] or x[i] >= high[i] for i in range(n)]
     scale = np.abs(Q).max() * max(1.0, np.abs(x).max()) + np.abs(b).max()
     tolerance = 1e-12 * scale
     for _ in range(max_iterations):
-        free = ~held
+        free = [i for i in range(n) if not held[i]]
+        fixed = [i for i in range(n) if held[i]]
         target = x.copy()
-        if free.any():
-            rhs = -(b[free] + Q[np.ix_(free, held)] @ x[held])
+        if free:
+            rhs = -(b[free] + Q[np.ix_(free, fixed)] @ x[fixed])
             target[free] = np.linalg.solve(Q[np.ix_(free, free)], rhs)
-        step = target - x
         # The largest step in [0, 1] that stays in the box, and the bound that stops it.
-        with np.errstate(divide="ignore", invalid="ignore"):
-            room = np.where(step > 0.0, (upper - x) / step,
-                            np.where(step < 0.0, (lower - x) / step, np.inf))
-        room[held] = np.inf
-        blocking = int(np.argmin(room))
-        if room[blocking] < 1.0:
-            x = x + room[blocking] * step
-            x[blocking] = upper[blocking] if step[blocking] > 0.0 else lower[blocking]
+        fraction, blocking = 1.0, -1
+        for i in free:
+            step = target[i] - x[i]
+            if step > 0.0 and target[i] > high[i]:
+                room = (high[i] - x[i]) / step
+            elif step < 0.0 and target[i] < low[i]:
+                room = (low[i] - x[i]) / step
+            else:
+                continue
+            if room < fraction:
+                fraction, blocking = room, i
+        if blocking >= 0:
+            x = x + fraction * (target - x)
+            x[blocking] = high[blocking] if target[blocking] > x[blocking] else low[blocking]
             held[blocking] = True
             continue
         x = target
-        gradient = Q @ x + b
-        at_upper = held & (x >= upper)
-        # Positive where the KKT sign is wrong (moving into the box would lower the cost).
-        wrong = np.where(at_upper, gradient, -gradient)
-        wrong[~held | pinned] = 0.0
-        release = int(np.argmax(wrong))
-        if wrong[release] <= tolerance:
+        gradient = (Q @ x + b).tolist()
+        # The held variable whose multiplier has the wrong sign by most (moving it into the
+        # box would lower the cost): at an upper bound a gradient > 0, at a lower one < 0.
+        release, worst = -1, tolerance
+        for i in fixed:
+            if pinned[i]:
+                continue
+            wrong = gradient[i] if x[i] >= high[i] else -gradient[i]
+            if wrong > worst:
+                release, worst = i, wrong
+        if release < 0:
             return np.clip(x, lower, upper)
         held[release] = False
     raise BoxQpError(f"box-constrained QP: no convergence in {max_iterations} active-set "
