@@ -33,7 +33,8 @@ their weight against weakly excited new data and the estimate of a drifting loss
 as the excitation dropped; a random walk caps what any old data can still say. The current is a
 slowly learnt mean ``m`` plus a first-order Gauss-Markov fluctuation ``d`` (Eq. 36: time constant
 ``current_fluctuation_time_constant``, standard deviations ``current_fluctuation_std`` along and
-across the mean's direction): the fluctuation is most of the surge/sway equations' error, and
+across the mean's direction, the across one widened by the uncertainty of that direction):
+the fluctuation is most of the surge/sway equations' error, and
 the paper's current only changes speed along a fixed direction, so modelling it leaves the
 cross-current component of surge/sway and the yaw equation (no current term) nearly clean.
 
