@@ -65,3 +65,45 @@ def test_estimator_metrics_and_table_row(campaign):
     assert "| t2_lost_5s | on |" in line
     assert "2 @ 6.00" in line and "2: 1.00 / 1.00" in line and "0.000, 0.100, 0.000, 0.000" in line
     assert json.loads(row["fault_flags"]) == metrics["fault_flags"]
+
+
+REPLAY = os.path.join(os.path.dirname(__file__), os.pardir, "diagrams",
+                      "replay_effectiveness.py")
+
+
+@pytest.fixture(scope="module")
+def replay_script():
+    spec = importlib.util.spec_from_file_location("replay_effectiveness", REPLAY)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.slow
+def test_replay_equals_the_estimator_in_the_diagram(replay_script):
+    # Where nothing reads the estimate, stepping it over the log is the in-diagram estimator.
+    from auv_drake.blocks.thruster_effectiveness import ThrusterEffectivenessEstimator
+    from auv_drake.simulation.run import run_scenario
+    scenario = load_scenario("paper")
+    scenario.duration = 6.0
+    scenario.effectiveness_estimator.enabled = True
+    scenario.effectiveness_estimator.detection_start_time = 2.0
+    log = run_scenario(scenario).log
+    estimator = ThrusterEffectivenessEstimator(scenario.vehicle, scenario.effectiveness_estimator)
+    estimates, _ = replay_script.replay(estimator, log)
+    # Bit for bit, the log one sample behind the update.
+    np.testing.assert_array_equal(estimates[:-1], log["effectiveness_estimate"][1:])
+    assert np.abs(estimates).max() > 0.0
+
+
+def test_replay_refuses_a_fed_back_estimate_and_unknown_fields(replay_script, capsys):
+    with pytest.raises(SystemExit):
+        replay_script.main([os.path.join(os.path.dirname(SCRIPT), "scenarios",
+                                         "paper_estimated.yaml")])
+    assert "feeds the estimate back" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        replay_script.main(["paper-no-fault", "--set", "initial_los_std=0.1"])
+    assert "initial_los_std" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        replay_script.main(["paper-no-fault", "--set", "initial_loss_std=-1"])
+    assert "initial_loss_std" in capsys.readouterr().err

@@ -1,0 +1,112 @@
+"""Replay the thruster-effectiveness estimator over runs, fast, to tune it or count false flags.
+
+Where nothing reads the estimator's output (the paper's sat(B^+ tau) allocation, the observer
+told the command), the estimator does not change the run, so stepping its discrete update
+(``ThrusterEffectivenessEstimator.step``) over a run's logged command and pose gives exactly the
+estimates it would have given in the diagram. A run without the estimator costs a fraction of
+one with it, and one run serves every estimator setting. Refused for scenarios where the
+estimate is fed back (``allocation_kind: fault_aware`` or
+``observer_uses_estimated_effectiveness``): a replay would not be the run.
+
+For each seed: the run's flags (thruster @ s), the largest k_hat of a healthy thruster from
+5 s, and for a faulty one the largest |k_hat - k| from 30 s; then how many runs raised a flag on
+a thruster that was healthy at the time. Usage:
+
+    PYTHONPATH=. python diagrams/replay_effectiveness.py paper-no-fault --seeds 0-99 \\
+        [--set initial_loss_std=0.1] [--duration 60]
+"""
+
+import argparse
+import dataclasses
+import json
+import sys
+
+import numpy as np
+
+from auv_drake.blocks.thruster_effectiveness import ThrusterEffectivenessEstimator
+from auv_drake.campaigns.spec import parse_seeds
+from auv_drake.simulation.run import run_scenario
+from auv_drake.simulation.scenario import load_scenario
+
+
+def estimator_config(base, settings):
+    """The scenario's estimator config, enabled, with ``settings`` (FIELD=VALUE strings) applied;
+    a value is JSON (a number, a list, true/false) or else a word."""
+    overrides = {}
+    fields = {field.name for field in dataclasses.fields(base)}
+    for setting in settings:
+        key, separator, text = setting.partition("=")
+        if not separator or key not in fields:
+            raise ValueError(f"--set {setting!r}: expected FIELD=VALUE with FIELD one of "
+                             f"{sorted(fields)}")
+        try:
+            overrides[key] = json.loads(text)
+        except json.JSONDecodeError:
+            overrides[key] = text  # a word: velocity_source
+    config = dataclasses.replace(base, enabled=True, **overrides)
+    config.validate()
+    return config
+
+
+def replay(estimator, log):
+    """k_hat (samples x 4) and flag times (4, s; -1 never) of ``estimator`` over ``log``: the
+    estimator's update at t_k reads the command held before t_k, which the log holds at t_k."""
+    slices = estimator._slices
+    state = estimator.initial_state()
+    estimates = np.zeros((len(log["t"]), 4))
+    for k, t in enumerate(log["t"]):
+        state = estimator.step(state, t, log["thrust_command"][k], log["state"][k, :3],
+                               log["world_velocity_estimate"][k])
+        estimates[k] = state[slices["x"]][:4]
+    return estimates, state[slices["flag_times"]]
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("scenario", help="built-in name or YAML file (estimator fed nowhere)")
+    parser.add_argument("--seeds", default="0", help="e.g. 0-99 or 0,3,7")
+    parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                        help="an effectiveness_estimator field for the replay (repeatable)")
+    parser.add_argument("--duration", type=float, default=None, help="override, s")
+    args = parser.parse_args(argv)
+    try:
+        scenario = load_scenario(args.scenario)
+        seeds = parse_seeds(args.seeds)
+        config = estimator_config(scenario.effectiveness_estimator, args.set)
+    except ValueError as error:
+        parser.error(str(error))
+    if scenario.allocation_kind != "pseudo_inverse" or (
+            scenario.observer_uses_estimated_effectiveness):
+        parser.error("the scenario feeds the estimate back (allocation_kind: fault_aware or "
+                     "observer_uses_estimated_effectiveness): a replay would not be the run")
+    scenario.effectiveness_estimator = dataclasses.replace(config, enabled=False)
+    if args.duration is not None:
+        scenario.duration = args.duration
+    false_flags = 0
+    for seed in seeds:
+        scenario.seed = seed
+        result = run_scenario(scenario)
+        if result.status != "ok":
+            print(f"seed {seed}: run {result.status}: {result.message}")
+            continue
+        log = result.log
+        estimator = ThrusterEffectivenessEstimator(scenario.vehicle, config)
+        estimates, flag_times = replay(estimator, log)
+        t, truth = log["t"], log["effectiveness_loss"]
+        raised = [(i + 1, float(flag_times[i])) for i in range(4) if flag_times[i] >= 0.0]
+        false = [(i, time) for i, time in raised
+                 if truth[np.searchsorted(t, time - 1e-9), i - 1] == 0.0]
+        false_flags += bool(false)
+        healthy = (truth == 0.0) & (t[:, None] >= 5.0)
+        late = (truth > 0.0) & (t[:, None] >= 30.0)
+        worst_healthy = np.max(np.where(healthy, estimates, 0.0))
+        worst_faulty = np.max(np.where(late, np.abs(estimates - truth), 0.0))
+        flags = ", ".join(f"{i} @ {time:.2f}" for i, time in raised) or "none"
+        print(f"seed {seed}: flags {flags}; max k_hat healthy from 5 s {worst_healthy:.3f}; "
+              f"max |k_hat - k| faulty from 30 s {worst_faulty:.3f}", flush=True)
+    print(f"{false_flags} of {len(seeds)} runs raised a flag on a healthy thruster")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
