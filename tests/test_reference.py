@@ -20,6 +20,7 @@ from auv_drake.blocks.reference import (
     ReferenceModelConfig,
     ReferenceModelLinearSystem,
     make_reference_model_linear_system,
+    reference_model_matrices,
 )
 
 INITIAL_POSE = np.array([0.05, 0.05, 0.01])  # the paper's initial pose (Sec. IV)
@@ -103,6 +104,38 @@ def test_constant_hedge_shifts_steady_state_by_gain_hedge_over_wn_squared(gain):
     expected = CONSTANT_DESIRED[:3] - np.array(gain) * hedge / wn**2
     np.testing.assert_allclose(reference[:3], expected, atol=1e-10)
     np.testing.assert_allclose(reference[3:], np.zeros(6), atol=1e-10)
+
+
+@pytest.mark.parametrize("gain", [[1.0, 1.0, 1.0], [0.8, 0.4, 0.2]])
+def test_hedge_left_out_of_the_feedforward_slows_the_state_only(gain):
+    # hedge_feedforward false: the state obeys the hedged Eq. 37 (the same steady-state shift,
+    # etaR = eta_d - gain h / wn^2), but the output's etaR_ddot is the unhedged
+    # wn^2 (eta_d - etaR) - 2 xi wn etaR_dot, which at that steady state is gain * h (not 0).
+    wn = 2.0
+    hedge = np.array([0.3, -0.6, 0.9])
+    config = ReferenceModelConfig(natural_frequency=wn, hedging_gain=gain,
+                                  hedge_feedforward=False)
+    diagram, model = reference_with_constant_inputs(config, CONSTANT_DESIRED, hedge)
+    simulator = accurate_simulator(diagram)
+    simulator.AdvanceTo(30.0)
+    reference = model.get_reference_output_port().Eval(
+        model.GetMyContextFromRoot(simulator.get_context()))
+    np.testing.assert_allclose(reference[:3],
+                               CONSTANT_DESIRED[:3] - np.array(gain) * hedge / wn**2, atol=1e-10)
+    np.testing.assert_allclose(reference[3:6], np.zeros(3), atol=1e-10)
+    np.testing.assert_allclose(reference[6:9], np.array(gain) * hedge, atol=1e-9)
+
+
+def test_hedge_feedforward_flag_changes_only_the_output_acceleration_hedge_columns():
+    hedged = reference_model_matrices(ReferenceModelConfig(hedging_gain=[0.8, 0.5, 0.2]))
+    unhedged = reference_model_matrices(ReferenceModelConfig(hedging_gain=[0.8, 0.5, 0.2],
+                                                             hedge_feedforward=False))
+    for index in range(3):  # A, B, C: the state's dynamics keep the hedge
+        np.testing.assert_array_equal(hedged[index], unhedged[index])
+    np.testing.assert_array_equal(hedged[1][3:6, 9:12], -np.diag([0.8, 0.5, 0.2]))
+    np.testing.assert_array_equal(hedged[3][6:9, 9:12], -np.diag([0.8, 0.5, 0.2]))
+    np.testing.assert_array_equal(unhedged[3][6:9, 9:12], np.zeros((3, 3)))
+    np.testing.assert_array_equal(hedged[3][:, :9], unhedged[3][:, :9])
 
 
 HEDGE_AMPLITUDES = np.array([0.4, -0.3, 0.2])
@@ -284,6 +317,7 @@ def test_config_loads_from_yaml():
      r"ReferenceModelConfig.hedging_gain\[1\] must be >= 0"),
     (ReferenceModelConfig(hedging_gain=[1.0, 1.0]),
      "ReferenceModelConfig.hedging_gain must have 3 elements"),
+    (ReferenceModelConfig(hedge_feedforward=1), "ReferenceModelConfig.hedge_feedforward"),
 ])
 def test_bad_config_names_the_field(config, message):
     with pytest.raises(ValueError, match=message):

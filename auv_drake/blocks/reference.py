@@ -30,7 +30,7 @@ import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import LinearSystem, Multiplexer, PassThrough
 
-from auv_drake.model.validation import MAX_FREQUENCY, MAX_GAIN, check_number
+from auv_drake.model.validation import MAX_FREQUENCY, MAX_GAIN, check_bool, check_number
 
 
 #: Size of the "reference" output: etaR (3), etaR_dot (3), etaR_ddot (3).
@@ -52,6 +52,16 @@ class ReferenceModelConfig:
     # likely this gain; hedging every axis with 0.8 keeps the start-up stable (module docstring;
     # sweep in diagrams/sweep_gains.py). Values >= 1 make the sampled hedge loop oscillate.
     hedging_gain: list[float] = dataclasses.field(default_factory=lambda: [0.8, 0.8, 0.8])
+    # Whether the "reference" output's etaR_ddot (the controller's feed-forward, Eq. 28) includes
+    # the hedge term. True (the default, the paper's loop as built): etaR_ddot is the model's
+    # whole acceleration. False: etaR_ddot is the acceleration without the hedge,
+    # wn^2 (eta_d - etaR) - 2 xi wn etaR_dot, while the state still integrates the hedged one
+    # (Johnson & Calise's pseudo-control hedging: the reference model's control term, nu_crm,
+    # is fed forward, the hedge only slows its state). This opens the one-sample loop
+    # command -> hedge -> feed-forward -> command, which rings at the controller's Nyquist
+    # frequency with gain -hedging_gain when the hedge sees a thruster lag (every command change
+    # is a shortfall at first; ThrusterDynamicsConfig.hedge_lag_shortfall).
+    hedge_feedforward: bool = True
 
     def validate(self):
         """Raises ValueError naming the first bad field."""
@@ -73,6 +83,7 @@ class ReferenceModelConfig:
                 raise ValueError(f"ReferenceModelConfig.hedging_gain[{i}] must be >= 0 and "
                                  f"finite, got {gain!r}")
             check_number(f"ReferenceModelConfig.hedging_gain[{i}]", gain, 0, ceiling=MAX_GAIN)
+        check_bool("ReferenceModelConfig.hedge_feedforward", self.hedge_feedforward)
 
 
 def _initial_state(initial_pose):
@@ -88,7 +99,9 @@ def reference_model_matrices(config: ReferenceModelConfig):
 
     State x = [etaR (3), etaR_dot (3)], input w = [desired (9), hedge_acceleration (3)] (12; the
     velocity and acceleration parts of "desired" have zero columns), output
-    y = [etaR, etaR_dot, etaR_ddot] (9): ``x_dot = A x + B w``, ``y = C x + D w``.
+    y = [etaR, etaR_dot, etaR_ddot] (9): ``x_dot = A x + B w``, ``y = C x + D w``. With
+    ``hedge_feedforward`` false the output's etaR_ddot rows have zero hedge columns (the
+    unhedged acceleration; the state's derivative keeps the hedge).
     """
     config.validate()
     wn, xi = config.natural_frequency, config.damping_ratio
@@ -100,7 +113,10 @@ def reference_model_matrices(config: ReferenceModelConfig):
     A = np.vstack([np.hstack([zero, eye]), acceleration_state])
     B = np.vstack([np.zeros((3, 12)), acceleration_input])
     C = np.vstack([np.eye(6), acceleration_state])
-    D = np.vstack([np.zeros((6, 12)), acceleration_input])
+    output_acceleration_input = acceleration_input.copy()
+    if not config.hedge_feedforward:  # feed forward nu_crm: the acceleration without the hedge
+        output_acceleration_input[:, 9:12] = 0.0
+    D = np.vstack([np.zeros((6, 12)), output_acceleration_input])
     return A, B, C, D
 
 
