@@ -65,7 +65,8 @@ class ThrusterDynamicsConfig:
     # acceleration -> command of gain about -g per controller period (the shortfall of a new
     # command is the whole change, the lagged thrust has not moved yet): it rings at the
     # controller's Nyquist frequency, amplifying a noisy estimate's command changes up to
-    # 1 / (1 - g) (5x at the default g = 0.8).
+    # 1 / (1 - g) (5x at the default g = 0.8). ReferenceModelConfig.hedge_feedforward false
+    # opens that loop (the hedge then slows the reference's state only) and keeps this term.
     hedge_lag_shortfall: bool = True
 
     def validate(self, num_thrusters: int = 4) -> None:

@@ -33,8 +33,11 @@ observer_kind: ekf
 # prediction carries the 0.5 m/s current's drag instead of leaving it to the noise densities:
 # velocity relative RMS [0.031, 0.044] -> [0.008, 0.012] over 20 s. Current density 0.1 m s^-1.5:
 # the paper's Gauss-Markov current moves about 0.05 m/s in 0.1 s and 0.12 m/s in 1 s (its
-# log); bias densities [0.05, 0.05, 0.5]: a yaw bias density of 3 (to follow the fault's moment,
-# which goes with the chattering T1) raised the yaw error over 60 s (0.0027 against 0.0020).
+# log). Bias densities [0.05, 0.05, 3.0]: the yaw bias follows the fault's moment (the lost half
+# of T1, which varies with T1's command). With the unhedged feed-forward below, 60 s yaw error
+# 0.0016 (density 0.2), 0.0014 (0.5), 0.00117 (1.5), 0.00095 (3.0), 0.00082 (5.0), the total
+# variation 5,656 -> 5,968 N/s; 3.0 keeps a margin to the bar without chasing noise. (With the
+# hedge in the feed-forward a fast bias had raised the yaw error: it rang with the hedge.)
 ekf:
   position_noise_std: [0.001, 0.001]
   heading_noise_std: 0.0005
@@ -42,7 +45,7 @@ ekf:
   estimate_current: true
   current_noise_density: [0.1, 0.1]
   estimate_disturbance: true
-  disturbance_noise_density: [0.05, 0.05, 0.5]
+  disturbance_noise_density: [0.05, 0.05, 3.0]
 # The filter's estimate of the force its nominal model lacks (current drag change, bias) is
 # subtracted from the controller's force (the network then learns only the rest).
 estimator_force_feedforward: disturbance
@@ -50,19 +53,26 @@ estimator_force_feedforward: disturbance
 # instead of 50, position gain 275 1/s^2 instead of 425): with k = 40 the thrusters sat at the
 # limit 14-18 % of the time (total variation 18,700 N/s); k = 25 halves the total variation with
 # the x, y error still inside the bar. Lower Lambda (3-4) raised the x, y error above the bar.
+# With the unhedged feed-forward (below) k = 40 gave [0.0008, 0.0007, 0.0011] but 2,176 N/s on
+# the worst thruster (health: chattering); k = 30 (yaw bias density 1.5): yaw 0.00105 against
+# 0.00117 with k = 25, 1,697 against 1,450 N/s.
 controller:
   Lambda: [5.0, 5.0, 5.0]
   k: 25.0
 # Reference model natural frequency 1.5 rad/s instead of Eq. 37's 3 (damping 0.8 kept): the
 # start-up from (0.05, 0.05) to the path at (0, -2) saturates the lagged thrusters less (at-limit
-# over the first 20 s 0.106 against 0.255 with wn = 3, this filter and the thruster lag; 0.069
-# over 60 s); the figure-8 is followed with a larger phase lag (the metrics are against the
-# reference, Eq. 26, as in the paper).
-reference: {natural_frequency: 1.5}
-# The hedge keeps Eq. 37's reading (gain 0.8, lag shortfall hedged): it rings with the lag (total
-# variation 12,568 N/s over 60 s, health "degraded" for chatter); a hedging gain of 0.4 halves
-# that (5,920 N/s, health ok) but the yaw error rises to 0.0030 (from 0.0020); without the lag in
-# the hedge the thrusters sat at the limit 41 % of 20 s.
+# 0.062 over 60 s against 0.138 with wn = 3, error [0.0010, 0.0011, 0.0024]); the figure-8 is
+# followed with a larger phase lag (the metrics are against the reference, Eq. 26, as in the
+# paper).
+# hedge_feedforward false: the controller's feed-forward etaR_ddot is the reference model's
+# acceleration without the hedge (Johnson & Calise's pseudo-control hedging), the hedge slows
+# only the reference's state. With the hedge in the feed-forward (the paper's default) the lag
+# shortfall closed a one-period loop command -> hedge -> etaR_ddot -> command of gain -0.8 that
+# rang at the controller's Nyquist frequency: 60 s, same everything else, total variation
+# 12,568 -> 5,671 N/s (3,184 -> 1,435 per thruster, health ok), error [0.0010, 0.0011, 0.0020]
+# -> [0.0009, 0.0008, 0.0014]. The hedge keeps Eq. 37's gain 0.8 and sees the lag's shortfall:
+# without the lag in the hedge the thrusters sat at the limit 31 % of 60 s (yaw error 0.011).
+reference: {natural_frequency: 1.5, hedge_feedforward: false}
 # Thrusters: the issue's 0.15 s lag and 400 N/s (see the header). They had been left out of this
 # preset by an earlier tuning commit (its figures were measured without them); restored here.
 thruster_dynamics: {enabled: true}
