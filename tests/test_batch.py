@@ -175,6 +175,13 @@ def test_thruster_dynamics_are_refused():
     assert "ThrusterDynamics" in batch_refusal(scenario)
 
 
+def test_a_command_filter_is_refused():
+    scenario = load_scenario("paper")
+    assert batch_refusal(scenario) is None
+    scenario.controller.command_filter_time_constant = [0.0, 0.0, 0.05]
+    assert "command_filter_time_constant" in batch_refusal(scenario)
+
+
 @pytest.mark.parametrize("name, block", [
     ("noisy_sensors", "Sensor"), ("acoustic_10hz", "ExtendedKalmanFilter"),
     ("tank_mocap", "ExtendedKalmanFilter"), ("paper_estimated", "ThrusterEffectivenessEstimator"),

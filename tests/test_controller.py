@@ -216,6 +216,49 @@ def test_one_euler_step_per_period():
                            weights_to_vector(initial), rtol=0, atol=1e-9)
 
 
+def test_command_filter_is_a_first_order_low_pass_of_the_unfiltered_force():
+    """A step of the reference after initialization: the filtered controller's force follows
+    y_n = y_(n-1) + a (x_n - y_(n-1)), a = 1 - exp(-h / T), x_n the unfiltered controller's force
+    at sample n (same inputs, same frozen state); T = 0 leaves that axis unfiltered."""
+    time_constants = [0.05, 0.2, 0.0]
+    h = 0.01
+    pose = np.array([0.05, 0.05, 0.01])
+    velocity = np.array([0.02, -0.01, 0.003])
+    before = np.concatenate([[0.0, -0.1, 0.02], [0.1, 0.0, -0.01], [0.0, 0.05, 0.0]])
+    after = np.concatenate([[0.3, 0.2, -0.1], [0.0, 0.2, 0.05], [0.1, 0.0, 0.02]])
+
+    def forces(params, samples=12):
+        controller = AdaptiveRnnController(VEHICLE, params)
+        context = controller.CreateDefaultContext()
+        fix_inputs(controller, context, pose, velocity, before)
+        simulator = Simulator(controller, context)
+        simulator.Initialize()
+        values = [controller.get_generalized_force_output_port().Eval(context).copy()]
+        fix_inputs(controller, context, pose, velocity, after)
+        for n in range(samples):  # after AdvanceTo((n + 1/2) h): samples 0..n done
+            simulator.AdvanceTo((n + 0.5) * h)
+            values.append(controller.get_generalized_force_output_port().Eval(context).copy())
+        return np.array(values)
+
+    unfiltered = forces(frozen_params(seed=3, period=h))
+    filtered = forces(frozen_params(seed=3, period=h, command_filter_time_constant=time_constants))
+    np.testing.assert_array_equal(filtered[0], unfiltered[0])  # initialization: unfiltered
+    a = np.array([1 - np.exp(-h / 0.05), 1 - np.exp(-h / 0.2), 1.0])
+    expected = [unfiltered[0]]
+    for x in unfiltered[1:]:
+        expected.append(expected[-1] + a * (x - expected[-1]))
+    np.testing.assert_allclose(filtered, np.array(expected), rtol=1e-12, atol=1e-9)
+    np.testing.assert_array_equal(filtered[:, 2], unfiltered[:, 2])
+    # The step is large and the filter visibly slows it: after 12 samples (0.12 s) the X axis
+    # (T = 0.05 s) has covered about 1 - exp(-0.12 / 0.05) = 91 %, the Y axis (0.2 s) 45 %
+    # (about: the unfiltered force keeps moving with the integral of e).
+    step = unfiltered[-1] - unfiltered[0]
+    covered = (filtered[-1] - filtered[0]) / step
+    assert abs(step[0]) > 10 and abs(step[1]) > 10
+    np.testing.assert_allclose(covered[:2], [1 - np.exp(-0.12 / 0.05), 1 - np.exp(-0.12 / 0.2)],
+                               atol=0.06)
+
+
 def test_parameters_load_from_yaml():
     params = yaml_load_typed(schema=AdaptiveRnnControllerConfig,
                              data="k: 30.0\nLambda: [1.0, 2.0, 3.0]\nseed: 4\n")
@@ -238,6 +281,9 @@ def test_parameters_load_from_yaml():
     ("num_hidden", 0),
     ("initial_weight_low", 0.6),
     ("seed", -1),
+    ("command_filter_time_constant", [0.1, -0.1, 0.0]),
+    ("command_filter_time_constant", [0.1, 0.1]),
+    ("command_filter_time_constant", [0.1, float("nan"), 0.0]),
 ])
 def test_bad_parameters_name_the_field(field, value):
     params = dataclasses.replace(AdaptiveRnnControllerConfig(), **{field: value})

@@ -10,6 +10,7 @@ The network math is in :mod:`auv_drake.model.network` (plain numpy).
 # on AdaptiveRnnControllerConfig.
 import copy
 import dataclasses
+import math
 from typing import List
 
 import numpy as np
@@ -75,6 +76,15 @@ class AdaptiveRnnControllerConfig:
     # Seed of numpy.random.default_rng for the initial weights (the scenario overwrites it from
     # its master seed).
     seed: int = 0
+    # Time constant of a first-order low-pass on the generalized force the controller outputs,
+    # per body axis [X, Y, N], s (>= 0; 0: no filter on that axis, the paper's controller; the
+    # default). Not in the paper: with a sampled, noisy pose estimate every fix steps tau, and
+    # the filter (sampled at ``period``: tau_out <- tau_out + a (tau - tau_out),
+    # a = 1 - exp(-period / time_constant)) spreads the step over the time constant, so noise
+    # of successive fixes partly cancels before it reaches the thrusters. It adds that lag to
+    # the loop (in series with any thruster lag).
+    command_filter_time_constant: List[float] = dataclasses.field(
+        default_factory=lambda: [0.0, 0.0, 0.0])
 
     def adaptation_gains(self) -> AdaptationGains:
         """The learning rates of Eq. 29 as a network.AdaptationGains."""
@@ -111,6 +121,15 @@ class AdaptiveRnnControllerConfig:
                 f"{name}.initial_weight_low ({self.initial_weight_low!r}) must be <= "
                 f"initial_weight_high ({self.initial_weight_high!r})")
         check_integer(f"{name}.seed", self.seed, 0, MAX_SEED)
+        check_vector(f"{name}.command_filter_time_constant", self.command_filter_time_constant,
+                     3, "X, Y, N", minimum=0, ceiling=MAX_PERIOD,
+                     reason="seconds; 0 turns the filter off")
+
+    def command_filter_coefficients(self) -> np.ndarray:
+        """a = 1 - exp(-period / time_constant) per axis (1 where the time constant is 0: the
+        unfiltered force)."""
+        return np.array([1.0 - math.exp(-self.period / tau) if tau > 0 else 1.0
+                         for tau in self.command_filter_time_constant])
 
 
 @dataclasses.dataclass
@@ -219,7 +238,8 @@ class AdaptiveRnnController(ControllerSlotPorts, LeafSystem):
       reference (9): [etaR, etaR_dot, etaR_ddot], world frame, from the reference model.
 
     Output ports (all read held discrete state: no direct feedthrough):
-      generalized_force (3): tau, body frame [X (N), Y (N), N (N m)].
+      generalized_force (3): tau, body frame [X (N), Y (N), N (N m)]; with a
+        ``command_filter_time_constant`` the filter's output (its state is this held value).
       unknown_dynamics_estimate (3): F_hat (Eq. 12), world frame (m/s^2, m/s^2, rad/s^2).
       sliding_variable (3): s (Eq. 26) (m/s, m/s, rad/s).
 
@@ -254,6 +274,10 @@ class AdaptiveRnnController(ControllerSlotPorts, LeafSystem):
         self._Lambda_squared = self._Lambda**2
         self._two_Lambda = 2.0 * self._Lambda
         self._gains = self.params.adaptation_gains()
+        # None: no command filter (the paper's controller, bit for bit).
+        self._command_filter = (self.params.command_filter_coefficients()
+                                if any(tau > 0 for tau in
+                                       self.params.command_filter_time_constant) else None)
         self._num_hidden = self.params.num_hidden
         self._network = FlatRecurrentNetwork(PAPER_NUM_INPUTS, self._num_hidden,
                                              PAPER_NUM_OUTPUTS, self._gains)
@@ -360,6 +384,11 @@ class AdaptiveRnnController(ControllerSlotPorts, LeafSystem):
 
     def _sample(self, context, discrete_state):
         step = self.calc_control_step(context)
+        if self._command_filter is not None:
+            # tau_out <- tau_out + a (tau - tau_out): the held output is the filter's state.
+            previous = self._group(context, self.generalized_force_state_index)
+            step = dataclasses.replace(step, generalized_force=previous + self._command_filter * (
+                step.generalized_force - previous))
         self._hold_outputs(step, discrete_state)
         discrete_state.set_value(self.weights_state_index, step.next_weight_vector)
         discrete_state.set_value(self.hidden_memory_state_index, step.hidden_output)

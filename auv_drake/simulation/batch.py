@@ -79,6 +79,9 @@ _REFUSALS = (
     (lambda s: s.allocation_kind != "pseudo_inverse",
      lambda s: f"allocation_kind {s.allocation_kind!r}: the FaultAwareAllocation block has no "
                f"batch form"),
+    (lambda s: any(tau > 0 for tau in s.controller.command_filter_time_constant),
+     lambda s: "controller.command_filter_time_constant: the AdaptiveRnnController's command "
+               "filter has no batch form (BatchAdaptiveRnnController)"),
     (lambda s: s.current.turning.enabled,
      lambda s: "current.turning: the CurrentDirectionTurn block has no batch form"),
 )
