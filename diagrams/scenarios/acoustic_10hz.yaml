@@ -7,21 +7,22 @@
 # Thrusters: first-order lag 0.15 s and 400 N/s rate limit (order of a small ROV thruster's
 # response, e.g. about 110 ms reported for a Blue Robotics T200; not an ODIN measurement).
 name: acoustic_10hz
-description: "Paper case, acoustic position (10 Hz, 2 cm, 0.1 s latency) and gyro heading (50 Hz, 2 mrad, 20 ms), EKF with a current state, controller and reference matched to 10 Hz, thruster lag"
+description: "Paper case, acoustic position (10 Hz, 2 cm, 0.1 s latency) and gyro heading (50 Hz, 2 mrad, 20 ms), EKF with current and bias states, controller, command filter and reference matched to the sensors, thruster lag"
 faults:
   - {thruster: 1, kind: ramp, start_time: 20.0, loss: 0.5, time_constant: 4.0}
 pose_sensors:
   position: {enabled: true, sample_period: 0.1, latency: 0.1, noise_std: [0.02, 0.02]}
   heading: {enabled: true, sample_period: 0.02, latency: 0.02, noise_std: [0.002]}
-# NOT MEETING THE BAR (issue 12 follow-up, 60 s, seed 0): mean abs error [0.028, 0.023, 0.015]
-# (bar [0.015, 0.015, 0.004]), thrust total variation 4,664 N/s summed (bar 750); at the limit
-# 9.1 % (bar 15 %) and velocity relative RMS [0.073, 0.108] (bar 0.25) are met. Before this
-# revision: [0.041, 0.051, 0.016], 9,656 N/s, 24 %. Why the error bar is out of reach here: the
-# paper's Gauss-Markov current moves 0.05 m/s in 0.1 s and 0.12 m/s in 1 s (mu = 3 1/s), about
-# 0.1 m/s^2 of unpredictable drag acceleration; seen through 2 cm fixes at 10 Hz, the position
-# estimate cannot be better than about 1.3-1.5 cm RMS (measured: 1.45-1.9 cm x, 1.0-1.4 cm y over
-# every filter tuning tried, replaying a logged run), i.e. about 1.1 cm mean abs before any
-# control error. Details in the README, "Sensing".
+# NOT MEETING THE BAR (issue 12, session 5; 60 s, seed 0; figures are measured in the README,
+# "Sensing"): mean abs error about [0.021, 0.019, 0.007] (bar [0.015, 0.015, 0.004]), thrust
+# total variation about 1,240 N/s summed (bar 750); at the limit and the velocity relative RMS
+# meet their bars. Session 4: [0.028, 0.023, 0.015], 4,664 N/s. Why the x, y bar is out of
+# reach: the paper's Gauss-Markov current moves 0.05 m/s in 0.1 s and 0.12 m/s in 1 s (mu = 3
+# 1/s), about 0.1 m/s^2 of unpredictable drag acceleration; through 2 cm fixes at 10 Hz the
+# position estimate's own error is 1.4 cm (x) and 1.2 cm (y) mean abs here (1.8, 1.5 cm RMS), and
+# a filter that trusts its model more (smaller noise densities, smaller fix-to-fix jumps) was
+# worse (x 0.029-0.039 m). The heading: after the fault the lost half of T1 turns every x, y
+# command change into a yaw moment (0.18 N m per N of T1), a 1 Hz disturbance of a few N m.
 # Estimator: the EKF. The multi-rate sliding-mode observer (gains [0.1, 0.1] to [0.3, 0.6])
 # diverged within a few seconds with every controller gain tried: it predicts with the network's
 # F_hat, and at 10 Hz its correction is too weak (L2 = k_v / h of order 1-6 1/s^2) to stop a wrong
@@ -31,38 +32,50 @@ observer_kind: ekf
 # The filter is told the sensor figures (2 cm, 2 mrad). Current state on (the 0.5 m/s current's
 # drag is in the prediction): velocity relative RMS over 20 s [0.14, 0.17] -> [0.05, 0.065]. With
 # it the x, y acceleration density drops from 0.05 to 0.01 (the current's fluctuation is in the
-# current density 0.05 m s^-1.5 instead; replayed over a logged run the position error moved by
-# less than 2 mm over acceleration 0.003-0.1 and current 0.02-0.3). Yaw 1.0 for the fault's
-# unmodelled yaw moment (0.1 left a heading bias after the fault: 0.021 rad). No bias state: the
-# fault's moment goes with T1, which chatters, and a bias fed forward (or not) with the lag
-# hedge off lost the heading after the fault (yaw error 0.07-0.10 rad over 60 s).
+# current density 0.05 m s^-1.5 instead; 0.003 changed nothing, lower current and bias densities
+# too: x error 0.029-0.039 m). Bias state on (session 5), yaw density 3.0 rad s^-2.5: it carries
+# the fault's yaw moment, so the yaw acceleration density drops from 1.0 to 0.03 (a smoother yaw
+# rate: 1.0 gave 0.0088 rad and 2,559 N/s with Lambda_psi 5; 0.1 and 0.03 with Lambda_psi 8:
+# 0.0058 and 0.0057 rad, 2,251 and 2,214 N/s, no command filter). Without the bias state (with
+# the ringing hedge of session 4) the heading was lost after the fault.
 ekf:
   position_noise_std: [0.02, 0.02]
   heading_noise_std: 0.002
-  acceleration_noise_density: [0.01, 0.01, 1.0]
+  acceleration_noise_density: [0.01, 0.01, 0.03]
   estimate_current: true
   current_noise_density: [0.05, 0.05]
+  estimate_disturbance: true
+  disturbance_noise_density: [0.02, 0.02, 3.0]
 # The filter's current-drag force is subtracted from the controller's force (the network learns
 # the rest).
 estimator_force_feedforward: disturbance
 # Controller bandwidth matched to a 10 Hz, 2 cm position fix: Lambda 2 on x, y and k = 6
 # (velocity gain 2 Lambda + k = 10 1/s instead of 50; position gain 28 1/s^2 instead of 425):
-# each 1.5 cm of estimate error is 0.4 m/s^2, 76 N of command per axis. k = 10 (the previous
-# preset's): error [0.023, 0.019] but at the limit 33 % and 2,150 N/s over 20 s; Lambda 1 with
-# wn = 3 never left saturation at start-up. Yaw keeps Lambda = 5: the heading channel is 50 Hz /
-# 2 mrad and the yaw inertia is small, so its noise costs little thrust; Lambda 2 on yaw lost the
-# heading after the fault.
+# each 1.5 cm of estimate error is 0.4 m/s^2, 76 N of command per axis. k = 10 (an earlier
+# preset's): error [0.023, 0.019] but at the limit 33 % and 2,150 N/s over 20 s; k = 4: 2,068
+# against 2,559 N/s, yaw 0.012 against 0.009; Lambda 1.5 on x, y: x 0.024. Yaw Lambda 12
+# (position gain 288 1/s^2, velocity 30 1/s: the tank preset's yaw gains; the heading channel is
+# 50 Hz / 2 mrad): 60 s yaw error 0.0088 (Lambda 5), 0.0058 (8), 0.0046 (12) without the filter.
+# Command filter (session 5): a first-order low-pass of 0.05 s on each axis of the controller's
+# force. Every fix steps the estimate (x: 6.5 mm and 1 cm/s at each 10 Hz fix, 60 % of the
+# force's variation falls on the sample after it), and successive steps of noise cancel in the
+# filter before they reach the thrusters: total variation 2,251 -> 1,114 N/s (Lambda_psi 8),
+# 2,780 -> 1,236 (Lambda_psi 12); the error's cost is yaw (0.0058 -> 0.0093, 0.0046 -> 0.0071).
+# 0.1 s on x, y: 983 N/s but yaw 0.0115 and 12 % at the limit; 0.2 s: yaw 0.033, 33 % at the
+# limit; filtering x, y only (0.1 s) raised the yaw error too (0.0095, 1,606 N/s).
 controller:
-  Lambda: [2.0, 2.0, 5.0]
+  Lambda: [2.0, 2.0, 12.0]
   k: 6.0
+  command_filter_time_constant: [0.05, 0.05, 0.05]
 # Reference model natural frequency 1.5 rad/s instead of Eq. 37's 3 (damping 0.8 kept): a
 # reference slower than this gentle loop; the start-up (0.05, 0.05) to the path at (0, -2) no
 # longer saturates for 6 s (mean abs error over the first 3 s [0.07, 0.19] -> [0.03, 0.04] m, 20 s
 # runs with the same filter). The figure-8 is followed with a larger phase lag (the metrics are
 # against the reference, Eq. 26, as in the paper).
-reference: {natural_frequency: 1.5}
-# The hedge sees the lag's shortfall (the default). Without it (hedge_lag_shortfall: false) the
-# hedge's ringing goes (total variation 2,300 against 4,660 N/s over 60 s) but the heading is lost
-# after the fault (yaw error 0.07 rad); a hedging gain of 0.4 on x, y: 3,250 N/s, error
-# [0.030, 0.026, 0.019].
+# hedge_feedforward false (session 5): the controller's feed-forward etaR_ddot leaves out the
+# hedge, which slows only the reference's state (Johnson & Calise's pseudo-control hedging). With
+# the hedge in the feed-forward the lag shortfall closed a one-period loop of gain -0.8 (see
+# tank_mocap.yaml): 60 s, the session-4 preset otherwise: total variation 4,664 -> 2,422 N/s,
+# error [0.028, 0.023, 0.015] -> [0.027, 0.021, 0.0075]. The hedge still sees the lag's shortfall.
+reference: {natural_frequency: 1.5, hedge_feedforward: false}
 thruster_dynamics: {enabled: true}
