@@ -60,7 +60,8 @@ estimator_force_feedforward: disturbance
 # force. Every fix steps the estimate (x: 6.5 mm and 1 cm/s at each 10 Hz fix, 60 % of the
 # force's variation falls on the sample after it), and successive steps of noise cancel in the
 # filter before they reach the thrusters: total variation 2,251 -> 1,114 N/s (Lambda_psi 8),
-# 2,780 -> 1,236 (Lambda_psi 12); the error's cost is yaw (0.0058 -> 0.0093, 0.0046 -> 0.0071).
+# 2,780 -> 1,236 (Lambda_psi 12, with the yaw density 0.1 -> 0.03); the error's cost is yaw
+# (0.0058 -> 0.0093, 0.0046 -> 0.0071).
 # 0.1 s on x, y: 983 N/s but yaw 0.0115 and 12 % at the limit; 0.2 s: yaw 0.033, 33 % at the
 # limit; filtering x, y only (0.1 s) raised the yaw error too (0.0095, 1,606 N/s).
 controller:
