@@ -260,31 +260,112 @@ def components(vector):
     return tuple(vector[..., i] for i in range(vector.shape[-1]))
 
 
+class EntryMatrix:
+    """A batch of N (m, k) matrices held entry by entry: what :func:`matrix_of` gives for a
+    batch. Each entry is an (N,) float array or a float shared by the vehicles (0.0 costs nothing
+    in :func:`matvec`, which forms each row's sum of products from the nonzero entries: for these
+    3x3 matrices a few (N,) operations instead of an (N, 3, 3) array and an einsum). Reads as the
+    dense (N, m, k) array: ``shape``, ``[i]``, ``np.asarray``."""
+
+    __slots__ = ("rows", "batch_shape")
+    ndim = 3
+
+    def __init__(self, rows, batch_shape):
+        self.rows = rows
+        self.batch_shape = batch_shape
+
+    @property
+    def shape(self):
+        return self.batch_shape + (len(self.rows), len(self.rows[0]))
+
+    def __array__(self, dtype=None, copy=None):
+        result = np.zeros(self.shape)
+        for i, row in enumerate(self.rows):
+            for j, value in enumerate(row):
+                result[..., i, j] = value
+        return result if dtype is None else result.astype(dtype)
+
+    def __getitem__(self, index):
+        return np.asarray(self)[index]
+
+    def __neg__(self):
+        return EntryMatrix([[-value for value in row] for row in self.rows], self.batch_shape)
+
+    def __matmul__(self, other):
+        return ProductMatrix(self, np.asarray(other, dtype=float))
+
+    def transpose(self) -> "EntryMatrix":
+        return EntryMatrix([list(column) for column in zip(*self.rows)], self.batch_shape)
+
+    def matvec(self, vector) -> np.ndarray:
+        columns = components(vector)
+        result = np.empty(np.shape(vector)[:-1] + (len(self.rows),))
+        for i, row in enumerate(self.rows):
+            total = None
+            for value, column in zip(row, columns):
+                if not _is_batch(value):
+                    if value == 0.0:
+                        continue
+                    term = column if value == 1.0 else value * column
+                else:
+                    term = value * column
+                total = term if total is None else total + term
+            result[..., i] = 0.0 if total is None else total
+        return result
+
+
+class ProductMatrix:
+    """``left @ right`` for an :class:`EntryMatrix` batch ``left`` (N, m, k) and one (k, p) float
+    matrix ``right``, kept as its factors: :func:`matvec` applies ``right`` to the (N, p)
+    vectors, then ``left``. Reads as the dense (N, m, p) array, like EntryMatrix."""
+
+    __slots__ = ("left", "right")
+    ndim = 3
+
+    def __init__(self, left: EntryMatrix, right: np.ndarray):
+        self.left, self.right = left, right
+
+    @property
+    def shape(self):
+        return self.left.batch_shape + (len(self.left.rows), self.right.shape[1])
+
+    def __array__(self, dtype=None, copy=None):
+        result = np.asarray(self.left) @ self.right
+        return result if dtype is None else result.astype(dtype)
+
+    def __getitem__(self, index):
+        return np.asarray(self)[index]
+
+    def matvec(self, vector) -> np.ndarray:
+        return self.left.matvec(vector @ self.right.T)
+
+
 def matvec(matrix, vector):
-    """``matrix @ vector`` over a batch: a (m, k) or (N, m, k) matrix times a (k,) or (N, k)
-    vector (one vehicle: exactly ``matrix @ vector``)."""
+    """``matrix @ vector`` over a batch: a (m, k) or (N, m, k) matrix (an ndarray, or the
+    :class:`EntryMatrix` / :class:`ProductMatrix` of a batch) times a (k,) or (N, k) vector (one
+    vehicle: exactly ``matrix @ vector``)."""
     if matrix.ndim == 2:
         return matrix @ vector if vector.ndim == 1 else vector @ matrix.T
+    if isinstance(matrix, (EntryMatrix, ProductMatrix)):
+        return matrix.matvec(vector)
     return np.einsum("...ij,...j->...i", matrix, vector)
 
 
 def transpose(matrix):
     """The transpose of a (m, k) matrix, or of each matrix of an (N, m, k) batch."""
+    if isinstance(matrix, EntryMatrix):
+        return matrix.transpose()
     return matrix.T if matrix.ndim == 2 else np.swapaxes(matrix, -1, -2)
 
 
-def matrix_of(rows, like) -> np.ndarray:
+def matrix_of(rows, like):
     """A matrix from rows of entries computed from ``like`` (a heading, a velocity component):
-    ``np.array(rows)`` when ``like`` is one vehicle's scalar (any scalar type), else an (N, m, k)
-    float batch, ``like`` being an (N,) array and the entries broadcast."""
+    ``np.array(rows)`` when ``like`` is one vehicle's scalar (any scalar type), else an
+    :class:`EntryMatrix` of the (N, m, k) float batch, ``like`` being an (N,) array and the
+    entries (N,) arrays or floats."""
     if not _is_batch(like):
         return np.array(rows)
-    result = np.zeros(like.shape + (len(rows), len(rows[0])))
-    for i, row in enumerate(rows):
-        for j, value in enumerate(row):
-            if _is_batch(value) or value != 0.0:
-                result[..., i, j] = value
-    return result
+    return EntryMatrix(rows, like.shape)
 
 
 def entry(vector, i):

@@ -190,8 +190,9 @@ class BatchRunMonitor(LeafSystem):
                                      np.where(diverged, new_code, code).astype(float))
             discrete_state.set_value(self.divergence_values_index, values.ravel())
         running = active & ~diverged
+        held = context.get_discrete_state(self.accumulators_index).get_value()  # a view
         discrete_state.set_value(self.accumulators_index, self._accumulate(
-            t, context, self.accumulators(context), running).ravel())
+            t, context, held.reshape(self.batch_size, -1), running).ravel())
         return EventStatus.Succeeded()
 
     def final_accumulators(self, context) -> np.ndarray:

@@ -72,8 +72,12 @@ class BatchAdaptiveRnnController(LeafSystem):
                                                 update=self._sample)
 
     def state_group(self, context, name) -> np.ndarray:
-        """Discrete state group ``name`` (one of the class docstring's) as (N, k)."""
-        return batch_rows(context.get_discrete_state(self._indices[name]).CopyToVector(),
+        """Discrete state group ``name`` (one of the class docstring's) as (N, k), a copy."""
+        return self._state_view(context, name).copy()
+
+    def _state_view(self, context, name) -> np.ndarray:
+        """Group ``name`` as a read-only (N, k) view of ``context`` (no copy; for this call)."""
+        return batch_rows(context.get_discrete_state(self._indices[name]).get_value(),
                           self.batch_size)
 
     def _step(self, context):
@@ -82,14 +86,14 @@ class BatchAdaptiveRnnController(LeafSystem):
             batch_rows(self.measured_pose_input_port.Eval(context), N),
             batch_rows(self.world_velocity_estimate_input_port.Eval(context), N),
             batch_rows(self.reference_input_port.Eval(context), N),
-            *(self.state_group(context, name) for name in _GROUPS[:4]))
+            *(self._state_view(context, name) for name in _GROUPS[:4]))
 
     def _write(self, context, discrete_state, values):
         """Write {group: (N, k)} into ``discrete_state``, holding the frozen vehicles' rows."""
         active = self.active_input_port.Eval(context) > 0.5
         for name, value in values.items():
             if not active.all():
-                value = np.where(active[:, None], value, self.state_group(context, name))
+                value = np.where(active[:, None], value, self._state_view(context, name))
             discrete_state.set_value(self._indices[name], value.ravel())
 
     def _held_outputs(self, step):

@@ -92,12 +92,12 @@ class BatchOceanCurrent(LeafSystem):
         discrete_state.get_mutable_vector(self._noise_state_index).SetFromVector(noise)
 
     def DoCalcTimeDerivatives(self, context, derivatives):
-        speed = context.get_continuous_state_vector().CopyToVector()
-        noise = context.get_discrete_state(self._noise_state_index).CopyToVector()
+        speed = context.get_continuous_state_vector().get_value()
+        noise = context.get_discrete_state(self._noise_state_index).get_value()
         speed_dot = -self._mu * speed + noise  # Eq. 36
         derivatives.get_mutable_vector().SetFromVector(
             frozen(speed_dot[:, None], self.active_input_port.Eval(context)).ravel())
 
     def _calc_current(self, context, output):
-        speed = context.get_continuous_state_vector().CopyToVector()
+        speed = context.get_continuous_state_vector().get_value()
         output.SetFromVector((speed[:, None] * self._direction + self._constant).ravel())

@@ -49,7 +49,7 @@ class BatchSlidingModeObserver(LeafSystem):
             prerequisites_of_calc={self.xc_ticket()})
 
     def _estimates(self, context) -> np.ndarray:
-        return batch_rows(context.get_continuous_state_vector().CopyToVector(), self.batch_size)
+        return batch_rows(context.get_continuous_state_vector().get_value(), self.batch_size)
 
     def DoCalcTimeDerivatives(self, context, derivatives):
         N = self.batch_size

@@ -43,7 +43,7 @@ class BatchOdinPlant(LeafSystem):
             prerequisites_of_calc={self.xc_ticket()})
 
     def _states(self, context) -> np.ndarray:
-        return batch_rows(context.get_continuous_state_vector().CopyToVector(), self.batch_size)
+        return batch_rows(context.get_continuous_state_vector().get_value(), self.batch_size)
 
     def DoCalcTimeDerivatives(self, context, derivatives):
         N = self.batch_size

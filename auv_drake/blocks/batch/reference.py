@@ -51,7 +51,7 @@ class BatchReferenceModel(LeafSystem):
 
     def _state_and_input(self, context):
         N = self.batch_size
-        x = batch_rows(context.get_continuous_state_vector().CopyToVector(), N)
+        x = batch_rows(context.get_continuous_state_vector().get_value(), N)
         w = np.hstack([batch_rows(self.desired_input_port.Eval(context), N),
                        batch_rows(self.hedge_acceleration_input_port.Eval(context), N)])
         return x, w
