@@ -373,3 +373,25 @@ def test_compare_and_the_robustness_script_run_in_batches(tmp_path, monkeypatch)
     with pytest.raises(SystemExit) as exit_info:
         robustness.main(["--out", str(tmp_path / "bad"), "--batch-size", "0"])
     assert exit_info.value.code == 2
+
+
+def test_a_batch_parses_each_grid_points_text_once_and_gets_the_scenarios_a_full_load_gives():
+    from auv_drake.simulation.batch import batch_key
+    from auv_drake.simulation.scenario import load_scenario_text
+
+    specs = [spec.to_dict() for spec in expand_campaign(["paper"], seeds=[0, 3, 7],
+                                                        grid={"duration": [2.0, 3.0]})]
+    loads = []
+
+    def counting_load(text, source):
+        loads.append(source)
+        return load_scenario_text(text, source=source)
+
+    scenarios = execution._batch_scenarios(specs, counting_load)
+    assert len(loads) == 2  # one per grid point (duration), not one per run
+    for spec, scenario in zip(specs, scenarios):
+        expected = load_scenario_text(spec["yaml_text"])
+        assert scenario.seed == expected.seed == spec["seed"]
+        assert batch_key(scenario) == batch_key(expected)
+        assert scenario.duration == expected.duration
+    assert sorted({s.seed for s in scenarios}) == [0, 3, 7]

@@ -41,6 +41,7 @@ SIGKILL before running it (how the tests stand in for a worker killed by the OOM
 """
 
 import collections
+import dataclasses
 import json
 import multiprocessing
 import os
@@ -52,7 +53,7 @@ import traceback
 from typing import Callable, List, Optional, Sequence
 
 from auv_drake.campaigns.batching import parse_batch_size, plan_batches
-from auv_drake.campaigns.spec import RunSpec, code_version
+from auv_drake.campaigns.spec import RunSpec, code_version, with_seed
 from auv_drake.campaigns.store import (
     AXES,
     FAILURE_INFRASTRUCTURE,
@@ -123,6 +124,25 @@ def _batch_row(spec: dict, result, wall_time_s: float) -> dict:
     return row
 
 
+def _batch_scenarios(specs: Sequence[dict], load_scenario_text) -> list:
+    """The scenarios of a batch's RunSpecs (dicts). A text that is an already loaded one with
+    only its top-level seed line changed (``with_seed``: the runs of one grid point) is that
+    scenario with its seed replaced, without parsing the YAML again (parsing is most of a batch
+    run's time outside the simulation); any other text is loaded (``load_scenario_text``)."""
+    loaded, scenarios = [], []
+    for spec in specs:
+        text, seed = spec["yaml_text"], spec["seed"]
+        for known_text, known in loaded:
+            if type(seed) is int and with_seed(known_text, seed) == text:
+                scenarios.append(dataclasses.replace(known, seed=seed))
+                break
+        else:
+            scenario = load_scenario_text(text, source=f"run {spec['run_id']}")
+            loaded.append((text, scenario))
+            scenarios.append(scenario)
+    return scenarios
+
+
 def execute_batch(specs: Sequence[dict]) -> dict:
     """Simulate RunSpecs (as dicts) whose scenarios share a structure as one batch
     (``simulation.batch.simulate_batch``, without full logs); return ``{"rows": [their rows, in
@@ -140,8 +160,7 @@ def execute_batch(specs: Sequence[dict]) -> dict:
         from auv_drake.simulation.batch import simulate_batch
         from auv_drake.simulation.scenario import load_scenario_text
 
-        scenarios = [load_scenario_text(spec["yaml_text"], source=f"run {spec['run_id']}")
-                     for spec in specs]
+        scenarios = _batch_scenarios(specs, load_scenario_text)
         results = simulate_batch(scenarios)
         if len(results) != len(specs):
             raise RuntimeError(f"simulate_batch returned {len(results)} results for "

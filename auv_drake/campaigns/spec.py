@@ -233,6 +233,12 @@ def _with_seed(template: str, seed: int) -> str:
     return _SEED_LINE.sub(f"seed: {int(seed)}", template, count=1)
 
 
+def with_seed(yaml_text: str, seed: int) -> str:
+    """A RunSpec's scenario text with its top-level seed line set to ``seed`` (how
+    :func:`expand_campaign` writes each run's text from its grid point's)."""
+    return _with_seed(yaml_text, seed)
+
+
 def without_seed(yaml_text: str) -> str:
     """A RunSpec's scenario text with its top-level seed line blanked: the runs of one grid point
     (which differ only in their seed) have the same text."""

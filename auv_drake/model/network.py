@@ -315,26 +315,21 @@ class FlatRecurrentNetwork:
         else:
             back_propagated = np.einsum("...ji,...j->...i", W, s)
         hidden_sensitivity = Q * (1.0 - Q) * back_propagated
+        rates = np.empty(vector.shape)
+        (W_rate, alpha_rate, beta_rate, gamma_rate, Psi_rate) = self.views(rates)
         if vector.ndim == 1:
-            rates = np.empty(vector.shape)
-            (W_rate, alpha_rate, beta_rate, gamma_rate, Psi_rate) = self.views(rates)
             np.multiply(s[:, None], Q[None, :], out=W_rate)
             np.multiply(hidden_sensitivity[:, None], x[None, :], out=alpha_rate)
             np.multiply(hidden_sensitivity[:, None], f_prev[None, :], out=gamma_rate)
-        else:  # a batch: the same products, formed contiguous (faster than into strided views)
-            W_rate = np.einsum("...i,...j->...ij", s, Q)
-            alpha_rate = np.einsum("...i,...j->...ij", hidden_sensitivity, x)
-            gamma_rate = np.einsum("...i,...j->...ij", hidden_sensitivity, f_prev)
-            beta_rate, Psi_rate = np.empty(Q.shape), np.empty(s.shape)
+        else:  # a batch: the same products (einsum is faster than broadcasting into views)
+            np.einsum("...i,...j->...ij", s, Q, out=W_rate)
+            np.einsum("...i,...j->...ij", hidden_sensitivity, x, out=alpha_rate)
+            np.einsum("...i,...j->...ij", hidden_sensitivity, f_prev, out=gamma_rate)
         W_rate *= -gains.lambda_W  # Eq. 29
         alpha_rate *= -gains.lambda_alpha  # Eq. 29
         np.multiply(-gains.lambda_beta * hidden_sensitivity, Q_prev, out=beta_rate)  # Eq. 29
         gamma_rate *= -gains.lambda_gamma  # Eq. 29
         np.multiply(-self.lambda_Psi, s, out=Psi_rate)  # Eq. 29
-        if vector.ndim > 1:
-            leading = vector.shape[:-1]
-            rates = np.concatenate([part.reshape(leading + (-1,)) for part in (
-                W_rate, alpha_rate, beta_rate, gamma_rate, Psi_rate)], axis=-1)
         rates *= dt
         rates += vector
         return rates

@@ -298,17 +298,17 @@ class EntryMatrix:
         return EntryMatrix([list(column) for column in zip(*self.rows)], self.batch_shape)
 
     def matvec(self, vector) -> np.ndarray:
-        columns = components(vector)
-        result = np.empty(np.shape(vector)[:-1] + (len(self.rows),))
+        columns = [vector[..., j] for j in range(vector.shape[-1])]
+        result = np.empty(vector.shape[:-1] + (len(self.rows),))
         for i, row in enumerate(self.rows):
             total = None
             for value, column in zip(row, columns):
-                if not _is_batch(value):
-                    if value == 0.0:
-                        continue
-                    term = column if value == 1.0 else value * column
-                else:
+                if isinstance(value, np.ndarray):
                     term = value * column
+                elif value == 0.0:
+                    continue
+                else:
+                    term = column if value == 1.0 else value * column
                 total = term if total is None else total + term
             result[..., i] = 0.0 if total is None else total
         return result
