@@ -303,8 +303,10 @@ class FlatRecurrentNetwork:
         as a new vector (the rates of the module docstring, with ``Q`` from :meth:`forward`).
 
         Each rate is written into its slice of one buffer: ``np.outer(a, b)`` is
-        ``a[:, None] * b``, and the in-place scalings are the same IEEE products and sums
-        (multiplication and addition are commutative), so every entry equals
+        ``a[:, None] * b`` (for a batch ``einsum("...i,...j->...ij")``, the same products,
+        written into the strided slices faster than a broadcast product), and the in-place
+        scalings are the same IEEE products and sums (multiplication and addition are
+        commutative), so every entry equals
         ``weights + dt * rates`` of the readable reference in ``tests/reference_network.py``.
         Broadcasts over a batch (every argument with a leading axis of the vehicles).
         """

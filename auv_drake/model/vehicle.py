@@ -247,6 +247,8 @@ def as_vector(value) -> np.ndarray:
 # one-vehicle path is the plain ``A @ x`` on (3,) arrays, unchanged, so that the scalar types
 # (AutoDiffXd, Expression) and the traced single run see the same operations; a batch is float
 # and goes through numpy's vectorised kernels (np.cos on arrays: pydrake.math.cos is scalar-only).
+# A batch's per-vehicle 3x3 matrix (J(psi), C(nu), D(nu)) is an EntryMatrix, its entries (N,)
+# arrays, so that ``matvec`` is each row's sum of products over the nonzero entries.
 
 
 def _is_batch(value) -> bool:
@@ -409,8 +411,8 @@ def vehicle_matrices(vehicle: "VehicleConfig"):
 
 
 def rotation_matrix(psi) -> np.ndarray:
-    """J(psi) = [[c, -s, 0], [s, c, 0], [0, 0, 1]], body to world (Eq. 1); (N, 3, 3) for an
-    (N,) batch of headings."""
+    """J(psi) = [[c, -s, 0], [s, c, 0], [0, 0, 1]], body to world (Eq. 1); for an (N,) batch of
+    headings, the (N, 3, 3) batch as an EntryMatrix."""
     c = _cos(psi)
     s = _sin(psi)
     return matrix_of([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]], psi)
@@ -510,8 +512,8 @@ def body_acceleration(vehicle: VehicleConfig, nu, nu_r, tau) -> np.ndarray:
 
 
 def input_matrix_world(vehicle: VehicleConfig, psi) -> np.ndarray:
-    """G(eta) = J(psi) M^-1 B, 3x4: thrust to world acceleration (Eq. 3); (N, 3, 4) for an (N,)
-    batch of headings."""
+    """G(eta) = J(psi) M^-1 B, 3x4: thrust to world acceleration (Eq. 3); for an (N,) batch of
+    headings, the (N, 3, 4) batch as a ProductMatrix (J's EntryMatrix times M^-1 B)."""
     return rotation_matrix(psi) @ vehicle_matrices(vehicle)[2]
 
 
