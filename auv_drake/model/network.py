@@ -303,8 +303,10 @@ class FlatRecurrentNetwork:
         as a new vector (the rates of the module docstring, with ``Q`` from :meth:`forward`).
 
         Each rate is written into its slice of one buffer: ``np.outer(a, b)`` is
-        ``a[:, None] * b``, and the in-place scalings are the same IEEE products and sums
-        (multiplication and addition are commutative), so every entry equals
+        ``a[:, None] * b`` (for a batch ``einsum("...i,...j->...ij")``, the same products,
+        written into the strided slices faster than a broadcast product), and the in-place
+        scalings are the same IEEE products and sums (multiplication and addition are
+        commutative), so every entry equals
         ``weights + dt * rates`` of the readable reference in ``tests/reference_network.py``.
         Broadcasts over a batch (every argument with a leading axis of the vehicles).
         """
@@ -317,12 +319,17 @@ class FlatRecurrentNetwork:
         hidden_sensitivity = Q * (1.0 - Q) * back_propagated
         rates = np.empty(vector.shape)
         (W_rate, alpha_rate, beta_rate, gamma_rate, Psi_rate) = self.views(rates)
-        np.multiply(s[..., :, None], Q[..., None, :], out=W_rate)
+        if vector.ndim == 1:
+            np.multiply(s[:, None], Q[None, :], out=W_rate)
+            np.multiply(hidden_sensitivity[:, None], x[None, :], out=alpha_rate)
+            np.multiply(hidden_sensitivity[:, None], f_prev[None, :], out=gamma_rate)
+        else:  # a batch: the same products (einsum is faster than broadcasting into views)
+            np.einsum("...i,...j->...ij", s, Q, out=W_rate)
+            np.einsum("...i,...j->...ij", hidden_sensitivity, x, out=alpha_rate)
+            np.einsum("...i,...j->...ij", hidden_sensitivity, f_prev, out=gamma_rate)
         W_rate *= -gains.lambda_W  # Eq. 29
-        np.multiply(hidden_sensitivity[..., :, None], x[..., None, :], out=alpha_rate)
         alpha_rate *= -gains.lambda_alpha  # Eq. 29
         np.multiply(-gains.lambda_beta * hidden_sensitivity, Q_prev, out=beta_rate)  # Eq. 29
-        np.multiply(hidden_sensitivity[..., :, None], f_prev[..., None, :], out=gamma_rate)
         gamma_rate *= -gains.lambda_gamma  # Eq. 29
         np.multiply(-self.lambda_Psi, s, out=Psi_rate)  # Eq. 29
         rates *= dt
