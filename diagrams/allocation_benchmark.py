@@ -45,6 +45,8 @@ def main(argv=None):
     args = parser.parse_args(argv)
     if args.samples < 1:
         parser.error(f"--samples must be >= 1, got {args.samples}")
+    if args.seed < 0:
+        parser.error(f"--seed must be >= 0, got {args.seed}")
     vehicle, limits = VehicleConfig(), ThrusterAllocationConfig()
     forces, losses = problems(args.samples, args.seed)
     solvers = {name: BoxConstrainedAllocationProblem(

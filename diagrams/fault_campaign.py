@@ -8,9 +8,10 @@ observer and the fault-aware QP allocation (``diagrams/scenarios/paper_estimated
 settings with ``allocation_kind: fault_aware``); ``--estimated-allocation pseudo_inverse`` keeps
 the paper's sat(B^+ tau) with the estimator on.
 
-Writes OUT/fault_campaign.md (mean abs errors, flags raised and their times, the faulty
-thrusters' k_hat against k at the end, the mean |k_hat - k| from 5 s) and the campaign's results.csv (resumable: rerunning skips finished
-runs). Usage:
+Writes OUT/fault_campaign.md (mean abs errors, flags raised and their times, k_hat against k
+at the end for the thrusters faulty at the end (every thruster when none is, e.g. an
+intermittent fault in its healthy half), the mean |k_hat - k| from 5 s) and the campaign's
+results.csv (resumable: rerunning skips finished runs). Usage:
 
     PYTHONPATH=. python diagrams/fault_campaign.py --out runs/fault_campaign [--duration 60]
 """
@@ -111,6 +112,10 @@ def main(argv=None):
     parser.add_argument("--estimated-allocation", default="fault_aware",
                         choices=("fault_aware", "pseudo_inverse"))
     args = parser.parse_args(argv)
+    if args.duration is not None and not (args.duration > 0 and np.isfinite(args.duration)):
+        parser.error(f"--duration must be a positive number of seconds, got {args.duration}")
+    if args.workers < 1:
+        parser.error(f"--workers must be >= 1, got {args.workers}")
     paths = write_scenarios(os.path.join(args.out, "scenarios"), args.estimated_allocation)
     specs = expand_campaign(paths, duration=args.duration)
     rows = run_campaign(specs, args.out, workers=args.workers)

@@ -57,3 +57,23 @@ def test_pinned_variable_stays_at_its_bound():
 def test_indefinite_hessian_is_reported():
     with pytest.raises(BoxQpError, match="not positive definite"):
         solve_box_qp(np.array([[1.0, 0.0], [0.0, -1.0]]), np.zeros(2), [-1, -1], [1, 1])
+
+
+@pytest.mark.parametrize("Q, b, lower, upper, match", [
+    (np.eye(2), [np.nan, 0.0], [-1, -1], [1, 1], "non-finite"),
+    (np.eye(2), [0.0, 0.0], [1, -1], [-1, 1], "lower <= upper"),
+    (np.eye(2), [0.0, 0.0], [np.nan, -1], [1, 1], "lower <= upper"),
+    (np.array([[2.0, 1.0], [0.0, 2.0]]), [-3.0, 1.0], [-1, -1], [1, 1], "not symmetric"),
+    (np.eye(2), [0.0, 0.0, 0.0], [-1, -1], [1, 1], "n x n"),
+])
+def test_unusable_data_is_refused(Q, b, lower, upper, match):
+    with pytest.raises(BoxQpError, match=match):
+        solve_box_qp(Q, b, lower, upper)
+
+
+def test_infinite_bounds_are_allowed():
+    Q = np.array([[2.0, 0.5], [0.5, 1.0]])
+    b = np.array([-10.0, 3.0])
+    x = solve_box_qp(Q, b, [-np.inf, -1.0], [np.inf, 1.0])
+    np.testing.assert_allclose(x, enumerate_active_sets(Q, b, np.array([-1e9, -1.0]),
+                                                        np.array([1e9, 1.0])), atol=1e-8)

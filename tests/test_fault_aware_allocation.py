@@ -131,3 +131,8 @@ def test_active_set_equals_clarabel(seed):
 def test_unknown_solver_is_rejected():
     with pytest.raises(ValueError, match="FaultAwareAllocationConfig.solver"):
         FaultAwareAllocationConfig(solver="osqp").validate()
+
+
+def test_non_finite_force_names_tau_and_k_hat():
+    with pytest.raises(RuntimeError, match="tau = .*nan.*k_hat"):
+        make().problem.solve(np.array([np.nan, 0.0, 0.0]), np.zeros(4))

@@ -90,9 +90,10 @@ def test_replay_equals_the_estimator_in_the_diagram(replay_script):
     scenario.effectiveness_estimator.detection_start_time = 2.0
     log = run_scenario(scenario).log
     estimator = ThrusterEffectivenessEstimator(scenario.vehicle, scenario.effectiveness_estimator)
-    estimates, _ = replay_script.replay(estimator, log)
+    estimates, flags = replay_script.replay(estimator, log)
     # Bit for bit, the log one sample behind the update.
     np.testing.assert_array_equal(estimates[:-1], log["effectiveness_estimate"][1:])
+    np.testing.assert_array_equal(flags[:-1], log["fault_flags"][1:])
     assert np.abs(estimates).max() > 0.0
 
 
@@ -107,3 +108,16 @@ def test_replay_refuses_a_fed_back_estimate_and_unknown_fields(replay_script, ca
     with pytest.raises(SystemExit):
         replay_script.main(["paper-no-fault", "--set", "initial_loss_std=-1"])
     assert "initial_loss_std" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        replay_script.main(["paper-no-fault", "--set", "enabled=false"])
+    assert "enabled" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        replay_script.main(["paper-no-fault", "--duration", "-1"])
+    assert "duration" in capsys.readouterr().err
+    # Inputs the log does not hold: the measured pose, the lagged thrust; another log period.
+    scenarios = os.path.join(os.path.dirname(SCRIPT), "scenarios")
+    for arguments, reason in (([os.path.join(scenarios, "tank_mocap.yaml")], "pose"),
+                              (["paper-no-fault", "--set", "period=0.02"], "period")):
+        with pytest.raises(SystemExit):
+            replay_script.main(arguments)
+        assert reason in capsys.readouterr().err

@@ -230,7 +230,8 @@ def test_no_flag_when_the_current_steps_before_detection_starts():
 
 
 def test_fluctuation_widens_across_an_uncertain_direction():
-    estimator = ThrusterEffectivenessEstimator(VehicleConfig(), ThrusterEffectivenessEstimatorConfig())
+    estimator = ThrusterEffectivenessEstimator(VehicleConfig(),
+                                               ThrusterEffectivenessEstimatorConfig())
     along, across = estimator.config.current_fluctuation_std
     mean = np.array([0.3, 0.0])
     known = estimator._fluctuation_covariance(mean, 1e-12 * np.eye(2))
@@ -238,7 +239,7 @@ def test_fluctuation_widens_across_an_uncertain_direction():
     # The direction known to 0.1 rad (mean's across std 0.03 m/s at 0.3 m/s).
     widened = estimator._fluctuation_covariance(mean, np.diag([0.0, 0.03 ** 2]))
     np.testing.assert_allclose(widened, np.diag([along ** 2, across ** 2 + (0.1 * along) ** 2]))
-    # No direction at all: isotropic at the along value.
+    # No direction at all (sigma_theta^2 capped at 1): the along variance added across.
     unknown = estimator._fluctuation_covariance(mean, np.eye(2))
     np.testing.assert_allclose(unknown, along ** 2 * np.eye(2) + np.diag([0, across ** 2]))
 

@@ -1,18 +1,19 @@
 """Fault-aware thruster allocation: a box-constrained QP on the estimated effectiveness.
 
-With ``e = 1 - k_hat`` (the estimated effectiveness of each thruster, ``ThrusterEffectivenessEstimator``)
-and ``A = B diag(e)`` the estimated delivered-force matrix, the allocation solves, every time its
-inputs change (they are held by the controller and estimator, both sampled):
+With ``e = 1 - k_hat`` (the estimated effectiveness of each thruster,
+``ThrusterEffectivenessEstimator``) and ``A = B diag(e)`` the estimated delivered-force matrix,
+the allocation solves, every time its inputs change (they are held by the controller and
+estimator, both sampled):
 
     min_u ||W (tau - A u)||^2 + eps ||u||^2    subject to  |u_i| <= limit_i
 
-by default with an exact active-set method (``auv_drake.model.box_qp``: four variables, a few 4x4
-solves, the KKT conditions met to rounding), or, with ``solver: clarabel``, with Drake's
+by default with an exact active-set method (``auv_drake.model.box_qp``: four variables, a few
+4x4 solves, the KKT conditions met to rounding), or, with ``solver: clarabel``, with Drake's
 ``MathematicalProgram`` and ``ClarabelSolver`` (an interior-point conic solver that ships with
-Drake; accurate to ~1e-8 in the cost, where OSQP's default tolerance is ~1e-3). The two give
-the same cost to ~1e-10 relative (the active set's never above Clarabel's); their u differ by up
-to ~0.1 N along the direction only the effort term weighs (Q's smallest eigenvalue is 2 eps),
-where Clarabel stops at its tolerance (tests; ``diagrams/allocation_benchmark.py``). When the error-free minimum-norm
+Drake; OSQP's default tolerance is coarser). The active set's cost is never above Clarabel's,
+which stops within its tolerance of it; their u differ most along the direction only the
+effort term weighs (Q's smallest eigenvalue is 2 eps). The README (issue 13) gives the measured
+agreement and cost (``diagrams/allocation_benchmark.py``). When the error-free minimum-norm
 allocation ``A^+ tau`` fits the limits it is returned directly: it is the eps -> 0 limit of the
 QP's solution, and with healthy thrusters it is the paper's ``B^+ tau`` (so this allocation
 equals ``sat(B^+ tau)`` whenever no thruster is degraded and tau fits).
@@ -30,7 +31,7 @@ from pydrake.solvers import ClarabelSolver, MathematicalProgram
 from pydrake.systems.framework import LeafSystem
 
 from auv_drake.blocks.allocation import ThrusterAllocationConfig
-from auv_drake.model.box_qp import solve_box_qp
+from auv_drake.model.box_qp import BoxQpError, solve_box_qp
 from auv_drake.model.validation import check_choice, check_number, check_vector
 from auv_drake.model.vehicle import VehicleConfig
 
@@ -133,7 +134,11 @@ class BoxConstrainedAllocationProblem:
         Q = 2.0 * (A.T @ self._W2 @ A + self._eps * np.eye(len(e)))
         b = -2.0 * A.T @ self._W2 @ tau
         if self._solver_name == "active_set":
-            return solve_box_qp(Q, b, -upper, upper), A
+            try:
+                return solve_box_qp(Q, b, -upper, upper), A
+            except BoxQpError as error:
+                raise RuntimeError(f"fault-aware allocation: {error}, for tau = {tau}, "
+                                   f"k_hat = {effectiveness_loss}") from None
         self._cost.UpdateCoefficients(Q, b)
         self._bounds.set_bounds(-upper, upper)
         result = self._solver.Solve(self._program)

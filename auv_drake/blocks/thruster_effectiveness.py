@@ -111,10 +111,9 @@ class ThrusterEffectivenessEstimatorConfig:
     forgetting_factor: float = 1.0
     # Prior standard deviation of each loss when detection starts, and the cap on it (an
     # unexcited thruster's variance grows to it, not beyond), (0, 1]. The prior is small: at
-    # detection start the current's fluctuation estimate still carries errors of a few tenths
-    # of a m/s, and a wide loss prior takes them as losses (a false flag within 0.3 s on the
-    # no-fault run of seed 24 with 0.1); a real jump is the hypotheses' business, a drift the
-    # random walk's.
+    # detection start the current's fluctuation estimate can still be a few tenths of a m/s
+    # off, and a wide loss prior takes that as losses (README, issue 13: a false flag); a real
+    # jump is the hypotheses' business, a drift the random walk's.
     initial_loss_std: float = 0.02
     maximum_loss_std: float = 0.5
     # Prior standard deviation of each component of the current's mean, m/s (> 0), and its
@@ -342,11 +341,12 @@ class ThrusterEffectivenessEstimator(LeafSystem):
     def _fluctuation_covariance(self, current_mean, mean_covariance=None) -> np.ndarray:
         """Covariance of the fluctuation d (2x2): along/across the mean's direction, the
         across part widened by the uncertainty of that direction (``mean_covariance``, the
-        mean's 2x2 covariance: a direction known to sigma_theta rad turns sigma_theta of the
-        along fluctuation across it); isotropic at the along value while the mean is too small
-        to give a direction. Without the widening, a direction still wrong in the first samples
-        makes the filter believe the fluctuation cannot move along the true one, the mean's
-        variance collapses there and the mean stops learning (README, issue 13 section)."""
+        mean's 2x2 covariance: a direction known to sigma_theta rad, small, turns sigma_theta
+        of the along fluctuation across it; sigma_theta^2 is capped at 1); isotropic at the
+        along value while the mean is too small to give a direction. Without the widening, a
+        direction still wrong in the first samples makes the filter believe the fluctuation
+        cannot move along the true one, the mean's variance collapses there and the mean stops
+        learning (README, issue 13 section)."""
         along, across = self._config.current_fluctuation_std
         speed = float(np.hypot(*current_mean))
         if speed < 0.05:
@@ -405,6 +405,14 @@ class ThrusterEffectivenessEstimator(LeafSystem):
         nu_r = nu - currents @ rotation_matrix(psi)
         forces = hydrodynamic_force(self._vehicle, np.broadcast_to(nu, (3, 3)), nu_r)
         return forces[0], (forces[1:] - forces[0]).T / step
+
+    def estimate_of(self, state) -> np.ndarray:
+        """k_hat (4) in a discrete-state vector of this block (e.g. from :meth:`step`)."""
+        return np.array(np.asarray(state)[self._slices["x"]][LOSSES])
+
+    def flags_of(self, state) -> np.ndarray:
+        """The fault flags (4, 0/1) in a discrete-state vector of this block."""
+        return np.array(np.asarray(state)[self._slices["flags"]])
 
     def initial_state(self) -> np.ndarray:
         """The default discrete state (a copy)."""

@@ -40,7 +40,8 @@ FAILURE_INFRASTRUCTURE = "infrastructure"
 #: Row columns that depend on the machine, not the simulation (left out of determinism checks).
 TIMING_COLUMNS = TIMING_METRICS + ("run_wall_time_s", "worker")
 
-#: Per-axis metrics of ``auv_drake.simulation.metrics`` copied into a row as NAME_x, NAME_y, NAME_psi.
+#: Per-axis metrics of ``auv_drake.simulation.metrics`` copied into a row as NAME_x, NAME_y,
+#: NAME_psi.
 AXIS_METRICS = ("mean_abs_error", "std_error", "max_abs_error", "mean_abs_error_desired",
                 "max_abs_error_desired", "velocity_rms_error_relative_after_3s")
 AXES = ("x", "y", "psi")

@@ -23,24 +23,37 @@ import numpy as np
 MAX_ITERATIONS = 100
 
 
-class BoxQpError(RuntimeError):
-    """Q is not positive definite, or the active-set iteration did not converge."""
+class BoxQpError(ValueError):
+    """Unusable data (shapes, non-finite values, crossed bounds, Q not symmetric positive
+    definite), or an active-set iteration that did not converge."""
 
 
 def solve_box_qp(Q, b, lower, upper, max_iterations: int = MAX_ITERATIONS) -> np.ndarray:
     """The minimiser of 0.5 x^T Q x + b^T x over lower <= x <= upper (module doc). A variable
-    with lower == upper is held there. Raises BoxQpError if Q is not positive definite or the
-    iteration does not converge."""
+    with lower == upper is held there; bounds may be infinite. Raises BoxQpError for mismatched
+    shapes, a non-finite Q or b, lower > upper or a NaN bound, a Q that is not symmetric
+    positive definite, or an iteration that does not converge."""
     Q = np.asarray(Q, dtype=float)
     b = np.asarray(b, dtype=float)
     lower = np.asarray(lower, dtype=float)
     upper = np.asarray(upper, dtype=float)
+    n = len(b)
+    if b.ndim != 1 or Q.shape != (n, n) or lower.shape != (n,) or upper.shape != (n,) or n == 0:
+        raise BoxQpError(f"box-constrained QP: Q must be n x n and b, lower, upper of length n "
+                         f">= 1, got Q {Q.shape}, b {b.shape}, lower {lower.shape}, upper "
+                         f"{upper.shape}")
+    if not (np.all(np.isfinite(Q)) and np.all(np.isfinite(b))):
+        raise BoxQpError(f"box-constrained QP: non-finite Q or b (b = {b})")
+    if np.any(np.isnan(lower)) or np.any(np.isnan(upper)) or np.any(lower > upper):
+        raise BoxQpError(f"box-constrained QP: bounds must satisfy lower <= upper, got lower "
+                         f"{lower}, upper {upper}")
+    if not np.allclose(Q, Q.T, rtol=1e-12, atol=0.0):
+        raise BoxQpError("box-constrained QP: Q is not symmetric")
     try:
         np.linalg.cholesky(Q)
     except np.linalg.LinAlgError:
         raise BoxQpError(f"box-constrained QP: Q is not positive definite (eigenvalues "
                          f"{np.linalg.eigvalsh(0.5 * (Q + Q.T))})") from None
-    n = len(b)
     low, high = lower.tolist(), upper.tolist()
     pinned = [low[i] >= high[i] for i in range(n)]
     x = np.clip(np.linalg.solve(Q, -b), lower, upper)

@@ -14,8 +14,8 @@ Definitions (all per axis [x, y, psi], over every logged sample of the whole run
   ``{thruster: i (1-based), time: t}``.
 - ``effectiveness_estimate_final`` and ``effectiveness_loss_final`` (runs with the estimator,
   per thruster): k_hat and the true k at the last sample; ``effectiveness_mean_abs_error`` the
-  mean of |k_hat - k| over the samples from ``EFFECTIVENESS_METRIC_START_TIME`` (5 s, the
-  estimator's default detection start).
+  mean of |k_hat - k| over the samples from ``EFFECTIVENESS_METRIC_START_TIME`` (a fixed 5 s,
+  the estimator's default detection start, whatever the run's ``detection_start_time``).
 - ``saturation_fraction``: fraction of samples at which at least one thruster command is at its
   limit (|u_i| >= (1 - 1e-9) limit_i); ``saturation_fraction_per_thruster`` the same for each
   thruster.
