@@ -142,7 +142,11 @@ def test_sigint_to_the_command_writes_the_partial_run(tmp_path):
          _scenario_file(tmp_path, "name: long\nduration: 60.0\n"), "--out", str(out),
          "--no-playback"],
         cwd=ROOT, env=dict(os.environ, PYTHONPATH=ROOT), stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE, text=True)
+        stderr=subprocess.PIPE, text=True,
+        # A terminal's Ctrl-C: SIGINT at its default even when this test runs in a background
+        # job without job control (there the shell ignores SIGINT, Python keeps SIG_IGN, and
+        # the signal would never reach the run).
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     # Wait for the first progress line (t = 5 s simulated), then press Ctrl-C.
     for line in process.stderr:
         if line.strip().startswith("t ="):
