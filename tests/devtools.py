@@ -13,6 +13,7 @@ import base64
 import contextlib
 import json
 import os
+import signal
 import socket
 import struct
 import subprocess
@@ -132,11 +133,20 @@ class Page:
 def headless_chromium(binary: str, width: int, height: int, timeout_s: float = 120.0):
     """Start chromium (about:blank) and yield a :class:`Page` on its tab, the viewport
     ``width`` x ``height`` CSS pixels at device scale 1."""
-    with tempfile.TemporaryDirectory() as profile:
+    # The profile is removed on exit, errors ignored: chromium's helper processes may still be
+    # writing to it for a moment after the kill (a "Directory not empty" once failed CI).
+    with tempfile.TemporaryDirectory(ignore_cleanup_errors=True) as profile, \
+            tempfile.TemporaryFile() as errors:
+        # Its own session, so that the whole process group (renderer, GPU, crashpad helpers)
+        # is killed on exit; stderr to a file, never a pipe that could fill and block it.
         process = subprocess.Popen(
             [binary, *CHROMIUM_FLAGS, f"--user-data-dir={profile}", "--remote-debugging-port=0",
              f"--window-size={width},{height}", "about:blank"],
-            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+            stdout=subprocess.DEVNULL, stderr=errors, start_new_session=True)
+
+        def error_text() -> str:
+            errors.seek(0)
+            return errors.read().decode(errors="replace")[-2000:]
         page = None
         try:
             port_file = os.path.join(profile, "DevToolsActivePort")
@@ -144,7 +154,7 @@ def headless_chromium(binary: str, width: int, height: int, timeout_s: float = 1
             while not (os.path.exists(port_file) and open(port_file).read().count("\n") >= 1):
                 if process.poll() is not None:
                     raise DevToolsError(f"chromium exited ({process.returncode}): "
-                                        f"{process.stderr.read().decode()[-2000:]}")
+                                        f"{error_text()}")
                 if time.monotonic() > deadline:
                     raise DevToolsError(f"chromium opened no DevTools port in {timeout_s:g} s")
                 time.sleep(0.1)
@@ -160,6 +170,8 @@ def headless_chromium(binary: str, width: int, height: int, timeout_s: float = 1
         finally:
             if page is not None:
                 page.close()
-            process.kill()
+            try:
+                os.killpg(process.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
             process.wait()
-            process.stderr.close()
