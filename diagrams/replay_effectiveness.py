@@ -21,13 +21,12 @@ a thruster that was healthy at the time. Usage:
 
 import argparse
 import dataclasses
-import json
 import sys
 
 import numpy as np
 
 from auv_drake.blocks.thruster_effectiveness import ThrusterEffectivenessEstimator
-from auv_drake.campaigns.spec import parse_seeds
+from auv_drake.campaigns.spec import parse_seeds, parse_value
 from auv_drake.simulation.metrics import fault_flag_events
 from auv_drake.simulation.run import run_scenario
 from auv_drake.simulation.scenario import load_scenario
@@ -35,7 +34,7 @@ from auv_drake.simulation.scenario import load_scenario
 
 def estimator_config(base, settings):
     """The scenario's estimator config, enabled, with ``settings`` (FIELD=VALUE strings) applied;
-    a value is JSON (a number, a list, true/false) or else a word."""
+    a value is read as ``auv-drake sweep --set`` reads one (a YAML scalar or flow list)."""
     overrides = {}
     fields = {field.name for field in dataclasses.fields(base)} - {"enabled"}
     for setting in settings:
@@ -43,10 +42,7 @@ def estimator_config(base, settings):
         if not separator or key not in fields:
             raise ValueError(f"--set {setting!r}: expected FIELD=VALUE with FIELD one of "
                              f"{sorted(fields)}")
-        try:
-            overrides[key] = json.loads(text)
-        except json.JSONDecodeError:
-            overrides[key] = text  # a word: velocity_source
+        overrides[key] = parse_value(text)
     config = dataclasses.replace(base, enabled=True, **overrides)
     config.validate()
     return config

@@ -15,12 +15,16 @@ from auv_drake.simulation.scenario import load_scenario
 SCRIPT = os.path.join(os.path.dirname(__file__), os.pardir, "diagrams", "fault_campaign.py")
 
 
-@pytest.fixture(scope="module")
-def campaign():
-    spec = importlib.util.spec_from_file_location("fault_campaign", SCRIPT)
+def load_script(path, name):
+    spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
+
+
+@pytest.fixture(scope="module")
+def campaign():
+    return load_script(SCRIPT, "fault_campaign")
 
 
 def test_every_case_on_and_off_loads(campaign, tmp_path):
@@ -73,10 +77,7 @@ REPLAY = os.path.join(os.path.dirname(__file__), os.pardir, "diagrams",
 
 @pytest.fixture(scope="module")
 def replay_script():
-    spec = importlib.util.spec_from_file_location("replay_effectiveness", REPLAY)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script(REPLAY, "replay_effectiveness")
 
 
 @pytest.mark.slow
@@ -98,26 +99,17 @@ def test_replay_equals_the_estimator_in_the_diagram(replay_script):
 
 
 def test_replay_refuses_a_fed_back_estimate_and_unknown_fields(replay_script, capsys):
-    with pytest.raises(SystemExit):
-        replay_script.main([os.path.join(os.path.dirname(SCRIPT), "scenarios",
-                                         "paper_estimated.yaml")])
-    assert "feeds the estimate back" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        replay_script.main(["paper-no-fault", "--set", "initial_los_std=0.1"])
-    assert "initial_los_std" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        replay_script.main(["paper-no-fault", "--set", "initial_loss_std=-1"])
-    assert "initial_loss_std" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        replay_script.main(["paper-no-fault", "--set", "enabled=false"])
-    assert "enabled" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        replay_script.main(["paper-no-fault", "--duration", "-1"])
-    assert "duration" in capsys.readouterr().err
-    # Inputs the log does not hold: the measured pose, the lagged thrust; another log period.
     scenarios = os.path.join(os.path.dirname(SCRIPT), "scenarios")
-    for arguments, reason in (([os.path.join(scenarios, "tank_mocap.yaml")], "pose"),
-                              (["paper-no-fault", "--set", "period=0.02"], "period")):
+    for arguments, reason in (
+            ([os.path.join(scenarios, "paper_estimated.yaml")], "feeds the estimate back"),
+            (["paper-no-fault", "--set", "initial_los_std=0.1"], "initial_los_std"),
+            (["paper-no-fault", "--set", "initial_loss_std=-1"], "initial_loss_std"),
+            (["paper-no-fault", "--set", "enabled=false"], "enabled"),
+            (["paper-no-fault", "--duration", "-1"], "duration"),
+            # Inputs the log does not hold: the measured pose, the lagged thrust; another log
+            # period.
+            ([os.path.join(scenarios, "tank_mocap.yaml")], "pose"),
+            (["paper-no-fault", "--set", "period=0.02"], "period")):
         with pytest.raises(SystemExit):
             replay_script.main(arguments)
-        assert reason in capsys.readouterr().err
+        assert reason in capsys.readouterr().err, arguments
