@@ -19,7 +19,10 @@ Prints, for the scenario (60 s for the paper's):
    the 0.6 s that a real-time factor of 100 needs;
 7. batches (``--only batch``): one diagram carrying N vehicles (``auv_drake.simulation.batch``)
    at N = ``--batch-sizes`` (1, 10, 100, 1000), seeds 0..N-1, each in a fresh process on one
-   core: runs per minute, vehicle-seconds per wall-second and peak memory; then the best N on
+   core: runs per minute, vehicle-seconds per wall-second and peak memory, ms per step beside
+   Drake's integrator floor on the same state (``integrator_floor``: C++ integrators with zero
+   derivatives, as wide as the batch's continuous-state blocks) and the vehicle-seconds per
+   wall-second that floor allows if every block cost nothing; then the best N on
    ``--workers`` processes at once, and today's single-run campaign path (batch size 1) on as
    many workers, so that the ratio is measured on one machine in one run; last, the
    ``--campaign-seeds``-seed paper campaign through ``auv-drake sweep`` itself on ``--workers``
@@ -181,6 +184,47 @@ def null_controller(default_controller):
     return NullController(default_controller.params.period)
 
 
+def integrator_floor(scenario, batch_size: int, duration: float = 5.0) -> dict:
+    """Drake's own cost per step on a batch's continuous-state layout: one C++ ``Integrator``
+    (x_dot = u, u = 0) per continuous-state block of the batch diagram, each as wide as that
+    block's N-vehicle state, under the scenario's simulator settings for ``duration`` s. No
+    Python runs and the derivatives are zero, so this is the integrator's work on the
+    diagram's state (a Supervector, read entry by entry) and the simulator's loop: the least a
+    step of the real batch can cost. Returns its ms per step and steps."""
+    import numpy as np
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource, Integrator
+
+    from auv_drake.simulation.batch import build_batch
+    from auv_drake.simulation.run import MAX_STEP_SLACK
+
+    one = build_batch([scenario]).diagram
+    one_context = one.CreateDefaultContext()
+    sizes = [system.GetMyContextFromRoot(one_context).num_continuous_states()
+             for system in one.GetSystems()]
+    builder = DiagramBuilder()
+    for size in (size for size in sizes if size):
+        integrator = builder.AddSystem(Integrator(size * batch_size))
+        source = builder.AddSystem(ConstantVectorSource(np.zeros(size * batch_size)))
+        builder.Connect(source.get_output_port(), integrator.get_input_port())
+    simulator = Simulator(builder.Build())
+    config = copy.copy(scenario.simulator)
+    config.target_realtime_rate = 0.0
+    ApplySimulatorConfig(config, simulator)
+    if config.use_error_control:  # as simulate_batch
+        simulator.get_mutable_integrator().set_maximum_step_size(
+            config.max_step_size * (1.0 + MAX_STEP_SLACK))
+    simulator.Initialize()
+    start = time.perf_counter()
+    simulator.AdvanceTo(duration)
+    wall = time.perf_counter() - start
+    steps = simulator.get_integrator().get_num_steps_taken()
+    return {"integrator_floor_ms_per_step": 1e3 * wall / max(steps, 1),
+            "integrator_floor_steps": steps,
+            "continuous_states_per_vehicle": int(sum(sizes))}
+
+
 def batch_job(job) -> dict:
     """Worker entry point of the batch section: (scenario, duration, batch size, first seed) ->
     the figures of one ``simulate_batch`` of that many seeds (build included in the wall time)."""
@@ -195,13 +239,20 @@ def batch_job(job) -> dict:
     wall = time.perf_counter() - start
     cpu = time.process_time() - cpu_start
     simulated = sum(result.metrics["simulated_time_s"] for result in results)
+    steps = results[0].metrics["integrator"]["steps_taken"]
+    floor = integrator_floor(base, batch_size)
     return {
         "batch_size": batch_size, "first_seed": first_seed, "wall_time_s": wall,
         "cpu_time_s": cpu, "build_time_s": results[0].metrics["build_time_s"] * batch_size,
         "runs_per_minute": 60.0 * batch_size / wall,
         "vehicle_seconds_per_wall_second": simulated / wall,
         "vehicle_seconds_per_cpu_second": simulated / cpu,
-        "steps": results[0].metrics["integrator"]["steps_taken"],
+        "steps": steps,
+        "ms_per_step": 1e3 * wall / max(steps, 1),
+        **floor,
+        # Vehicle-seconds per wall-second if every block cost nothing: the integrator floor.
+        "vehicle_seconds_per_wall_second_ceiling": simulated / max(
+            1e-3 * floor["integrator_floor_ms_per_step"] * steps, 1e-12),
         "diverged": sum(result.diverged for result in results),
         "mean_abs_error_seed0": results[0].metrics.get("mean_abs_error"),
         "max_rss_mb": max_rss_mb(),
@@ -235,7 +286,8 @@ def batch_section(name, duration, batch_sizes, workers, single_runs, timeout, ou
     print("\n7. batches: one diagram carrying N vehicles (seeds 0..N-1), each N in a fresh "
           "process on one core", file=out)
     print(f"  {'N':>5s} {'wall s':>8s} {'cpu s':>8s} {'build s':>8s} {'runs/min':>9s} "
-          f"{'veh-s/wall-s':>13s} {'veh-s/cpu-s':>12s} {'steps':>6s} {'peak MB':>8s}", file=out)
+          f"{'veh-s/wall-s':>13s} {'veh-s/cpu-s':>12s} {'steps':>6s} {'peak MB':>8s} "
+          f"{'ms/step':>8s} {'floor ms/step':>14s} {'ceiling veh-s/s':>16s}", file=out)
     rows = []
     for batch_size in batch_sizes:
         row = _fresh_process_batch((name, duration, batch_size, 0), timeout)
@@ -247,7 +299,9 @@ def batch_section(name, duration, batch_sizes, workers, single_runs, timeout, ou
                   f"{row['build_time_s']:8.2f} {row['runs_per_minute']:9.1f} "
                   f"{row['vehicle_seconds_per_wall_second']:13.1f} "
                   f"{row['vehicle_seconds_per_cpu_second']:12.1f} {row['steps']:6d} "
-                  f"{row['max_rss_mb']:8.0f}", file=out)
+                  f"{row['max_rss_mb']:8.0f} {row['ms_per_step']:8.2f} "
+                  f"{row['integrator_floor_ms_per_step']:14.3f} "
+                  f"{row['vehicle_seconds_per_wall_second_ceiling']:16.1f}", file=out)
         rows.append(row)
         out.flush()
     timed = [row for row in rows if "runs_per_minute" in row]

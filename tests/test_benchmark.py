@@ -62,6 +62,12 @@ def test_batch_section(benchmark, tmp_path, capsys, monkeypatch):
         assert row["diverged"] == 0 and row["steps"] > 100
         assert row["vehicle_seconds_per_wall_second"] == pytest.approx(
             row["batch_size"] * 1.0 / row["wall_time_s"])
+        # The integrator floor: the batch's 19 continuous states per vehicle, fewer ms per step
+        # than the real batch, a ceiling above what the real batch reached.
+        assert row["continuous_states_per_vehicle"] == 19
+        assert 0 < row["integrator_floor_ms_per_step"] < row["ms_per_step"]
+        assert (row["vehicle_seconds_per_wall_second_ceiling"]
+                > row["vehicle_seconds_per_wall_second"])
     assert batch["direct_best_batch_size"] in (1, 3)
     for key in ("direct_best_runs_per_minute", "direct_single_runs_per_minute"):
         assert batch[key] > 0

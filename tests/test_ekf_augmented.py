@@ -291,3 +291,33 @@ def test_bad_hedge_lag_shortfall_is_rejected_naming_the_field():
     from auv_drake.blocks.thruster_dynamics import ThrusterDynamicsConfig
     with pytest.raises(ValueError, match="ThrusterDynamicsConfig.hedge_lag_shortfall"):
         ThrusterDynamicsConfig(hedge_lag_shortfall=1).validate()
+
+
+def test_mean_reverting_current_is_the_gauss_markov_of_eq_36_and_off_changes_nothing():
+    """current_reversion_rate mu > 0: the current state's derivative is -mu (V_c - mean) and its
+    Jacobian block -mu I (the rest as the random walk's); the filter refuses a negative rate and
+    a mean of the wrong length."""
+    vehicle = VehicleConfig()
+    thrust = np.array([12.0, -7.0, 3.0, 9.0])
+    state = np.array([1.0, -2.0, 0.7, 0.4, -0.15, 0.3, 0.3, -0.4, 0.05, -0.02, 0.4])
+    walk = NominalOdinModel(vehicle, True, True)
+    reverting = NominalOdinModel(vehicle, True, True, current_reversion_rate=3.0,
+                                 current_mean=[-0.35, -0.25])
+    f_walk, f = walk.derivatives(state, thrust), reverting.derivatives(state, thrust)
+    np.testing.assert_array_equal(f[:6], f_walk[:6])
+    np.testing.assert_allclose(f[6:8], [-3.0 * (0.3 + 0.35), -3.0 * (-0.4 + 0.25)], rtol=1e-15)
+    np.testing.assert_array_equal(f[8:], np.zeros(3))
+    expected = walk.jacobian(state, thrust)
+    expected[6, 6] = expected[7, 7] = -3.0
+    np.testing.assert_array_equal(reverting.jacobian(state, thrust), expected)
+    # Finite differences of f over the current agree with that block.
+    step = 1e-6
+    for i in (6, 7):
+        shifted = state.copy()
+        shifted[i] += step
+        column = (reverting.derivatives(shifted, thrust) - f) / step
+        np.testing.assert_allclose(column, expected[:, i], atol=1e-5)
+    for bad, match in (({"current_reversion_rate": -1.0}, "current_reversion_rate must be >= 0"),
+                       ({"current_mean": [0.1]}, "current_mean")):
+        with pytest.raises(ValueError, match=match):
+            ExtendedKalmanFilterConfig(estimate_current=True, **bad).validate()

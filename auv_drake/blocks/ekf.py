@@ -30,9 +30,11 @@ from auv_drake.blocks.pose_sensor import (
     declare_measurement_input_ports,
 )
 from auv_drake.model.validation import (
+    MAX_FREQUENCY,
     MAX_HISTORY_ROWS,
     MAX_NOISE,
     MAX_PERIOD,
+    MAX_SPEED,
     MAX_TIME,
     MIN_NOISE,
     MIN_PERIOD,
@@ -118,6 +120,14 @@ class ExtendedKalmanFilterConfig:
     current_noise_density: List[float] = dataclasses.field(default_factory=lambda: [0.05, 0.05])
     # Standard deviation of the initial current estimate (0), m/s (> 0): the paper's 0.5 m/s.
     current_initial_std: float = 0.5
+    # Mean reversion of the current state, 1/s (>= 0): 0 (default) is the random walk above;
+    # mu > 0 makes it the Gauss-Markov process of Eq. 36 per axis, V_c_dot = -mu (V_c -
+    # current_mean) + noise, which forgets a fluctuation as the paper's current does (mu = 3)
+    # instead of predicting that it persists. For a site whose current statistics are known.
+    current_reversion_rate: float = 0.0
+    # The mean current the state reverts to, [x, y] world, m/s (with current_reversion_rate > 0;
+    # the paper's: -0.5 m/s along pi/4, i.e. [-0.354, -0.354]).
+    current_mean: List[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0])
     # True: three more states, a body-frame acceleration bias [b_u, b_v, b_r] (m/s^2, m/s^2,
     # rad/s^2) added to nu_dot, a random walk of density ``disturbance_noise_density``: what the
     # model misses besides the current (a thruster's loss of effectiveness, a model error).
@@ -164,6 +174,10 @@ class ExtendedKalmanFilterConfig:
                      **noise)
         check_number(f"{name}.current_initial_std", self.current_initial_std, 0.0,
                      **positive_noise)
+        check_number(f"{name}.current_reversion_rate", self.current_reversion_rate, 0.0,
+                     ceiling=MAX_FREQUENCY)
+        check_vector(f"{name}.current_mean", self.current_mean, 2, minimum=-MAX_SPEED,
+                     maximum=MAX_SPEED)
         check_bool(f"{name}.estimate_disturbance", self.estimate_disturbance)
         check_vector(f"{name}.disturbance_noise_density", self.disturbance_noise_density, 3,
                      minimum=0.0, **noise)
@@ -211,7 +225,8 @@ class NominalOdinModel:
     """
 
     def __init__(self, vehicle: VehicleConfig, estimate_current: bool = False,
-                 estimate_disturbance: bool = False):
+                 estimate_disturbance: bool = False, current_reversion_rate: float = 0.0,
+                 current_mean=(0.0, 0.0)):
         vehicle.validate()
         self._vehicle = vehicle
         # Constant parts of Eq. 1, computed once (the filter calls f ~10 times a step).
@@ -226,6 +241,9 @@ class NominalOdinModel:
         self._current = slice(6, 8) if self.estimate_current else None
         start = 6 + 2 * self.estimate_current
         self._disturbance = slice(start, start + 3) if self.estimate_disturbance else None
+        # The current state's mean reversion (ExtendedKalmanFilterConfig.current_reversion_rate).
+        self._current_reversion_rate = float(current_reversion_rate)
+        self._current_mean = np.array(current_mean, dtype=float)
 
     def _relative_velocity_terms(self, state):
         """(c, s, u_r, v_r, current offset terms) of nu_r = nu - J(psi)^T [V_cx, V_cy, 0]."""
@@ -260,8 +278,8 @@ class NominalOdinModel:
     def derivatives(self, state, thrust) -> np.ndarray:
         """x_dot = f(x, thrust), shape (n,): ``plant_state_derivatives`` with the estimated
         current (zero without the current state), plus the bias on nu_dot; the augmented states'
-        derivatives are 0 (random walks). Closed form (``_hydrodynamic_force``), constant
-        matrices computed once."""
+        derivatives are 0 (random walks), the current's -mu (V_c - mean) with a reversion rate.
+        Closed form (``_hydrodynamic_force``), constant matrices computed once."""
         c, s, u_r, v_r, _, _ = self._relative_velocity_terms(state)
         u, v, r = state[3], state[4], state[5]
         derivative = np.zeros(self.state_size)
@@ -272,6 +290,9 @@ class NominalOdinModel:
             self._thruster_matrix @ thrust + self._hydrodynamic_force(u, v, r, u_r, v_r))
         if self._disturbance is not None:
             derivative[3:6] += state[self._disturbance]
+        if self._current is not None and self._current_reversion_rate:
+            derivative[self._current] = -self._current_reversion_rate * (
+                state[self._current] - self._current_mean)
         return derivative
 
     def model_force(self, state) -> np.ndarray:
@@ -336,6 +357,8 @@ class NominalOdinModel:
         if self._disturbance is not None:
             start = self._disturbance.start
             jacobian[3:6, start:start + 3] += np.eye(3)
+        if self._current is not None and self._current_reversion_rate:
+            jacobian[6, 6] = jacobian[7, 7] = -self._current_reversion_rate
         return jacobian
 
 
@@ -541,7 +564,8 @@ class ExtendedKalmanFilter(LeafSystem):
         params.validate()
         self.params = dataclasses.replace(params)
         self.model = (NominalOdinModel(vehicle, params.estimate_current,
-                                       params.estimate_disturbance)
+                                       params.estimate_disturbance,
+                                       params.current_reversion_rate, params.current_mean)
                       if model is None else model)
         n = self._n = params.state_size()
         if getattr(self.model, "state_size", 6) != n:
