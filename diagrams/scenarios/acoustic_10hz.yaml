@@ -16,12 +16,15 @@ pose_sensors:
 # NOT MEETING THE BAR (issue 12, session 5; 60 s, seed 0; figures are measured in the README,
 # "Sensing"): mean abs error about [0.021, 0.019, 0.007] (bar [0.015, 0.015, 0.004]), thrust
 # total variation about 1,240 N/s summed (bar 750); at the limit and the velocity relative RMS
-# meet their bars. Session 4: [0.028, 0.023, 0.015], 4,664 N/s. Why the x, y bar is out of
-# reach: the paper's Gauss-Markov current moves 0.05 m/s in 0.1 s and 0.12 m/s in 1 s (mu = 3
-# 1/s), about 0.1 m/s^2 of unpredictable drag acceleration; through 2 cm fixes at 10 Hz the
-# position estimate's own error is 1.4 cm (x) and 1.2 cm (y) mean abs here (1.8, 1.5 cm RMS), and
-# a filter that trusts its model more (smaller noise densities, smaller fix-to-fix jumps) was
-# worse (x 0.029-0.039 m). The heading: after the fault the lost half of T1 turns every x, y
+# meet their bars. Session 4: [0.028, 0.023, 0.015], 4,664 N/s. The x, y gap: the paper's
+# Gauss-Markov current moves 0.05 m/s in 0.1 s and 0.12 m/s in 1 s (mu = 3 1/s), about 0.1 m/s^2
+# of unpredictable drag acceleration; through 2 cm fixes at 10 Hz this EKF's position estimate is
+# 1.4 cm (x) and 1.2 cm (y) off mean abs (1.8, 1.5 cm RMS); a filter that trusts its model more
+# (smaller noise densities, smaller fix-to-fix jumps) was worse (x 0.029-0.039 m). The floor of any
+# estimator with this fix and current is 6.3-8.2 mm (diagrams/estimation_floor.py), so the bar is
+# not out of reach for a better filter; ekf.current_reversion_rate 3 (the current's own mu) gave
+# y 0.0155 (README, "Sensing").
+# The heading: after the fault the lost half of T1 turns every x, y
 # command change into a yaw moment (0.18 N m per N of T1), a 1 Hz disturbance of a few N m.
 # Estimator: the EKF. The multi-rate sliding-mode observer (gains [0.1, 0.1] to [0.3, 0.6])
 # diverged within a few seconds with every controller gain tried: it predicts with the network's
