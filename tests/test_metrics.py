@@ -111,3 +111,23 @@ def test_single_sample_has_zero_variation_and_energy():
     metrics = tracking_metrics(_log(_thrust_signals()[:1], T[:1]))
     assert metrics["thrust_total_variation_per_s"] == [0.0] * 4
     assert metrics["thrust_energy_proxy"] == 0.0
+
+
+def test_pose_estimate_error_by_hand_with_the_heading_wrapped():
+    log = _log(np.zeros((T.size, 4)))
+    assert "pose_estimate_mean_abs_error" not in tracking_metrics(log)  # nothing logged
+    state = np.zeros((T.size, 6))
+    state[:, 2] = np.pi - 0.01          # true heading just below pi
+    estimate = np.zeros((T.size, 3))
+    estimate[:, 0] = np.where(np.arange(T.size) % 2 == 0, 0.002, -0.004)
+    estimate[:, 1] = 0.003
+    estimate[:, 2] = -np.pi + 0.01      # 0.02 rad away across the cut, not 2 pi - 0.02
+    log.update(state=state, reference=state, desired=state, pose_estimate=estimate)
+    # Without a pose sensor the estimate is the continuous observer's (no sampled fix): not kept.
+    assert "pose_estimate_mean_abs_error" not in tracking_metrics(log)
+    log["position_measurement"] = np.zeros((T.size, 2))
+    metrics = tracking_metrics(log)
+    evens = np.count_nonzero(np.arange(T.size) % 2 == 0)
+    np.testing.assert_allclose(metrics["pose_estimate_mean_abs_error"], [
+        (0.002 * evens + 0.004 * (T.size - evens)) / T.size, 0.003, 0.02], rtol=1e-9)
+    assert metrics["mean_abs_error"] == [0.0, 0.0, 0.0]  # the tracking error is the true pose's

@@ -45,6 +45,8 @@ TIMING_COLUMNS = TIMING_METRICS + ("run_wall_time_s", "worker")
 AXIS_METRICS = ("mean_abs_error", "std_error", "max_abs_error", "mean_abs_error_desired",
                 "max_abs_error_desired", "velocity_rms_error_relative_after_3s")
 AXES = ("x", "y", "psi")
+#: Per-axis metrics copied the same way when the run has them (a logged pose estimate).
+OPTIONAL_AXIS_METRICS = ("pose_estimate_mean_abs_error",)
 #: Per-thruster effort metrics copied into a row as NAME_1 .. NAME_4 (thrusters numbered as in
 #: the paper), with the sum over thrusters as NAME_total.
 THRUSTER_METRICS = ("thrust_rms", "thrust_total_variation_per_s", "thrust_at_limit_fraction")
@@ -82,6 +84,10 @@ def metrics_row(spec: dict, status: str, message: str, metrics: dict) -> dict:
         values = metrics.get(name) or [None] * 3
         for axis, value in zip(AXES, values):
             row[f"{name}_{axis}"] = _finite_or_none(value)
+    for name in OPTIONAL_AXIS_METRICS:
+        if metrics.get(name) is not None:
+            for axis, value in zip(AXES, metrics[name]):
+                row[f"{name}_{axis}"] = _finite_or_none(value)
     for name in THRUSTER_METRICS:
         values = metrics.get(name)
         for index, value in enumerate(values or [None] * 4, start=1):

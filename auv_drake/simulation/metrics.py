@@ -10,6 +10,10 @@ Definitions (all per axis [x, y, psi], over every logged sample of the whole run
 - ``mean_abs_error_desired``: mean of |eta_d - eta|, against the path of Eq. 40 itself.
 - ``velocity_rms_error_relative_after_3s``: for samples with t >= 3 s, RMS of the world-frame
   velocity estimate error (eta_dot_hat - eta_dot) over the RMS of eta_dot.
+- ``pose_estimate_mean_abs_error`` (runs with a pose sensor whose estimator logs its pose
+  estimate: the sampled estimators, the EKF, the continuous observer fed the held pose): mean of |eta_hat - eta| against the true pose, heading wrapped to
+  [-pi, pi). What the estimate alone contributes to ``mean_abs_error`` (the rest is the
+  control's error about the estimate); compare it with ``diagrams/estimation_floor.py``.
 - ``fault_flags`` (runs with the effectiveness estimator): every rise of a fault flag as
   ``{thruster: i (1-based), time: t}``.
 - ``effectiveness_estimate_final`` and ``effectiveness_loss_final`` (runs with the estimator,
@@ -84,6 +88,10 @@ def tracking_metrics(log: Dict[str, np.ndarray]) -> dict:
         "std_error_desired": _list(np.std(error_desired, axis=0)),
         "max_abs_error_desired": _list(np.max(np.abs(error_desired), axis=0)),
     }
+    if "pose_estimate" in log and ("position_measurement" in log or "heading_measurement" in log):
+        estimate_error = np.asarray(log["pose_estimate"], dtype=float)[:, :3] - pose
+        estimate_error[:, 2] = np.mod(estimate_error[:, 2] + np.pi, 2.0 * np.pi) - np.pi
+        metrics["pose_estimate_mean_abs_error"] = _list(np.mean(np.abs(estimate_error), axis=0))
     window = t >= VELOCITY_METRIC_START_TIME
     if np.any(window):
         velocity = log["world_velocity"][window]
