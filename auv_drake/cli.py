@@ -78,16 +78,8 @@ _DURATION = _number_option(0, strict=True, maximum=MAX_DURATION_S)
 def _check_output_folder(option: str, folder: str) -> None:
     """Raise ValueError naming ``option`` unless ``folder`` is (or can be made) a folder a file
     can be written into; checked before any work, so a bad ``--out`` loses nothing."""
-    import tempfile
-    if os.path.exists(folder) and not os.path.isdir(folder):
-        raise ValueError(f"{option} {folder}: exists and is not a folder")
-    try:
-        os.makedirs(folder, exist_ok=True)
-        with tempfile.TemporaryFile(dir=folder):
-            pass
-    except OSError as error:
-        raise ValueError(f"{option} {folder}: cannot be written ({error.strerror or error})") \
-            from None
+    from auv_drake.model.validation import check_writable_folder
+    check_writable_folder(f"{option} {folder}", folder)
 
 
 def _check_output_file(option: str, path: str) -> None:

@@ -244,7 +244,7 @@ def test_out_that_is_a_file_or_unwritable_is_refused_before_any_run(tmp_path, mo
         assert cli_main([command, "paper", "--workers", "0", "--out", str(target)]) == 2
         assert "is a file, not a folder" in capsys.readouterr().err
     assert cli_main(["sweep", "paper", "--workers", "0", "--out", "/proc/auv_drake_out"]) == 2
-    assert "cannot create the folder" in capsys.readouterr().err
+    assert "cannot be written" in capsys.readouterr().err
     if os.geteuid() == 0:
         pytest.skip("root writes anywhere")
     locked = tmp_path / "read_only"
@@ -252,10 +252,10 @@ def test_out_that_is_a_file_or_unwritable_is_refused_before_any_run(tmp_path, mo
     locked.chmod(0o500)
     try:
         assert cli_main(["sweep", "paper", "--workers", "0", "--out", str(locked)]) == 2
-        assert "not writable" in capsys.readouterr().err
+        assert "cannot be written" in capsys.readouterr().err
         assert cli_main(["sweep", "paper", "--workers", "0",
                          "--out", str(locked / "sub")]) == 2
-        assert "cannot create the folder" in capsys.readouterr().err
+        assert "cannot be written" in capsys.readouterr().err
     finally:
         locked.chmod(0o700)
 

@@ -90,7 +90,7 @@ def test_a_bad_out_exits_2_naming_it_before_building(tmp_path, capsys, monkeypat
     monkeypatch.setattr(run_module, "build_closed_loop", must_not_build)
     assert main(["run", _scenario_file(tmp_path, "name: short\nduration: 2.0\n"), "--out", out,
                  "--quiet"]) == EXIT_BAD_INPUT
-    assert f"run folder {out!r} {message}" in capsys.readouterr().err
+    assert f"run folder {out!r}: {message}" in capsys.readouterr().err
 
 
 def _interrupt_at(monkeypatch, interrupt_time):

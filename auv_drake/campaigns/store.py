@@ -23,6 +23,7 @@ import time
 import uuid
 from typing import Dict, Iterable, List, Optional, Sequence
 
+from auv_drake.model.validation import check_writable_folder
 from auv_drake.simulation.metrics import TIMING_METRICS
 
 #: File names inside a campaign folder.
@@ -125,15 +126,7 @@ def is_infrastructure_failure(row: dict) -> bool:
 def prepare_campaign_folder(out_dir: str) -> str:
     """Create ``out_dir`` if needed and check that it is a writable folder, before any run
     (ValueError naming it otherwise)."""
-    if os.path.exists(out_dir) and not os.path.isdir(out_dir):
-        raise ValueError(f"--out {out_dir}: is a file, not a folder")
-    try:
-        os.makedirs(out_dir, exist_ok=True)
-    except OSError as error:
-        raise ValueError(f"--out {out_dir}: cannot create the folder ({error.strerror})") \
-            from None
-    if not os.access(out_dir, os.W_OK | os.X_OK):
-        raise ValueError(f"--out {out_dir}: the folder is not writable")
+    check_writable_folder(f"--out {out_dir}", out_dir)
     for name in (RESULTS_JSONL, RESULTS_CSV, RESULTS_PARQUET):
         path = os.path.join(out_dir, name)
         if os.path.isdir(path):

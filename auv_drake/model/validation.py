@@ -7,7 +7,9 @@ Each check raises ``ValueError`` whose message starts with the field's name as t
 import contextlib
 import math
 import numbers
+import os
 import reprlib
+import tempfile
 
 import numpy as np
 
@@ -182,3 +184,19 @@ def check_history_rows(name: str, history_length: float, prediction_period: floa
         raise ValueError(
             f"{name}.history_length / prediction_period must be <= {MAX_HISTORY_ROWS} rows of "
             f"history, got {history_length:g} s / {prediction_period:g} s = {rows:.3g}")
+
+
+def check_writable_folder(label: str, folder: str) -> str:
+    """Create ``folder`` if needed and check that a file can be written into it (one is created
+    and removed: a permission bit is not enough, root ignores them). Raises ValueError starting
+    with ``label`` ("--out runs/x", "run folder 'runs/x'") when it is a file or cannot be
+    written. Returns ``folder``."""
+    if os.path.exists(folder) and not os.path.isdir(folder):
+        raise ValueError(f"{label}: is a file, not a folder")
+    try:
+        os.makedirs(folder, exist_ok=True)
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as error:
+        raise ValueError(f"{label}: cannot be written ({error.strerror or error})") from None
+    return folder

@@ -41,7 +41,6 @@ import os
 import shutil
 import subprocess
 import sys
-import tempfile
 import time
 from typing import Dict, List, Optional
 
@@ -49,6 +48,7 @@ import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import EventStatus
 
+from auv_drake.model.validation import check_writable_folder
 from auv_drake.simulation.diagram import ClosedLoop, build_closed_loop
 from auv_drake.simulation.health import run_health
 from auv_drake.simulation.logs import logged_samples
@@ -329,15 +329,7 @@ def check_run_folder(out_dir: str) -> List[str]:
     Raises ValueError naming the path when it is a file, cannot be written (a file is created
     and removed to find out), or holds anything but ``RUN_FILES`` (other files, sub-folders).
     """
-    if os.path.exists(out_dir) and not os.path.isdir(out_dir):
-        raise ValueError(f"run folder {out_dir!r} is a file, not a folder")
-    try:
-        os.makedirs(out_dir, exist_ok=True)
-        with tempfile.TemporaryFile(dir=out_dir):
-            pass
-    except OSError as error:
-        raise ValueError(f"run folder {out_dir!r} cannot be written: "
-                         f"{error.strerror or error}") from None
+    check_writable_folder(f"run folder {out_dir!r}", out_dir)
     names = sorted(os.listdir(out_dir))
     foreign = [name for name in names
                if not (_is_run_file(name) and os.path.isfile(os.path.join(out_dir, name)))]
