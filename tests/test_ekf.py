@@ -252,10 +252,16 @@ class _TestPoseChannels(LeafSystem):
 
 
 def _run_on_plant(duration, params, thrust=(20.0, -10.0, -5.0, 18.0),
-                  initial_velocity=(0.2, -0.1, 0.05)):
+                  initial_velocity=(0.2, -0.1, 0.05), current=None):
+    """The EKF on the plant (constant thrust; a constant world ``current`` [V_x, V_y] if given)
+    through the test sensors (position 10 Hz / 2 cm / 0.1 s late, heading 50 Hz / 2 mrad /
+    20 ms); returns (ekf, its context, the plant's true state) at ``duration``."""
     builder = DiagramBuilder()
     plant = builder.AddSystem(OdinPlant())
     thrust_source = builder.AddSystem(ConstantVectorSource(np.array(thrust)))
+    if current is not None:
+        current_source = builder.AddSystem(ConstantVectorSource(np.array([*current, 0.0])))
+        builder.Connect(current_source.get_output_port(), plant.get_current_input_port())
     sensors = builder.AddSystem(_TestPoseChannels(0.1, 0.02, 0.02, 0.002, seed=3))
     ekf = builder.AddSystem(ExtendedKalmanFilter(params=params))
     builder.Connect(thrust_source.get_output_port(), plant.get_thrust_input_port())

@@ -9,20 +9,17 @@ import pytest
 import scipy.linalg
 from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource
 
 from auv_drake.blocks.ekf import (
     ExtendedKalmanFilter,
     ExtendedKalmanFilterConfig,
     NominalOdinModel,
 )
-from auv_drake.blocks.plant import OdinPlant
 from auv_drake.model.seeding import seeded_generator
 from auv_drake.model.vehicle import VehicleConfig, hydrodynamic_force, plant_state_derivatives
 from auv_drake.simulation.diagram import build_closed_loop
-from auv_drake.simulation.scenario import Scenario, load_scenario
-from tests.test_ekf import LinearModel, PERIOD, _Driver, _TestPoseChannels, _thrust
+from auv_drake.simulation.scenario import load_scenario
+from tests.test_ekf import LinearModel, PERIOD, _Driver, _run_on_plant, _thrust
 
 STATES = {(False, False): 6, (True, False): 8, (False, True): 9, (True, True): 11}
 
@@ -156,28 +153,7 @@ def test_estimates_a_constant_current_on_the_plant():
             acceleration_noise_density=[0.01, 0.01, 0.01], position_noise_std=[0.02, 0.02],
             heading_noise_std=0.002, estimate_current=estimate_current,
             current_noise_density=[0.01, 0.01])
-        builder = DiagramBuilder()
-        plant = builder.AddSystem(OdinPlant())
-        thrust_source = builder.AddSystem(ConstantVectorSource(np.array([20.0, -10.0, -5.0, 18.0])))
-        current_source = builder.AddSystem(ConstantVectorSource(np.array([*current, 0.0])))
-        sensors = builder.AddSystem(_TestPoseChannels(0.1, 0.02, 0.02, 0.002, seed=3))
-        ekf = builder.AddSystem(ExtendedKalmanFilter(params=params))
-        builder.Connect(thrust_source.get_output_port(), plant.get_thrust_input_port())
-        builder.Connect(current_source.get_output_port(), plant.get_current_input_port())
-        builder.Connect(thrust_source.get_output_port(), ekf.get_thrust_command_input_port())
-        builder.Connect(plant.get_pose_output_port(), sensors.pose_input_port)
-        for name in ("position_measurement", "position_time", "position_count",
-                     "heading_measurement", "heading_time", "heading_count"):
-            builder.Connect(sensors.GetOutputPort(name), ekf.GetInputPort(name))
-        diagram = builder.Build()
-        simulator = Simulator(diagram)
-        context = simulator.get_mutable_context()
-        plant_context = plant.GetMyMutableContextFromRoot(context)
-        plant.set_initial_state(plant_context, [0.3, -0.2, 0.1], [0.2, -0.1, 0.05])
-        simulator.get_mutable_integrator().set_target_accuracy(1e-8)
-        simulator.AdvanceTo(20.0)
-        ekf_context = ekf.GetMyContextFromRoot(context)
-        truth = plant_context.get_continuous_state_vector().CopyToVector()
+        ekf, ekf_context, truth = _run_on_plant(20.0, params, current=current)
         x = ekf.extrapolated_state(ekf_context)
         results[estimate_current] = (x, truth)
         if estimate_current:
