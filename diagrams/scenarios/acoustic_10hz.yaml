@@ -7,23 +7,23 @@
 # Thrusters: first-order lag 0.15 s and 400 N/s rate limit (order of a small ROV thruster's
 # response, e.g. about 110 ms reported for a Blue Robotics T200; not an ODIN measurement).
 name: acoustic_10hz
-description: "Paper case, acoustic position (10 Hz, 2 cm, 0.1 s latency) and gyro heading (50 Hz, 2 mrad, 20 ms), EKF with current and bias states, controller, command filter and reference matched to the sensors, thruster lag"
+description: "Paper case, acoustic position (10 Hz, 2 cm, 0.1 s latency) and gyro heading (50 Hz, 2 mrad, 20 ms), EKF with Gauss-Markov current and bias states, controller, command filter and reference matched to the sensors, thruster lag"
 faults:
   - {thruster: 1, kind: ramp, start_time: 20.0, loss: 0.5, time_constant: 4.0}
 pose_sensors:
   position: {enabled: true, sample_period: 0.1, latency: 0.1, noise_std: [0.02, 0.02]}
   heading: {enabled: true, sample_period: 0.02, latency: 0.02, noise_std: [0.002]}
-# NOT MEETING THE BAR (issue 12, session 5; 60 s, seed 0; figures are measured in the README,
-# "Sensing"): mean abs error about [0.021, 0.019, 0.007] (bar [0.015, 0.015, 0.004]), thrust
-# total variation about 1,240 N/s summed (bar 750); at the limit and the velocity relative RMS
-# meet their bars. Session 4: [0.028, 0.023, 0.015], 4,664 N/s. The x, y gap: the paper's
-# Gauss-Markov current moves 0.05 m/s in 0.1 s and 0.12 m/s in 1 s (mu = 3 1/s), about 0.1 m/s^2
-# of unpredictable drag acceleration; through 2 cm fixes at 10 Hz this EKF's position estimate is
-# 1.4 cm (x) and 1.2 cm (y) off mean abs (1.8, 1.5 cm RMS); a filter that trusts its model more
-# (smaller noise densities, smaller fix-to-fix jumps) was worse (x 0.029-0.039 m). The floor of any
-# estimator with this fix and current is 6.3-8.2 mm (diagrams/estimation_floor.py), so the bar is
-# not out of reach for a better filter; ekf.current_reversion_rate 3 (the current's own mu) gave
-# y 0.0155 (README, "Sensing").
+# NOT MEETING THE BAR (issue 12, session 6; 60 s, seed 0; figures are measured in the README,
+# "Sensing"): mean abs error about [0.0205, 0.0155, 0.0073] (bar [0.015, 0.015, 0.004]), thrust
+# total variation about 1,250 N/s summed (bar 750); at the limit and the velocity relative RMS
+# meet their bars. Session 5 (random-walk current): [0.021, 0.019, 0.0071], 1,236 N/s. Session 4:
+# [0.028, 0.023, 0.015], 4,664 N/s. The x, y gap: the paper's Gauss-Markov current moves
+# 0.05 m/s in 0.1 s and 0.12 m/s in 1 s (mu = 3 1/s), about 0.1 m/s^2 of unpredictable drag
+# acceleration; through 2 cm fixes at 10 Hz the EKF's position estimate alone is 1.37 cm (x) and
+# 1.09 cm (y) off mean abs (pose_estimate_mean_abs_error; over 20 seeds the median is 1.45 and
+# 1.29 cm); a filter that trusts its model more (smaller noise densities) was worse. The floor of
+# any estimator with this fix and current is 6.3-8.2 mm (diagrams/estimation_floor.py), so the
+# bar is not out of reach for a better filter.
 # The heading: after the fault the lost half of T1 turns every x, y
 # command change into a yaw moment (0.18 N m per N of T1), a 1 Hz disturbance of a few N m.
 # Estimator: the EKF. The multi-rate sliding-mode observer (gains [0.1, 0.1] to [0.3, 0.6])
@@ -46,7 +46,16 @@ ekf:
   heading_noise_std: 0.002
   acceleration_noise_density: [0.01, 0.01, 0.03]
   estimate_current: true
-  current_noise_density: [0.05, 0.05]
+  # Session 6: the current state reverts to the paper's stationary current (-0.5 m/s along pi/4)
+  # at the paper's mu = 3 1/s, a Gauss-Markov process as Eq. 36, instead of a random walk that
+  # predicts a fluctuation persists; its density 0.22 m s^-1.5 per axis is the paper's held noise
+  # (variance 1 per 0.1 s sample, sqrt(0.1) = 0.32 along the current) split on x and y. 20 seeds x
+  # 60 s, median (worst): x 0.0244 -> 0.0215 (0.0316 -> 0.0255), y 0.0220 -> 0.0185 (0.0270 ->
+  # 0.0225), yaw 0.0073 -> 0.0075, total variation 1,270 -> 1,271 N/s, at the limit 0.120 -> 0.111
+  # (0.145 -> 0.148). Random-walk densities tried on seed 0 (0.1, 0.2, 0.3) changed nothing.
+  current_reversion_rate: 3.0
+  current_mean: [-0.35355, -0.35355]
+  current_noise_density: [0.22, 0.22]
   estimate_disturbance: true
   disturbance_noise_density: [0.02, 0.02, 3.0]
 # The filter's current-drag force is subtracted from the controller's force (the network learns
