@@ -248,7 +248,9 @@ def batch_job(job) -> dict:
         "vehicle_seconds_per_wall_second": simulated / wall,
         "vehicle_seconds_per_cpu_second": simulated / cpu,
         "steps": steps,
-        "ms_per_step": 1e3 * wall / max(steps, 1),
+        # The simulation alone (the build is in wall_time_s), as the floor is timed.
+        "ms_per_step": 1e3 * (wall - results[0].metrics["build_time_s"] * batch_size)
+        / max(steps, 1),
         **floor,
         # Vehicle-seconds per wall-second if every block cost nothing: the integrator floor.
         "vehicle_seconds_per_wall_second_ceiling": simulated / max(

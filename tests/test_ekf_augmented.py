@@ -294,6 +294,17 @@ def test_mean_reverting_current_is_the_gauss_markov_of_eq_36_and_off_changes_not
         column = (reverting.derivatives(shifted, thrust) - f) / step
         np.testing.assert_allclose(column, expected[:, i], atol=1e-5)
     for bad, match in (({"current_reversion_rate": -1.0}, "current_reversion_rate must be >= 0"),
-                       ({"current_mean": [0.1]}, "current_mean")):
+                       ({"current_mean": [0.1]}, "current_mean"),
+                       # one RK4 prediction step of 0.01 s is unstable beyond about 279 1/s
+                       ({"current_reversion_rate": 101.0}, "must be <= 1 / prediction_period")):
         with pytest.raises(ValueError, match=match):
             ExtendedKalmanFilterConfig(estimate_current=True, **bad).validate()
+    ExtendedKalmanFilterConfig(estimate_current=True, current_reversion_rate=100.0).validate()
+    # Unused without the current state (as current_noise_density): the 6-state filter.
+    params = ExtendedKalmanFilterConfig(current_reversion_rate=3.0, current_mean=[0.1, 0.0])
+    params.validate()
+    assert params.state_size() == 6
+    with pytest.raises(ValueError, match="current_reversion_rate must be >= 0"):
+        NominalOdinModel(vehicle, True, False, -5.0)
+    with pytest.raises(ValueError, match="current_mean must have 2 entries"):
+        NominalOdinModel(vehicle, True, False, 3.0, (0.0, 0.0, 0.0))

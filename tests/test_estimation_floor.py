@@ -65,11 +65,18 @@ def test_scenario_floor_reads_the_preset_and_refuses_what_it_cannot_model():
         scenario_estimation_floor(load_scenario("paper"), 0.5)
     with pytest.raises(ValueError, match="unknown floor argument"):
         scenario_estimation_floor(acoustic, 0.5, rate=3)
+    acoustic.pose_sensors.position.noise_std = [0.02, 0.5]
+    with pytest.raises(ValueError, match="differs between x and y"):
+        scenario_estimation_floor(acoustic, 0.5)
     for bad, match in (({"sample_period": 0.0}, "sample_period must be > 0"),
                        ({"noise_std": 0.0}, "noise_std must be > 0"),
                        ({"latency": -0.1}, "latency must be >= 0"),
                        ({"relative_speed": float("nan")}, "relative_speed must be a finite"),
-                       ({"horizon": 1.0}, "horizon must be >= ")):
+                       ({"horizon": 1.0}, "horizon must be >= "),
+                       ({"noise_std": 1e-15}, "noise_std must be >= 1e-06"),
+                       ({"sample_period": 1e-4}, "filter steps, more than 200,000"),
+                       ({"noise_period": 1e-5}, "filter steps, more than 200,000"),
+                       ({"samples_per_period": True}, "samples_per_period must be an integer")):
         with pytest.raises(ValueError, match=match):
             position_estimation_floor(**{**ACOUSTIC, **bad})
 
@@ -84,3 +91,14 @@ def test_script_prints_the_floor_and_names_a_bad_scenario():
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 1
     assert "not enabled" in done.stderr and done.stdout == ""
+    for arguments, message in ((["--rates", "0"], "argument --rates: every value must be finite"),
+                               (["--rates", "1,,2"], "a comma-separated list of numbers"),
+                               (["--relative-speeds", "-1"], "argument --relative-speeds")):
+        done = subprocess.run([sys.executable, "diagrams/estimation_floor.py", *arguments],
+                              capture_output=True, text=True, timeout=120)
+        assert done.returncode == 2 and message in done.stderr, (arguments, done.stderr)
+        assert done.stdout == ""
+    # A grid error is found before the first table is printed.
+    done = subprocess.run([sys.executable, "diagrams/estimation_floor.py", "--rates", "10000"],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 1 and "more than 200,000" in done.stderr and done.stdout == ""

@@ -123,7 +123,10 @@ class ExtendedKalmanFilterConfig:
     # Mean reversion of the current state, 1/s (>= 0): 0 (default) is the random walk above;
     # mu > 0 makes it the Gauss-Markov process of Eq. 36 per axis, V_c_dot = -mu (V_c -
     # current_mean) + noise, which forgets a fluctuation as the paper's current does (mu = 3)
-    # instead of predicting that it persists. For a site whose current statistics are known.
+    # instead of predicting that it persists. For a site whose current statistics are known. Like
+    # the other current fields, unused without estimate_current (so that a sweep may switch the
+    # current state off on a preset that sets it). At most 1 / prediction_period: the
+    # prediction's RK4 step would be unstable beyond.
     current_reversion_rate: float = 0.0
     # The mean current the state reverts to, [x, y] world, m/s (with current_reversion_rate > 0;
     # the paper's: -0.5 m/s along pi/4, i.e. [-0.354, -0.354]).
@@ -176,6 +179,12 @@ class ExtendedKalmanFilterConfig:
                      **positive_noise)
         check_number(f"{name}.current_reversion_rate", self.current_reversion_rate, 0.0,
                      ceiling=MAX_FREQUENCY)
+        if self.current_reversion_rate * self.prediction_period > 1.0:
+            raise ValueError(
+                f"{name}.current_reversion_rate must be <= 1 / prediction_period "
+                f"({1.0 / self.prediction_period:g} 1/s): the prediction's RK4 step of "
+                f"{self.prediction_period:g} s is unstable for a faster reversion, got "
+                f"{self.current_reversion_rate!r}")
         check_vector(f"{name}.current_mean", self.current_mean, 2, minimum=-MAX_SPEED,
                      maximum=MAX_SPEED)
         check_bool(f"{name}.estimate_disturbance", self.estimate_disturbance)
@@ -242,8 +251,12 @@ class NominalOdinModel:
         start = 6 + 2 * self.estimate_current
         self._disturbance = slice(start, start + 3) if self.estimate_disturbance else None
         # The current state's mean reversion (ExtendedKalmanFilterConfig.current_reversion_rate).
-        self._current_reversion_rate = float(current_reversion_rate)
-        self._current_mean = np.array(current_mean, dtype=float)
+        self._current_reversion_rate = check_number("current_reversion_rate",
+                                                    current_reversion_rate, 0.0,
+                                                    ceiling=MAX_FREQUENCY)
+        self._current_mean = np.array(check_vector("current_mean", current_mean, 2,
+                                                   minimum=-MAX_SPEED, maximum=MAX_SPEED),
+                                      dtype=float)
 
     def _relative_velocity_terms(self, state):
         """(c, s, u_r, v_r, current offset terms) of nu_r = nu - J(psi)^T [V_cx, V_cy, 0]."""

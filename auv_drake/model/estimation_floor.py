@@ -1,27 +1,33 @@
-"""The position-estimation floor: how well ANY causal estimator can know the vehicle's position
-from a sampled, noisy, delayed position fix under the paper's Gauss-Markov current.
+"""The position-estimation floor: how well a causal estimator can know the vehicle's position
+from a sampled, noisy, delayed position fix under the paper's Gauss-Markov current, for the
+linearised translation.
 
-Why it bounds the tracking error. Take the horizontal translational dynamics linearised about a
-relative speed |nu_r| (ODIN's surge and sway are alike: the same mass with added mass m and the
-same drag, so the linearisation is isotropic and does not depend on the heading):
+The model. The horizontal translational dynamics linearised with one drag slope d on both body
+axes (ODIN's surge and sway have the same mass with added mass m and the same drag, so with one
+slope the model is isotropic and does not depend on the heading):
 
     p_dot = v,   m v_dot = -d (v - V n) + tau,   V_dot = -mu V + w          (Eq. 1-5 and 36)
 
-with d = d_lin + 2 d_quad |nu_r|, n = [cos beta, sin beta] the current's direction and w the
-held noise of Eq. 36 (a fresh draw every ``sampling_period``, ``GaussMarkovCurrentLinearSystem``).
-The thrust tau is known to the controller, so it drops out of the estimation error. The Kalman
-filter that knows this model exactly (mu, the noise's variance, the direction) and gets every
-fix y_j = p(t_j) + noise at t_j + latency has the smallest error covariance P(t) of any causal
-estimator. Any controller's tracking error e = p - p_ref splits into the estimation error
-p - E[p | fixes] and a part the controller knows, and for a Gaussian error (symmetric,
-unimodal: Anderson's theorem) adding a known part never makes E|e| smaller. Hence, per axis,
+with d = d_lin + 2 d_quad |u_r| the slope of (d_lin + d_quad |u_r|) u_r at a relative speed
+|u_r| along a body axis (``relative_speed``), n = [cos beta, sin beta] the current's direction
+and w the held noise of Eq. 36 (a fresh draw every ``sampling_period``,
+``GaussMarkovCurrentLinearSystem``). The thrust tau is known to the controller, so it drops out
+of the estimation error. The Kalman filter that knows this model exactly (mu, the noise's
+variance, the direction) and gets every fix y_j = p(t_j) + noise at t_j + latency has the
+smallest error covariance P(t) of any causal estimator of this model. Any controller's tracking
+error e = p - p_ref splits into the estimation error p - E[p | fixes] and a part the controller
+knows, and for a Gaussian error (symmetric, unimodal: Anderson's theorem) adding a known part
+never makes E|e| smaller. Hence, per axis, for this linear model,
 
     mean |e_x| >= sqrt(2 / pi) * mean over t of sqrt(P_xx(t)).
 
-The floor is a lower bound for this linearised model: the real loop adds the unknown thruster
-fault, the quadratic drag's variation along the path and an estimator that does not know the
-current's statistics, each of which can only raise the achievable error. Dropouts and outliers
-are not modelled (every fix arrives, Gaussian).
+What it is not: a proven bound for the nonlinear loop. The real drag slope differs per body axis
+and varies along the path (and the floor grows with the slope: at |u_r| = 0 only the linear drag
+couples the current); what the floor does show is the order of the error that the fix and the
+current leave to ANY estimator, against which an estimator's own error
+(``pose_estimate_mean_abs_error``) can be read. The unknown thruster fault and a filter that
+does not know the current's statistics add to what the floor's filter is told. Dropouts and
+outliers are not modelled (every fix arrives, Gaussian).
 """
 
 import dataclasses
@@ -32,6 +38,11 @@ import numpy as np
 import scipy.linalg
 
 from auv_drake.model.validation import check_number
+
+#: The most filter steps (fixes plus noise redraws) one floor may take: about a minute here.
+MAX_FLOOR_STEPS = 200_000
+#: The smallest fix noise, m (below it the filter's innovation covariance is singular in floats).
+MIN_FIX_NOISE = 1e-6
 
 #: Index of the held noise w in the model's state [px, py, vx, vy, V, w].
 _W = 5
@@ -122,7 +133,7 @@ def position_estimation_floor(*, sample_period: float, latency: float, noise_std
     value (the Riccati solution), after 120 s about 0.1 %. Raises ValueError naming a bad argument."""
     check_number("sample_period", sample_period, 0, strict=True, ceiling=1e3)
     check_number("latency", latency, 0, ceiling=1e3)
-    check_number("noise_std", noise_std, 0, strict=True, ceiling=1e3,
+    check_number("noise_std", noise_std, 0, strict=True, floor=MIN_FIX_NOISE, ceiling=1e3,
                  reason="a fix without noise would make the floor zero")
     check_number("mu", mu, 0, strict=True, ceiling=1e6)
     check_number("noise_period", noise_period, 0, strict=True, ceiling=1e3)
@@ -132,8 +143,10 @@ def position_estimation_floor(*, sample_period: float, latency: float, noise_std
     check_number("quadratic_drag", quadratic_drag, 0, ceiling=1e6)
     check_number("relative_speed", relative_speed, 0, ceiling=100)
     check_number("direction", direction, -1e3, maximum=1e3)
-    if not isinstance(samples_per_period, int) or samples_per_period < 1:
-        raise ValueError(f"samples_per_period must be an integer >= 1, got {samples_per_period!r}")
+    if (not isinstance(samples_per_period, int) or isinstance(samples_per_period, bool)
+            or not 1 <= samples_per_period <= 1000):
+        raise ValueError(f"samples_per_period must be an integer in [1, 1000], "
+                         f"got {samples_per_period!r}")
     drag = linear_drag + 2.0 * quadratic_drag * relative_speed
     span = max(10 * sample_period, 10 * noise_period)  # the average's window, at the end
     shortest = latency + span + 100 * sample_period
@@ -141,11 +154,18 @@ def position_estimation_floor(*, sample_period: float, latency: float, noise_std
         horizon = max(1000 * sample_period, 120.0, shortest)
     check_number("horizon", horizon, shortest, reason="latency, the averaging window and 100 "
                  "fixes to become stationary", ceiling=1e6)
+    steps = horizon / sample_period + horizon / noise_period
+    if steps > MAX_FLOOR_STEPS:
+        raise ValueError(
+            f"horizon {horizon:g} s at a fix every {sample_period:g} s and a noise draw every "
+            f"{noise_period:g} s is {steps:.3g} filter steps, more than {MAX_FLOOR_STEPS:,}: "
+            "choose a slower fix, a longer noise period or a shorter horizon")
     propagate = _Propagator(_model(drag, mass, mu, direction), noise_period, noise_variance)
     H = np.zeros((2, 6))
     H[0, 0] = H[1, 1] = 1.0
     R = noise_std ** 2 * np.eye(2)
-    # Prior: the vehicle's state known roughly; the current at its stationary spread.
+    # Prior: the vehicle's state and the current known roughly (1 m, 1 m/s; forgotten long before
+    # the average is taken).
     P = np.diag([1.0, 1.0, 1.0, 1.0, 1.0, noise_variance])
     t = 0.0
     fixes = int(math.ceil(horizon / sample_period))
@@ -201,6 +221,10 @@ def scenario_estimation_floor(scenario, relative_speed: float, **overrides) -> E
         raise ValueError(f"scenario {scenario.name!r}: surge and sway differ; the floor's "
                          "linearisation assumes they are alike (as ODIN's are)")
     noise = position.noise_std[0] if position.noise_std else 0.0
+    if position.noise_std and len(set(position.noise_std)) > 1 and "noise_std" not in overrides:
+        raise ValueError(f"scenario {scenario.name!r}: pose_sensors.position.noise_std "
+                         f"{position.noise_std} differs between x and y; the floor's model is "
+                         "isotropic (give noise_std)")
     arguments = dict(
         sample_period=position.sample_period, latency=position.latency, noise_std=noise,
         mu=current.mu, noise_period=current.sampling_period, noise_variance=variance,

@@ -22,8 +22,8 @@ pose_sensors:
 # acceleration; through 2 cm fixes at 10 Hz the EKF's position estimate alone is 1.37 cm (x) and
 # 1.09 cm (y) off mean abs (pose_estimate_mean_abs_error; over 20 seeds the median is 1.45 and
 # 1.29 cm); a filter that trusts its model more (smaller noise densities) was worse. The floor of
-# any estimator with this fix and current is 6.3-8.2 mm (diagrams/estimation_floor.py), so the
-# bar is not out of reach for a better filter.
+# an estimator of the linearised model with this fix and current is 3.9-8.2 mm
+# (diagrams/estimation_floor.py): it does not rule the bar out.
 # The heading: after the fault the lost half of T1 turns every x, y
 # command change into a yaw moment (0.18 N m per N of T1), a 1 Hz disturbance of a few N m.
 # Estimator: the EKF. The multi-rate sliding-mode observer (gains [0.1, 0.1] to [0.3, 0.6])
