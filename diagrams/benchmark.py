@@ -240,17 +240,17 @@ def batch_job(job) -> dict:
     cpu = time.process_time() - cpu_start
     simulated = sum(result.metrics["simulated_time_s"] for result in results)
     steps = results[0].metrics["integrator"]["steps_taken"]
+    build = results[0].metrics["build_time_s"] * batch_size  # the batch's, in ``wall``
     floor = integrator_floor(base, batch_size)
     return {
         "batch_size": batch_size, "first_seed": first_seed, "wall_time_s": wall,
-        "cpu_time_s": cpu, "build_time_s": results[0].metrics["build_time_s"] * batch_size,
+        "cpu_time_s": cpu, "build_time_s": build,
         "runs_per_minute": 60.0 * batch_size / wall,
         "vehicle_seconds_per_wall_second": simulated / wall,
         "vehicle_seconds_per_cpu_second": simulated / cpu,
         "steps": steps,
         # The simulation alone (the build is in wall_time_s), as the floor is timed.
-        "ms_per_step": 1e3 * (wall - results[0].metrics["build_time_s"] * batch_size)
-        / max(steps, 1),
+        "ms_per_step": 1e3 * (wall - build) / max(steps, 1),
         **floor,
         # Vehicle-seconds per wall-second if every block cost nothing: the integrator floor.
         "vehicle_seconds_per_wall_second_ceiling": simulated / max(

@@ -9,9 +9,9 @@ loop, see there).
     python diagrams/estimation_floor.py --rates 1,2,5,10,20,50,100 --noises 0.001,0.01,0.05
 
 Prints the floor at each linearisation speed |u_r| along a body axis (the drag slope
-d = d_lin + 2 d_quad |u_r|), and
-with ``--rates``/``--noises`` a grid of the floor against the fix's rate and noise (no latency,
-as ``diagrams/frontier.py`` varies them). Mean abs floors are in mm.
+d = d_lin + 2 d_quad |u_r|), and with ``--rates``/``--noises`` a grid of the floor against the
+fix's rate and noise (no latency, as ``diagrams/frontier.py`` varies them). Mean abs floors are
+in mm.
 """
 
 import argparse
@@ -23,9 +23,9 @@ from auv_drake.model.estimation_floor import scenario_estimation_floor
 from auv_drake.simulation.scenario import load_scenario
 
 
-def _floats(text, name, minimum=0.0, strict=True):
+def _floats(text, minimum=0.0, strict=True):
     """A comma-separated list of finite numbers above ``minimum`` (at or above it unless
-    ``strict``), or an argparse error (argparse names the option ``name``)."""
+    ``strict``), or an argparse error (argparse names the option)."""
     items = text.split(",")
     try:
         values = [float(item) for item in items]
@@ -44,13 +44,13 @@ def main(argv=None) -> int:
     parser.add_argument("scenario", nargs="?", default=os.path.join(
         os.path.dirname(__file__), "scenarios", "acoustic_10hz.yaml"))
     parser.add_argument("--relative-speeds", default="0.25,0.5,0.75",
-                        type=lambda text: _floats(text, "--relative-speeds", strict=False),
+                        type=lambda text: _floats(text, strict=False),
                         help="relative speeds |u_r| along a body axis at which the drag is "
                              "linearised, m/s (default 0.25,0.5,0.75; the grid uses the middle "
                              "one)")
-    parser.add_argument("--rates", type=lambda text: _floats(text, "--rates"),
+    parser.add_argument("--rates", type=_floats,
                         help="fix rates, Hz, for the grid (no latency)")
-    parser.add_argument("--noises", type=lambda text: _floats(text, "--noises"),
+    parser.add_argument("--noises", type=_floats,
                         help="fix noise standard deviations, m, for the grid")
     args = parser.parse_args(argv)
     try:

@@ -130,7 +130,8 @@ def position_estimation_floor(*, sample_period: float, latency: float, noise_std
     filter runs before the average is taken (default: 1,000 fix periods or 120 s, the longer).
     Across the current's direction the model has no process noise, so that share of the error
     only decays as 1 / time: after 60 s at 10 Hz the floor is 0.3 % above its infinite-horizon
-    value (the Riccati solution), after 120 s about 0.1 %. Raises ValueError naming a bad argument."""
+    value (the Riccati solution), after 120 s about 0.1 %. Raises ValueError naming a bad
+    argument."""
     check_number("sample_period", sample_period, 0, strict=True, ceiling=1e3)
     check_number("latency", latency, 0, ceiling=1e3)
     check_number("noise_std", noise_std, 0, strict=True, floor=MIN_FIX_NOISE, ceiling=1e3,
@@ -183,10 +184,10 @@ def position_estimation_floor(*, sample_period: float, latency: float, noise_std
     # or before t - latency.
     last_t, _ = filtered[-1]
     grid_start = last_t - span
-    steps = int(round(span / sample_period)) * samples_per_period
+    evaluations = int(round(span / sample_period)) * samples_per_period
     variances = []
-    for i in range(steps):
-        t_eval = grid_start + (i + 0.5) * span / steps
+    for i in range(evaluations):
+        t_eval = grid_start + (i + 0.5) * span / evaluations
         known = int(math.floor((t_eval - latency) / sample_period + 1e-9))
         t_fix, P_fix = filtered[known]
         variances.append(np.diag(propagate(P_fix, t_fix, t_eval))[:2])
@@ -215,7 +216,7 @@ def scenario_estimation_floor(scenario, relative_speed: float, **overrides) -> E
     if current.noise_variance_is_intensity:
         variance = current.noise_variance / current.sampling_period
     vehicle = scenario.vehicle
-    if (vehicle.mass + vehicle.added_mass_surge != vehicle.mass + vehicle.added_mass_sway
+    if (vehicle.added_mass_surge != vehicle.added_mass_sway
             or vehicle.linear_drag_surge != vehicle.linear_drag_sway
             or vehicle.quadratic_drag_surge != vehicle.quadratic_drag_sway):
         raise ValueError(f"scenario {scenario.name!r}: surge and sway differ; the floor's "
