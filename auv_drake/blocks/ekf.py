@@ -31,7 +31,6 @@ from auv_drake.blocks.pose_sensor import (
 )
 from auv_drake.model.validation import (
     MAX_FREQUENCY,
-    MAX_HISTORY_ROWS,
     MAX_NOISE,
     MAX_PERIOD,
     MAX_SPEED,
@@ -43,12 +42,10 @@ from auv_drake.model.validation import (
     check_number,
     check_vector,
 )
-from auv_drake.model.vehicle import (
-    VehicleConfig,
-    hydrodynamic_force,
-    mass_matrix,
-    rotation_matrix,
-)
+from auv_drake.model.vehicle import VehicleConfig, mass_matrix
+
+#: Thrusters of the vehicle (the loss states' count).
+NUM_THRUSTERS = 4
 
 #: Channel numbers of the measurement log.
 POSITION_CHANNEL = 0
@@ -143,6 +140,19 @@ class ExtendedKalmanFilterConfig:
     # Standard deviation of the initial bias estimate (0), m/s^2, m/s^2, rad/s^2 (> 0).
     disturbance_initial_std: List[float] = dataclasses.field(
         default_factory=lambda: [0.1, 0.1, 1.0])
+    # True: four more states, each thruster's loss of effectiveness k_i (the paper's fault model
+    # tau = B (I - K) u, Eq. 1-5: k_i = 0 healthy, 1 dead), a random walk of density
+    # ``thruster_loss_noise_density``, so the prediction is driven by B (I - K_hat) T_cmd instead
+    # of the commanded thrust: the filter learns the fault, which the bias states only follow
+    # (their force does not scale with the command). The estimate is projected onto [0, 1] after
+    # each update and published on ``effectiveness_estimate``.
+    estimate_thruster_loss: bool = False
+    # Spectral density (square root) of each loss's random walk, 1/sqrt(s) (>= 0). Default: the
+    # paper's ramp to 0.5 with a 4 s time constant (Eq. 41), 0.12/s at its steepest: a standard
+    # deviation of 0.2 grows in 4 s.
+    thruster_loss_noise_density: float = 0.1
+    # Standard deviation of the initial loss estimate (0), (> 0): small, a healthy vehicle.
+    thruster_loss_initial_std: float = 0.02
 
     def validate(self):
         """Raises ValueError naming the field if a value is out of range."""
@@ -192,10 +202,17 @@ class ExtendedKalmanFilterConfig:
                      minimum=0.0, **noise)
         check_vector(f"{name}.disturbance_initial_std", self.disturbance_initial_std, 3,
                      minimum=0.0, **positive_noise)
+        check_bool(f"{name}.estimate_thruster_loss", self.estimate_thruster_loss)
+        check_number(f"{name}.thruster_loss_noise_density", self.thruster_loss_noise_density,
+                     0.0, **noise)
+        check_number(f"{name}.thruster_loss_initial_std", self.thruster_loss_initial_std, 0.0,
+                     strict=True, floor=MIN_NOISE, ceiling=1.0)
 
     def state_size(self) -> int:
-        """6, plus 2 with ``estimate_current``, plus 3 with ``estimate_disturbance``."""
-        return 6 + 2 * bool(self.estimate_current) + 3 * bool(self.estimate_disturbance)
+        """6, plus 2 with ``estimate_current``, 3 with ``estimate_disturbance``, 4 with
+        ``estimate_thruster_loss``."""
+        return (6 + 2 * bool(self.estimate_current) + 3 * bool(self.estimate_disturbance)
+                + NUM_THRUSTERS * bool(self.estimate_thruster_loss))
 
     def initial_covariance(self) -> np.ndarray:
         """P(0): ``initial_covariance_diagonal``, then the augmented states' variances."""
@@ -204,16 +221,21 @@ class ExtendedKalmanFilterConfig:
             diagonal += [float(self.current_initial_std) ** 2] * 2
         if self.estimate_disturbance:
             diagonal += list(np.square(np.asarray(self.disturbance_initial_std, float)))
+        if self.estimate_thruster_loss:
+            diagonal += [float(self.thruster_loss_initial_std) ** 2] * NUM_THRUSTERS
         return np.diag(np.asarray(diagonal, float))
 
     def process_noise_density_matrix(self) -> np.ndarray:
         """Q_c = diag(pose_noise_density^2, acceleration_noise_density^2[, current_noise_
-        density^2][, disturbance_noise_density^2]), n x n (n = ``state_size()``)."""
+        density^2][, disturbance_noise_density^2][, thruster_loss_noise_density^2]), n x n
+        (n = ``state_size()``)."""
         densities = [self.pose_noise_density, self.acceleration_noise_density]
         if self.estimate_current:
             densities.append(self.current_noise_density)
         if self.estimate_disturbance:
             densities.append(self.disturbance_noise_density)
+        if self.estimate_thruster_loss:
+            densities.append([self.thruster_loss_noise_density] * NUM_THRUSTERS)
         return np.diag(np.square(np.concatenate(densities).astype(float)))
 
     def history_capacity(self) -> int:
@@ -224,9 +246,9 @@ class ExtendedKalmanFilterConfig:
 class NominalOdinModel:
     """The nominal ODIN model of the filter: Eq. 1 with zero current and the commanded thrust.
 
-    f(x, thrust) = [J(psi) nu; M^-1 (B thrust - C_RB(nu) nu - C_A(nu_r) nu_r - D(nu_r) nu_r)
-    (+ b)], x = [eta; nu (; V_cx, V_cy) (; b)], nu_r = nu - J(psi)^T V_c (nu without the current
-    state). The hydrodynamic force and the Jacobian F = df/dx are written out in closed form for
+    f(x, thrust) = [J(psi) nu; M^-1 (B (I - K) thrust - C_RB(nu) nu - C_A(nu_r) nu_r - D(nu_r)
+    nu_r) (+ b)], x = [eta; nu (; V_cx, V_cy) (; b) (; k)], nu_r = nu - J(psi)^T V_c (nu without
+    the current state), K = diag(k) (0 without the loss states). The hydrodynamic force and the Jacobian F = df/dx are written out in closed form for
     ODIN's structure (diagonal added mass and drag, ``auv_drake.model.vehicle``'s parameters) in
     floats: one filter step calls f four times and F once, and the generic matrix helpers cost
     most of a step in Python. The tests check f against ``plant_state_derivatives`` and F
@@ -235,7 +257,7 @@ class NominalOdinModel:
 
     def __init__(self, vehicle: VehicleConfig, estimate_current: bool = False,
                  estimate_disturbance: bool = False, current_reversion_rate: float = 0.0,
-                 current_mean=(0.0, 0.0)):
+                 current_mean=(0.0, 0.0), estimate_thruster_loss: bool = False):
         vehicle.validate()
         self._vehicle = vehicle
         # Constant parts of Eq. 1, computed once (the filter calls f ~10 times a step).
@@ -243,13 +265,17 @@ class NominalOdinModel:
         self._mass_matrix = mass_matrix(vehicle)
         self._mass_matrix_inverse = np.linalg.inv(self._mass_matrix)
         # Augmented states (ExtendedKalmanFilterConfig.estimate_current / estimate_disturbance):
-        # x = [eta, nu, (V_cx, V_cy), (b_u, b_v, b_r)].
+        # x = [eta, nu, (V_cx, V_cy), (b_u, b_v, b_r), (k_1..k_4)].
         self.estimate_current = bool(estimate_current)
         self.estimate_disturbance = bool(estimate_disturbance)
-        self.state_size = 6 + 2 * self.estimate_current + 3 * self.estimate_disturbance
+        self.estimate_thruster_loss = bool(estimate_thruster_loss)
         self._current = slice(6, 8) if self.estimate_current else None
         start = 6 + 2 * self.estimate_current
         self._disturbance = slice(start, start + 3) if self.estimate_disturbance else None
+        start += 3 * self.estimate_disturbance
+        self.loss = (slice(start, start + NUM_THRUSTERS) if self.estimate_thruster_loss
+                     else None)
+        self.state_size = start + NUM_THRUSTERS * self.estimate_thruster_loss
         # The current state's mean reversion (ExtendedKalmanFilterConfig.current_reversion_rate).
         self._current_reversion_rate = check_number("current_reversion_rate",
                                                     current_reversion_rate, 0.0,
@@ -288,11 +314,18 @@ class NominalOdinModel:
                 (Xa - Ya) * u_r * v_r
                 - (vehicle.linear_drag_yaw + vehicle.quadratic_drag_yaw * abs(r)) * r)
 
+    def delivered_thrust(self, state, thrust) -> np.ndarray:
+        """(I - K) thrust, N: the thrust with the estimated losses (``thrust`` without them)."""
+        if self.loss is None:
+            return thrust
+        return (1.0 - state[self.loss]) * thrust
+
     def derivatives(self, state, thrust) -> np.ndarray:
         """x_dot = f(x, thrust), shape (n,): ``plant_state_derivatives`` with the estimated
-        current (zero without the current state), plus the bias on nu_dot; the augmented states'
-        derivatives are 0 (random walks), the current's -mu (V_c - mean) with a reversion rate.
-        Closed form (``_hydrodynamic_force``), constant matrices computed once."""
+        current (zero without the current state) and the estimated losses, plus the bias on
+        nu_dot; the augmented states' derivatives are 0 (random walks), the current's -mu (V_c -
+        mean) with a reversion rate. Closed form (``_hydrodynamic_force``), constant matrices
+        computed once."""
         c, s, u_r, v_r, _, _ = self._relative_velocity_terms(state)
         u, v, r = state[3], state[4], state[5]
         derivative = np.zeros(self.state_size)
@@ -300,7 +333,8 @@ class NominalOdinModel:
         derivative[1] = s * u + c * v
         derivative[2] = r
         derivative[3:6] = self._mass_matrix_inverse @ (
-            self._thruster_matrix @ thrust + self._hydrodynamic_force(u, v, r, u_r, v_r))
+            self._thruster_matrix @ self.delivered_thrust(state, thrust)
+            + self._hydrodynamic_force(u, v, r, u_r, v_r))
         if self._disturbance is not None:
             derivative[3:6] += state[self._disturbance]
         if self._current is not None and self._current_reversion_rate:
@@ -331,8 +365,8 @@ class NominalOdinModel:
         return force
 
     def jacobian(self, state, thrust) -> np.ndarray:
-        """F = df/dx at (state, thrust), n x n, analytic (the thrust enters linearly, so F does
-        not depend on it). With no current f does not depend on the position (Eq. 1 reads it
+        """F = df/dx at (state, thrust), n x n, analytic (the thrust enters linearly, so F
+        depends on it only through the loss columns, -M^-1 B diag(thrust)). With no current f does not depend on the position (Eq. 1 reads it
         nowhere): those columns are zero; with the current state they stay zero (the current is
         uniform). The quadratic drag's d(|a| a)/da = 2 |a|.
         """
@@ -372,6 +406,9 @@ class NominalOdinModel:
             jacobian[3:6, start:start + 3] += np.eye(3)
         if self._current is not None and self._current_reversion_rate:
             jacobian[6, 6] = jacobian[7, 7] = -self._current_reversion_rate
+        if self.loss is not None:
+            jacobian[3:6, self.loss] = -self._mass_matrix_inverse @ (
+                self._thruster_matrix * np.asarray(thrust, dtype=float))
         return jacobian
 
 
@@ -502,13 +539,14 @@ class ExtendedKalmanFilter(LeafSystem):
 
     Model (Eq. 1 with V_c = 0 and no fault; ``NominalOdinModel``), x = [eta; nu] = [x, y, psi,
     u, v, r] (with ``estimate_current`` also the world current [V_cx, V_cy] in the drag, with
-    ``estimate_disturbance`` a body acceleration bias b on nu_dot, both random walks; n states):
+    ``estimate_disturbance`` a body acceleration bias b on nu_dot, with ``estimate_thruster_loss``
+    the thrusters' losses k (thrust B (I - K) T_cmd, Eq. 1-5), all random walks; n states):
         x_dot = f(x, T_cmd) + w,   w ~ white, density Q_c = diag(pose_noise_density^2,
                                                                acceleration_noise_density^2)
         position: z_p = [x, y] + v_p,  v_p ~ N(0, diag(position_noise_std^2))   H_p = [I2 0]
         heading:  z_h = psi + v_h,     v_h ~ N(0, heading_noise_std^2)          H_h = [0 0 1 0 0 0]
     (heading never wrapped, as the sensor delivers it). T_cmd is the thrust_command input: the
-    filter is not told about faults.
+    filter is not told about faults (it may estimate them, ``estimate_thruster_loss``).
 
     Every ``prediction_period`` (offset 0) a discrete update at t_k:
       1. predicts (x, P) from t_(k-1) to t_k with the thrust command read now (the one held over
@@ -547,7 +585,9 @@ class ExtendedKalmanFilter(LeafSystem):
       current_estimate (2, with estimate_current): [V_cx, V_cy], m/s, world; from state.
       disturbance_estimate (3, with estimate_disturbance): b, m/s^2, m/s^2, rad/s^2; from state.
       disturbance_force_estimate (3, with either): hydro(nu, nu_r) - hydro(nu, nu) + M b, the
-        force the augmented states add to the nominal model (N, N, N m); from state.
+        force the augmented states add to the nominal model (N, N, N m); from state. The loss
+        states' force -B K T_cmd is not in it (it depends on the command it would correct).
+      effectiveness_estimate (4, with estimate_thruster_loss): k_hat in [0, 1]; from state.
 
     Discrete state (all float, updated only by the periodic update):
       group 0, estimate (n + n^2; 42 for n = 6): posterior x and P (row-major) at the last update.
@@ -578,7 +618,8 @@ class ExtendedKalmanFilter(LeafSystem):
         self.params = dataclasses.replace(params)
         self.model = (NominalOdinModel(vehicle, params.estimate_current,
                                        params.estimate_disturbance,
-                                       params.current_reversion_rate, params.current_mean)
+                                       params.current_reversion_rate, params.current_mean,
+                                       params.estimate_thruster_loss)
                       if model is None else model)
         n = self._n = params.state_size()
         if getattr(self.model, "state_size", 6) != n:
@@ -636,6 +677,13 @@ class ExtendedKalmanFilter(LeafSystem):
         if params.estimate_current or params.estimate_disturbance:
             self.disturbance_force_estimate_output_port = self.DeclareVectorOutputPort(
                 "disturbance_force_estimate", 3, self._calc_disturbance_force_estimate,
+                prerequisites_of_calc={self.xd_ticket()})
+        # The loss states (ThrusterEffectivenessEstimator's port name, for the same consumers).
+        self._loss = slice(n - NUM_THRUSTERS, n) if params.estimate_thruster_loss else None
+        self.effectiveness_estimate_output_port = None
+        if params.estimate_thruster_loss:
+            self.effectiveness_estimate_output_port = self.DeclareVectorOutputPort(
+                "effectiveness_estimate", NUM_THRUSTERS, self._calc_effectiveness_estimate,
                 prerequisites_of_calc={self.xd_ticket()})
 
     # -- state access -------------------------------------------------------
@@ -721,6 +769,10 @@ class ExtendedKalmanFilter(LeafSystem):
                             self._log_measurements(log[log[:, 0] >= history[start, 0]]),
                             self._process_noise_density, self._noise_covariances)
 
+        # The losses are fractions: the estimate is projected onto [0, 1] (its covariance kept).
+        if self._loss is not None:
+            x[self._loss] = np.clip(x[self._loss], 0.0, 1.0)
+
         # Write back.
         discrete_state.set_value(self._ESTIMATE, np.concatenate([x, P.reshape(-1)]))
         discrete_state.set_value(self._BOOKKEEPING, np.array(
@@ -759,7 +811,11 @@ class ExtendedKalmanFilter(LeafSystem):
         output.SetFromVector(self.estimate(context)[0][6:8])
 
     def _calc_disturbance_estimate(self, context, output):
-        output.SetFromVector(self.estimate(context)[0][self._n - 3:self._n])
+        start = self._n - 3 - (0 if self._loss is None else NUM_THRUSTERS)
+        output.SetFromVector(self.estimate(context)[0][start:start + 3])
+
+    def _calc_effectiveness_estimate(self, context, output):
+        output.SetFromVector(self.estimate(context)[0][self._loss])
 
     def _calc_model_force_estimate(self, context, output):
         output.SetFromVector(self.model.model_force(self.estimate(context)[0]))

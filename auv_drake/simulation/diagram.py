@@ -113,6 +113,7 @@ OPTIONAL_LOGGED_SIGNALS = (
     "actuator_thrust",
     "effectiveness_estimate", "effectiveness_uncertainty", "fault_flags",
     "current_estimate", "disturbance_estimate", "feedforward_force",
+    "observer_effectiveness_estimate",
 )
 
 
@@ -546,6 +547,12 @@ def build_closed_loop(scenario: Scenario, meshcat=None,
     if effectiveness_estimator is not None:
         for name in ("effectiveness_estimate", "effectiveness_uncertainty", "fault_flags"):
             optional_ports[name] = effectiveness_estimator.GetOutputPort(name)
+    if observer.HasOutputPort("effectiveness_estimate"):
+        # The EKF's loss states (ekf.estimate_thruster_loss): under the estimator's log name
+        # unless the effectiveness estimator has it.
+        optional_ports["observer_effectiveness_estimate" if effectiveness_estimator is not None
+                       else "effectiveness_estimate"] = observer.GetOutputPort(
+                           "effectiveness_estimate")
     for log_name, port in optional_ports.items():
         loggers[log_name] = LogVectorOutput(port, builder, scenario.log_period)
         loggers[log_name].set_name(f"log_{log_name}")

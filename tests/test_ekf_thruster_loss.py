@@ -1,0 +1,149 @@
+"""Tests of the EKF's thruster-loss states (``ExtendedKalmanFilterConfig.estimate_thruster_loss``):
+the paper's fault model tau = B (I - K) u (Eq. 1-5) inside the filter's prediction."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import (
+    Adder,
+    ConstantVectorSource,
+    LogVectorOutput,
+    MatrixGain,
+    Sine,
+)
+
+from auv_drake.blocks.ekf import (
+    ExtendedKalmanFilter,
+    ExtendedKalmanFilterConfig,
+    NominalOdinModel,
+)
+from auv_drake.blocks.plant import OdinPlant
+from auv_drake.model.vehicle import VehicleConfig, plant_state_derivatives
+from auv_drake.simulation.diagram import build_closed_loop
+from tests.test_ekf import _TestPoseChannels
+from tests.test_ekf_augmented import _sensed_scenario
+
+#: x = [eta (3), nu (3), V_c (2), b (3), k (4)].
+LOSS = slice(11, 15)
+
+
+def test_state_size_noise_and_prior_of_the_loss_states():
+    params = ExtendedKalmanFilterConfig(estimate_current=True, estimate_disturbance=True,
+                                        estimate_thruster_loss=True,
+                                        thruster_loss_noise_density=0.07,
+                                        thruster_loss_initial_std=0.03)
+    assert params.state_size() == 15
+    assert ExtendedKalmanFilterConfig(estimate_thruster_loss=True).state_size() == 10
+    np.testing.assert_allclose(np.diag(params.process_noise_density_matrix())[LOSS],
+                               [0.07 ** 2] * 4)
+    np.testing.assert_allclose(np.diag(params.initial_covariance())[LOSS], [0.03 ** 2] * 4)
+    model = NominalOdinModel(VehicleConfig(), True, True, estimate_thruster_loss=True)
+    assert model.state_size == 15 and model.loss == LOSS
+    assert NominalOdinModel(VehicleConfig()).loss is None
+
+
+def test_loss_model_is_the_plant_with_the_delivered_thrust():
+    """f is the plant driven by (1 - k) * thrust (with the current and the bias), F against
+    AutoDiffXd of the plant over the state, the current and the losses."""
+    vehicle = VehicleConfig()
+    model = NominalOdinModel(vehicle, estimate_current=True, estimate_disturbance=True,
+                             estimate_thruster_loss=True)
+    thrust = np.array([12.0, -7.0, 3.0, 9.0])
+    state6 = np.array([1.0, -2.0, 0.7, 0.4, -0.15, 0.3])
+    current, bias, loss = np.array([0.3, -0.4]), np.array([0.05, -0.02, 0.4]), \
+        np.array([0.5, 0.0, 0.2, 1.0])
+    state = np.concatenate([state6, current, bias, loss])
+    plant = plant_state_derivatives(vehicle, state6, (1.0 - loss) * thrust, [*current, 0.0])
+    f = model.derivatives(state, thrust)
+    np.testing.assert_allclose(f[:3], plant[:3], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(f[3:6], plant[3:] + bias, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(f[6:], np.zeros(9))
+    np.testing.assert_allclose(model.delivered_thrust(state, thrust), [6.0, -7.0, 2.4, 0.0])
+    variables = InitializeAutoDiff(np.concatenate([state6, current, loss])).reshape(-1)
+    plant_autodiff = plant_state_derivatives(
+        vehicle, variables[:6], (1.0 - variables[8:12]) * thrust,
+        np.array([variables[6], variables[7], 0.0 * variables[0]]))
+    gradient = ExtractGradient(plant_autodiff)
+    expected = np.zeros((15, 15))
+    expected[:6, :8] = gradient[:, :8]
+    expected[:6, LOSS] = gradient[:, 8:12]
+    expected[3:6, 8:11] = np.eye(3)
+    np.testing.assert_allclose(model.jacobian(state, thrust), expected, rtol=0, atol=1e-7)
+    assert np.abs(expected[3:6, LOSS]).max() > 0.01  # the loss columns are not zeros
+    # The loss states leave the non-thrust forces alone (the disturbance force is the current's
+    # and the bias's share only).
+    without = NominalOdinModel(vehicle, estimate_current=True, estimate_disturbance=True)
+    np.testing.assert_array_equal(model.model_force(state), without.model_force(state[:11]))
+    np.testing.assert_array_equal(model.disturbance_force(state),
+                                  without.disturbance_force(state[:11]))
+
+
+@pytest.mark.parametrize("field, value", [
+    ("estimate_thruster_loss", "yes"),
+    ("thruster_loss_noise_density", -0.1),
+    ("thruster_loss_noise_density", float("nan")),
+    ("thruster_loss_initial_std", 0.0),
+    ("thruster_loss_initial_std", 2.0),
+])
+def test_bad_loss_parameters_are_rejected_naming_the_field(field, value):
+    params = dataclasses.replace(ExtendedKalmanFilterConfig(), **{field: value})
+    with pytest.raises(ValueError, match=f"ExtendedKalmanFilterConfig.{field}"):
+        params.validate()
+
+
+@pytest.mark.slow
+def test_identifies_which_thruster_lost_half_its_thrust_on_the_plant():
+    """The plant with thruster 2 at half thrust, sinusoidal commands (every thruster excited at
+    its own frequency), position 10 Hz / 2 cm / 0.1 s late, heading 50 Hz / 2 mrad / 20 ms: the
+    loss estimate of thruster 2 goes to 0.5 and the others stay near 0, always within [0, 1]."""
+    true_loss = np.array([0.0, 0.5, 0.0, 0.0])
+    builder = DiagramBuilder()
+    plant = builder.AddSystem(OdinPlant())
+    sine = builder.AddSystem(Sine(amplitudes=np.array([25.0, 20.0, 25.0, 20.0]),
+                                  frequencies=np.array([0.7, 1.1, 0.5, 0.9]),
+                                  phases=np.array([0.0, 1.0, 2.0, 3.0])))
+    offset = builder.AddSystem(ConstantVectorSource(np.array([5.0, -5.0, 5.0, 5.0])))
+    command = builder.AddSystem(Adder(2, 4))
+    delivered = builder.AddSystem(MatrixGain(np.diag(1.0 - true_loss)))
+    builder.Connect(sine.get_output_port(0), command.get_input_port(0))
+    builder.Connect(offset.get_output_port(), command.get_input_port(1))
+    builder.Connect(command.get_output_port(), delivered.get_input_port())
+    builder.Connect(delivered.get_output_port(), plant.get_thrust_input_port())
+    sensors = builder.AddSystem(_TestPoseChannels(0.1, 0.02, 0.02, 0.002, seed=5))
+    params = ExtendedKalmanFilterConfig(
+        acceleration_noise_density=[0.01, 0.01, 0.01], position_noise_std=[0.02, 0.02],
+        heading_noise_std=0.002, estimate_thruster_loss=True, thruster_loss_noise_density=0.05)
+    ekf = builder.AddSystem(ExtendedKalmanFilter(params=params))
+    builder.Connect(command.get_output_port(), ekf.get_thrust_command_input_port())
+    builder.Connect(plant.get_pose_output_port(), sensors.pose_input_port)
+    for name in ("position_measurement", "position_time", "position_count",
+                 "heading_measurement", "heading_time", "heading_count"):
+        builder.Connect(sensors.GetOutputPort(name), ekf.GetInputPort(name))
+    logger = LogVectorOutput(ekf.GetOutputPort("effectiveness_estimate"), builder, 0.01)
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    simulator.get_mutable_integrator().set_target_accuracy(1e-8)
+    simulator.AdvanceTo(30.0)
+    log = logger.FindLog(simulator.get_context())
+    estimate = log.data()
+    assert estimate.min() >= 0.0 and estimate.max() <= 1.0
+    late = log.sample_times() >= 20.0
+    mean_late = estimate[:, late].mean(axis=1)
+    assert abs(mean_late[1] - 0.5) < 0.1, mean_late
+    assert np.all(mean_late[[0, 2, 3]] < 0.1), mean_late
+    # The projection onto [0, 1] acted: a healthy thruster's unprojected estimate wanders below 0.
+    assert np.any(estimate[[0, 2, 3]] == 0.0)
+
+
+def test_the_closed_loop_logs_the_filter_loss_estimate():
+    scenario = _sensed_scenario(**{"ekf.estimate_thruster_loss": True})
+    scenario.validate()
+    loop = build_closed_loop(scenario)
+    assert "effectiveness_estimate" in loop.loggers
+    assert "observer_effectiveness_estimate" not in loop.loggers
+    assert not math.isnan(scenario.duration)
