@@ -2,7 +2,6 @@
 the paper's fault model tau = B (I - K) u (Eq. 1-5) inside the filter's prediction."""
 
 import dataclasses
-import math
 
 import numpy as np
 import pytest
@@ -146,4 +145,26 @@ def test_the_closed_loop_logs_the_filter_loss_estimate():
     loop = build_closed_loop(scenario)
     assert "effectiveness_estimate" in loop.loggers
     assert "observer_effectiveness_estimate" not in loop.loggers
-    assert not math.isnan(scenario.duration)
+
+
+def test_a_fault_aware_allocation_reads_the_filter_loss_estimate():
+    """Without the effectiveness estimator, allocation_kind fault_aware is fed the EKF's loss
+    states; without either it is refused, naming both ways."""
+    scenario = _sensed_scenario(**{"ekf.estimate_thruster_loss": True,
+                                   "allocation_kind": "fault_aware"})
+    scenario.validate()
+    loop = build_closed_loop(scenario)
+    allocation = loop.diagram.GetSubsystemByName("allocation")
+    observer = loop.diagram.GetSubsystemByName("observer")
+    assert type(allocation).__name__ == "FaultAwareAllocation"
+    context = loop.diagram.CreateDefaultContext()
+    observer_context = observer.GetMyMutableContextFromRoot(context)
+    x, P = observer.estimate(observer_context)
+    x[LOSS] = [0.0, 0.9, 0.0, 0.0]
+    observer_context.SetDiscreteState(0, np.concatenate([x, P.reshape(-1)]))
+    np.testing.assert_allclose(
+        allocation.GetInputPort("effectiveness_estimate").Eval(
+            allocation.GetMyContextFromRoot(context)), [0.0, 0.9, 0.0, 0.0])
+    refused = _sensed_scenario(**{"allocation_kind": "fault_aware"})
+    with pytest.raises(ValueError, match="ekf.estimate_thruster_loss true"):
+        refused.validate()

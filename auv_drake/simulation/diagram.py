@@ -45,6 +45,9 @@ Variations a scenario selects (the paper's case uses none of them, and is wired 
   ``FaultAwareAllocation`` in the allocation slot, fed ``effectiveness_estimate`` (never traced);
   ``observer_uses_estimated_effectiveness`` feeds the observer the estimator's
   ``estimated_delivered_thrust`` ((1 - k_hat) u) instead of the command.
+- ``ekf.estimate_thruster_loss`` (``observer_kind: ekf``): the EKF's ``effectiveness_estimate``
+  is logged (as ``observer_effectiveness_estimate`` beside the estimator's) and, without the
+  estimator, feeds a ``fault_aware`` allocation.
 
 Any block can be swapped for another Drake system with the same port names
 (``build_closed_loop(..., block_replacements={"observer": make_my_observer})``; see
@@ -484,6 +487,10 @@ def build_closed_loop(scenario: Scenario, meshcat=None,
         if scenario.observer_uses_estimated_effectiveness:
             told_thrust_port = effectiveness_estimator.GetOutputPort(
                 "estimated_delivered_thrust")
+    if scenario.allocation_kind == "fault_aware" and effectiveness_estimator is None:
+        # The EKF's loss states (ekf.estimate_thruster_loss; from state, so no loop).
+        connect(observer.GetOutputPort("effectiveness_estimate"),
+                allocation.GetInputPort("effectiveness_estimate"))
     connect(told_thrust_port, observer.GetInputPort("thrust_command"))
     if thruster_dynamics is None:
         connect(allocation.GetOutputPort("thrust_command"),

@@ -279,7 +279,8 @@ class Scenario:
         default_factory=ThrusterEffectivenessEstimatorConfig)
     # The allocation in the allocation slot: one of ALLOCATION_KINDS. "pseudo_inverse" is the
     # paper's sat(B^+ tau); "fault_aware" solves a box-constrained QP on the estimated
-    # effectiveness (needs effectiveness_estimator.enabled; parameters in fault_aware_allocation).
+    # effectiveness (parameters in fault_aware_allocation): the effectiveness estimator's
+    # (effectiveness_estimator.enabled), else the EKF's loss states (ekf.estimate_thruster_loss).
     allocation_kind: str = "pseudo_inverse"
     fault_aware_allocation: FaultAwareAllocationConfig = dataclasses.field(
         default_factory=FaultAwareAllocationConfig)
@@ -373,12 +374,16 @@ class Scenario:
         if not isinstance(self.observer_uses_estimated_effectiveness, bool):
             raise ValueError("scenario.observer_uses_estimated_effectiveness must be true or "
                              f"false, got {self.observer_uses_estimated_effectiveness!r}")
-        for label, needs in (("allocation_kind", self.allocation_kind == "fault_aware"),
-                             ("observer_uses_estimated_effectiveness",
-                              self.observer_uses_estimated_effectiveness)):
-            if needs and not self.effectiveness_estimator.enabled:
-                raise ValueError(f"scenario.{label} reads the effectiveness estimate: "
-                                 "effectiveness_estimator.enabled must be true")
+        if (self.allocation_kind == "fault_aware" and not self.effectiveness_estimator.enabled
+                and not self.ekf_estimates_thruster_loss()):
+            raise ValueError("scenario.allocation_kind 'fault_aware' reads an effectiveness "
+                             "estimate: effectiveness_estimator.enabled must be true, or "
+                             "observer_kind 'ekf' with ekf.estimate_thruster_loss true")
+        if (self.observer_uses_estimated_effectiveness
+                and not self.effectiveness_estimator.enabled):
+            raise ValueError("scenario.observer_uses_estimated_effectiveness reads the "
+                             "effectiveness estimate: effectiveness_estimator.enabled must be "
+                             "true")
         if self.observer_kind not in OBSERVER_KINDS:
             raise ValueError(f"scenario.observer_kind must be one of {OBSERVER_KINDS}, "
                              f"got {self.observer_kind!r}")
@@ -472,6 +477,10 @@ class Scenario:
         if self.controller_pose_source == "auto":
             return "estimate" if self.observer_kind in SAMPLED_OBSERVER_KINDS else "measurement"
         return self.controller_pose_source
+
+    def ekf_estimates_thruster_loss(self) -> bool:
+        """Whether the observer slot holds the EKF with its thruster-loss states."""
+        return self.observer_kind == "ekf" and self.ekf.estimate_thruster_loss is True
 
     def velocity_source(self) -> str:
         """The controller's velocity source with "auto" resolved (see VELOCITY_SOURCES)."""
