@@ -308,3 +308,24 @@ def test_mean_reverting_current_is_the_gauss_markov_of_eq_36_and_off_changes_not
         NominalOdinModel(vehicle, True, False, -5.0)
     with pytest.raises(ValueError, match="current_mean must have 2 entries"):
         NominalOdinModel(vehicle, True, False, 3.0, (0.0, 0.0, 0.0))
+
+
+def test_current_noise_along_and_across_the_mean_current():
+    """current_noise_axes "mean": the current's noise block is along^2 d d^T + across^2 e e^T;
+    "world" (the default) keeps the diagonal; a zero mean with "mean" is refused."""
+    params = ExtendedKalmanFilterConfig(estimate_current=True, current_noise_density=[0.3, 0.01],
+                                        current_mean=[-0.3, -0.4], current_noise_axes="mean")
+    params.validate()
+    block = params.process_noise_density_matrix()[6:8, 6:8]
+    d = np.array([-0.6, -0.8])
+    np.testing.assert_allclose(d @ block @ d, 0.09, rtol=1e-12)
+    np.testing.assert_allclose(np.array([0.8, -0.6]) @ block @ np.array([0.8, -0.6]), 1e-4,
+                               rtol=1e-9)
+    np.testing.assert_allclose(block, block.T)
+    world = dataclasses.replace(params, current_noise_axes="world")
+    np.testing.assert_array_equal(world.process_noise_density_matrix()[6:8, 6:8],
+                                  np.diag([0.09, 1e-4]))
+    for bad, message in ((dict(current_noise_axes="body"), "current_noise_axes"),
+                         (dict(current_mean=[0.0, 0.0]), "current_mean, which is zero")):
+        with pytest.raises(ValueError, match=message):
+            dataclasses.replace(params, **bad).validate()

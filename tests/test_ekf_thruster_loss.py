@@ -168,3 +168,4 @@ def test_a_fault_aware_allocation_reads_the_filter_loss_estimate():
     refused = _sensed_scenario(**{"allocation_kind": "fault_aware"})
     with pytest.raises(ValueError, match="ekf.estimate_thruster_loss true"):
         refused.validate()
+

@@ -38,11 +38,15 @@ from auv_drake.model.validation import (
     MIN_NOISE,
     MIN_PERIOD,
     check_bool,
+    check_choice,
     check_history_rows,
     check_number,
     check_vector,
 )
 from auv_drake.model.vehicle import VehicleConfig, mass_matrix
+
+#: The axes ExtendedKalmanFilterConfig.current_noise_density may be given in.
+CURRENT_NOISE_AXES = ("world", "mean")
 
 #: Thrusters of the vehicle (the loss states' count).
 NUM_THRUSTERS = 4
@@ -115,6 +119,10 @@ class ExtendedKalmanFilterConfig:
     # Spectral density (square root) of the current's random walk, [x, y], m s^(-3/2) (>= 0).
     # Default: the paper's Gauss-Markov current changes by about 0.1-0.2 m/s over 10 s.
     current_noise_density: List[float] = dataclasses.field(default_factory=lambda: [0.05, 0.05])
+    # The axes of current_noise_density: "world" ([x, y]) or "mean" ([along, across] the
+    # direction of current_mean, which must then be nonzero): a current that changes speed along
+    # a fixed direction, as the paper's (Eq. 36), has little noise across it.
+    current_noise_axes: str = "world"
     # Standard deviation of the initial current estimate (0), m/s (> 0): the paper's 0.5 m/s.
     current_initial_std: float = 0.5
     # Mean reversion of the current state, 1/s (>= 0): 0 (default) is the random walk above;
@@ -197,6 +205,12 @@ class ExtendedKalmanFilterConfig:
                 f"{self.current_reversion_rate!r}")
         check_vector(f"{name}.current_mean", self.current_mean, 2, minimum=-MAX_SPEED,
                      maximum=MAX_SPEED)
+        check_choice(f"{name}.current_noise_axes", self.current_noise_axes, CURRENT_NOISE_AXES)
+        if (self.estimate_current and self.current_noise_axes == "mean"
+                and not np.hypot(*self.current_mean) > 1e-6):
+            raise ValueError(
+                f"{name}.current_noise_axes 'mean' takes the direction of current_mean, which "
+                f"is zero: give current_mean, or use 'world', got {self.current_mean!r}")
         check_bool(f"{name}.estimate_disturbance", self.estimate_disturbance)
         check_vector(f"{name}.disturbance_noise_density", self.disturbance_noise_density, 3,
                      minimum=0.0, **noise)
@@ -228,7 +242,8 @@ class ExtendedKalmanFilterConfig:
     def process_noise_density_matrix(self) -> np.ndarray:
         """Q_c = diag(pose_noise_density^2, acceleration_noise_density^2[, current_noise_
         density^2][, disturbance_noise_density^2][, thruster_loss_noise_density^2]), n x n
-        (n = ``state_size()``)."""
+        (n = ``state_size()``); with ``current_noise_axes`` "mean" the current's 2 x 2 block is
+        along^2 d d^T + across^2 e e^T (d the unit vector of current_mean, e across it)."""
         densities = [self.pose_noise_density, self.acceleration_noise_density]
         if self.estimate_current:
             densities.append(self.current_noise_density)
@@ -236,7 +251,14 @@ class ExtendedKalmanFilterConfig:
             densities.append(self.disturbance_noise_density)
         if self.estimate_thruster_loss:
             densities.append([self.thruster_loss_noise_density] * NUM_THRUSTERS)
-        return np.diag(np.square(np.concatenate(densities).astype(float)))
+        density_matrix = np.diag(np.square(np.concatenate(densities).astype(float)))
+        if self.estimate_current and self.current_noise_axes == "mean":
+            # [along, across] the mean's direction d: Q_c = along^2 d d^T + across^2 e e^T.
+            along, across = np.asarray(self.current_noise_density, float)
+            d = np.asarray(self.current_mean, float) / np.hypot(*self.current_mean)
+            e = np.array([-d[1], d[0]])
+            density_matrix[6:8, 6:8] = along ** 2 * np.outer(d, d) + across ** 2 * np.outer(e, e)
+        return density_matrix
 
     def history_capacity(self) -> int:
         """Number of history entries: every update over history_length, plus the current one."""
