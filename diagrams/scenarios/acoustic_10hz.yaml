@@ -7,25 +7,23 @@
 # Thrusters: first-order lag 0.15 s and 400 N/s rate limit (order of a small ROV thruster's
 # response, e.g. about 110 ms reported for a Blue Robotics T200; not an ODIN measurement).
 name: acoustic_10hz
-description: "Paper case, acoustic position (10 Hz, 2 cm, 0.1 s latency) and gyro heading (50 Hz, 2 mrad, 20 ms), EKF with Gauss-Markov current and bias states, controller, command filter and reference matched to the sensors, thruster lag"
+description: "Paper case, acoustic position (10 Hz, 2 cm, 0.1 s latency) and gyro heading (50 Hz, 2 mrad, 20 ms), EKF with thruster-loss, Gauss-Markov current and bias states, controller, command filter and reference matched to the sensors, thruster lag"
 faults:
   - {thruster: 1, kind: ramp, start_time: 20.0, loss: 0.5, time_constant: 4.0}
 pose_sensors:
   position: {enabled: true, sample_period: 0.1, latency: 0.1, noise_std: [0.02, 0.02]}
   heading: {enabled: true, sample_period: 0.02, latency: 0.02, noise_std: [0.002]}
-# NOT MEETING THE BAR (issue 12, session 6; 60 s, seed 0; figures are measured in the README,
-# "Sensing"): mean abs error about [0.0205, 0.0155, 0.0073] (bar [0.015, 0.015, 0.004]), thrust
-# total variation about 1,250 N/s summed (bar 750); at the limit and the velocity relative RMS
-# meet their bars. Session 5 (random-walk current): [0.021, 0.019, 0.0071], 1,236 N/s. Session 4:
-# [0.028, 0.023, 0.015], 4,664 N/s. The x, y gap: the paper's Gauss-Markov current moves
-# 0.05 m/s in 0.1 s and 0.12 m/s in 1 s (mu = 3 1/s), about 0.1 m/s^2 of unpredictable drag
-# acceleration; through 2 cm fixes at 10 Hz the EKF's position estimate alone is 1.37 cm (x) and
-# 1.09 cm (y) off mean abs (pose_estimate_mean_abs_error; over 20 seeds the median is 1.45 and
-# 1.29 cm); a filter that trusts its model more (smaller noise densities) was worse. The floor of
-# an estimator of the linearised model with this fix and current is 3.9-8.2 mm
-# (diagrams/estimation_floor.py): it does not rule the bar out.
-# The heading: after the fault the lost half of T1 turns every x, y
-# command change into a yaw moment (0.18 N m per N of T1), a 1 Hz disturbance of a few N m.
+# Session 7 (60 s, seed 0; figures measured in the README, "Sensing"): mean abs error [0.0149,
+# 0.0125, 0.0031] (bar [0.015, 0.015, 0.004]), thrust total variation 714 N/s summed (bar 750),
+# at the limit 0.068: every bar met on this seed; over 20 seeds see the README (x and y scatter
+# about the bar). Session 6: [0.0205, 0.0155, 0.0073], 1,246 N/s. Session 4: [0.028, 0.023,
+# 0.015], 4,664 N/s. What closed the gap: the EKF learns the fault (thruster-loss states, below)
+# and the current's noise lies along its direction. The floor of an estimator of the linearised
+# model with this fix and current is 3.9-8.2 mm (diagrams/estimation_floor.py); the EKF's
+# estimate alone is 1.06 cm (x) and 0.89 cm (y) off (pose_estimate_mean_abs_error).
+# The heading: after the fault the lost half of T1 turns every x, y command change into a yaw
+# moment (0.18 N m per N of T1), a 1 Hz disturbance of a few N m; until session 7 the filter did
+# not know it and a fast yaw bias state (density 3.0) chased it.
 # Estimator: the EKF. The multi-rate sliding-mode observer (gains [0.1, 0.1] to [0.3, 0.6])
 # diverged within a few seconds with every controller gain tried: it predicts with the network's
 # F_hat, and at 10 Hz its correction is too weak (L2 = k_v / h of order 1-6 1/s^2) to stop a wrong
@@ -40,7 +38,8 @@ observer_kind: ekf
 # the fault's yaw moment, so the yaw acceleration density drops from 1.0 to 0.03 (a smoother yaw
 # rate: 1.0 gave 0.0088 rad and 2,559 N/s with Lambda_psi 5; 0.1 and 0.03 with Lambda_psi 8:
 # 0.0058 and 0.0057 rad, 2,251 and 2,214 N/s, no command filter). Without the bias state (with
-# the ringing hedge of session 4) the heading was lost after the fault.
+# the ringing hedge of session 4) the heading was lost after the fault. Session 7: the loss
+# states carry the fault, and the bias densities fall to [0.0005, 0.0005, 0.03] (below).
 ekf:
   position_noise_std: [0.02, 0.02]
   heading_noise_std: 0.002
@@ -53,11 +52,26 @@ ekf:
   # 60 s, median (worst): x 0.0244 -> 0.0215 (0.0316 -> 0.0255), y 0.0220 -> 0.0185 (0.0270 ->
   # 0.0225), yaw 0.0073 -> 0.0075, total variation 1,270 -> 1,271 N/s, at the limit 0.120 -> 0.111
   # (0.145 -> 0.148). Random-walk densities tried on seed 0 (0.1, 0.2, 0.3) changed nothing.
+  # Session 7 (60 s, seed 0, with the loss states and bias below): 0.22 per axis gave [0.0161,
+  # 0.0124, 0.0028] and 821 N/s, 0.15 per axis [0.0168, 0.0127, 0.0025] and 694 N/s, and the
+  # noise along the mean current's direction (the paper's current changes speed, not direction),
+  # 0.21 along and 0.01 across (0.15 per axis along pi/4), [0.0162, 0.0124, 0.0026] and 674 N/s.
   current_reversion_rate: 3.0
   current_mean: [-0.35355, -0.35355]
-  current_noise_density: [0.22, 0.22]
+  current_noise_axes: mean
+  current_noise_density: [0.21, 0.01]
   estimate_disturbance: true
-  disturbance_noise_density: [0.02, 0.02, 3.0]
+  disturbance_noise_density: [0.0005, 0.0005, 0.03]
+  # Session 7: the filter learns the fault. Four states k_i, thrust B (I - K) T_cmd (Eq. 1-5),
+  # a random walk. 60 s, seed 0, one change at a time from the session-6 preset: loss states
+  # (density 0.1) with the bias unchanged [0.0173, 0.0150, 0.0051], 1,347 N/s; loss 0.05, bias
+  # [0.02, 0.02, 0.3] [0.0170, 0.0145, 0.0040], 1,091; loss 0.01, bias [0.0005, 0.0005, 0.1]
+  # [0.0162, 0.0124, 0.0031], 828; bias yaw 0.03 [0.0161, 0.0124, 0.0028], 821 N/s. Loss 0.005
+  # at Lambda [2.5, 2, 12]: x 0.0155, against 0.0149 at 0.01. On this run k_hat_1 follows T1's ramp to 0.5
+  # (README). For comparison, a development build told the filter the true delivered thrust:
+  # [0.0163, 0.0142, 0.0046], 1,199 N/s with the session-6 densities.
+  estimate_thruster_loss: true
+  thruster_loss_noise_density: 0.01
 # The filter's current-drag force is subtracted from the controller's force (the network learns
 # the rest).
 estimator_force_feedforward: disturbance
@@ -76,8 +90,14 @@ estimator_force_feedforward: disturbance
 # (0.0058 -> 0.0093, 0.0046 -> 0.0071).
 # 0.1 s on x, y: 983 N/s but yaw 0.0115 and 12 % at the limit; 0.2 s: yaw 0.033, 33 % at the
 # limit; filtering x, y only (0.1 s) raised the yaw error too (0.0095, 1,606 N/s).
+# Session 7 (60 s, seed 0, the filter above): the lower activity buys gain where the error is.
+# Lambda [2, 2, 12]: [0.0162, 0.0124, 0.0026], 674 N/s; [2.5, 2, 12]: [0.0149, 0.0123, 0.0027],
+# 752; [2.5, 1.8, 12]: [0.0149, 0.0125, 0.0026], 724; [2.5, 1.8, 10] (the preset): [0.0149,
+# 0.0125, 0.0031], 714; [2.75, 1.8, 10]: [0.0145, 0.0125, 0.0032], 756; [2.75, 2, 10]: [0.0145,
+# 0.0123, 0.0032], 783. k = 7: [0.0147, 0.0123, 0.0029], 796. A 0.04 s filter on x, y: [0.0149,
+# 0.0125, 0.0031], 747. The filter told 2.5 cm instead of 2: [0.0155, 0.0131, 0.0029], 631.
 controller:
-  Lambda: [2.0, 2.0, 12.0]
+  Lambda: [2.5, 1.8, 10.0]
   k: 6.0
   command_filter_time_constant: [0.05, 0.05, 0.05]
 # Reference model natural frequency 1.5 rad/s instead of Eq. 37's 3 (damping 0.8 kept): a
