@@ -140,11 +140,19 @@ def test_identifies_which_thruster_lost_half_its_thrust_on_the_plant():
 
 
 def test_the_closed_loop_logs_the_filter_loss_estimate():
-    scenario = _sensed_scenario(**{"ekf.estimate_thruster_loss": True})
-    scenario.validate()
-    loop = build_closed_loop(scenario)
-    assert "effectiveness_estimate" in loop.loggers
-    assert "observer_effectiveness_estimate" not in loop.loggers
+    """The EKF's loss estimate is logged as effectiveness_estimate, or beside the effectiveness
+    estimator's as observer_effectiveness_estimate; without the loss states it is not."""
+    for loss, estimator, expected in ((True, False, {"effectiveness_estimate"}),
+                                      (True, True, {"effectiveness_estimate",
+                                                    "observer_effectiveness_estimate"}),
+                                      (False, False, set())):
+        scenario = _sensed_scenario(**{"ekf.estimate_thruster_loss": loss,
+                                       "effectiveness_estimator.enabled": estimator,
+                                       "effectiveness_estimator.velocity_source": "observer"})
+        scenario.validate()
+        loop = build_closed_loop(scenario)
+        logged = {"effectiveness_estimate", "observer_effectiveness_estimate"} & set(loop.loggers)
+        assert logged == expected, (loss, estimator, logged)
 
 
 def test_a_fault_aware_allocation_reads_the_filter_loss_estimate():
@@ -165,7 +173,8 @@ def test_a_fault_aware_allocation_reads_the_filter_loss_estimate():
     np.testing.assert_allclose(
         allocation.GetInputPort("effectiveness_estimate").Eval(
             allocation.GetMyContextFromRoot(context)), [0.0, 0.9, 0.0, 0.0])
-    refused = _sensed_scenario(**{"allocation_kind": "fault_aware"})
+    refused = _sensed_scenario(**{"ekf.estimate_thruster_loss": False,
+                                  "allocation_kind": "fault_aware"})
     with pytest.raises(ValueError, match="ekf.estimate_thruster_loss true"):
         refused.validate()
 

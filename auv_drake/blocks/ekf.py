@@ -5,7 +5,8 @@ fault, driven by the commanded thrust, corrected by the position and heading cha
 ``SENSOR_INTERFACE`` (each with its own clock and latency). It sits in the observer slot beside the
 paper's sliding-mode observer and reads the same measurements, but not the network's F_hat: the
 unmodelled current drag and the fault are left to the process noise (see
-``ExtendedKalmanFilterConfig.acceleration_noise_density``).
+``ExtendedKalmanFilterConfig.acceleration_noise_density``), unless augmented states estimate them
+(``estimate_current``, ``estimate_disturbance``, ``estimate_thruster_loss``).
 
 The filter's arithmetic lives in pure functions (:func:`predict`, :func:`update`,
 :func:`reset_components`) and a small replay routine (:func:`refilter`) that the LeafSystem calls
