@@ -178,3 +178,13 @@ def test_a_fault_aware_allocation_reads_the_filter_loss_estimate():
     with pytest.raises(ValueError, match="ekf.estimate_thruster_loss true"):
         refused.validate()
 
+
+
+def test_the_estimator_and_the_filter_loss_states_are_not_both_told_to_the_filter():
+    scenario = _sensed_scenario(**{"effectiveness_estimator.enabled": True,
+                                   "effectiveness_estimator.velocity_source": "observer",
+                                   "observer_uses_estimated_effectiveness": True})
+    with pytest.raises(ValueError, match="choose one"):
+        scenario.validate()
+    scenario.ekf.estimate_thruster_loss = False
+    scenario.validate()

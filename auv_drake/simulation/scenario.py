@@ -384,6 +384,11 @@ class Scenario:
             raise ValueError("scenario.observer_uses_estimated_effectiveness reads the "
                              "effectiveness estimate: effectiveness_estimator.enabled must be "
                              "true")
+        if self.observer_uses_estimated_effectiveness and self.ekf_estimates_thruster_loss():
+            raise ValueError("scenario.observer_uses_estimated_effectiveness and "
+                             "ekf.estimate_thruster_loss both put the loss in the EKF's "
+                             "prediction (it would be told a reduced thrust and estimate a loss "
+                             "on top): choose one")
         if self.observer_kind not in OBSERVER_KINDS:
             raise ValueError(f"scenario.observer_kind must be one of {OBSERVER_KINDS}, "
                              f"got {self.observer_kind!r}")
