@@ -20,6 +20,7 @@ from auv_drake.blocks.ekf import (
     ExtendedKalmanFilter,
     ExtendedKalmanFilterConfig,
     NominalOdinModel,
+    history_row_layout,
 )
 from auv_drake.blocks.plant import OdinPlant
 from auv_drake.model.vehicle import VehicleConfig, plant_state_derivatives
@@ -188,3 +189,72 @@ def test_the_estimator_and_the_filter_loss_states_are_not_both_told_to_the_filte
         scenario.validate()
     scenario.ekf.estimate_thruster_loss = False
     scenario.validate()
+
+
+def test_projection_clips_the_losses_and_caps_their_variance_keeping_p_psd():
+    model = NominalOdinModel(VehicleConfig(), estimate_thruster_loss=True)
+    rng = np.random.default_rng(3)
+    root = rng.standard_normal((10, 10))
+    P = 0.02 * root @ root.T  # variances about 0.2
+    P[6, 6] += 9.0  # a loss's variance above 9: capped to 1
+    x = np.concatenate([np.zeros(6), [-0.2, 0.4, 1.3, 1.0]])
+    x_projected, P_projected = model.project(x, P)
+    np.testing.assert_array_equal(x_projected[6:], [0.0, 0.4, 1.0, 1.0])
+    np.testing.assert_array_equal(x, np.concatenate([np.zeros(6), [-0.2, 0.4, 1.3, 1.0]]))
+    assert np.all(np.diag(P_projected)[6:] <= 1.0 + 1e-12)
+    np.testing.assert_allclose(P_projected[6, 6], 1.0)
+    assert np.linalg.eigvalsh(P_projected).min() > -1e-12
+    # The rows and columns of the losses under the cap, and the rest of P, are left as they were.
+    assert np.all(np.diag(P)[7:] < 1.0)
+    np.testing.assert_array_equal(P_projected[7:, 7:], P[7:, 7:])
+    np.testing.assert_array_equal(P_projected[:6, :6], P[:6, :6])
+    np.testing.assert_allclose(P_projected[6, :6], P[6, :6] / np.sqrt(P[6, 6]))
+    # Without the loss states: unchanged.
+    plain = NominalOdinModel(VehicleConfig())
+    same_x, same_P = plain.project(x[:6], P[:6, :6])
+    np.testing.assert_array_equal(same_x, x[:6])
+    np.testing.assert_array_equal(same_P, P[:6, :6])
+
+
+def test_every_stored_prior_is_projected_and_outputs_read_their_slices():
+    """The acoustic preset's filter over 2 s: every history row's losses (the priors a delayed
+    fix re-filters from) stay in [0, 1], and the bias and loss outputs read their own slices."""
+    scenario = _sensed_scenario()
+    scenario.duration = 2.0
+    loop = build_closed_loop(scenario)
+    observer = loop.diagram.GetSubsystemByName("observer")
+    n = observer.params.state_size()
+    assert n == 15
+    _, x_columns, _, _ = history_row_layout(n)
+    simulator = Simulator(loop.diagram)
+    simulator.Initialize()
+    checked = 0
+    for k in range(1, 41):
+        simulator.AdvanceTo(0.05 * k)
+        context = observer.GetMyContextFromRoot(simulator.get_context())
+        size = int(context.get_discrete_state(1).get_value()[6])
+        history = observer._read_history(context, size)
+        losses = history[:, x_columns][:, LOSS]
+        assert losses.min() >= 0.0 and losses.max() <= 1.0, (0.05 * k, losses.min())
+        checked += len(losses)
+    assert checked > 500
+    x, _ = observer.estimate(context)
+    np.testing.assert_array_equal(observer.GetOutputPort("disturbance_estimate").Eval(context),
+                                  x[8:11])
+    np.testing.assert_array_equal(observer.GetOutputPort("effectiveness_estimate").Eval(context),
+                                  x[LOSS])
+    np.testing.assert_array_equal(observer.GetOutputPort("current_estimate").Eval(context),
+                                  x[6:8])
+
+
+def test_a_replacement_observer_without_the_loss_port_is_named_and_a_bad_kind_first():
+    """With a fault_aware allocation on the EKF's losses, a replacement observer must have
+    effectiveness_estimate; a misspelt observer_kind is named before the allocation check."""
+    scenario = _sensed_scenario(**{"allocation_kind": "fault_aware"})
+    plain = dataclasses.replace(scenario.ekf, estimate_thruster_loss=False)
+    with pytest.raises(ValueError, match="without the output port 'effectiveness_estimate'"):
+        build_closed_loop(scenario, block_replacements={
+            "observer": lambda default: ExtendedKalmanFilter(params=plain)})
+    misspelt = _sensed_scenario(**{"allocation_kind": "fault_aware", "observer_kind": "EKF"})
+    with pytest.raises(ValueError, match="scenario.observer_kind must be one of"):
+        misspelt.validate()

@@ -64,6 +64,18 @@ def test_estimator_metrics_and_table_row(campaign):
     row = metrics_row(spec, "ok", "", metrics)
     assert row["effectiveness_estimate_final_2"] == 1.0
     assert row["effectiveness_mean_abs_error_2"] == pytest.approx(0.1)
+    assert not any(key.startswith("observer_") for key in row)
+    # The EKF's loss states beside the estimator: their own metrics and columns.
+    log = hand_log()
+    log["observer_effectiveness_estimate"] = np.clip(log["effectiveness_estimate"] + 0.2, 0, 1)
+    both = tracking_metrics(log)
+    assert both["effectiveness_estimate_final"] == metrics["effectiveness_estimate_final"]
+    np.testing.assert_allclose(both["observer_effectiveness_estimate_final"],
+                               [0.2, 1.0, 0.2, 0.2])
+    np.testing.assert_allclose(both["observer_effectiveness_mean_abs_error"],
+                               [0.2, 0.4 / 6, 0.2, 0.2])  # t = 5 s: 0.6 against 1
+    both_row = metrics_row(spec, "ok", "", both)
+    assert both_row["observer_effectiveness_estimate_final_1"] == pytest.approx(0.2)
     table = campaign.markdown_table([row])
     line = table.splitlines()[2]
     assert "| t2_lost_5s | on |" in line

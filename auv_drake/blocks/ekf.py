@@ -51,6 +51,8 @@ CURRENT_NOISE_AXES = ("world", "mean")
 
 #: Thrusters of the vehicle (the loss states' count).
 NUM_THRUSTERS = 4
+#: Cap on each loss estimate's variance (standard deviation 1: the whole of [0, 1]).
+MAX_LOSS_VARIANCE = 1.0
 
 #: Channel numbers of the measurement log.
 POSITION_CHANNEL = 0
@@ -67,11 +69,12 @@ class ExtendedKalmanFilterConfig:
     """Tuning of :class:`ExtendedKalmanFilter`; loadable with ``yaml_load_typed``.
 
     Process noise is continuous-time white noise on the state derivative, Q_c = diag(pose_noise_
-    density^2, acceleration_noise_density^2), discretised as Q_c dt over a prediction of length
-    dt. The nominal model has no current and no fault, so these densities must absorb both; the
-    default reflects their size on the paper's case (see the field comments). ``estimate_current``
-    and ``estimate_disturbance`` add states for them instead (x = [eta, nu, (V_c), (b)]), so the
-    prediction between fixes carries the current's drag and a slowly varying force.
+    density^2, acceleration_noise_density^2, ...) (``process_noise_density_matrix``), discretised
+    as Q_c dt over a prediction of length dt. The nominal model has no current and no fault, so
+    these densities must absorb both; the default reflects their size on the paper's case (see the
+    field comments). ``estimate_current``, ``estimate_disturbance`` and ``estimate_thruster_loss``
+    add states for them instead (x = [eta, nu, (V_c), (b), (k)]), so the prediction between fixes
+    carries the current's drag, a slowly varying force and the thrusters' losses.
 
     ``validate()`` raises ValueError naming the field.
     """
@@ -135,7 +138,8 @@ class ExtendedKalmanFilterConfig:
     # prediction's RK4 step would be unstable beyond.
     current_reversion_rate: float = 0.0
     # The mean current the state reverts to, [x, y] world, m/s (with current_reversion_rate > 0;
-    # the paper's: -0.5 m/s along pi/4, i.e. [-0.354, -0.354]).
+    # the paper's: -0.5 m/s along pi/4, i.e. [-0.354, -0.354]); its direction is also the "along"
+    # axis of current_noise_axes "mean" (at any reversion rate).
     current_mean: List[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0])
     # True: three more states, a body-frame acceleration bias [b_u, b_v, b_r] (m/s^2, m/s^2,
     # rad/s^2) added to nu_dot, a random walk of density ``disturbance_noise_density``: what the
@@ -153,8 +157,9 @@ class ExtendedKalmanFilterConfig:
     # tau = B (I - K) u, Eq. 1-5: k_i = 0 healthy, 1 dead), a random walk of density
     # ``thruster_loss_noise_density``, so the prediction is driven by B (I - K_hat) T_cmd instead
     # of the commanded thrust: the filter learns the fault, which the bias states only follow
-    # (their force does not scale with the command). The estimate is projected onto [0, 1] after
-    # each update and published on ``effectiveness_estimate``.
+    # (their force does not scale with the command). The estimate is projected onto [0, 1] (and
+    # its variance capped at 1) after every prediction and correction, the stored history
+    # included (NominalOdinModel.project), and published on ``effectiveness_estimate``.
     estimate_thruster_loss: bool = False
     # Spectral density (square root) of each loss's random walk, 1/sqrt(s) (>= 0). Default: the
     # paper's ramp to 0.5 with a 4 s time constant (Eq. 41), 0.12/s at its steepest: a standard
@@ -267,15 +272,17 @@ class ExtendedKalmanFilterConfig:
 
 
 class NominalOdinModel:
-    """The nominal ODIN model of the filter: Eq. 1 with zero current and the commanded thrust.
+    """The nominal ODIN model of the filter: Eq. 1 driven by the commanded thrust (with the
+    estimated current and losses when the filter has those states).
 
     f(x, thrust) = [J(psi) nu; M^-1 (B (I - K) thrust - C_RB(nu) nu - C_A(nu_r) nu_r - D(nu_r)
     nu_r) (+ b)], x = [eta; nu (; V_cx, V_cy) (; b) (; k)], nu_r = nu - J(psi)^T V_c (nu without
-    the current state), K = diag(k) (0 without the loss states). The hydrodynamic force and the Jacobian F = df/dx are written out in closed form for
-    ODIN's structure (diagonal added mass and drag, ``auv_drake.model.vehicle``'s parameters) in
-    floats: one filter step calls f four times and F once, and the generic matrix helpers cost
-    most of a step in Python. The tests check f against ``plant_state_derivatives`` and F
-    against AutoDiffXd through it, with and without a current.
+    the current state), K = diag(k) (0 without the loss states). The hydrodynamic force and the
+    Jacobian F = df/dx are written out in closed form for ODIN's structure (diagonal added mass
+    and drag, ``auv_drake.model.vehicle``'s parameters) in floats: one filter step calls f four
+    times and F once, and the generic matrix helpers cost most of a step in Python. The tests
+    check f against ``plant_state_derivatives`` and F against AutoDiffXd through it, with and
+    without a current and losses.
     """
 
     def __init__(self, vehicle: VehicleConfig, estimate_current: bool = False,
@@ -337,6 +344,22 @@ class NominalOdinModel:
                 (Xa - Ya) * u_r * v_r
                 - (vehicle.linear_drag_yaw + vehicle.quadratic_drag_yaw * abs(r)) * r)
 
+    def project(self, x, P):
+        """(x, P) with each loss estimate projected onto [0, 1] and its variance capped at
+        ``MAX_LOSS_VARIANCE`` (an unexcited thruster's random walk would otherwise grow far past
+        the range; the row and column are scaled, which keeps P positive semi-definite);
+        unchanged without the loss states. Called after every prediction and correction."""
+        if self.loss is None:
+            return x, P
+        x = x.copy()
+        x[self.loss] = np.clip(x[self.loss], 0.0, 1.0)
+        variance = np.diag(P)[self.loss]
+        if np.any(variance > MAX_LOSS_VARIANCE):
+            scale = np.ones(len(x))
+            scale[self.loss] = np.sqrt(np.minimum(1.0, MAX_LOSS_VARIANCE / variance))
+            P = P * np.outer(scale, scale)
+        return x, P
+
     def delivered_thrust(self, state, thrust) -> np.ndarray:
         """(I - K) thrust, N: the thrust with the estimated losses (``thrust`` without them)."""
         if self.loss is None:
@@ -367,7 +390,7 @@ class NominalOdinModel:
 
     def model_force(self, state) -> np.ndarray:
         """Every non-thrust body force (N, N, N m) of the model at ``state``:
-        hydro(nu, nu_r) + M b (M nu_dot = B thrust + this)."""
+        hydro(nu, nu_r) + M b (M nu_dot = B (I - K) thrust + this)."""
         _, _, u_r, v_r, _, _ = self._relative_velocity_terms(state)
         force = np.array(self._hydrodynamic_force(state[3], state[4], state[5], u_r, v_r))
         if self._disturbance is not None:
@@ -389,9 +412,10 @@ class NominalOdinModel:
 
     def jacobian(self, state, thrust) -> np.ndarray:
         """F = df/dx at (state, thrust), n x n, analytic (the thrust enters linearly, so F
-        depends on it only through the loss columns, -M^-1 B diag(thrust)). With no current f does not depend on the position (Eq. 1 reads it
-        nowhere): those columns are zero; with the current state they stay zero (the current is
-        uniform). The quadratic drag's d(|a| a)/da = 2 |a|.
+        depends on it only through the loss columns, -M^-1 B diag(thrust)). With no current f
+        does not depend on the position (Eq. 1 reads it nowhere): those columns are zero; with
+        the current state they stay zero (the current is uniform). The quadratic drag's
+        d(|a| a)/da = 2 |a|.
         """
         vehicle = self._vehicle
         m, Xa, Ya = vehicle.mass, vehicle.added_mass_surge, vehicle.added_mass_sway
@@ -528,9 +552,11 @@ def refilter(model, history, start, measurements, process_noise_density, noise_c
     ``measurements`` are (t_m, channel, z, initializes) with t_m >= history[start, 0], sorted by
     time; each is applied at its own time t_m: predict to t_m with the thrust of the interval
     containing it, correct, predict on. Returns (x, P) at the newest row's time, after every
-    correction up to it.
+    correction up to it. A model with ``project(x, P)`` (NominalOdinModel: the losses onto
+    [0, 1]) has it applied after every prediction and correction, stored priors included.
     """
     n = getattr(model, "state_size", 6)
+    project = getattr(model, "project", None) or (lambda x, P: (x, P))
     _, _X, _P, _THRUST = history_row_layout(n)
     x = history[start, _X].copy()
     P = history[start, _P].reshape(n, n).copy()
@@ -546,12 +572,15 @@ def refilter(model, history, start, measurements, process_noise_density, noise_c
             t_m, channel, z, initializes = pending.pop(0)
             t_m = max(t_m, t_current)
             if thrust_next is not None:
-                x, P = predict(model, x, P, thrust_next, t_m - t_current, process_noise_density)
+                x, P = project(*predict(model, x, P, thrust_next, t_m - t_current,
+                                        process_noise_density))
                 t_current = t_m
-            x, P = apply_measurement(x, P, channel, z, initializes, noise_covariances)
+            x, P = project(*apply_measurement(x, P, channel, z, initializes,
+                                              noise_covariances))
         if thrust_next is None:
             break
-        x, P = predict(model, x, P, thrust_next, t_next - t_current, process_noise_density)
+        x, P = project(*predict(model, x, P, thrust_next, t_next - t_current,
+                                process_noise_density))
         history[k + 1, _X] = x
         history[k + 1, _P] = P.reshape(-1)
     return x, P
@@ -655,6 +684,8 @@ class ExtendedKalmanFilter(LeafSystem):
             HEADING_CHANNEL: np.array([[float(params.heading_noise_std) ** 2]]),
         }
         self._capacity = params.history_capacity()
+        # The model's projection of an estimate (NominalOdinModel.project), or none.
+        self._project = getattr(self.model, "project", None) or (lambda x, P: (x, P))
 
         declare_measurement_input_ports(self)
         self.thrust_command_input_port = self.DeclareVectorInputPort("thrust_command", 4)
@@ -744,7 +775,8 @@ class ExtendedKalmanFilter(LeafSystem):
 
         # 1-2. Predict to t (not before the first update: the initial estimate is valid then).
         if len(history):
-            x, P = predict(self.model, x, P, thrust, t - t_last, self._process_noise_density)
+            x, P = self._project(*predict(self.model, x, P, thrust, t - t_last,
+                                          self._process_noise_density))
         history = np.vstack([history, np.concatenate([[t], x, P.reshape(-1), thrust])])
         t_oldest_kept = t - self.params.history_length - 1e-9 * self.params.prediction_period
         first_kept = max(len(history) - self._capacity,
@@ -791,10 +823,6 @@ class ExtendedKalmanFilter(LeafSystem):
             x, P = refilter(self.model, history, start,
                             self._log_measurements(log[log[:, 0] >= history[start, 0]]),
                             self._process_noise_density, self._noise_covariances)
-
-        # The losses are fractions: the estimate is projected onto [0, 1] (its covariance kept).
-        if self._loss is not None:
-            x[self._loss] = np.clip(x[self._loss], 0.0, 1.0)
 
         # Write back.
         discrete_state.set_value(self._ESTIMATE, np.concatenate([x, P.reshape(-1)]))

@@ -51,10 +51,13 @@ OPTIONAL_AXIS_METRICS = ("pose_estimate_mean_abs_error",)
 #: Per-thruster effort metrics copied into a row as NAME_1 .. NAME_4 (thrusters numbered as in
 #: the paper), with the sum over thrusters as NAME_total.
 THRUSTER_METRICS = ("thrust_rms", "thrust_total_variation_per_s", "thrust_at_limit_fraction")
-#: Per-thruster metrics of runs with the effectiveness estimator, copied as NAME_1 .. NAME_4
-#: when the run has them.
+#: Per-thruster metrics of runs with a loss estimate (the effectiveness estimator's, else the
+#: EKF's loss states'; the EKF's beside the estimator's as observer_...), copied as NAME_1 ..
+#: NAME_4 when the run has them.
 ESTIMATOR_THRUSTER_METRICS = ("effectiveness_estimate_final", "effectiveness_loss_final",
-                              "effectiveness_mean_abs_error")
+                              "effectiveness_mean_abs_error",
+                              "observer_effectiveness_estimate_final",
+                              "observer_effectiveness_mean_abs_error")
 #: Scalar metrics copied into a row.
 SCALAR_METRICS = ("saturation_fraction", "thrust_energy_proxy", "duration_s", "simulated_time_s",
                   "sim_wall_time_s", "build_time_s", "real_time_factor")

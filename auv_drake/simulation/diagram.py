@@ -400,6 +400,8 @@ def build_closed_loop(scenario: Scenario, meshcat=None,
     if scenario.estimator_force_feedforward != "none":  # the allocation reads its force
         observer_outputs = tuple(observer_outputs) + (FEEDFORWARD_PORTS[
             scenario.estimator_force_feedforward],)
+    if scenario.allocation_kind == "fault_aware" and not scenario.effectiveness_estimator.enabled:
+        observer_outputs = tuple(observer_outputs) + ("effectiveness_estimate",)  # EKF's losses
     observer = add("observer", make_observer(scenario), (observer_inputs, observer_outputs))
     controller = add("controller", controller_block)
     thruster_dynamics = None

@@ -17,9 +17,11 @@ Definitions (all per axis [x, y, psi], over every logged sample of the whole run
 - ``fault_flags`` (runs with the effectiveness estimator): every rise of a fault flag as
   ``{thruster: i (1-based), time: t}``.
 - ``effectiveness_estimate_final`` and ``effectiveness_loss_final`` (runs with the estimator,
-  per thruster): k_hat and the true k at the last sample; ``effectiveness_mean_abs_error`` the
-  mean of |k_hat - k| over the samples from ``EFFECTIVENESS_METRIC_START_TIME`` (a fixed 5 s,
-  the estimator's default detection start, whatever the run's ``detection_start_time``).
+  or with the EKF's loss states and no estimator, per thruster): k_hat and the true k at the last
+  sample; ``effectiveness_mean_abs_error`` the mean of |k_hat - k| over the samples from
+  ``EFFECTIVENESS_METRIC_START_TIME`` (a fixed 5 s, the estimator's default detection start,
+  whatever the run's ``detection_start_time``). With both, the EKF's are
+  ``observer_effectiveness_estimate_final`` and ``observer_effectiveness_mean_abs_error``.
 - ``saturation_fraction``: fraction of samples at which at least one thruster command is at its
   limit (|u_i| >= (1 - 1e-9) limit_i); ``saturation_fraction_per_thruster`` the same for each
   thruster.
@@ -111,15 +113,17 @@ def tracking_metrics(log: Dict[str, np.ndarray]) -> dict:
     metrics.update(effort_metrics(t, log["thrust_command"], at_limit))
     if "fault_flags" in log:
         metrics["fault_flags"] = fault_flag_events(t, log["fault_flags"])
-    if "effectiveness_estimate" in log:
-        estimate = np.asarray(log["effectiveness_estimate"], dtype=float)
-        truth = np.asarray(log["effectiveness_loss"], dtype=float)
-        metrics["effectiveness_estimate_final"] = _list(estimate[-1])
-        metrics["effectiveness_loss_final"] = _list(truth[-1])
-        late = t >= EFFECTIVENESS_METRIC_START_TIME
-        metrics["effectiveness_mean_abs_error"] = (
-            _list(np.mean(np.abs(estimate[late] - truth[late]), axis=0)) if np.any(late)
-            else None)
+    late = t >= EFFECTIVENESS_METRIC_START_TIME
+    for prefix in ("", "observer_"):
+        if f"{prefix}effectiveness_estimate" in log:
+            truth = np.asarray(log["effectiveness_loss"], dtype=float)
+            estimate = np.asarray(log[f"{prefix}effectiveness_estimate"], dtype=float)
+            metrics[f"{prefix}effectiveness_estimate_final"] = _list(estimate[-1])
+            if not prefix:
+                metrics["effectiveness_loss_final"] = _list(truth[-1])
+            metrics[f"{prefix}effectiveness_mean_abs_error"] = (
+                _list(np.mean(np.abs(estimate[late] - truth[late]), axis=0)) if np.any(late)
+                else None)
     return metrics
 
 

@@ -374,6 +374,10 @@ class Scenario:
         if not isinstance(self.observer_uses_estimated_effectiveness, bool):
             raise ValueError("scenario.observer_uses_estimated_effectiveness must be true or "
                              f"false, got {self.observer_uses_estimated_effectiveness!r}")
+        # (before the checks that read it)
+        if self.observer_kind not in OBSERVER_KINDS:
+            raise ValueError(f"scenario.observer_kind must be one of {OBSERVER_KINDS}, "
+                             f"got {self.observer_kind!r}")
         if (self.allocation_kind == "fault_aware" and not self.effectiveness_estimator.enabled
                 and not self.ekf_estimates_thruster_loss()):
             raise ValueError("scenario.allocation_kind 'fault_aware' reads an effectiveness "
@@ -389,9 +393,6 @@ class Scenario:
                              "ekf.estimate_thruster_loss both put the loss in the EKF's "
                              "prediction (it would be told a reduced thrust and estimate a loss "
                              "on top): choose one")
-        if self.observer_kind not in OBSERVER_KINDS:
-            raise ValueError(f"scenario.observer_kind must be one of {OBSERVER_KINDS}, "
-                             f"got {self.observer_kind!r}")
         if self.controller_pose_source not in POSE_SOURCES:
             raise ValueError(f"scenario.controller_pose_source must be one of {POSE_SOURCES}, "
                              f"got {self.controller_pose_source!r}")
