@@ -43,7 +43,9 @@ observer_kind: ekf
 ekf:
   position_noise_std: [0.02, 0.02]
   heading_noise_std: 0.002
-  acceleration_noise_density: [0.01, 0.01, 0.03]
+  # Session 7 (with the loss states): [0.005, 0.005, 0.01] instead of [0.01, 0.01, 0.03]: over
+  # seeds 0-5 (60 s) the median total variation falls 721 -> 671 N/s, x 0.0141 -> 0.0139.
+  acceleration_noise_density: [0.005, 0.005, 0.01]
   estimate_current: true
   # Session 6: the current state reverts to the paper's stationary current (-0.5 m/s along pi/4)
   # at the paper's mu = 3 1/s, a Gauss-Markov process as Eq. 36, instead of a random walk that
@@ -96,8 +98,11 @@ estimator_force_feedforward: disturbance
 # 0.0125, 0.0031], 714; [2.75, 1.8, 10]: [0.0145, 0.0125, 0.0032], 756; [2.75, 2, 10]: [0.0145,
 # 0.0123, 0.0032], 783. k = 7: [0.0147, 0.0123, 0.0029], 796. A 0.04 s filter on x, y: [0.0149,
 # 0.0125, 0.0031], 747. The filter told 2.5 cm instead of 2: [0.0155, 0.0131, 0.0029], 631.
+# With the acceleration densities above, over seeds 0-5 (60 s), median: Lambda [2.5, 1.8, 10]
+# [0.0139, 0.0127, 0.0032], 671 N/s; [2.75, 1.8, 10] (the preset) [0.0136, 0.0127, 0.0032], 709;
+# [2.75, 2, 10] (4 seeds) [0.0139, 0.0125, 0.0034], 734.
 controller:
-  Lambda: [2.5, 1.8, 10.0]
+  Lambda: [2.75, 1.8, 10.0]
   k: 6.0
   command_filter_time_constant: [0.05, 0.05, 0.05]
 # Reference model natural frequency 1.5 rad/s instead of Eq. 37's 3 (damping 0.8 kept): a
