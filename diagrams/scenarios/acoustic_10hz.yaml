@@ -13,14 +13,18 @@ faults:
 pose_sensors:
   position: {enabled: true, sample_period: 0.1, latency: 0.1, noise_std: [0.02, 0.02]}
   heading: {enabled: true, sample_period: 0.02, latency: 0.02, noise_std: [0.002]}
-# Session 7 (60 s, seed 0; figures measured in the README, "Sensing"): mean abs error [0.0149,
-# 0.0125, 0.0031] (bar [0.015, 0.015, 0.004]), thrust total variation 714 N/s summed (bar 750),
-# at the limit 0.068: every bar met on this seed; over 20 seeds see the README (x and y scatter
-# about the bar). Session 6: [0.0205, 0.0155, 0.0073], 1,246 N/s. Session 4: [0.028, 0.023,
-# 0.015], 4,664 N/s. What closed the gap: the EKF learns the fault (thruster-loss states, below)
-# and the current's noise lies along its direction. The floor of an estimator of the linearised
-# model with this fix and current is 3.9-8.2 mm (diagrams/estimation_floor.py); the EKF's
-# estimate alone is 1.06 cm (x) and 0.89 cm (y) off (pose_estimate_mean_abs_error).
+# Session 7 (60 s; figures measured in the README, "Sensing"): seed 0 mean abs error [0.0138,
+# 0.0127, 0.0033] (bar [0.015, 0.015, 0.004]), thrust total variation 700 N/s summed (bar 750),
+# at the limit 0.068. Over 20 seeds, the median [0.0138, 0.0143, 0.0033] and 719 N/s (worst 747)
+# meet every bar; 12 of the 20 seeds meet all of them (x 16, y 13, yaw and effort 20). Session 6:
+# [0.0205, 0.0155, 0.0073], 1,246 N/s (seed 0). Session 4: [0.028, 0.023, 0.015], 4,664 N/s.
+# What closed the gap: the EKF learns the fault (thruster-loss states, below) and the current's
+# noise lies along its direction; the activity saved bought gain. The floor of an estimator of
+# the linearised model with this fix and current is 3.9-8.2 mm (diagrams/estimation_floor.py);
+# the EKF's estimate alone is 1.04 cm (x) and 0.96 cm (y) off (pose_estimate_mean_abs_error,
+# median over the seeds). The single-seed steps quoted below (seed 0) were measured before the
+# session's last fix (the loss estimates projected in the stored priors too), which lowered
+# the median x over seeds 0-5 from 0.0144 to 0.0141 at the same gains.
 # The heading: after the fault the lost half of T1 turns every x, y command change into a yaw
 # moment (0.18 N m per N of T1), a 1 Hz disturbance of a few N m; until session 7 the filter did
 # not know it and a fast yaw bias state (density 3.0) chased it.
@@ -69,8 +73,9 @@ ekf:
   # (density 0.1) with the bias unchanged [0.0173, 0.0150, 0.0051], 1,347 N/s; loss 0.05, bias
   # [0.02, 0.02, 0.3] [0.0170, 0.0145, 0.0040], 1,091; loss 0.01, bias [0.0005, 0.0005, 0.1]
   # [0.0162, 0.0124, 0.0031], 828; bias yaw 0.03 [0.0161, 0.0124, 0.0028], 821 N/s. Loss 0.005
-  # at Lambda [2.5, 2, 12]: x 0.0155, against 0.0149 at 0.01. On this run k_hat_1 follows T1's ramp to 0.5
-  # (README). For comparison, a development build told the filter the true delivered thrust:
+  # at Lambda [2.5, 2, 12]: x 0.0155, against 0.0149 at 0.01. Over 20 seeds k_hat_1 at 60 s is
+  # 0.50-0.52 (T1's ramp to 0.5), the others at most 0.031 (README). For comparison, a
+  # development build told the filter the true delivered thrust:
   # [0.0163, 0.0142, 0.0046], 1,199 N/s with the session-6 densities.
   estimate_thruster_loss: true
   thruster_loss_noise_density: 0.01
@@ -92,13 +97,14 @@ estimator_force_feedforward: disturbance
 # (0.0058 -> 0.0093, 0.0046 -> 0.0071).
 # 0.1 s on x, y: 983 N/s but yaw 0.0115 and 12 % at the limit; 0.2 s: yaw 0.033, 33 % at the
 # limit; filtering x, y only (0.1 s) raised the yaw error too (0.0095, 1,606 N/s).
-# Session 7 (60 s, seed 0, the filter above): the lower activity buys gain where the error is.
-# Lambda [2, 2, 12]: [0.0162, 0.0124, 0.0026], 674 N/s; [2.5, 2, 12]: [0.0149, 0.0123, 0.0027],
-# 752; [2.5, 1.8, 12]: [0.0149, 0.0125, 0.0026], 724; [2.5, 1.8, 10] (the preset): [0.0149,
-# 0.0125, 0.0031], 714; [2.75, 1.8, 10]: [0.0145, 0.0125, 0.0032], 756; [2.75, 2, 10]: [0.0145,
+# Session 7 (60 s, seed 0, the filter above with the acceleration densities [0.01, 0.01, 0.03]):
+# the lower activity buys gain where the error is. Lambda [2, 2, 12]: [0.0162, 0.0124, 0.0026],
+# 674 N/s; [2.5, 2, 12]: [0.0149, 0.0123, 0.0027], 752; [2.5, 1.8, 12]: [0.0149, 0.0125,
+# 0.0026], 724; [2.5, 1.8, 10]: [0.0149, 0.0125, 0.0031], 714; [2.75, 1.8, 10]: [0.0145, 0.0125, 0.0032], 756; [2.75, 2, 10]: [0.0145,
 # 0.0123, 0.0032], 783. k = 7: [0.0147, 0.0123, 0.0029], 796. A 0.04 s filter on x, y: [0.0149,
 # 0.0125, 0.0031], 747. The filter told 2.5 cm instead of 2: [0.0155, 0.0131, 0.0029], 631.
-# With the acceleration densities above, over seeds 0-5 (60 s), median: Lambda [2.5, 1.8, 10]
+# With the acceleration densities above and the projection fix, over seeds 0-5 (60 s), median:
+# Lambda [2.5, 1.8, 10]
 # [0.0139, 0.0127, 0.0032], 671 N/s; [2.75, 1.8, 10] (the preset) [0.0136, 0.0127, 0.0032], 709;
 # [2.75, 2, 10] (4 seeds) [0.0139, 0.0125, 0.0034], 734.
 controller:
