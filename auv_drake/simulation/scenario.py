@@ -374,7 +374,7 @@ class Scenario:
         if not isinstance(self.observer_uses_estimated_effectiveness, bool):
             raise ValueError("scenario.observer_uses_estimated_effectiveness must be true or "
                              f"false, got {self.observer_uses_estimated_effectiveness!r}")
-        # (before the checks that read it)
+        # The observer kind first: the checks below read it.
         if self.observer_kind not in OBSERVER_KINDS:
             raise ValueError(f"scenario.observer_kind must be one of {OBSERVER_KINDS}, "
                              f"got {self.observer_kind!r}")
