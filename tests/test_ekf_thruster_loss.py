@@ -258,3 +258,14 @@ def test_a_replacement_observer_without_the_loss_port_is_named_and_a_bad_kind_fi
     misspelt = _sensed_scenario(**{"allocation_kind": "fault_aware", "observer_kind": "EKF"})
     with pytest.raises(ValueError, match="scenario.observer_kind must be one of"):
         misspelt.validate()
+
+
+def test_the_history_bound_counts_the_wider_rows_of_the_augmented_filter():
+    """300 s of history at 0.01 s: 30,000 rows, within the bound for the 6-state filter's
+    47-float rows, refused for the 15-state filter's 245-float rows (naming the fields)."""
+    ExtendedKalmanFilterConfig(history_length=300.0).validate()
+    wide = ExtendedKalmanFilterConfig(history_length=300.0, estimate_current=True,
+                                      estimate_disturbance=True, estimate_thruster_loss=True)
+    with pytest.raises(ValueError, match=r"history_length / prediction_period .*245 floats"):
+        wide.validate()
+    dataclasses.replace(wide, history_length=150.0).validate()

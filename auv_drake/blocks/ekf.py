@@ -195,7 +195,8 @@ class ExtendedKalmanFilterConfig:
             raise ValueError(
                 f"{name}.history_length must be >= prediction_period ({self.prediction_period} s): "
                 f"a measurement is seen one update after its delivery, got {self.history_length}")
-        check_history_rows(name, self.history_length, self.prediction_period)
+        check_history_rows(name, self.history_length, self.prediction_period,
+                           history_row_layout(self.state_size())[0])
         check_bool(f"{name}.estimate_current", self.estimate_current)
         check_vector(f"{name}.current_noise_density", self.current_noise_density, 2, minimum=0.0,
                      **noise)

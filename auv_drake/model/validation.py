@@ -32,6 +32,8 @@ MAX_ANGLE = 1e4
 #: Rows of an estimator's measurement history (history_length / prediction_period): 1e5 rows
 #: already cost megabytes per state; 1e7 took minutes to build, 1e9 ran out of memory.
 MAX_HISTORY_ROWS = 100_000
+#: Floats in a row of that many (the 6-state EKF's history row: 1 + 6 + 36 + 4).
+HISTORY_ROW_FLOATS = 47
 #: A noise standard deviation or density, or an initial standard deviation, of an estimator's
 #: model (SI units): below MIN_NOISE its inverse overflows, above MAX_NOISE its square does.
 MIN_NOISE = 1e-9
@@ -176,14 +178,18 @@ def format_complex(value: complex, spec: str = ".4g", separator: str = "") -> st
     return f"{value.real:{spec}}{separator}{value.imag:{imaginary_spec}}j"
 
 
-def check_history_rows(name: str, history_length: float, prediction_period: float) -> None:
-    """An estimator's history of ``history_length / prediction_period`` rows is at most
-    MAX_HISTORY_ROWS (ValueError naming ``name``'s two fields otherwise)."""
+def check_history_rows(name: str, history_length: float, prediction_period: float,
+                       row_size: int = HISTORY_ROW_FLOATS) -> None:
+    """An estimator's history of ``history_length / prediction_period`` rows of ``row_size``
+    floats holds at most MAX_HISTORY_ROWS rows of HISTORY_ROW_FLOATS (the 6-state EKF's row):
+    ValueError naming ``name``'s two fields otherwise."""
     rows = history_length / prediction_period
-    if rows > MAX_HISTORY_ROWS:
+    limit = MAX_HISTORY_ROWS * HISTORY_ROW_FLOATS // max(int(row_size), 1)
+    if rows > limit:
         raise ValueError(
-            f"{name}.history_length / prediction_period must be <= {MAX_HISTORY_ROWS} rows of "
-            f"history, got {history_length:g} s / {prediction_period:g} s = {rows:.3g}")
+            f"{name}.history_length / prediction_period must be <= {limit} rows of history "
+            f"({row_size} floats each), got {history_length:g} s / {prediction_period:g} s = "
+            f"{rows:.3g}")
 
 
 def check_writable_folder(label: str, folder: str) -> str:
