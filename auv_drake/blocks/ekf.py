@@ -543,6 +543,12 @@ def history_row_layout(n: int):
         slice(1 + n + n * n, 5 + n + n * n)
 
 
+def projection_of(model):
+    """``model.project`` (x, P) -> (x, P) (NominalOdinModel: the losses onto [0, 1]), or the
+    identity for a model without one."""
+    return getattr(model, "project", None) or (lambda x, P: (x, P))
+
+
 def refilter(model, history, start, measurements, process_noise_density, noise_covariances):
     """Re-run the filter from history row ``start`` to the newest row; returns the posterior.
 
@@ -557,7 +563,7 @@ def refilter(model, history, start, measurements, process_noise_density, noise_c
     [0, 1]) has it applied after every prediction and correction, stored priors included.
     """
     n = getattr(model, "state_size", 6)
-    project = getattr(model, "project", None) or (lambda x, P: (x, P))
+    project = projection_of(model)
     _, _X, _P, _THRUST = history_row_layout(n)
     x = history[start, _X].copy()
     P = history[start, _P].reshape(n, n).copy()
@@ -685,8 +691,7 @@ class ExtendedKalmanFilter(LeafSystem):
             HEADING_CHANNEL: np.array([[float(params.heading_noise_std) ** 2]]),
         }
         self._capacity = params.history_capacity()
-        # The model's projection of an estimate (NominalOdinModel.project), or none.
-        self._project = getattr(self.model, "project", None) or (lambda x, P: (x, P))
+        self._project = projection_of(self.model)
 
         declare_measurement_input_ports(self)
         self.thrust_command_input_port = self.DeclareVectorInputPort("thrust_command", 4)

@@ -12,8 +12,9 @@ Definitions (all per axis [x, y, psi], over every logged sample of the whole run
   velocity estimate error (eta_dot_hat - eta_dot) over the RMS of eta_dot.
 - ``pose_estimate_mean_abs_error`` (runs with a pose sensor whose estimator logs its pose
   estimate: the sampled estimators, the EKF, the continuous observer fed the held pose): mean
-  of |eta_hat - eta| against the true pose, heading wrapped to [-pi, pi). What the estimate alone contributes to ``mean_abs_error`` (the rest is the
-  control's error about the estimate); compare it with ``diagrams/estimation_floor.py``.
+  of |eta_hat - eta| against the true pose, heading wrapped to [-pi, pi). What the estimate
+  alone contributes to ``mean_abs_error`` (the rest is the control's error about the
+  estimate); compare it with ``diagrams/estimation_floor.py``.
 - ``fault_flags`` (runs with the effectiveness estimator): every rise of a fault flag as
   ``{thruster: i (1-based), time: t}``.
 - ``effectiveness_estimate_final`` and ``effectiveness_loss_final`` (runs with the estimator,
