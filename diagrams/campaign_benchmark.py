@@ -1,15 +1,17 @@
 """Campaign throughput through ``auv-drake sweep``'s own code path (issue 14's ``batch`` figures):
-runs per minute of the paper campaign over N seeds on W local worker processes, at batch size 1
-(the campaign path before batching) and at the automatic batch size.
+runs per minute of the paper campaign (or another scenario's: ``--scenario``) over N seeds on W
+local worker processes, at batch size 1 (the campaign path before batching) and at the automatic
+batch size.
 
-    python diagrams/campaign_benchmark.py [--seeds 100] [--workers 2] [--duration S]
-                                          [--batch-sizes auto,10] [--json FILE]
+    python diagrams/campaign_benchmark.py [--scenario paper] [--seeds 100] [--workers 2]
+                                          [--duration S] [--batch-sizes auto,10] [--json FILE]
 
-Each campaign is a fresh ``auv-drake sweep paper --seeds 0-(N-1) --workers W --batch-size B``
+Each campaign is a fresh ``auv-drake sweep SCENARIO --seeds 0-(N-1) --workers W --batch-size B``
 into a new folder (nothing resumed), timed from the call to its return: worker start-up, the
 expansion, every run and the results tables. :func:`measure_campaign_throughput` returns the
 figures; with ``--json FILE`` they are merged into FILE under the key ``batch`` (its other keys,
-and other entries of ``batch``, are kept), the key ``diagrams/benchmark.py --only batch`` writes.
+and other entries of ``batch``, are kept), the key ``diagrams/benchmark.py --only batch`` writes;
+another scenario's under ``campaign_<its file's stem>``.
 """
 
 import argparse
@@ -25,15 +27,16 @@ from typing import Optional, Sequence
 from auv_drake.campaigns.batching import parse_batch_size, plan_batches
 from auv_drake.campaigns.spec import expand_campaign
 from auv_drake.cli import main as cli_main
+from auv_drake.simulation.scenario import load_scenario
 
 
 def time_sweep(seeds: int, workers: int, batch_size: Optional[int],
-               duration: Optional[float] = None, stream=None) -> dict:
-    """Run ``auv-drake sweep paper`` over seeds 0..seeds-1 into a fresh folder; its wall time,
+               duration: Optional[float] = None, stream=None, scenario: str = "paper") -> dict:
+    """Run ``auv-drake sweep SCENARIO`` over seeds 0..seeds-1 into a fresh folder; its wall time,
     runs per minute, vehicle-seconds per wall-second and statuses. ``stream``: where the sweep's
     summary goes (None: discarded; its progress lines go to stderr as always)."""
     with tempfile.TemporaryDirectory(prefix="auv_drake_campaign_benchmark_") as out_dir:
-        argv = ["sweep", "paper", "--seeds", f"0-{seeds - 1}", "--workers", str(workers),
+        argv = ["sweep", scenario, "--seeds", f"0-{seeds - 1}", "--workers", str(workers),
                 "--batch-size", "auto" if batch_size is None else str(batch_size),
                 "--out", out_dir]
         if duration is not None:
@@ -58,34 +61,36 @@ def time_sweep(seeds: int, workers: int, batch_size: Optional[int],
             "vehicle_seconds_per_wall_second": simulated / elapsed, "status": statuses}
 
 
-def automatic_batch_size(seeds: int, workers: int, duration: Optional[float] = None) -> int:
-    """The largest batch the sweep's automatic rule forms for this campaign."""
-    specs = expand_campaign(["paper"], seeds=list(range(seeds)), duration=duration)
+def automatic_batch_size(seeds: int, workers: int, duration: Optional[float] = None,
+                         scenario: str = "paper") -> int:
+    """The largest batch the sweep's automatic rule forms for this campaign (1: its runs are not
+    batched)."""
+    specs = expand_campaign([scenario], seeds=list(range(seeds)), duration=duration)
     return max(len(item) for item in plan_batches(specs, max(workers, 1)).items)
 
 
 def measure_campaign_throughput(seeds: int = 100, workers: int = 2,
                                 duration: Optional[float] = None,
                                 batch_sizes: Sequence[Optional[int]] = (None,),
-                                stream=sys.stdout) -> dict:
-    """Runs per minute of the ``seeds``-seed paper campaign on ``workers`` local workers through
+                                stream=sys.stdout, scenario: str = "paper") -> dict:
+    """Runs per minute of the ``seeds``-seed campaign of ``scenario`` (the paper's by default) on ``workers`` local workers through
     ``auv-drake sweep``: at batch size 1 (``single_runs_per_minute``) and at each of
     ``batch_sizes`` (None: the automatic size), the fastest of which gives
     ``best_runs_per_minute`` and ``best_batch_size`` (the automatic size as a number).
-    ``duration``: override the paper's 60 s. Progress goes to ``stream`` (None: silent)."""
+    ``duration``: override the scenario's (the paper's 60 s). Progress goes to ``stream`` (None: silent)."""
     def say(text):
         if stream is not None:
             print(text, file=stream, flush=True)
 
-    say(f"campaign throughput: the paper case over {seeds} seeds, {workers} local workers, "
+    say(f"campaign throughput: {scenario} over {seeds} seeds, {workers} local workers, "
         f"through auv-drake sweep")
-    single = time_sweep(seeds, workers, 1, duration)
+    single = time_sweep(seeds, workers, 1, duration, scenario=scenario)
     say(f"  batch size 1: {single['runs_per_minute']:.1f} runs/min ({single['elapsed_s']:.1f} s)")
     tried = []
     for size in batch_sizes:
-        figures = time_sweep(seeds, workers, size, duration)
+        figures = time_sweep(seeds, workers, size, duration, scenario=scenario)
         if size is None:
-            figures["batch_size"] = automatic_batch_size(seeds, workers, duration)
+            figures["batch_size"] = automatic_batch_size(seeds, workers, duration, scenario)
             figures["automatic"] = True
         tried.append(figures)
         say(f"  batch size {figures['batch_size']}"
@@ -93,8 +98,9 @@ def measure_campaign_throughput(seeds: int = 100, workers: int = 2,
             f"runs/min ({figures['elapsed_s']:.1f} s)")
     best = max(tried, key=lambda figures: figures["runs_per_minute"])
     result = {
-        "campaign_seeds": seeds, "campaign_workers": workers,
-        "campaign_duration_s": duration if duration is not None else 60.0,
+        "campaign_scenario": scenario, "campaign_seeds": seeds, "campaign_workers": workers,
+        "campaign_duration_s": (duration if duration is not None
+                                else float(load_scenario(scenario).duration)),
         "single_runs_per_minute": single["runs_per_minute"],
         "best_runs_per_minute": best["runs_per_minute"],
         "best_batch_size": best["batch_size"],
@@ -120,10 +126,11 @@ def merge_into_json(path: str, figures: dict, key: str = "batch") -> None:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--scenario", default="paper", help="built-in scenario or YAML file")
     parser.add_argument("--seeds", type=int, default=100)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--duration", type=float, default=None,
-                        help="override the paper's 60 s (a quick look)")
+                        help="override the scenario's duration (a quick look)")
     parser.add_argument("--batch-sizes", default="auto",
                         help="comma-separated batch sizes to try beside 1 (default auto)")
     parser.add_argument("--json", metavar="FILE", help="merge the figures into FILE under batch")
@@ -134,11 +141,18 @@ def main(argv=None) -> int:
         parser.error(str(error))
     if args.seeds < 1 or args.workers < 1:
         parser.error("--seeds and --workers must be >= 1")
-    figures = measure_campaign_throughput(args.seeds, args.workers, args.duration, sizes)
+    try:
+        load_scenario(args.scenario)
+    except (ValueError, OSError) as error:
+        parser.error(f"--scenario: {error}")
+    figures = measure_campaign_throughput(args.seeds, args.workers, args.duration, sizes,
+                                          scenario=args.scenario)
     print(json.dumps({key: value for key, value in figures.items() if key != "campaign_runs"},
                      indent=2))
     if args.json:
-        merge_into_json(args.json, figures)
+        key = ("batch" if args.scenario == "paper" else
+               "campaign_" + os.path.splitext(os.path.basename(args.scenario))[0])
+        merge_into_json(args.json, figures, key)
     return 0
 
 
