@@ -372,6 +372,17 @@ class AdaptiveRnnController(ControllerSlotPorts, LeafSystem):
             acceleration_command=command, generalized_force=tau,
             next_weight_vector=next_weights, next_error_integral=integral + period * error)
 
+    @property
+    def has_command_filter(self) -> bool:
+        """Whether any axis has a ``command_filter_time_constant`` > 0."""
+        return self._command_filter is not None
+
+    def filtered_command(self, previous, tau):
+        """The command filter's next output ``tau_out + a (tau - tau_out)`` (a per axis,
+        ``command_filter_coefficients``) from its held output ``previous``, body frame; (3,), or
+        (N, 3) for a batch. Only with ``has_command_filter``."""
+        return previous + self._command_filter * (tau - previous)
+
     def _hold_outputs(self, step: ControlStep, discrete_state):
         discrete_state.set_value(self.generalized_force_state_index, step.generalized_force)
         discrete_state.set_value(self.unknown_dynamics_estimate_state_index,
@@ -387,8 +398,8 @@ class AdaptiveRnnController(ControllerSlotPorts, LeafSystem):
         if self._command_filter is not None:
             # tau_out <- tau_out + a (tau - tau_out): the held output is the filter's state.
             previous = self._group(context, self.generalized_force_state_index)
-            step = dataclasses.replace(step, generalized_force=previous + self._command_filter * (
-                step.generalized_force - previous))
+            step = dataclasses.replace(step, generalized_force=self.filtered_command(
+                previous, step.generalized_force))
         self._hold_outputs(step, discrete_state)
         discrete_state.set_value(self.weights_state_index, step.next_weight_vector)
         discrete_state.set_value(self.hidden_memory_state_index, step.hidden_output)

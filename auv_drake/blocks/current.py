@@ -352,9 +352,30 @@ class CurrentTurningConfig:
         return self.rate != 0.0
 
     def angle_at(self, t: float) -> float:
-        """Direction offset delta(t), rad."""
-        elapsed = min(max(t - self.start_time, 0.0), self.end_time - self.start_time)
-        return self.rate * elapsed
+        """Direction offset delta(t), rad (``turn_angle``)."""
+        return turn_angle(t, self.rate, self.start_time, self.end_time)
+
+
+def turn_angle(t, rate, start_time, end_time):
+    """``delta(t) = rate * clamp(t - start_time, 0, end_time - start_time)``, rad.
+
+    One current's floats (Python's min/max), or a batch's per-vehicle (N,) arrays of ``rate``,
+    ``start_time`` and ``end_time`` (numpy's minimum/maximum, the same IEEE result) at one
+    time ``t``, s.
+    """
+    lower, upper = (max, min) if np.ndim(rate) == 0 else (np.maximum, np.minimum)
+    elapsed = upper(lower(t - start_time, 0.0), end_time - start_time)
+    return rate * elapsed
+
+
+def turned_current(current, delta):
+    """``Rz(delta) [Vx, Vy, Vz]``: the world-frame current turned about the vertical by
+    ``delta``, rad. One current (3,) with a float ``delta`` (math.cos/sin), or a batch (N, 3)
+    with (N,) angles (numpy's cos/sin); returns ``current``'s shape."""
+    cos, sin = (math.cos, math.sin) if np.ndim(delta) == 0 else (np.cos, np.sin)
+    c, s = cos(delta), sin(delta)
+    x, y, z = current[..., 0], current[..., 1], current[..., 2]
+    return np.stack([c * x - s * y, s * x + c * y, z], axis=-1)
 
 
 @TemplateSystem.define("CurrentDirectionTurn_")
@@ -400,10 +421,7 @@ def CurrentDirectionTurn_(T):
         def _calc_current(self, context, output):
             current = self.current_input_port.Eval(context)
             delta = self._config.angle_at(numeric_time(context))
-            c, s = math.cos(delta), math.sin(delta)
-            output.SetFromVector(np.array([c * current[0] - s * current[1],
-                                           s * current[0] + c * current[1],
-                                           current[2]]))
+            output.SetFromVector(turned_current(current, delta))
 
     return Impl
 

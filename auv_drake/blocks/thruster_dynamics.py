@@ -32,6 +32,7 @@ from pydrake.systems.framework import BasicVector_, ContinuousStateIndex, LeafSy
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from auv_drake.model.validation import MAX_TIME, MIN_PERIOD, check_bool, check_vector
+from auv_drake.model.vehicle import matvec
 
 #: Largest thrust rate limit, N/s.
 MAX_RATE_LIMIT = 1e9
@@ -79,6 +80,41 @@ class ThrusterDynamicsConfig:
             check_vector(f"{name}.{field}", getattr(self, field), num_thrusters,
                          labels="one per thruster", minimum=0.0, strict=True, floor=smallest,
                          ceiling=largest)
+
+
+def thrust_derivatives(thrust, commanded, inverse_time_constant, rate_limit) -> np.ndarray:
+    """``u_dot_i = clamp((u_c,i - u_i) / time_constant_i, -rate_limit_i, rate_limit_i)``.
+
+    ``thrust`` u and ``commanded`` u_c: one vehicle's (4,) (float, AutoDiffXd or Expression:
+    pydrake.math.min/max per thruster, so the single block traces), or a float batch (N, 4)
+    (numpy's minimum/maximum on the rows, the same IEEE result); ``inverse_time_constant``
+    (1 / s) and ``rate_limit`` (N/s): one entry per thruster. Returns u_dot, N/s, u's shape.
+    """
+    if np.ndim(thrust) > 1:
+        limit = np.asarray(rate_limit, dtype=float)
+        return np.maximum(-limit, np.minimum(limit, (np.asarray(commanded) - thrust)
+                                             * np.asarray(inverse_time_constant, dtype=float)))
+    return np.array([
+        drake_max(-limit, drake_min(limit, (u_c - u) * inverse_tau))
+        for u, u_c, inverse_tau, limit in zip(
+            thrust, commanded, inverse_time_constant, rate_limit)])
+
+
+def thrust_shortfall(commanded, thrust) -> np.ndarray:
+    """``u_c - u``: what the thrusters have not yet delivered, N ((4,) or a batch's (N, 4))."""
+    return commanded - thrust
+
+
+def undelivered_force(thruster_matrix, unallocated_force, shortfall) -> np.ndarray:
+    """What the hedge sees with ``hedge_lag_shortfall``: ``unallocated_force + B shortfall``,
+    what saturation cut plus what the lag and rate limit held back (body frame, N, N, N m).
+
+    (3,) and (4,) for one vehicle, or (N, 3) and (N, 4) for a batch; ``thruster_matrix`` B
+    (3x4, or a ``model.vehicle`` matrix form ``matvec`` takes). The single run wires the same
+    sum from Drake's C++ ``MatrixGain(B)`` and ``Adder`` (``simulation.diagram``); a batch calls
+    this (``BatchHedgeAcceleration``).
+    """
+    return unallocated_force + matvec(thruster_matrix, shortfall)
 
 
 @TemplateSystem.define("ThrusterDynamics_")
@@ -143,11 +179,10 @@ def ThrusterDynamics_(T):
             return self.thrust_shortfall_output_port
 
         def thrust_derivatives(self, thrust, commanded):
-            """u_dot (4, N/s) for the delivered thrust u and the command u_c; scalar-generic."""
-            return np.array([
-                drake_max(-limit, drake_min(limit, (u_c - u) * inverse_tau))
-                for u, u_c, inverse_tau, limit in zip(
-                    thrust, commanded, self._inverse_time_constant, self._rate_limit)])
+            """u_dot (4, N/s) for the delivered thrust u and the command u_c; scalar-generic
+            (``thrust_derivatives`` of this module)."""
+            return thrust_derivatives(thrust, commanded, self._inverse_time_constant,
+                                      self._rate_limit)
 
         def DoCalcTimeDerivatives(self, context, derivatives):
             derivatives.get_mutable_vector().SetFromVector(self.thrust_derivatives(
@@ -155,8 +190,9 @@ def ThrusterDynamics_(T):
                 self.commanded_thrust_input_port.Eval(context)))
 
         def _calc_thrust_shortfall(self, context, output):
-            output.SetFromVector(self.commanded_thrust_input_port.Eval(context)
-                                 - context.get_continuous_state_vector().CopyToVector())
+            output.SetFromVector(thrust_shortfall(
+                self.commanded_thrust_input_port.Eval(context),
+                context.get_continuous_state_vector().CopyToVector()))
 
     return Impl
 

@@ -14,6 +14,13 @@ Wiring (the paper's closed loop, ``auv_drake.simulation.diagram``, N-wide)::
     plant (pose) -> observer, controller, hedge;  observer -> controller;  controller -> observer
     monitor (active) -> plant, current, reference, observer, controller
 
+and, as the single run, when the scenarios have them::
+
+    current -> current turn -> plant      (any vehicle's current.turning; logged "current")
+    allocation (thrust_command) -> thruster dynamics (thrust) -> faults, observer
+    thruster dynamics (thrust_shortfall) -> hedge    (hedge_lag_shortfall: B shortfall added)
+    monitor (active) -> thruster dynamics
+
 The ``BatchRunMonitor`` (``auv_drake.simulation.batch_monitor``) samples the logged signals at
 ``log_period``, accumulates each vehicle's metrics and freezes a vehicle that crosses a
 divergence bound; full logs are optional (``keep_logs``).
@@ -40,12 +47,14 @@ from pydrake.systems.primitives import LogVectorOutput
 from auv_drake.blocks.batch.allocation import BatchThrusterAllocation
 from auv_drake.blocks.batch.controller import BatchAdaptiveRnnController
 from auv_drake.blocks.batch.current import BatchOceanCurrent
+from auv_drake.blocks.batch.current_turn import BatchCurrentDirectionTurn
 from auv_drake.blocks.batch.faults import BatchThrusterFaultInjector
 from auv_drake.blocks.batch.hedge import BatchHedgeAcceleration
 from auv_drake.blocks.batch.observer import BatchSlidingModeObserver
 from auv_drake.blocks.batch.path import BatchDesiredPath
 from auv_drake.blocks.batch.plant import BatchOdinPlant
 from auv_drake.blocks.batch.reference import BatchReferenceModel
+from auv_drake.blocks.batch.thruster_dynamics import BatchThrusterDynamics
 from auv_drake.blocks.current import ConstantCurrentConfig
 from auv_drake.model.validation import MAX_SEED, check_integer, check_vector
 from auv_drake.simulation.batch_monitor import BatchRunMonitor
@@ -71,19 +80,12 @@ _REFUSALS = (
     (lambda s: s.pose_source() != "measurement",
      lambda s: f"controller_pose_source {s.pose_source()!r}: only the measured pose is wired "
                f"in a batch"),
-    (lambda s: s.thruster_dynamics.enabled,
-     lambda s: "thruster_dynamics: the ThrusterDynamics block has no batch form"),
     (lambda s: s.effectiveness_estimator.enabled,
      lambda s: "effectiveness_estimator: the ThrusterEffectivenessEstimator block has no batch "
                "form"),
     (lambda s: s.allocation_kind != "pseudo_inverse",
      lambda s: f"allocation_kind {s.allocation_kind!r}: the FaultAwareAllocation block has no "
                f"batch form"),
-    (lambda s: any(tau > 0 for tau in s.controller.command_filter_time_constant),
-     lambda s: "controller.command_filter_time_constant: the AdaptiveRnnController's command "
-               "filter has no batch form (BatchAdaptiveRnnController)"),
-    (lambda s: s.current.turning.enabled,
-     lambda s: "current.turning: the CurrentDirectionTurn block has no batch form"),
 )
 _CONTROLLER_BLOCKS = {"pid": "PidController", "computed_torque": "ComputedTorqueController",
                       "lqr": "LqrController", "rnn_measured_velocity": "VelocitySensor"}
@@ -166,6 +168,10 @@ class BatchLoop:
     controller: BatchAdaptiveRnnController
     monitor: BatchRunMonitor
     loggers: dict
+    # The turn of the currents when any vehicle's current turns (its output is the plant's and
+    # the logged "current"); the thruster dynamics when the scenarios have them. None: absent.
+    current_turn: Optional[BatchCurrentDirectionTurn] = None
+    thruster_dynamics: Optional[BatchThrusterDynamics] = None
 
 
 def _same(a, b) -> bool:
@@ -242,7 +248,9 @@ def _current_config(scenario: Scenario):
     return None
 
 
-#: Logged signals of a batch with keep_logs: log name -> (block attribute, port, size).
+#: Logged signals of a batch with keep_logs: log name -> (block attribute, port, size). The
+#: "current" is the current turn's output when the batch has one (as the single run logs the
+#: turned current).
 BATCH_LOGGED_SIGNALS = {
     "state": ("plant", "state", 6), "world_velocity": ("plant", "world_velocity", 3),
     "desired": ("path", "desired", 9), "reference": ("reference", "reference", 9),
@@ -255,6 +263,12 @@ BATCH_LOGGED_SIGNALS = {
     "unknown_dynamics_estimate": ("controller", "unknown_dynamics_estimate", 3),
     "sliding_variable": ("controller", "sliding_variable", 3),
     "generalized_force": ("controller", "generalized_force", 3),
+}
+
+#: Logged with keep_logs only when the batch has the block (the single run's
+#: OPTIONAL_LOGGED_SIGNALS of the blocks a batch has): log name -> (block attribute, port, size).
+BATCH_OPTIONAL_LOGGED_SIGNALS = {
+    "actuator_thrust": ("thruster_dynamics", "thrust", 4),
 }
 
 
@@ -276,12 +290,20 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
     path = add("path", BatchDesiredPath([s.path for s in scenarios]))
     reference = add("reference", BatchReferenceModel(first.reference,
                                                      [s.initial_pose for s in scenarios]))
-    hedge = add("hedge", BatchHedgeAcceleration(vehicle, N))
+    lag_shortfall = first.thruster_dynamics.enabled and first.thruster_dynamics.hedge_lag_shortfall
+    hedge = add("hedge", BatchHedgeAcceleration(vehicle, N, thrust_shortfall=lag_shortfall))
     observer = add("observer", BatchSlidingModeObserver(vehicle, first.observer, N))
     controller = add("controller", BatchAdaptiveRnnController(
         vehicle, [s.seeded_controller() for s in scenarios]))
     monitor = add("monitor", BatchRunMonitor(N, first.log_period, first.allocation.thrust_limits,
                                              limits))
+    current_turn = thruster_dynamics = None
+    if any(s.current.turning.enabled for s in scenarios):
+        current_turn = add("current_turn", BatchCurrentDirectionTurn(
+            [s.current.turning for s in scenarios]))
+    if first.thruster_dynamics.enabled:
+        thruster_dynamics = add("thruster_dynamics", BatchThrusterDynamics(
+            first.thruster_dynamics, N, num_thrusters=len(first.allocation.thrust_limits)))
     connect = builder.Connect
     port = lambda block, name: block.GetOutputPort(name)  # noqa: E731
     into = lambda block, name: block.GetInputPort(name)  # noqa: E731
@@ -294,14 +316,28 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
     connect(port(controller, "generalized_force"), into(allocation, "generalized_force"))
     connect(port(controller, "unknown_dynamics_estimate"),
             into(observer, "unknown_dynamics_estimate"))
-    connect(port(allocation, "thrust_command"), into(observer, "thrust_command"))
-    connect(port(allocation, "thrust_command"), into(faults, "commanded_thrust"))
+    # The observer and the faults get the command, or with thruster dynamics the thrust they
+    # deliver (the observer is told the thrust before any fault, as the single run).
+    if thruster_dynamics is None:
+        told_thrust = port(allocation, "thrust_command")
+    else:
+        connect(port(allocation, "thrust_command"), into(thruster_dynamics, "commanded_thrust"))
+        told_thrust = port(thruster_dynamics, "thrust")
+        if lag_shortfall:  # the hedge adds B thrust_shortfall to the unallocated force
+            connect(port(thruster_dynamics, "thrust_shortfall"), into(hedge, "thrust_shortfall"))
+    connect(told_thrust, into(observer, "thrust_command"))
+    connect(told_thrust, into(faults, "commanded_thrust"))
     connect(port(allocation, "unallocated_force"), into(hedge, "unallocated_force"))
     connect(port(hedge, "hedge_acceleration"), into(reference, "hedge_acceleration"))
     connect(port(faults, "delivered_thrust"), into(plant, "thrust"))
-    connect(port(current, "current"), into(plant, "current"))
-    for block in (plant, current, reference, observer, controller):
-        connect(port(monitor, "active"), into(block, "active"))
+    plant_current = current
+    if current_turn is not None:
+        connect(port(current, "current"), into(current_turn, "current"))
+        plant_current = current_turn
+    connect(port(plant_current, "current"), into(plant, "current"))
+    for block in (plant, current, reference, observer, controller, thruster_dynamics):
+        if block is not None:
+            connect(port(monitor, "active"), into(block, "active"))
     for block, name in ((plant, "state"), (reference, "reference"), (path, "desired"),
                         (plant, "world_velocity"), (observer, "world_velocity_estimate"),
                         (allocation, "thrust_command"), (controller, "generalized_force")):
@@ -311,12 +347,21 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
     loggers = {}
     if keep_logs:
         period = first.log_period if log_period is None else log_period
-        for name, (block_name, output, _) in BATCH_LOGGED_SIGNALS.items():
-            loggers[name] = LogVectorOutput(port(blocks[block_name], output), builder, period)
+        logged = dict(blocks, current=plant_current, thruster_dynamics=thruster_dynamics)
+        for name, (block_name, output, _) in _logged_signals(logged).items():
+            loggers[name] = LogVectorOutput(port(logged[block_name], output), builder, period)
     diagram = builder.Build()
     diagram.set_name(f"batch_of_{N}")
     return BatchLoop(diagram=diagram, scenarios=list(scenarios), monitor=monitor, loggers=loggers,
-                     **blocks)
+                     current_turn=current_turn, thruster_dynamics=thruster_dynamics, **blocks)
+
+
+def _logged_signals(blocks) -> dict:
+    """BATCH_LOGGED_SIGNALS and the BATCH_OPTIONAL_LOGGED_SIGNALS whose block ``blocks`` (block
+    attribute -> system or None) has."""
+    return {**BATCH_LOGGED_SIGNALS,
+            **{name: signal for name, signal in BATCH_OPTIONAL_LOGGED_SIGNALS.items()
+               if blocks.get(signal[0]) is not None}}
 
 
 def _vehicle_logs(loop: BatchLoop, root_context, until) -> List[dict]:
@@ -328,7 +373,7 @@ def _vehicle_logs(loop: BatchLoop, root_context, until) -> List[dict]:
         samples = logger.FindLog(root_context)
         data = samples.data().T
         times = samples.sample_times().copy() if times is None else times
-        size = BATCH_LOGGED_SIGNALS[name][2]
+        size = {**BATCH_LOGGED_SIGNALS, **BATCH_OPTIONAL_LOGGED_SIGNALS}[name][2]
         for i in range(N):
             logs[i][name] = data[:len(times), i * size:(i + 1) * size].copy()
     for i, scenario in enumerate(loop.scenarios):

@@ -31,8 +31,10 @@ class BatchAdaptiveRnnController(LeafSystem):
       measured_pose (3 N), world_velocity_estimate (3 N), reference (9 N): as the single one.
       active (N): 1 to run, 0 to hold every state of the vehicle (a frozen vehicle).
 
-    Output ports (held discrete state, no feedthrough): generalized_force (3 N),
-    unknown_dynamics_estimate (3 N), sliding_variable (3 N).
+    Output ports (held discrete state, no feedthrough): generalized_force (3 N; with a
+    ``command_filter_time_constant`` the filter's output, ``AdaptiveRnnController.
+    filtered_command``, as the single one), unknown_dynamics_estimate (3 N),
+    sliding_variable (3 N).
 
     Discrete state groups: weights (69 N for 6 hidden units; vehicle i's flat weight vector at
     rows i), hidden_memory (n_h N), output_memory (3 N), error_integral (3 N), and the three held
@@ -108,6 +110,9 @@ class BatchAdaptiveRnnController(LeafSystem):
     def _sample(self, context, discrete_state):
         step = self._step(context)
         values = self._held_outputs(step)
+        if self.controller.has_command_filter:  # the held output is the filter's state
+            values["generalized_force"] = self.controller.filtered_command(
+                self._state_view(context, "generalized_force"), step.generalized_force)
         values.update(weights=step.next_weight_vector, hidden_memory=step.hidden_output,
                       output_memory=step.network_output,
                       error_integral=step.next_error_integral)
