@@ -169,24 +169,23 @@ def test_refusal_names_the_block(change, block):
         simulate_batch([load_scenario("paper"), scenario])
 
 
-def test_thruster_dynamics_are_refused():
+def test_thruster_dynamics_are_not_refused():  # tests/test_batch_addons.py runs them
     scenario = load_scenario("paper")
     scenario.thruster_dynamics = ThrusterDynamicsConfig(enabled=True)
-    assert "ThrusterDynamics" in batch_refusal(scenario)
+    assert batch_refusal(scenario) is None
 
 
-def test_a_command_filter_is_refused():
+def test_a_command_filter_is_not_refused():  # tests/test_batch_addons.py runs it
     scenario = load_scenario("paper")
     assert batch_refusal(scenario) is None
     scenario.controller.command_filter_time_constant = [0.0, 0.0, 0.05]
-    assert "command_filter_time_constant" in batch_refusal(scenario)
+    assert batch_refusal(scenario) is None
 
 
 @pytest.mark.parametrize("name, block", [
     ("noisy_sensors", "Sensor"), ("acoustic_10hz", "ExtendedKalmanFilter"),
     ("tank_mocap", "ExtendedKalmanFilter"), ("paper_estimated", "ThrusterEffectivenessEstimator"),
-    ("turning_current", "CurrentDirectionTurn"), ("thruster2_lost_estimated",
-                                                  "ThrusterEffectivenessEstimator"),
+    ("thruster2_lost_estimated", "ThrusterEffectivenessEstimator"),
 ])
 def test_shipped_scenarios_with_unbatched_blocks_are_refused(name, block):
     reason = batch_refusal(load_scenario(f"{SCENARIOS}/{name}.yaml"))
