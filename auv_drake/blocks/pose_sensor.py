@@ -162,6 +162,160 @@ class ChannelSample(NamedTuple):
     error: np.ndarray
 
 
+def draw_block(generator: np.random.Generator, num_components: int):
+    """The random numbers of one block of ``SAMPLES_PER_DRAW`` samples from ``generator`` (seeded
+    by ``(seed, stream, block)``), in this order: dropout uniforms (S,), outlier uniforms (S,),
+    noise normals (S, m), outlier normals (S, m)."""
+    count = SAMPLES_PER_DRAW
+    return (generator.random(count), generator.random(count),
+            generator.standard_normal((count, num_components)),
+            generator.standard_normal((count, num_components)))
+
+
+class ChannelState(NamedTuple):
+    """A channel's discrete state for N vehicles (N = 1 for ``SampledPoseChannel``):
+    measurement (N, m), time (N,), count (N,) floats; pending (N, capacity, 1 + m) rows
+    [k, value] oldest first (zero beyond num_pending); num_pending (N,) and next_sample (N,) int."""
+    measurement: np.ndarray
+    time: np.ndarray
+    count: np.ndarray
+    pending: np.ndarray
+    num_pending: np.ndarray
+    next_sample: np.ndarray
+
+
+class ChannelModel:
+    """The timing, draws and buffer of one channel (``SampledPoseChannel``'s math), on arrays
+    with a leading axis of N vehicles sharing the configuration (the batch channel of
+    ``auv_drake.blocks.batch.pose_sensor`` calls the same methods with N > 1).
+
+    ``config`` is validated and copied; ``channel`` names it in errors; ``components`` are the
+    measured indices into [x, y, psi].
+    """
+
+    def __init__(self, config: MeasurementChannelConfig, channel: str,
+                 components: Sequence[int]):
+        components = tuple(int(index) for index in components)
+        if not components or any(index not in (0, 1, 2) for index in components):
+            raise ValueError(f"components must be indices into [x, y, psi], got {components!r}")
+        num_components = len(components)
+        config.validate(num_components, channel)
+        self.config = copy.deepcopy(config)
+        self.channel = channel
+        self.components = components
+        self.component_list = list(components)
+        self.num_components = num_components
+        self.period = float(config.sample_period)
+        self.latency = float(config.latency)
+        self.noise_std = _component_array(config.noise_std, num_components)
+        self.bias = _component_array(config.bias, num_components)
+        self.outlier_std = _component_array(config.outlier_std, num_components)
+        self.dropout_probability = config.dropout_probability
+        self.outlier_probability = config.outlier_probability
+        self.tolerance = _TIME_TOLERANCE * self.period
+        # A channel with no random part skips its generators (their construction dominates).
+        self.is_random = bool(np.any(self.noise_std) or config.dropout_probability > 0.0
+                              or (config.outlier_probability > 0.0
+                                  and np.any(self.outlier_std)))
+        periods = self.latency / self.period
+        whole_periods = round(periods)
+        # A latency within the tolerance of whole periods delivers at the sample times.
+        self.delivers_at_sample_times = abs(periods - whole_periods) < _TIME_TOLERANCE
+        self.delivery_offset = (None if self.delivers_at_sample_times
+                                else self.latency - math.floor(periods) * self.period)
+        self.capacity = max(1, int(math.ceil(periods - _TIME_TOLERANCE)))
+        self.row_width = 1 + num_components
+
+    def declare_events(self, system: LeafSystem, initialize, update) -> None:
+        """The channel's events on ``system``: the initialization update ``initialize``, the
+        periodic ``update`` at the sample times and, for a fractional latency, at the delivery
+        times (see the module doc)."""
+        system.DeclareInitializationDiscreteUpdateEvent(initialize)
+        system.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=self.period, offset_sec=0.0, update=update)
+        if self.delivery_offset is not None:
+            system.DeclarePeriodicDiscreteUpdateEvent(
+                period_sec=self.period, offset_sec=self.delivery_offset, update=update)
+
+    def sample_errors(self, dropout_uniforms, outlier_uniforms, noises, outlier_normals):
+        """(dropped, outlier, error) of samples from their random numbers (``draw_block``'s,
+        any leading shape; the normals with a last axis of m): dropped and outlier bool,
+        error = bias + noise_std noise (+ outlier_std outlier normal for an outlier)."""
+        outlier = np.asarray(outlier_uniforms < self.outlier_probability)
+        error = self.bias + self.noise_std * noises
+        error = np.where(outlier[..., None], error + self.outlier_std * outlier_normals, error)
+        return np.asarray(dropout_uniforms < self.dropout_probability), outlier, error
+
+    def _due(self, k, t):
+        """Whether sample(s) k (taken at k T) are due for delivery at t."""
+        return k * self.period + self.latency <= t + self.tolerance
+
+    def advance(self, t: float, state: ChannelState, read_pose, draw,
+                running: Optional[np.ndarray] = None) -> ChannelState:
+        """The state after the update at time ``t``: deliver the due pending samples, oldest
+        first (the newest of them is the output), then take sample k if t is its sample time and
+        it has not been taken yet (delivered at once if due, else buffered). ``read_pose()``
+        gives the (N, 3) pose, ``draw(k)`` the (dropped (N,), error (N, m)) of sample k; both are
+        called only when needed. ``running`` (N,) bool: the vehicles whose buffer overflow raises
+        (all by default; the others' results are to be discarded)."""
+        pending, num_pending, next_sample = state.pending, state.num_pending, state.next_sample
+        count = state.count
+        N, capacity, width = pending.shape
+        slots = np.arange(capacity)
+        due = (slots < num_pending[:, None]) & self._due(pending[:, :, 0], t)
+        num_due = np.cumprod(due, axis=1).sum(axis=1)  # the due ones are the oldest
+        delivered = num_due > 0
+        rows = np.zeros((N, width))
+        if delivered.any():
+            rows = np.take_along_axis(pending, np.maximum(num_due - 1, 0)[:, None, None],
+                                      axis=1)[:, 0]
+            source = slots[None, :] + num_due[:, None]
+            pending = np.where((source < capacity)[:, :, None], np.take_along_axis(
+                pending, np.minimum(source, capacity - 1)[:, :, None], axis=1), 0.0)
+            num_pending = num_pending - num_due
+            count = count + num_due
+        k = int(round(t / self.period))
+        take = (next_sample <= k) & (abs(t - k * self.period) <= self.tolerance)
+        if take.any():
+            next_sample = np.where(take, k + 1, next_sample)
+            dropped, error = draw(k)
+            keep = take & ~dropped
+            if keep.any():
+                values = read_pose()[:, self.component_list] + error
+                row = np.concatenate([np.full((N, 1), float(k)), values], axis=1)
+                if self._due(k, t):
+                    rows = np.where(keep[:, None], row, rows)
+                    delivered = delivered | keep
+                    count = count + keep
+                else:
+                    full = keep & (num_pending >= capacity)
+                    if running is not None:
+                        full = full & running
+                    if full.any():
+                        raise RuntimeError(f"{self.channel}: pending-sample buffer overflow at "
+                                           f"t = {t} (capacity {capacity})")
+                    pending = pending.copy()
+                    index = np.flatnonzero(keep)
+                    pending[index, np.minimum(num_pending[index], capacity - 1)] = row[index]
+                    num_pending = num_pending + keep
+        return ChannelState(
+            measurement=np.where(delivered[:, None], rows[:, 1:], state.measurement),
+            time=np.where(delivered, rows[:, 0] * self.period, state.time),
+            count=count, pending=pending, num_pending=num_pending, next_sample=next_sample)
+
+    def initialize(self, t: float, state: ChannelState, read_pose, draw) -> ChannelState:
+        """The initialization update: ``advance`` (sample 0), then, until the first delivery
+        (count 0), the exact pose as the held measurement (where the vehicle was launched is
+        known)."""
+        state = self.advance(t, state, read_pose, draw)
+        undelivered = state.count == 0.0
+        if not undelivered.any():
+            return state
+        exact = read_pose()[:, self.component_list]
+        return state._replace(measurement=np.where(undelivered[:, None], exact,
+                                                   state.measurement))
+
+
 class SampledPoseChannel(LeafSystem):
     """One pose measurement channel: sampled, delayed, noisy, biased, with dropouts and outliers.
 
@@ -193,59 +347,34 @@ class SampledPoseChannel(LeafSystem):
 
     Parameters: a ``MeasurementChannelConfig`` (validated, copied; ``enabled`` is not read), the
     channel name, the measured pose ``components``, the scenario ``seed`` and the SeedSequence
-    ``stream`` of this channel.
+    ``stream`` of this channel. The math is ``ChannelModel``'s (``model``), on one vehicle.
     """
 
     def __init__(self, config: MeasurementChannelConfig, channel: str,
                  components: Sequence[int], seed: int = 0, stream: int = POSITION_CHANNEL_STREAM):
         super().__init__()
-        components = tuple(int(index) for index in components)
-        if not components or any(index not in (0, 1, 2) for index in components):
-            raise ValueError(f"components must be indices into [x, y, psi], got {components!r}")
-        num_components = len(components)
-        config.validate(num_components, channel)
-        self.config = copy.deepcopy(config)
+        self.model = model = ChannelModel(config, channel, components)
+        self.config = model.config
         self.channel = channel
-        self.components = components
+        self.components = model.components
         self.seed = int(seed)
         self.stream = int(stream)
-        self._num_components = num_components
-        self._period = float(config.sample_period)
-        self._latency = float(config.latency)
-        self._noise_std = _component_array(config.noise_std, num_components)
-        self._bias = _component_array(config.bias, num_components)
-        self._outlier_std = _component_array(config.outlier_std, num_components)
-        self._tolerance = _TIME_TOLERANCE * self._period
-        # A channel with no random part skips its generators (their construction dominates).
+        self.capacity = model.capacity
         self._cached_block = None
-        self._is_random = bool(np.any(self._noise_std) or config.dropout_probability > 0.0
-                               or (config.outlier_probability > 0.0 and np.any(self._outlier_std)))
-
-        periods = self._latency / self._period
-        whole_periods = round(periods)
-        # A latency within the tolerance of whole periods delivers at the sample times.
-        self._delivers_at_sample_times = abs(periods - whole_periods) < _TIME_TOLERANCE
-        self.capacity = max(1, int(math.ceil(periods - _TIME_TOLERANCE)))
+        num_components = model.num_components
 
         self.pose_input_port = self.DeclareVectorInputPort("pose", 3)
         self._measurement_index = self.DeclareDiscreteState(BasicVector(np.zeros(num_components)))
         self._time_index = self.DeclareDiscreteState(BasicVector(np.zeros(1)))
         self._count_index = self.DeclareDiscreteState(BasicVector(np.zeros(1)))
         self._pending_index = self.DeclareDiscreteState(
-            BasicVector(np.zeros(self.capacity * (1 + num_components))))
+            BasicVector(np.zeros(self.capacity * model.row_width)))
         self._bookkeeping_index = self.DeclareDiscreteState(BasicVector(np.zeros(2)))
         self.measurement_output_port = self.DeclareStateOutputPort(
             f"{channel}_measurement", self._measurement_index)
         self.time_output_port = self.DeclareStateOutputPort(f"{channel}_time", self._time_index)
         self.count_output_port = self.DeclareStateOutputPort(f"{channel}_count", self._count_index)
-
-        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
-        self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=self._period, offset_sec=0.0, update=self._update)
-        if not self._delivers_at_sample_times:
-            delivery_offset = self._latency - math.floor(periods) * self._period
-            self.DeclarePeriodicDiscreteUpdateEvent(
-                period_sec=self._period, offset_sec=delivery_offset, update=self._update)
+        model.declare_events(self, self._initialize, self._update)
 
     def get_pose_input_port(self):
         return self.pose_input_port
@@ -262,82 +391,55 @@ class SampledPoseChannel(LeafSystem):
     def _draw_block(self, block: int):
         """The random numbers of samples block * SAMPLES_PER_DRAW ... (cached: the last block)."""
         if self._cached_block is None or self._cached_block[0] != block:
-            generator = seeded_generator(self.seed, self.stream, block)
-            count, size = SAMPLES_PER_DRAW, self._num_components
-            self._cached_block = (block, generator.random(count), generator.random(count),
-                                  generator.standard_normal((count, size)),
-                                  generator.standard_normal((count, size)))
+            self._cached_block = (block,) + draw_block(
+                seeded_generator(self.seed, self.stream, block), self.model.num_components)
         return self._cached_block[1:]
 
     def sample(self, k: int) -> ChannelSample:
         """The random part of sample k: a pure function of (seed, stream, k)."""
-        if not self._is_random:
-            return ChannelSample(dropped=False, outlier=False, error=self._bias.copy())
-        dropout_uniforms, outlier_uniforms, noises, outlier_normals = self._draw_block(
-            k // SAMPLES_PER_DRAW)
+        if not self.model.is_random:
+            return ChannelSample(dropped=False, outlier=False, error=self.model.bias.copy())
         i = k % SAMPLES_PER_DRAW
-        outlier = bool(outlier_uniforms[i] < self.config.outlier_probability)
-        error = self._bias + self._noise_std * noises[i]
-        if outlier:
-            error = error + self._outlier_std * outlier_normals[i]
-        return ChannelSample(dropped=bool(dropout_uniforms[i] < self.config.dropout_probability),
-                             outlier=outlier, error=error)
+        dropped, outlier, error = self.model.sample_errors(
+            *(values[i] for values in self._draw_block(k // SAMPLES_PER_DRAW)))
+        return ChannelSample(dropped=bool(dropped), outlier=bool(outlier), error=error)
+
+    def _draw(self, k: int):
+        draw = self.sample(k)
+        return np.array([draw.dropped]), draw.error[None, :]
+
+    def _state(self, context) -> ChannelState:
+        value = lambda index: context.get_discrete_state(index).get_value()  # noqa: E731
+        num_pending, next_sample = (int(v) for v in value(self._bookkeeping_index))
+        return ChannelState(
+            measurement=value(self._measurement_index)[None, :],
+            time=value(self._time_index).copy(), count=value(self._count_index).copy(),
+            pending=value(self._pending_index).reshape(1, self.capacity, -1),
+            num_pending=np.array([num_pending]), next_sample=np.array([next_sample]))
+
+    def _write(self, state: ChannelState, discrete_state):
+        discrete_state.set_value(self._measurement_index, state.measurement[0])
+        discrete_state.set_value(self._time_index, state.time)
+        discrete_state.set_value(self._count_index, state.count)
+        discrete_state.set_value(self._pending_index, state.pending.reshape(-1))
+        discrete_state.set_value(self._bookkeeping_index,
+                                 [float(state.num_pending[0]), float(state.next_sample[0])])
+        return EventStatus.Succeeded()
+
+    def _read_pose(self, context):
+        return lambda: self.pose_input_port.Eval(context)[None, :]
 
     def _initialize(self, context, discrete_state):
         """Sample 0; until the first delivery the held measurement is the exact initial pose
         (where the vehicle was launched is known), with the count still 0."""
-        self._update(context, discrete_state)
-        if discrete_state.get_value(self._count_index)[0] == 0.0:
-            discrete_state.set_value(self._measurement_index,
-                                     self.pose_input_port.Eval(context)[list(self.components)])
-        return EventStatus.Succeeded()
+        return self._write(self.model.initialize(
+            context.get_time(), self._state(context), self._read_pose(context), self._draw),
+            discrete_state)
 
     def _update(self, context, discrete_state):
-        t = context.get_time()
-        width = 1 + self._num_components
-        pending = context.get_discrete_state(self._pending_index).get_value().reshape(
-            self.capacity, width).copy()
-        num_pending, next_sample = (
-            int(value) for value in context.get_discrete_state(self._bookkeeping_index).get_value())
-        count = context.get_discrete_state(self._count_index).get_value()[0]
-        delivered = None
-
-        def due(k):
-            return k * self._period + self._latency <= t + self._tolerance
-
-        # Deliver the due samples, oldest first (the newest of them is the output).
-        while num_pending > 0 and due(pending[0, 0]):
-            delivered = pending[0].copy()
-            pending[:-1] = pending[1:]
-            pending[-1] = 0.0
-            num_pending -= 1
-            count += 1.0
-
-        # Take sample k if t is its sample time (and it has not been taken yet).
-        k = int(round(t / self._period))
-        if k >= next_sample and abs(t - k * self._period) <= self._tolerance:
-            next_sample = k + 1
-            draw = self.sample(k)
-            if not draw.dropped:
-                pose = self.pose_input_port.Eval(context)
-                row = np.concatenate(([float(k)], pose[list(self.components)] + draw.error))
-                if due(k):
-                    delivered = row
-                    count += 1.0
-                else:
-                    if num_pending >= self.capacity:
-                        raise RuntimeError(f"{self.channel}: pending-sample buffer overflow at "
-                                           f"t = {t} (capacity {self.capacity})")
-                    pending[num_pending] = row
-                    num_pending += 1
-
-        if delivered is not None:
-            discrete_state.set_value(self._measurement_index, delivered[1:])
-            discrete_state.set_value(self._time_index, [delivered[0] * self._period])
-            discrete_state.set_value(self._count_index, [count])
-        discrete_state.set_value(self._pending_index, pending.reshape(-1))
-        discrete_state.set_value(self._bookkeeping_index, [float(num_pending), float(next_sample)])
-        return EventStatus.Succeeded()
+        return self._write(self.model.advance(
+            context.get_time(), self._state(context), self._read_pose(context), self._draw),
+            discrete_state)
 
 
 class PositionSensor(SampledPoseChannel):

@@ -8,11 +8,14 @@ Entropy layouts in use (distinct, so no two streams share a generator):
   - ocean-current noise sample k (``auv_drake.blocks.current.noise_sample``): ``[seed, int(k < 0), |k|]``;
     the second entry is 0 or 1.
   - sensor noise and dropouts (``auv_drake.blocks.velocity_sensor``): ``[seed, stream, k]`` with the sensors'
-    stream numbers (101 and up).
+    stream numbers (101 and up); the pose sensors (``auv_drake.blocks.pose_sensor``) use
+    ``[seed, stream, block]``, one generator per block of samples.
 The initial network weights use ``numpy.random.default_rng(seed)`` (``auv_drake.model.network``).
 
 ``first_standard_normals`` draws the first standard normal of many such generators at once, bit
-for bit (a batch of N vehicles needs N times the current's samples; ``auv_drake.blocks.current``).
+for bit (a batch of N vehicles needs N times the current's samples; ``auv_drake.blocks.current``);
+``seeded_generators`` gives the seeded generators themselves, for blocks of draws (the batch pose
+sensors, ``auv_drake.blocks.batch.pose_sensor``).
 """
 
 import math
@@ -75,25 +78,38 @@ def _seed_sequence_states(words: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(np.stack(state, axis=1)).view("<u8")
 
 
-def first_standard_normals(entropy_rows) -> np.ndarray:
-    """``seeded_generator(*row).standard_normal()`` for each row of ``entropy_rows`` (n, 3) of
-    integers in [0, 2^32), bit for bit, without building n SeedSequences: their states are mixed
-    vectorised, and one PCG64 is set to each seeded state in turn (its 128-bit seeding,
-    ``pcg64_set_seed``, in Python ints) to draw the normal with numpy's own ziggurat."""
-    rows = np.asarray(entropy_rows, dtype=np.int64).reshape(-1, 3)
+def seeded_generators(entropy_rows):
+    """For each row of ``entropy_rows`` (n, w <= 4) of integers in [0, 2^32), in order: a
+    generator in the state of ``seeded_generator(*row)``, bit for bit, without building n
+    SeedSequences: their states are mixed vectorised, and one PCG64 is set to each seeded state in
+    turn (its 128-bit seeding, ``pcg64_set_seed``, in Python ints). The SAME Generator object is
+    yielded each time, re-seeded: draw from it before taking the next."""
+    rows = np.asarray(entropy_rows, dtype=np.int64)
+    rows = rows.reshape(len(rows), -1) if rows.ndim else rows.reshape(1, 1)
     if rows.size and (rows.min() < 0 or rows.max() > _MASK32):
-        raise ValueError("first_standard_normals: entropy entries must be in [0, 2^32)")
+        raise ValueError("seeded_generators: entropy entries must be in [0, 2^32)")
     # A non-negative integer below 2^32 is one uint32 word (0 too), as SeedSequence assembles it.
     states = _seed_sequence_states(rows.astype(np.uint32))
     bit_generator = np.random.PCG64(0)
     generator = np.random.Generator(bit_generator)
-    normals = np.empty(len(rows))
-    for index, (w0, w1, w2, w3) in enumerate(states.tolist()):
+    for w0, w1, w2, w3 in states.tolist():
         seed = (w0 << 64) | w1
         increment = (((w2 << 64) | w3) << 1 | 1) & _MASK128
         state = ((increment + seed) * _PCG64_MULTIPLIER + increment) & _MASK128
         bit_generator.state = {"bit_generator": "PCG64",
                                "state": {"state": state, "inc": increment},
                                "has_uint32": 0, "uinteger": 0}
+        yield generator
+
+
+def first_standard_normals(entropy_rows) -> np.ndarray:
+    """``seeded_generator(*row).standard_normal()`` for each row of ``entropy_rows`` (n, 3) of
+    integers in [0, 2^32), bit for bit (``seeded_generators``: numpy's own ziggurat on each
+    seeded state)."""
+    rows = np.asarray(entropy_rows, dtype=np.int64).reshape(-1, 3)
+    if rows.size and (rows.min() < 0 or rows.max() > _MASK32):
+        raise ValueError("first_standard_normals: entropy entries must be in [0, 2^32)")
+    normals = np.empty(len(rows))
+    for index, generator in enumerate(seeded_generators(rows)):
         normals[index] = generator.standard_normal()
     return normals

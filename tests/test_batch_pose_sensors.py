@@ -1,0 +1,221 @@
+"""The batch pose sensors (auv_drake.blocks.batch.pose_sensor, measured_pose) and a batch of
+noisy_sensors vehicles (auv_drake.simulation.batch).
+
+Each batch channel's outputs are checked equal, bit for bit, to N single channels' fed the same
+poses (latency zero, whole and fractional, with noise, bias, dropouts and outliers); a batch of
+noisy-sensor scenarios against their single runs (assert_metrics_close, with the pose-estimate
+metric); the monitor's pose-estimate accumulator against tracking_metrics."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from auv_drake.blocks.batch.measured_pose import BatchMeasuredPose
+from auv_drake.blocks.batch.pose_sensor import BatchHeadingSensor, BatchPositionSensor
+from auv_drake.blocks.faults import FaultConfig
+from auv_drake.blocks.pose_sensor import (
+    HeadingSensor,
+    MeasurementChannelConfig,
+    PositionSensor,
+)
+from auv_drake.simulation.batch import batch_refusal, simulate_batch
+from auv_drake.simulation.metrics import tracking_metrics
+from auv_drake.simulation.run import run_scenario
+from auv_drake.simulation.scenario import load_scenario
+from tests.test_batch import COMPARED_METRICS, assert_metrics_close, shortened
+
+SCENARIOS = "diagrams/scenarios"
+DURATION = 3.0
+
+
+def poses(N):
+    """N linear pose trajectories [x, y, psi](t) (3 N rows), different per vehicle."""
+    rng = np.random.default_rng(N)
+    start, rate = rng.normal(size=3 * N), 3.0 * rng.normal(size=3 * N)
+    return PiecewisePolynomial.FirstOrderHold(
+        [0.0, 10.0], np.stack([start, start + 10.0 * rate], axis=1))
+
+
+def channel_outputs(config, sensor_class, batch_class, seeds, active=None, duration=DURATION):
+    """The batch channel's and N single channels' outputs (count, time, measurement), each
+    (num_reads, N, size), read at the same times (on and between the events)."""
+    N = len(seeds)
+    builder = DiagramBuilder()
+    source = builder.AddSystem(TrajectorySource(poses(N)))
+    batch = builder.AddSystem(batch_class(config, seeds, duration=duration))
+    builder.Connect(source.get_output_port(), batch.GetInputPort("pose"))
+    flags = builder.AddSystem(ConstantVectorSource(np.ones(N) if active is None else active))
+    builder.Connect(flags.get_output_port(), batch.GetInputPort("active"))
+    singles = []
+    for i, seed in enumerate(seeds):
+        single = builder.AddSystem(sensor_class(config, seed=seed))
+        demux = builder.AddSystem(Demultiplexer([3] * N))
+        builder.Connect(source.get_output_port(), demux.get_input_port())
+        builder.Connect(demux.get_output_port(i), single.get_pose_input_port())
+        singles.append(single)
+    simulator = Simulator(builder.Build())
+    root = simulator.get_mutable_context()
+    channel = batch.model.channel
+    reads = {"batch": [], "single": []}
+    times = np.unique(np.concatenate([np.arange(0.0, duration, 0.0037),
+                                      np.arange(0.0, duration, config.sample_period)]))
+    for t in times:
+        simulator.AdvanceTo(t)
+        context = batch.GetMyContextFromRoot(root)
+        reads["batch"].append([batch.GetOutputPort(f"{channel}_{what}").Eval(context).reshape(
+            N, -1) for what in ("count", "time", "measurement")])
+        reads["single"].append([np.array([s.GetOutputPort(f"{channel}_{what}").Eval(
+            s.GetMyContextFromRoot(root)) for s in singles]) for what in
+            ("count", "time", "measurement")])
+    return ([np.array([r[j] for r in reads["batch"]]) for j in range(3)],
+            [np.array([r[j] for r in reads["single"]]) for j in range(3)])
+
+
+def faulty(period, latency, num_components, **fields):
+    return MeasurementChannelConfig(
+        enabled=True, sample_period=period, latency=latency,
+        noise_std=[0.01] * num_components, bias=[0.003] * num_components,
+        dropout_probability=0.2, outlier_probability=0.1, outlier_std=[0.5] * num_components,
+        **fields)
+
+
+@pytest.mark.parametrize("latency", [0.0, 0.02, 0.035, 0.3])
+@pytest.mark.parametrize("sensor_class, batch_class, m", [
+    (PositionSensor, BatchPositionSensor, 2), (HeadingSensor, BatchHeadingSensor, 1)])
+def test_batch_channel_outputs_equal_the_single_channels_bit_for_bit(
+        latency, sensor_class, batch_class, m):
+    # Period 0.01 s, 3 s: 300 samples cross a draw block (256); latency 0, 2 whole periods, 3.5
+    # periods (fractional: deliveries between the sample times), 30 periods (a long buffer).
+    seeds = [0, 7, 123456, 2**32 - 1]
+    batch, single = channel_outputs(faulty(0.01, latency, m), sensor_class, batch_class, seeds)
+    for name, b, s in zip(("count", "time", "measurement"), batch, single):
+        np.testing.assert_array_equal(b, s, err_msg=name)
+    count = batch[0][-1, :, 0]
+    assert np.all(count > 100) and len(set(count)) > 1  # dropouts differ per vehicle
+
+
+def test_noise_free_channel_and_duration_beyond_the_drawn_table():
+    config = MeasurementChannelConfig(enabled=True, sample_period=0.01, latency=0.015,
+                                      bias=[0.1, -0.2])
+    batch, single = channel_outputs(config, PositionSensor, BatchPositionSensor, [1, 2])
+    for b, s in zip(batch, single):
+        np.testing.assert_array_equal(b, s)
+    # Drawn for 0.5 s at construction, simulated 3 s: later blocks are drawn when needed.
+    builder_config = faulty(0.01, 0.015, 2)
+    sensor = BatchPositionSensor(builder_config, [3, 4], duration=0.5)
+    assert sensor._dropped.shape[1] == 256
+    dropped, error = sensor._draw(700)
+    for i, seed in enumerate([3, 4]):
+        sample = PositionSensor(builder_config, seed=seed).sample(700)
+        assert dropped[i] == sample.dropped
+        np.testing.assert_array_equal(error[i], sample.error)
+
+
+def test_a_frozen_vehicle_holds_its_channel():
+    config = faulty(0.01, 0.035, 1)
+    batch, single = channel_outputs(config, HeadingSensor, BatchHeadingSensor, [1, 2, 3],
+                                    active=np.array([1.0, 0.0, 1.0]), duration=0.5)
+    for b, s in zip(batch, single):
+        np.testing.assert_array_equal(b[:, [0, 2]], s[:, [0, 2]])
+    # Vehicle 1 keeps its initialization (count 0, the exact initial pose) throughout.
+    assert np.all(batch[0][:, 1] == 0.0)
+    np.testing.assert_array_equal(batch[2][:, 1], np.broadcast_to(batch[2][0, 1],
+                                                                  batch[2][:, 1].shape))
+
+
+def test_batch_channels_reject_bad_seeds_and_configs():
+    config = faulty(0.01, 0.0, 2)
+    with pytest.raises(ValueError, match=r"position sensor seeds\[1\]"):
+        BatchPositionSensor(config, [0, -1])
+    with pytest.raises(ValueError, match="position.latency"):
+        BatchPositionSensor(dataclasses.replace(config, latency=-1.0), [0])
+    with pytest.raises(ValueError, match="batch_size"):
+        BatchHeadingSensor(faulty(0.01, 0.0, 1), [])
+    with pytest.raises(ValueError, match="no channel"):
+        BatchMeasuredPose(2, position=False, heading=False)
+
+
+@pytest.mark.parametrize("position, heading", [(True, True), (True, False), (False, True)])
+def test_batch_measured_pose_interleaves_the_channels(position, heading):
+    N = 3
+    block = BatchMeasuredPose(N, position=position, heading=heading)
+    context = block.CreateDefaultContext()
+    pose = np.arange(3 * N, dtype=float)
+    xy, psi = 100 + np.arange(2 * N, dtype=float), 200 + np.arange(N, dtype=float)
+    expected = pose.reshape(N, 3).copy()
+    if position:
+        block.GetInputPort("position_measurement").FixValue(context, xy)
+        expected[:, :2] = xy.reshape(N, 2)
+    if heading:
+        block.GetInputPort("heading_measurement").FixValue(context, psi)
+        expected[:, 2] = psi
+    if not (position and heading):
+        block.GetInputPort("pose").FixValue(context, pose)
+    else:
+        assert not block.HasInputPort("pose")
+    np.testing.assert_array_equal(block.GetOutputPort("measured_pose").Eval(context),
+                                  expected.ravel())
+
+
+# -- a batch of noisy-sensor vehicles against single runs ---------------------------------------
+
+def noisy(duration, seed, **position_fields):
+    scenario = shortened(load_scenario(f"{SCENARIOS}/noisy_sensors.yaml"), duration, seed=seed)
+    scenario.pose_sensors.position = dataclasses.replace(scenario.pose_sensors.position,
+                                                         **position_fields)
+    return scenario
+
+
+BATCH_METRICS = COMPARED_METRICS + ("pose_estimate_mean_abs_error",)
+
+
+def test_noisy_sensors_is_batched_and_a_batch_of_one_equals_the_single_run():
+    scenario = noisy(2.0, seed=3)
+    assert batch_refusal(scenario) is None
+    single = run_scenario(scenario)
+    [result] = simulate_batch([scenario], keep_logs=True)
+    assert result.metrics["status"] == single.metrics["status"] == "ok"
+    assert set(result.metrics) >= set(single.metrics) - {"health_reasons"}
+    assert_metrics_close(result.metrics, single.metrics, "noisy_sensors N=1", rtol=1e-6,
+                         atol=1e-9)
+    np.testing.assert_allclose(result.metrics["pose_estimate_mean_abs_error"],
+                               single.metrics["pose_estimate_mean_abs_error"], rtol=1e-6,
+                               atol=1e-9)
+    # The batch's log has the single run's sensor signals, and its metrics follow from it.
+    for name in ("pose_estimate", "position_measurement", "position_time", "position_count",
+                 "heading_measurement", "heading_time", "heading_count"):
+        assert result.log[name].shape == single.log[name].shape, name
+    np.testing.assert_array_equal(result.log["position_count"], single.log["position_count"])
+    np.testing.assert_allclose(result.log["position_measurement"],
+                               single.log["position_measurement"], atol=1e-6)
+    from_log = tracking_metrics(result.log)
+    np.testing.assert_allclose(from_log["pose_estimate_mean_abs_error"],
+                               result.metrics["pose_estimate_mean_abs_error"], rtol=1e-9)
+
+
+@pytest.mark.slow
+def test_batch_of_noisy_sensor_vehicles_matches_their_single_runs():
+    duration = 4.0
+    faults = [FaultConfig(thruster=2, kind="stuck", start_time=1.5, stuck_value=20.0)]
+    scenarios = [noisy(duration, seed=seed, latency=latency, dropout_probability=dropout,
+                       outlier_probability=outlier, outlier_std=[0.02, 0.02])
+                 for seed, latency, dropout, outlier in
+                 ((0, 0.025, 0.1, 0.05), (1, 0.025, 0.1, 0.05), (2, 0.025, 0.1, 0.05))]
+    scenarios[1].faults = faults
+    scenarios[2].faults = []
+    scenarios[2].initial_pose = [0.1, -0.05, 0.2]
+    results = simulate_batch(scenarios)
+    for scenario, result in zip(scenarios, results):
+        single = run_scenario(scenario)
+        assert result.metrics["status"] == single.metrics["status"] == "ok", scenario.name
+        for name in BATCH_METRICS:
+            assert name in result.metrics, name
+        assert_metrics_close(result.metrics, single.metrics, f"seed {scenario.seed}")
+        np.testing.assert_allclose(result.metrics["pose_estimate_mean_abs_error"],
+                                   single.metrics["pose_estimate_mean_abs_error"], rtol=0.01,
+                                   atol=1e-6, err_msg=f"seed {scenario.seed}")
