@@ -183,7 +183,7 @@ def test_a_command_filter_is_refused():
 
 
 @pytest.mark.parametrize("name, block", [
-    ("noisy_sensors", "Sensor"), ("acoustic_10hz", "ExtendedKalmanFilter"),
+    ("acoustic_10hz", "ExtendedKalmanFilter"),
     ("tank_mocap", "ExtendedKalmanFilter"), ("paper_estimated", "ThrusterEffectivenessEstimator"),
     ("turning_current", "CurrentDirectionTurn"), ("thruster2_lost_estimated",
                                                   "ThrusterEffectivenessEstimator"),

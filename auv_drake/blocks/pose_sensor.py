@@ -203,7 +203,10 @@ class ChannelModel:
         self.config = copy.deepcopy(config)
         self.channel = channel
         self.components = components
-        self.component_list = list(components)
+        # The measured components as a slice when contiguous (a view: cheaper than a list).
+        self.component_list = (slice(components[0], components[-1] + 1)
+                               if components == tuple(range(components[0], components[-1] + 1))
+                               else list(components))
         self.num_components = num_components
         self.period = float(config.sample_period)
         self.latency = float(config.latency)
@@ -225,6 +228,7 @@ class ChannelModel:
                                 else self.latency - math.floor(periods) * self.period)
         self.capacity = max(1, int(math.ceil(periods - _TIME_TOLERANCE)))
         self.row_width = 1 + num_components
+        self._slots = np.arange(self.capacity)
 
     def declare_events(self, system: LeafSystem, initialize, update) -> None:
         """The channel's events on ``system``: the initialization update ``initialize``, the
@@ -261,47 +265,61 @@ class ChannelModel:
         pending, num_pending, next_sample = state.pending, state.num_pending, state.next_sample
         count = state.count
         N, capacity, width = pending.shape
-        slots = np.arange(capacity)
-        due = (slots < num_pending[:, None]) & self._due(pending[:, :, 0], t)
-        num_due = np.cumprod(due, axis=1).sum(axis=1)  # the due ones are the oldest
-        delivered = num_due > 0
-        rows = np.zeros((N, width))
-        if delivered.any():
-            rows = np.take_along_axis(pending, np.maximum(num_due - 1, 0)[:, None, None],
-                                      axis=1)[:, 0]
-            source = slots[None, :] + num_due[:, None]
-            pending = np.where((source < capacity)[:, :, None], np.take_along_axis(
-                pending, np.minimum(source, capacity - 1)[:, :, None], axis=1), 0.0)
-            num_pending = num_pending - num_due
-            count = count + num_due
+        delivered, rows = np.zeros(N, dtype=bool), None
+        if num_pending.any():
+            # k T + L is non-decreasing in k and the rows are oldest first: the due ones lead.
+            num_due = ((self._slots < num_pending[:, None])
+                       & self._due(pending[:, :, 0], t)).sum(axis=1)
+            if num_due.any():
+                delivered = num_due > 0
+                rows = pending[np.arange(N), np.maximum(num_due - 1, 0)]
+                pending = self._shifted(pending, num_due)
+                num_pending = num_pending - num_due
+                count = count + num_due
         k = int(round(t / self.period))
-        take = (next_sample <= k) & (abs(t - k * self.period) <= self.tolerance)
-        if take.any():
-            next_sample = np.where(take, k + 1, next_sample)
-            dropped, error = draw(k)
-            keep = take & ~dropped
-            if keep.any():
-                values = read_pose()[:, self.component_list] + error
-                row = np.concatenate([np.full((N, 1), float(k)), values], axis=1)
-                if self._due(k, t):
-                    rows = np.where(keep[:, None], row, rows)
-                    delivered = delivered | keep
-                    count = count + keep
-                else:
-                    full = keep & (num_pending >= capacity)
-                    if running is not None:
-                        full = full & running
-                    if full.any():
-                        raise RuntimeError(f"{self.channel}: pending-sample buffer overflow at "
-                                           f"t = {t} (capacity {capacity})")
-                    pending = pending.copy()
-                    index = np.flatnonzero(keep)
-                    pending[index, np.minimum(num_pending[index], capacity - 1)] = row[index]
-                    num_pending = num_pending + keep
-        return ChannelState(
-            measurement=np.where(delivered[:, None], rows[:, 1:], state.measurement),
-            time=np.where(delivered, rows[:, 0] * self.period, state.time),
-            count=count, pending=pending, num_pending=num_pending, next_sample=next_sample)
+        if abs(t - k * self.period) <= self.tolerance:
+            take = next_sample <= k
+            if take.any():
+                next_sample = np.where(take, k + 1, next_sample)
+                dropped, error = draw(k)
+                keep = take & ~dropped
+                if keep.any():
+                    row = np.empty((N, width))
+                    row[:, 0] = float(k)
+                    row[:, 1:] = read_pose()[:, self.component_list] + error
+                    if self._due(k, t):
+                        rows = row if rows is None else np.where(keep[:, None], row, rows)
+                        delivered = delivered | keep
+                        count = count + keep
+                    else:
+                        full = keep & (num_pending >= capacity)
+                        if running is not None:
+                            full = full & running
+                        if full.any():
+                            raise RuntimeError(f"{self.channel}: pending-sample buffer overflow "
+                                               f"at t = {t} (capacity {capacity})")
+                        pending = pending.copy()
+                        index = np.flatnonzero(keep)
+                        pending[index, np.minimum(num_pending[index], capacity - 1)] = row[index]
+                        num_pending = num_pending + keep
+        if rows is None:
+            measurement, time = state.measurement, state.time
+        else:
+            measurement = np.where(delivered[:, None], rows[:, 1:], state.measurement)
+            time = np.where(delivered, rows[:, 0] * self.period, state.time)
+        return ChannelState(measurement=measurement, time=time, count=count, pending=pending,
+                            num_pending=num_pending, next_sample=next_sample)
+
+    @staticmethod
+    def _shifted(pending: np.ndarray, num_due: np.ndarray) -> np.ndarray:
+        """Each vehicle's buffer with its first num_due rows removed, zeros filling the end."""
+        N, capacity, width = pending.shape
+        if (num_due == num_due[0]).all():
+            return np.concatenate([pending[:, num_due[0]:],
+                                   np.zeros((N, num_due[0], width))], axis=1)
+        source = np.arange(capacity)[None, :] + num_due[:, None]
+        return np.where((source < capacity)[:, :, None], np.take_along_axis(
+            pending, np.minimum(source, capacity - 1)[:, :, None], axis=1), 0.0)
 
     def initialize(self, t: float, state: ChannelState, read_pose, draw) -> ChannelState:
         """The initialization update: ``advance`` (sample 0), then, until the first delivery
@@ -409,21 +427,25 @@ class SampledPoseChannel(LeafSystem):
         return np.array([draw.dropped]), draw.error[None, :]
 
     def _state(self, context) -> ChannelState:
-        value = lambda index: context.get_discrete_state(index).get_value()  # noqa: E731
-        num_pending, next_sample = (int(v) for v in value(self._bookkeeping_index))
+        values = context.get_discrete_state()
+        value = lambda index: values.get_vector(index).get_value()  # noqa: E731
+        num_pending, next_sample = value(self._bookkeeping_index)
         return ChannelState(
             measurement=value(self._measurement_index)[None, :],
-            time=value(self._time_index).copy(), count=value(self._count_index).copy(),
+            time=value(self._time_index), count=value(self._count_index),
             pending=value(self._pending_index).reshape(1, self.capacity, -1),
-            num_pending=np.array([num_pending]), next_sample=np.array([next_sample]))
+            num_pending=np.array([int(num_pending)]), next_sample=np.array([int(next_sample)]))
 
-    def _write(self, state: ChannelState, discrete_state):
-        discrete_state.set_value(self._measurement_index, state.measurement[0])
-        discrete_state.set_value(self._time_index, state.time)
-        discrete_state.set_value(self._count_index, state.count)
-        discrete_state.set_value(self._pending_index, state.pending.reshape(-1))
-        discrete_state.set_value(self._bookkeeping_index,
-                                 [float(state.num_pending[0]), float(state.next_sample[0])])
+    def _write(self, old: ChannelState, new: ChannelState, discrete_state):
+        """Write the groups of ``new`` that are not ``old``'s own arrays (unchanged)."""
+        for index, name in ((self._measurement_index, "measurement"),
+                            (self._time_index, "time"), (self._count_index, "count"),
+                            (self._pending_index, "pending")):
+            if getattr(new, name) is not getattr(old, name):
+                discrete_state.set_value(index, getattr(new, name).reshape(-1))
+        if new.num_pending is not old.num_pending or new.next_sample is not old.next_sample:
+            discrete_state.set_value(self._bookkeeping_index,
+                                     [float(new.num_pending[0]), float(new.next_sample[0])])
         return EventStatus.Succeeded()
 
     def _read_pose(self, context):
@@ -432,14 +454,14 @@ class SampledPoseChannel(LeafSystem):
     def _initialize(self, context, discrete_state):
         """Sample 0; until the first delivery the held measurement is the exact initial pose
         (where the vehicle was launched is known), with the count still 0."""
-        return self._write(self.model.initialize(
-            context.get_time(), self._state(context), self._read_pose(context), self._draw),
-            discrete_state)
+        old = self._state(context)
+        return self._write(old, self.model.initialize(
+            context.get_time(), old, self._read_pose(context), self._draw), discrete_state)
 
     def _update(self, context, discrete_state):
-        return self._write(self.model.advance(
-            context.get_time(), self._state(context), self._read_pose(context), self._draw),
-            discrete_state)
+        old = self._state(context)
+        return self._write(old, self.model.advance(
+            context.get_time(), old, self._read_pose(context), self._draw), discrete_state)
 
 
 class PositionSensor(SampledPoseChannel):

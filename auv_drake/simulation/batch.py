@@ -12,7 +12,13 @@ Wiring (the paper's closed loop, ``auv_drake.simulation.diagram``, N-wide)::
     path -> reference -> controller -> allocation -> faults -> plant;  current -> plant
     allocation (thrust_command) -> observer;  allocation (unallocated_force) -> hedge -> reference
     plant (pose) -> observer, controller, hedge;  observer -> controller;  controller -> observer
-    monitor (active) -> plant, current, reference, observer, controller
+    monitor (active) -> plant, current, reference, observer, controller, pose sensors
+
+With pose sensors (``pose_sensors``): plant (pose) -> position_sensor, heading_sensor (the
+enabled ones, ``auv_drake.blocks.batch.pose_sensor``) -> measured_pose (``BatchMeasuredPose``:
+the held [x, y, psi], the exact components of a disabled channel from the plant) -> observer,
+controller, hedge (as ``build_closed_loop`` wires the paper's observer with sensors); the
+observer's pose_estimate -> monitor (``pose_estimate_mean_abs_error``).
 
 The ``BatchRunMonitor`` (``auv_drake.simulation.batch_monitor``) samples the logged signals at
 ``log_period``, accumulates each vehicle's metrics and freezes a vehicle that crosses a
@@ -42,9 +48,11 @@ from auv_drake.blocks.batch.controller import BatchAdaptiveRnnController
 from auv_drake.blocks.batch.current import BatchOceanCurrent
 from auv_drake.blocks.batch.faults import BatchThrusterFaultInjector
 from auv_drake.blocks.batch.hedge import BatchHedgeAcceleration
+from auv_drake.blocks.batch.measured_pose import BatchMeasuredPose
 from auv_drake.blocks.batch.observer import BatchSlidingModeObserver
 from auv_drake.blocks.batch.path import BatchDesiredPath
 from auv_drake.blocks.batch.plant import BatchOdinPlant
+from auv_drake.blocks.batch.pose_sensor import BatchHeadingSensor, BatchPositionSensor
 from auv_drake.blocks.batch.reference import BatchReferenceModel
 from auv_drake.blocks.current import ConstantCurrentConfig
 from auv_drake.model.validation import MAX_SEED, check_integer, check_vector
@@ -66,8 +74,6 @@ _REFUSALS = (
     (lambda s: s.observer_kind != "sliding_mode",
      lambda s: f"observer_kind {s.observer_kind!r}: its block "
                f"({_OBSERVER_BLOCKS.get(s.observer_kind, s.observer_kind)}) has no batch form"),
-    (lambda s: s.pose_sensors.position.enabled or s.pose_sensors.heading.enabled,
-     lambda s: "pose_sensors: the PositionSensor/HeadingSensor blocks have no batch form"),
     (lambda s: s.pose_source() != "measurement",
      lambda s: f"controller_pose_source {s.pose_source()!r}: only the measured pose is wired "
                f"in a batch"),
@@ -166,6 +172,11 @@ class BatchLoop:
     controller: BatchAdaptiveRnnController
     monitor: BatchRunMonitor
     loggers: dict
+    # The pose sensors' channels and the held measured pose (None: no such channel; the plant's
+    # pose is wired directly).
+    position_sensor: Optional[BatchPositionSensor] = None
+    heading_sensor: Optional[BatchHeadingSensor] = None
+    measured_pose: Optional[BatchMeasuredPose] = None
 
 
 def _same(a, b) -> bool:
@@ -255,6 +266,14 @@ BATCH_LOGGED_SIGNALS = {
     "unknown_dynamics_estimate": ("controller", "unknown_dynamics_estimate", 3),
     "sliding_variable": ("controller", "sliding_variable", 3),
     "generalized_force": ("controller", "generalized_force", 3),
+    # Logged when the batch has the block (the single run's OPTIONAL_LOGGED_SIGNALS).
+    "pose_estimate": ("observer", "pose_estimate", 3),
+    "position_measurement": ("position_sensor", "position_measurement", 2),
+    "position_time": ("position_sensor", "position_time", 1),
+    "position_count": ("position_sensor", "position_count", 1),
+    "heading_measurement": ("heading_sensor", "heading_measurement", 1),
+    "heading_time": ("heading_sensor", "heading_time", 1),
+    "heading_count": ("heading_sensor", "heading_count", 1),
 }
 
 
@@ -280,16 +299,44 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
     observer = add("observer", BatchSlidingModeObserver(vehicle, first.observer, N))
     controller = add("controller", BatchAdaptiveRnnController(
         vehicle, [s.seeded_controller() for s in scenarios]))
+    sensors = first.pose_sensors
+    has_sensors = sensors.position.enabled or sensors.heading.enabled
     monitor = add("monitor", BatchRunMonitor(N, first.log_period, first.allocation.thrust_limits,
-                                             limits))
+                                             limits, pose_estimate=has_sensors))
     connect = builder.Connect
     port = lambda block, name: block.GetOutputPort(name)  # noqa: E731
     into = lambda block, name: block.GetInputPort(name)  # noqa: E731
+    # The pose sensors (add_pose_sensors) and the held measured pose (add_measured_pose): the
+    # observer's, controller's and hedge's pose (the plant's without sensors).
+    seeds = [s.seed for s in scenarios]
+    position_sensor = heading_sensor = measured_pose = None
+    measured_pose_port = port(plant, "pose")
+    if has_sensors:
+        measured_pose = add("measured_pose", BatchMeasuredPose(
+            N, position=sensors.position.enabled, heading=sensors.heading.enabled))
+        if not (sensors.position.enabled and sensors.heading.enabled):
+            connect(port(plant, "pose"), into(measured_pose, "pose"))
+        measured_pose_port = port(measured_pose, "measured_pose")
+        connect(port(observer, "pose_estimate"), into(monitor, "pose_estimate"))
+    if sensors.position.enabled:
+        position_sensor = add("position_sensor", BatchPositionSensor(
+            sensors.position, seeds, duration=first.duration))
+        connect(port(position_sensor, "position_measurement"),
+                into(measured_pose, "position_measurement"))
+    if sensors.heading.enabled:
+        heading_sensor = add("heading_sensor", BatchHeadingSensor(
+            sensors.heading, seeds, duration=first.duration))
+        connect(port(heading_sensor, "heading_measurement"),
+                into(measured_pose, "heading_measurement"))
+    for sensor in (position_sensor, heading_sensor):
+        if sensor is not None:
+            connect(port(plant, "pose"), into(sensor, "pose"))
+            connect(port(monitor, "active"), into(sensor, "active"))
     connect(port(path, "desired"), into(reference, "desired"))
     connect(port(reference, "reference"), into(controller, "reference"))
-    connect(port(plant, "pose"), into(controller, "measured_pose"))
-    connect(port(plant, "pose"), into(hedge, "pose"))
-    connect(port(plant, "pose"), into(observer, "measured_pose"))
+    connect(measured_pose_port, into(controller, "measured_pose"))
+    connect(measured_pose_port, into(hedge, "pose"))
+    connect(measured_pose_port, into(observer, "measured_pose"))
     connect(port(observer, "world_velocity_estimate"), into(controller, "world_velocity_estimate"))
     connect(port(controller, "generalized_force"), into(allocation, "generalized_force"))
     connect(port(controller, "unknown_dynamics_estimate"),
@@ -307,16 +354,18 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
                         (allocation, "thrust_command"), (controller, "generalized_force")):
         connect(port(block, name), into(monitor, name))
     blocks = dict(plant=plant, current=current, faults=faults, allocation=allocation, path=path,
-                  reference=reference, hedge=hedge, observer=observer, controller=controller)
+                  reference=reference, hedge=hedge, observer=observer, controller=controller,
+                  position_sensor=position_sensor, heading_sensor=heading_sensor)
     loggers = {}
     if keep_logs:
         period = first.log_period if log_period is None else log_period
         for name, (block_name, output, _) in BATCH_LOGGED_SIGNALS.items():
-            loggers[name] = LogVectorOutput(port(blocks[block_name], output), builder, period)
+            if blocks[block_name] is not None:
+                loggers[name] = LogVectorOutput(port(blocks[block_name], output), builder, period)
     diagram = builder.Build()
     diagram.set_name(f"batch_of_{N}")
     return BatchLoop(diagram=diagram, scenarios=list(scenarios), monitor=monitor, loggers=loggers,
-                     **blocks)
+                     measured_pose=measured_pose, **blocks)
 
 
 def _vehicle_logs(loop: BatchLoop, root_context, until) -> List[dict]:

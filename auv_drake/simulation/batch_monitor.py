@@ -19,6 +19,7 @@ from auv_drake.blocks.batch import batch_rows, check_batch_size
 from auv_drake.simulation.metrics import (
     SATURATION_TOLERANCE,
     VELOCITY_METRIC_START_TIME,
+    pose_estimate_error,
     relative_rms_error,
 )
 
@@ -37,6 +38,11 @@ ACCUMULATOR_COLUMNS = {
 SUM_COLUMNS = ("error_sum", "error_squared_sum", "abs_error_sum", "desired_error_sum",
                "desired_error_squared_sum", "abs_desired_error_sum", "at_limit_count",
                "any_at_limit_count", "thrust_squared_sum", "count")
+
+
+#: The optional pose-estimate accumulator's column (``BatchRunMonitor(pose_estimate=True)``),
+#: after the others: the sum of |eta_hat - eta| per axis, heading wrapped.
+POSE_ESTIMATE_COLUMNS = {"pose_estimate_abs_error_sum": 3}
 
 
 #: Divergence codes (the ``divergence_code`` state) -> the signal the single run's
@@ -63,7 +69,9 @@ class BatchRunMonitor(LeafSystem):
 
     Input ports (vehicles stacked): state (6 N), reference (9 N), desired (9 N),
     world_velocity (3 N), world_velocity_estimate (3 N), thrust_command (4 N),
-    generalized_force (3 N).
+    generalized_force (3 N); with ``pose_estimate`` also pose_estimate (3 N: the observer's
+    eta_hat, for ``pose_estimate_mean_abs_error``, as ``tracking_metrics`` gives it for a run with
+    a pose sensor).
 
     Output port: active (N): 1 while the vehicle runs, 0 once it diverged (discrete state).
 
@@ -76,18 +84,25 @@ class BatchRunMonitor(LeafSystem):
     logger publishes there).
     """
 
-    def __init__(self, batch_size: int, log_period: float, thrust_limits, limits):
+    def __init__(self, batch_size: int, log_period: float, thrust_limits, limits,
+                 pose_estimate: bool = False):
         super().__init__()
         self.batch_size = N = check_batch_size(batch_size)
         self.limits = limits
         self._at_limit = np.asarray(thrust_limits, dtype=float) * (1.0 - SATURATION_TOLERANCE)
         self.columns, self.width = _layout()
         self._sum_width = self.columns["count"].stop
+        self.pose_estimate = bool(pose_estimate)
+        if self.pose_estimate:
+            self._declare_pose_estimate_columns()
         self._inputs = {}
         for name, size in (("state", 6), ("reference", 9), ("desired", 9), ("world_velocity", 3),
                            ("world_velocity_estimate", 3), ("thrust_command", 4),
                            ("generalized_force", 3)):
             self._inputs[name] = (self.DeclareVectorInputPort(name, size * N), size)
+        if self.pose_estimate:
+            self._inputs["pose_estimate"] = (self.DeclareVectorInputPort("pose_estimate", 3 * N),
+                                             3)
         self.active_index = self.DeclareDiscreteState(np.ones(N))
         self.divergence_time_index = self.DeclareDiscreteState(np.full(N, np.nan))
         self.divergence_code_index = self.DeclareDiscreteState(np.zeros(N))
@@ -165,6 +180,8 @@ class BatchRunMonitor(LeafSystem):
             a[:, c["energy"]] += 0.5 * (power + a[:, c["previous_power"]]) * step  # trapezoid
         a[:, c["previous_thrust"]] = thrust
         a[:, c["previous_power"]] = power
+        if self.pose_estimate:
+            self._accumulate_pose_estimate(context, pose, a)
         a[:, c["first_time"]] = np.where(first[:, None], t, a[:, c["first_time"]])
         a[:, c["last_time"]] = t
         if running.all():
@@ -245,7 +262,27 @@ class BatchRunMonitor(LeafSystem):
             row["thrust_variation_sum"] / duration if duration > 0 else np.zeros(4))
         metrics["thrust_at_limit_fraction"] = list(at_limit)
         metrics["thrust_energy_proxy"] = float(row["energy"][0])
+        if self.pose_estimate:
+            metrics.update(self._pose_estimate_metrics(row, count))
         return metrics
+
+    # -- the optional pose-estimate accumulator (pose_estimate=True) ----------------------------
+
+    def _declare_pose_estimate_columns(self):
+        """Append ``POSE_ESTIMATE_COLUMNS`` to the accumulator layout."""
+        for name, width in POSE_ESTIMATE_COLUMNS.items():
+            self.columns[name] = slice(self.width, self.width + width)
+            self.width += width
+
+    def _accumulate_pose_estimate(self, context, pose, a):
+        """Add this sample's |eta_hat - eta| (heading wrapped) to ``a`` (N, width), in place."""
+        error = pose_estimate_error(self._input(context, "pose_estimate"), pose)
+        a[:, self.columns["pose_estimate_abs_error_sum"]] += np.abs(error)
+
+    def _pose_estimate_metrics(self, row, count) -> dict:
+        """``pose_estimate_mean_abs_error`` from a vehicle's accumulator ``row`` (by column)."""
+        return {"pose_estimate_mean_abs_error": [
+            float(v) for v in row["pose_estimate_abs_error_sum"] / count]}
 
     def divergence_message(self, time_s: float, code: int, values) -> tuple:
         """(signal, message) as the single run's ``DivergenceError`` words them."""

@@ -73,6 +73,14 @@ def relative_rms_error(rms_error, rms_velocity) -> np.ndarray:
         return np.where(rms_velocity > 0, rms_error / rms_velocity, np.inf)
 
 
+def pose_estimate_error(pose_estimate, pose) -> np.ndarray:
+    """eta_hat - eta (rows of [x, y, psi]; any leading shape), the heading wrapped to
+    [-pi, pi) (``pose_estimate_mean_abs_error``)."""
+    error = np.asarray(pose_estimate, dtype=float)[..., :3] - pose
+    error[..., 2] = np.mod(error[..., 2] + np.pi, 2.0 * np.pi) - np.pi
+    return error
+
+
 def _list(values) -> list:
     return [float(v) for v in np.asarray(values).ravel()]
 
@@ -92,8 +100,7 @@ def tracking_metrics(log: Dict[str, np.ndarray]) -> dict:
         "max_abs_error_desired": _list(np.max(np.abs(error_desired), axis=0)),
     }
     if "pose_estimate" in log and ("position_measurement" in log or "heading_measurement" in log):
-        estimate_error = np.asarray(log["pose_estimate"], dtype=float)[:, :3] - pose
-        estimate_error[:, 2] = np.mod(estimate_error[:, 2] + np.pi, 2.0 * np.pi) - np.pi
+        estimate_error = pose_estimate_error(log["pose_estimate"], pose)
         metrics["pose_estimate_mean_abs_error"] = _list(np.mean(np.abs(estimate_error), axis=0))
     window = t >= VELOCITY_METRIC_START_TIME
     if np.any(window):
