@@ -219,3 +219,16 @@ def test_batch_of_noisy_sensor_vehicles_matches_their_single_runs():
         np.testing.assert_allclose(result.metrics["pose_estimate_mean_abs_error"],
                                    single.metrics["pose_estimate_mean_abs_error"], rtol=0.01,
                                    atol=1e-6, err_msg=f"seed {scenario.seed}")
+
+
+def test_controller_pose_source_estimate_is_wired_as_the_single_run():
+    scenario = noisy(1.5, seed=4)
+    scenario.controller_pose_source = "estimate"
+    assert batch_refusal(scenario) is None
+    single = run_scenario(scenario)
+    [result] = simulate_batch([scenario])
+    assert result.metrics["status"] == single.metrics["status"] == "ok"
+    for name in BATCH_METRICS:
+        np.testing.assert_allclose(np.asarray(result.metrics[name], dtype=float),
+                                   np.asarray(single.metrics[name], dtype=float), rtol=1e-6,
+                                   atol=1e-9, err_msg=name)

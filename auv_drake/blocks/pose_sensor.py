@@ -19,6 +19,11 @@ component) and the outlier normals (one per component). So every draw is a pure 
 (seed, stream, k): the same seed gives the same measurements bit for bit, samples can be drawn in
 any order, and changing a probability does not shift the noise of other samples. (One generator
 per block rather than per sample: building a generator costs far more than a draw.)
+
+One copy of the math. ``ChannelModel`` holds a channel's timing, draws (``draw_block``,
+``ChannelModel.sample_errors``) and buffer update (``ChannelModel.advance``), on arrays with a
+leading axis of vehicles: ``SampledPoseChannel`` calls it with one vehicle, the batch channels of
+``auv_drake.blocks.batch.pose_sensor`` with N.
 """
 
 # No `from __future__ import annotations`: yaml_load_typed needs real type hints on the configs.

@@ -18,7 +18,8 @@ With pose sensors (``pose_sensors``): plant (pose) -> position_sensor, heading_s
 enabled ones, ``auv_drake.blocks.batch.pose_sensor``) -> measured_pose (``BatchMeasuredPose``:
 the held [x, y, psi], the exact components of a disabled channel from the plant) -> observer,
 controller, hedge (as ``build_closed_loop`` wires the paper's observer with sensors); the
-observer's pose_estimate -> monitor (``pose_estimate_mean_abs_error``).
+observer's pose_estimate -> monitor (``pose_estimate_mean_abs_error``) and, with
+``controller_pose_source: estimate``, -> controller, hedge instead of the measured pose.
 
 The ``BatchRunMonitor`` (``auv_drake.simulation.batch_monitor``) samples the logged signals at
 ``log_period``, accumulates each vehicle's metrics and freezes a vehicle that crosses a
@@ -74,9 +75,6 @@ _REFUSALS = (
     (lambda s: s.observer_kind != "sliding_mode",
      lambda s: f"observer_kind {s.observer_kind!r}: its block "
                f"({_OBSERVER_BLOCKS.get(s.observer_kind, s.observer_kind)}) has no batch form"),
-    (lambda s: s.pose_source() != "measurement",
-     lambda s: f"controller_pose_source {s.pose_source()!r}: only the measured pose is wired "
-               f"in a batch"),
     (lambda s: s.thruster_dynamics.enabled,
      lambda s: "thruster_dynamics: the ThrusterDynamics block has no batch form"),
     (lambda s: s.effectiveness_estimator.enabled,
@@ -334,8 +332,11 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
             connect(port(monitor, "active"), into(sensor, "active"))
     connect(port(path, "desired"), into(reference, "desired"))
     connect(port(reference, "reference"), into(controller, "reference"))
-    connect(measured_pose_port, into(controller, "measured_pose"))
-    connect(measured_pose_port, into(hedge, "pose"))
+    # The controller's (and hedge's) pose: the measured pose or the observer's estimate.
+    pose_port = (port(observer, "pose_estimate") if first.pose_source() == "estimate"
+                 else measured_pose_port)
+    connect(pose_port, into(controller, "measured_pose"))
+    connect(pose_port, into(hedge, "pose"))
     connect(measured_pose_port, into(observer, "measured_pose"))
     connect(port(observer, "world_velocity_estimate"), into(controller, "world_velocity_estimate"))
     connect(port(controller, "generalized_force"), into(allocation, "generalized_force"))
