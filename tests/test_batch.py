@@ -183,7 +183,7 @@ def test_a_command_filter_is_not_refused():  # tests/test_batch_addons.py runs i
 
 
 @pytest.mark.parametrize("name, block", [
-    ("noisy_sensors", "Sensor"), ("acoustic_10hz", "ExtendedKalmanFilter"),
+    ("acoustic_10hz", "ExtendedKalmanFilter"),
     ("tank_mocap", "ExtendedKalmanFilter"), ("paper_estimated", "ThrusterEffectivenessEstimator"),
     ("thruster2_lost_estimated", "ThrusterEffectivenessEstimator"),
 ])

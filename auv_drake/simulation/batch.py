@@ -12,7 +12,14 @@ Wiring (the paper's closed loop, ``auv_drake.simulation.diagram``, N-wide)::
     path -> reference -> controller -> allocation -> faults -> plant;  current -> plant
     allocation (thrust_command) -> observer;  allocation (unallocated_force) -> hedge -> reference
     plant (pose) -> observer, controller, hedge;  observer -> controller;  controller -> observer
-    monitor (active) -> plant, current, reference, observer, controller
+    monitor (active) -> plant, current, reference, observer, controller, pose sensors
+
+With pose sensors (``pose_sensors``): plant (pose) -> position_sensor, heading_sensor (the
+enabled ones, ``auv_drake.blocks.batch.pose_sensor``) -> measured_pose (``BatchMeasuredPose``:
+the held [x, y, psi], the exact components of a disabled channel from the plant) -> observer,
+controller, hedge (as ``build_closed_loop`` wires the paper's observer with sensors); the
+observer's pose_estimate -> monitor (``pose_estimate_mean_abs_error``) and, with
+``controller_pose_source: estimate``, -> controller, hedge instead of the measured pose.
 
 and, as the single run, when the scenarios have them::
 
@@ -50,9 +57,11 @@ from auv_drake.blocks.batch.current import BatchOceanCurrent
 from auv_drake.blocks.batch.current_turn import BatchCurrentDirectionTurn
 from auv_drake.blocks.batch.faults import BatchThrusterFaultInjector
 from auv_drake.blocks.batch.hedge import BatchHedgeAcceleration
+from auv_drake.blocks.batch.measured_pose import BatchMeasuredPose
 from auv_drake.blocks.batch.observer import BatchSlidingModeObserver
 from auv_drake.blocks.batch.path import BatchDesiredPath
 from auv_drake.blocks.batch.plant import BatchOdinPlant
+from auv_drake.blocks.batch.pose_sensor import BatchHeadingSensor, BatchPositionSensor
 from auv_drake.blocks.batch.reference import BatchReferenceModel
 from auv_drake.blocks.batch.thruster_dynamics import BatchThrusterDynamics
 from auv_drake.blocks.current import ConstantCurrentConfig
@@ -75,11 +84,6 @@ _REFUSALS = (
     (lambda s: s.observer_kind != "sliding_mode",
      lambda s: f"observer_kind {s.observer_kind!r}: its block "
                f"({_OBSERVER_BLOCKS.get(s.observer_kind, s.observer_kind)}) has no batch form"),
-    (lambda s: s.pose_sensors.position.enabled or s.pose_sensors.heading.enabled,
-     lambda s: "pose_sensors: the PositionSensor/HeadingSensor blocks have no batch form"),
-    (lambda s: s.pose_source() != "measurement",
-     lambda s: f"controller_pose_source {s.pose_source()!r}: only the measured pose is wired "
-               f"in a batch"),
     (lambda s: s.effectiveness_estimator.enabled,
      lambda s: "effectiveness_estimator: the ThrusterEffectivenessEstimator block has no batch "
                "form"),
@@ -172,6 +176,11 @@ class BatchLoop:
     # the logged "current"); the thruster dynamics when the scenarios have them. None: absent.
     current_turn: Optional[BatchCurrentDirectionTurn] = None
     thruster_dynamics: Optional[BatchThrusterDynamics] = None
+    # The pose sensors' channels and the held measured pose (None: no such channel; the plant's
+    # pose is wired directly).
+    position_sensor: Optional[BatchPositionSensor] = None
+    heading_sensor: Optional[BatchHeadingSensor] = None
+    measured_pose: Optional[BatchMeasuredPose] = None
 
 
 def _same(a, b) -> bool:
@@ -263,11 +272,14 @@ BATCH_LOGGED_SIGNALS = {
     "unknown_dynamics_estimate": ("controller", "unknown_dynamics_estimate", 3),
     "sliding_variable": ("controller", "sliding_variable", 3),
     "generalized_force": ("controller", "generalized_force", 3),
-}
-
-#: Logged with keep_logs only when the batch has the block (the single run's
-#: OPTIONAL_LOGGED_SIGNALS of the blocks a batch has): log name -> (block attribute, port, size).
-BATCH_OPTIONAL_LOGGED_SIGNALS = {
+    # Logged when the batch has the block (the single run's OPTIONAL_LOGGED_SIGNALS).
+    "pose_estimate": ("observer", "pose_estimate", 3),
+    "position_measurement": ("position_sensor", "position_measurement", 2),
+    "position_time": ("position_sensor", "position_time", 1),
+    "position_count": ("position_sensor", "position_count", 1),
+    "heading_measurement": ("heading_sensor", "heading_measurement", 1),
+    "heading_time": ("heading_sensor", "heading_time", 1),
+    "heading_count": ("heading_sensor", "heading_count", 1),
     "actuator_thrust": ("thruster_dynamics", "thrust", 4),
 }
 
@@ -295,8 +307,10 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
     observer = add("observer", BatchSlidingModeObserver(vehicle, first.observer, N))
     controller = add("controller", BatchAdaptiveRnnController(
         vehicle, [s.seeded_controller() for s in scenarios]))
+    sensors = first.pose_sensors
+    has_sensors = sensors.position.enabled or sensors.heading.enabled
     monitor = add("monitor", BatchRunMonitor(N, first.log_period, first.allocation.thrust_limits,
-                                             limits))
+                                             limits, pose_estimate=has_sensors))
     current_turn = thruster_dynamics = None
     if any(s.current.turning.enabled for s in scenarios):
         current_turn = add("current_turn", BatchCurrentDirectionTurn(
@@ -307,11 +321,40 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
     connect = builder.Connect
     port = lambda block, name: block.GetOutputPort(name)  # noqa: E731
     into = lambda block, name: block.GetInputPort(name)  # noqa: E731
+    # The pose sensors (add_pose_sensors) and the held measured pose (add_measured_pose): the
+    # observer's, controller's and hedge's pose (the plant's without sensors).
+    seeds = [s.seed for s in scenarios]
+    position_sensor = heading_sensor = measured_pose = None
+    measured_pose_port = port(plant, "pose")
+    if has_sensors:
+        measured_pose = add("measured_pose", BatchMeasuredPose(
+            N, position=sensors.position.enabled, heading=sensors.heading.enabled))
+        if not (sensors.position.enabled and sensors.heading.enabled):
+            connect(port(plant, "pose"), into(measured_pose, "pose"))
+        measured_pose_port = port(measured_pose, "measured_pose")
+        connect(port(observer, "pose_estimate"), into(monitor, "pose_estimate"))
+    if sensors.position.enabled:
+        position_sensor = add("position_sensor", BatchPositionSensor(
+            sensors.position, seeds, duration=first.duration))
+        connect(port(position_sensor, "position_measurement"),
+                into(measured_pose, "position_measurement"))
+    if sensors.heading.enabled:
+        heading_sensor = add("heading_sensor", BatchHeadingSensor(
+            sensors.heading, seeds, duration=first.duration))
+        connect(port(heading_sensor, "heading_measurement"),
+                into(measured_pose, "heading_measurement"))
+    for sensor in (position_sensor, heading_sensor):
+        if sensor is not None:
+            connect(port(plant, "pose"), into(sensor, "pose"))
+            connect(port(monitor, "active"), into(sensor, "active"))
     connect(port(path, "desired"), into(reference, "desired"))
     connect(port(reference, "reference"), into(controller, "reference"))
-    connect(port(plant, "pose"), into(controller, "measured_pose"))
-    connect(port(plant, "pose"), into(hedge, "pose"))
-    connect(port(plant, "pose"), into(observer, "measured_pose"))
+    # The controller's (and hedge's) pose: the measured pose or the observer's estimate.
+    pose_port = (port(observer, "pose_estimate") if first.pose_source() == "estimate"
+                 else measured_pose_port)
+    connect(pose_port, into(controller, "measured_pose"))
+    connect(pose_port, into(hedge, "pose"))
+    connect(measured_pose_port, into(observer, "measured_pose"))
     connect(port(observer, "world_velocity_estimate"), into(controller, "world_velocity_estimate"))
     connect(port(controller, "generalized_force"), into(allocation, "generalized_force"))
     connect(port(controller, "unknown_dynamics_estimate"),
@@ -343,25 +386,20 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
                         (allocation, "thrust_command"), (controller, "generalized_force")):
         connect(port(block, name), into(monitor, name))
     blocks = dict(plant=plant, current=current, faults=faults, allocation=allocation, path=path,
-                  reference=reference, hedge=hedge, observer=observer, controller=controller)
+                  reference=reference, hedge=hedge, observer=observer, controller=controller,
+                  position_sensor=position_sensor, heading_sensor=heading_sensor)
     loggers = {}
     if keep_logs:
         period = first.log_period if log_period is None else log_period
         logged = dict(blocks, current=plant_current, thruster_dynamics=thruster_dynamics)
-        for name, (block_name, output, _) in _logged_signals(logged).items():
-            loggers[name] = LogVectorOutput(port(logged[block_name], output), builder, period)
+        for name, (block_name, output, _) in BATCH_LOGGED_SIGNALS.items():
+            if logged.get(block_name) is not None:
+                loggers[name] = LogVectorOutput(port(logged[block_name], output), builder, period)
     diagram = builder.Build()
     diagram.set_name(f"batch_of_{N}")
     return BatchLoop(diagram=diagram, scenarios=list(scenarios), monitor=monitor, loggers=loggers,
-                     current_turn=current_turn, thruster_dynamics=thruster_dynamics, **blocks)
-
-
-def _logged_signals(blocks) -> dict:
-    """BATCH_LOGGED_SIGNALS and the BATCH_OPTIONAL_LOGGED_SIGNALS whose block ``blocks`` (block
-    attribute -> system or None) has."""
-    return {**BATCH_LOGGED_SIGNALS,
-            **{name: signal for name, signal in BATCH_OPTIONAL_LOGGED_SIGNALS.items()
-               if blocks.get(signal[0]) is not None}}
+                     measured_pose=measured_pose, current_turn=current_turn,
+                     thruster_dynamics=thruster_dynamics, **blocks)
 
 
 def _vehicle_logs(loop: BatchLoop, root_context, until) -> List[dict]:
@@ -373,7 +411,7 @@ def _vehicle_logs(loop: BatchLoop, root_context, until) -> List[dict]:
         samples = logger.FindLog(root_context)
         data = samples.data().T
         times = samples.sample_times().copy() if times is None else times
-        size = {**BATCH_LOGGED_SIGNALS, **BATCH_OPTIONAL_LOGGED_SIGNALS}[name][2]
+        size = BATCH_LOGGED_SIGNALS[name][2]
         for i in range(N):
             logs[i][name] = data[:len(times), i * size:(i + 1) * size].copy()
     for i, scenario in enumerate(loop.scenarios):
