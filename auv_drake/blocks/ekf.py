@@ -64,6 +64,47 @@ POSITION_MEASUREMENT_MATRIX = np.array([[1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
 HEADING_MEASUREMENT_MATRIX = np.array([[0.0, 0.0, 1.0, 0.0, 0.0, 0.0]])
 
 
+# -- broadcasting over a leading axis of vehicles --------------------------------------------
+# The filter's math takes one vehicle (x (n,), P (n, n), thrust (4,)) or a stack (x (N, n),
+# P (N, n, n), thrust (N, 4); auv_drake.blocks.batch.ekf). These helpers keep a one-vehicle call
+# on exactly the operations it ran before (math.cos, M @ v, A.T) and give a stack the same
+# per-row arithmetic (np.cos, stacked matmul: the tests check row i against the single call).
+
+def _cos_sin(angle):
+    """(cos, sin) of a scalar (math) or of an array (numpy)."""
+    if isinstance(angle, np.ndarray):
+        return np.cos(angle), np.sin(angle)
+    return math.cos(angle), math.sin(angle)
+
+
+def _components(array):
+    """A stack (N, n) or (N, n, n) indexed by its components first: a view (n, N) or (n, n, N),
+    so that ``view[i]`` / ``view[i, j]`` read and write component i (or (i, j)) of every vehicle
+    as the single call's ``array[i]`` does (the callers use ``array`` itself for one vehicle)."""
+    return np.moveaxis(array, 0, -1)
+
+
+def _matvec(matrix, vector):
+    """matrix @ vector for one vector (k,); for a stack of vectors (N, k) each row's product
+    (``matrix`` (m, k) shared or (N, m, k) per row)."""
+    if vector.ndim == 1:
+        return matrix @ vector
+    return (matrix @ vector[..., None])[..., 0]
+
+
+def _transpose(matrix):
+    """matrix.T, or each matrix's transpose for a stack (N, m, k)."""
+    return matrix.T if matrix.ndim == 2 else np.swapaxes(matrix, -1, -2)
+
+
+def _stack(*components):
+    """The vector of ``components`` (scalars: (k,); arrays (N,): (N, k))."""
+    for component in components:
+        if isinstance(component, np.ndarray):
+            return np.stack(np.broadcast_arrays(*components), axis=-1)
+    return np.array(components)
+
+
 @dataclasses.dataclass
 class ExtendedKalmanFilterConfig:
     """Tuning of :class:`ExtendedKalmanFilter`; loadable with ``yaml_load_typed``.
@@ -317,12 +358,12 @@ class NominalOdinModel:
 
     def _relative_velocity_terms(self, state):
         """(c, s, u_r, v_r, current offset terms) of nu_r = nu - J(psi)^T [V_cx, V_cy, 0]."""
-        psi = state[2]
-        c, s = math.cos(psi), math.sin(psi)
-        u, v = state[3], state[4]
+        x = state if state.ndim == 1 else _components(state)
+        c, s = _cos_sin(x[2])
+        u, v = x[3], x[4]
         if self._current is None:
             return c, s, u, v, 0.0, 0.0
-        current_x, current_y = state[6], state[7]
+        current_x, current_y = x[6], x[7]
         along = c * current_x + s * current_y     # J^T V_c, body x
         across = -s * current_x + c * current_y   # J^T V_c, body y
         return c, s, u - along, v - across, along, across
@@ -330,7 +371,7 @@ class NominalOdinModel:
     def relative_velocity(self, state) -> np.ndarray:
         """nu_r = nu - J(psi)^T [V_cx, V_cy, 0] (nu without a current state)."""
         _, _, u_r, v_r, _, _ = self._relative_velocity_terms(state)
-        return np.array([u_r, v_r, state[5]])
+        return _stack(u_r, v_r, state[..., 5])
 
     def _hydrodynamic_force(self, u, v, r, u_r, v_r):
         """-C_RB(nu) nu - C_A(nu_r) nu_r - D(nu_r) nu_r of ``vehicle.hydrodynamic_force``,
@@ -353,19 +394,21 @@ class NominalOdinModel:
         if self.loss is None:
             return x, P
         x = x.copy()
-        x[self.loss] = np.clip(x[self.loss], 0.0, 1.0)
-        variance = np.diag(P)[self.loss]
+        x[..., self.loss] = np.clip(x[..., self.loss], 0.0, 1.0)
+        variance = np.diagonal(P, axis1=-2, axis2=-1)[..., self.loss]
         if np.any(variance > MAX_LOSS_VARIANCE):
-            scale = np.ones(len(x))
-            scale[self.loss] = np.sqrt(np.minimum(1.0, MAX_LOSS_VARIANCE / variance))
-            P = P * np.outer(scale, scale)
+            # (A stack: rows without an excess variance are scaled by exactly 1.)
+            scale = np.ones(x.shape)
+            scale[..., self.loss] = np.sqrt(np.minimum(1.0, MAX_LOSS_VARIANCE / variance))
+            P = P * (np.outer(scale, scale) if scale.ndim == 1
+                     else scale[..., :, None] * scale[..., None, :])
         return x, P
 
     def delivered_thrust(self, state, thrust) -> np.ndarray:
         """(I - K) thrust, N: the thrust with the estimated losses (``thrust`` without them)."""
         if self.loss is None:
             return thrust
-        return (1.0 - state[self.loss]) * thrust
+        return (1.0 - state[..., self.loss]) * thrust
 
     def derivatives(self, state, thrust) -> np.ndarray:
         """x_dot = f(x, thrust), shape (n,): ``plant_state_derivatives`` with the estimated
@@ -373,42 +416,50 @@ class NominalOdinModel:
         nu_dot; the augmented states' derivatives are 0 (random walks), the current's -mu (V_c -
         mean) with a reversion rate. Closed form (``_hydrodynamic_force``), constant matrices
         computed once."""
+        single = state.ndim == 1
         c, s, u_r, v_r, _, _ = self._relative_velocity_terms(state)
-        u, v, r = state[3], state[4], state[5]
-        derivative = np.zeros(self.state_size)
-        derivative[0] = c * u - s * v
-        derivative[1] = s * u + c * v
-        derivative[2] = r
-        derivative[3:6] = self._mass_matrix_inverse @ (
-            self._thruster_matrix @ self.delivered_thrust(state, thrust)
-            + self._hydrodynamic_force(u, v, r, u_r, v_r))
+        x = state if single else _components(state)
+        u, v, r = x[3], x[4], x[5]
+        derivative = np.zeros(state.shape[:-1] + (self.state_size,))
+        d = derivative if single else _components(derivative)
+        d[0] = c * u - s * v
+        d[1] = s * u + c * v
+        d[2] = r
+        hydrodynamic_force = self._hydrodynamic_force(u, v, r, u_r, v_r)
+        if not single:  # a stack: the three (N,) components as (N, 3)
+            hydrodynamic_force = _stack(*hydrodynamic_force)
+        derivative[..., 3:6] = _matvec(self._mass_matrix_inverse, (
+            _matvec(self._thruster_matrix, self.delivered_thrust(state, thrust))
+            + hydrodynamic_force))
         if self._disturbance is not None:
-            derivative[3:6] += state[self._disturbance]
+            derivative[..., 3:6] += state[..., self._disturbance]
         if self._current is not None and self._current_reversion_rate:
-            derivative[self._current] = -self._current_reversion_rate * (
-                state[self._current] - self._current_mean)
+            derivative[..., self._current] = -self._current_reversion_rate * (
+                state[..., self._current] - self._current_mean)
         return derivative
 
     def model_force(self, state) -> np.ndarray:
         """Every non-thrust body force (N, N, N m) of the model at ``state``:
         hydro(nu, nu_r) + M b (M nu_dot = B (I - K) thrust + this)."""
         _, _, u_r, v_r, _, _ = self._relative_velocity_terms(state)
-        force = np.array(self._hydrodynamic_force(state[3], state[4], state[5], u_r, v_r))
+        x = state if state.ndim == 1 else _components(state)
+        force = _stack(*self._hydrodynamic_force(x[3], x[4], x[5], u_r, v_r))
         if self._disturbance is not None:
-            force = force + self._mass_matrix @ state[self._disturbance]
+            force = force + _matvec(self._mass_matrix, state[..., self._disturbance])
         return force
 
     def disturbance_force(self, state) -> np.ndarray:
         """The body force (N, N, N m) the augmented states add to the nominal model at ``state``:
         hydro(nu, nu_r) - hydro(nu, nu) + M b (zeros for the 6-state model)."""
-        u, v, r = state[3], state[4], state[5]
-        force = np.zeros(3)
+        x = state if state.ndim == 1 else _components(state)
+        u, v, r = x[3], x[4], x[5]
+        force = np.zeros(state.shape[:-1] + (3,))
         if self._current is not None:
             _, _, u_r, v_r, _, _ = self._relative_velocity_terms(state)
-            force += (np.array(self._hydrodynamic_force(u, v, r, u_r, v_r))
-                      - np.array(self._hydrodynamic_force(u, v, r, u, v)))
+            force += (_stack(*self._hydrodynamic_force(u, v, r, u_r, v_r))
+                      - _stack(*self._hydrodynamic_force(u, v, r, u, v)))
         if self._disturbance is not None:
-            force += self._mass_matrix @ state[self._disturbance]
+            force += _matvec(self._mass_matrix, state[..., self._disturbance])
         return force
 
     def jacobian(self, state, thrust) -> np.ndarray:
@@ -421,42 +472,49 @@ class NominalOdinModel:
         vehicle = self._vehicle
         m, Xa, Ya = vehicle.mass, vehicle.added_mass_surge, vehicle.added_mass_sway
         c, s, u_r, v_r, along, across = self._relative_velocity_terms(state)
-        u, v, r = state[3], state[4], state[5]
         n = self.state_size
-        jacobian = np.zeros((n, n))
+        single = state.ndim == 1
+        x = state if single else _components(state)
+        u, v, r = x[3], x[4], x[5]
+        vector = np.array if single else (lambda components: _stack(*components))
+        jacobian = np.zeros(state.shape[:-1] + (n, n))
+        J = jacobian if single else _components(jacobian)
         # Kinematics eta_dot = J(psi) nu.
-        jacobian[0, 2] = -s * u - c * v
-        jacobian[1, 2] = c * u - s * v
-        jacobian[0, 3], jacobian[0, 4] = c, -s
-        jacobian[1, 3], jacobian[1, 4] = s, c
-        jacobian[2, 5] = 1.0
+        J[0, 2] = -s * u - c * v
+        J[1, 2] = c * u - s * v
+        J[0, 3], J[0, 4] = c, -s
+        J[1, 3], J[1, 4] = s, c
+        J[2, 5] = 1.0
         # d hydro / d (u_r, v_r, r) at fixed (u, v), and the explicit d/du, d/dv (C_RB).
-        d_u_r = np.array([-(vehicle.linear_drag_surge
-                            + 2.0 * vehicle.quadratic_drag_surge * abs(u_r)),
-                          -Xa * r, (Xa - Ya) * v_r])
-        d_v_r = np.array([Ya * r, -(vehicle.linear_drag_sway
-                                    + 2.0 * vehicle.quadratic_drag_sway * abs(v_r)),
-                          (Xa - Ya) * u_r])
-        d_r = np.array([m * v + Ya * v_r, -m * u - Xa * u_r,
-                        -(vehicle.linear_drag_yaw + 2.0 * vehicle.quadratic_drag_yaw * abs(r))])
-        hydro = np.zeros((3, n))
-        hydro[:, 3] = d_u_r + np.array([0.0, -m * r, 0.0])  # du_r/du = 1
-        hydro[:, 4] = d_v_r + np.array([m * r, 0.0, 0.0])   # dv_r/dv = 1
-        hydro[:, 5] = d_r
+        d_u_r = vector([-(vehicle.linear_drag_surge
+                          + 2.0 * vehicle.quadratic_drag_surge * abs(u_r)),
+                        -Xa * r, (Xa - Ya) * v_r])
+        d_v_r = vector([Ya * r, -(vehicle.linear_drag_sway
+                                  + 2.0 * vehicle.quadratic_drag_sway * abs(v_r)),
+                        (Xa - Ya) * u_r])
+        d_r = vector([m * v + Ya * v_r, -m * u - Xa * u_r,
+                      -(vehicle.linear_drag_yaw + 2.0 * vehicle.quadratic_drag_yaw * abs(r))])
+        hydro = np.zeros(state.shape[:-1] + (3, n))
+        hydro[..., :, 3] = d_u_r + vector([0.0, -m * r, 0.0])  # du_r/du = 1
+        hydro[..., :, 4] = d_v_r + vector([m * r, 0.0, 0.0])   # dv_r/dv = 1
+        hydro[..., :, 5] = d_r
         if self._current is not None:
             # u_r = u - (c V_x + s V_y), v_r = v - (-s V_x + c V_y).
-            hydro[:, 2] = -d_u_r * across + d_v_r * along  # du_r/dpsi, dv_r/dpsi
-            hydro[:, 6] = -c * d_u_r + s * d_v_r
-            hydro[:, 7] = -s * d_u_r - c * d_v_r
-        jacobian[3:6, :] = self._mass_matrix_inverse @ hydro
+            if not single:  # per-vehicle factors of the (N, 3) columns
+                c, s, along, across = (value[:, None] for value in (c, s, along, across))
+            hydro[..., :, 2] = -d_u_r * across + d_v_r * along  # du_r/dpsi, dv_r/dpsi
+            hydro[..., :, 6] = -c * d_u_r + s * d_v_r
+            hydro[..., :, 7] = -s * d_u_r - c * d_v_r
+        jacobian[..., 3:6, :] = self._mass_matrix_inverse @ hydro
         if self._disturbance is not None:
             start = self._disturbance.start
-            jacobian[3:6, start:start + 3] += np.eye(3)
+            jacobian[..., 3:6, start:start + 3] += np.eye(3)
         if self._current is not None and self._current_reversion_rate:
-            jacobian[6, 6] = jacobian[7, 7] = -self._current_reversion_rate
+            J[6, 6] = J[7, 7] = -self._current_reversion_rate
         if self.loss is not None:
-            jacobian[3:6, self.loss] = -self._mass_matrix_inverse @ (
-                self._thruster_matrix * np.asarray(thrust, dtype=float))
+            thrust = np.asarray(thrust, dtype=float)
+            jacobian[..., 3:6, self.loss] = -self._mass_matrix_inverse @ (
+                self._thruster_matrix * (thrust if single else thrust[:, None, :]))
         return jacobian
 
 
@@ -468,20 +526,54 @@ def predict(model, x, P, thrust, dt, process_noise_density):
     transition matrix of that RK4 step for the linearised model (for a linear model it is exactly
     the RK4 step's matrix, so mean and covariance see the same discretisation). P is symmetrised.
     dt <= 0 returns the inputs unchanged.
+
+    Broadcasts over a leading axis of vehicles (x (N, n), P (N, n, n), thrust (N, 4)) with dt a
+    scalar or one per vehicle (N,): a vehicle whose dt <= 0 keeps its rows unchanged.
     """
-    if not dt > 0:
-        return x, P
+    if np.ndim(dt) == 0:
+        if not dt > 0:
+            return x, P
+        dt_x = dt_P = dt
+    else:
+        dt = np.asarray(dt, dtype=float)
+        moved = dt > 0
+        if not moved.all():  # predict the moving rows only
+            x, P = x.copy(), P.copy()
+            if moved.any():
+                x[moved], P[moved] = predict(model, x[moved], P[moved],
+                                             np.asarray(thrust)[moved], dt[moved],
+                                             process_noise_density)
+            return x, P
+        dt_x, dt_P = dt[:, None], dt[:, None, None]
     f = model.derivatives
     k1 = f(x, thrust)
-    k2 = f(x + 0.5 * dt * k1, thrust)
-    k3 = f(x + 0.5 * dt * k2, thrust)
-    k4 = f(x + dt * k3, thrust)
-    x_next = x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    A = model.jacobian(x, thrust) * dt
-    identity = np.eye(len(x))
+    k2 = f(x + 0.5 * dt_x * k1, thrust)
+    k3 = f(x + 0.5 * dt_x * k2, thrust)
+    k4 = f(x + dt_x * k3, thrust)
+    x_next = x + (dt_x / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    A = model.jacobian(x, thrust) * dt_P
+    identity = np.eye(x.shape[-1])
     Phi = identity + A @ (identity + A @ (identity / 2.0 + A @ (identity / 6.0 + A / 24.0)))
-    P_next = Phi @ P @ Phi.T + process_noise_density * dt
-    return x_next, 0.5 * (P_next + P_next.T)
+    P_next = Phi @ P @ _transpose(Phi) + process_noise_density * dt_P
+    return x_next, 0.5 * (P_next + _transpose(P_next))
+
+
+def extrapolate(model, x, dt, thrust):
+    """x + dt f(x, thrust): the last posterior carried to the output's time by one Euler step of
+    the model (x itself where dt <= 0). x (n,) with a scalar dt, or a stack (N, n) with dt (N,)."""
+    if np.ndim(dt) == 0:
+        return x + dt * model.derivatives(x, thrust) if dt > 0 else x
+    dt = np.asarray(dt, dtype=float)
+    moved = dt > 0
+    if not moved.any():
+        return x
+    return np.where(moved[:, None], x + dt[:, None] * model.derivatives(x, thrust), x)
+
+
+def world_velocity(x):
+    """eta_dot = J(psi) nu = [c u - s v, s u + c v, r] of a state x (n,) or a stack (N, n)."""
+    c, s = _cos_sin(x[..., 2])
+    return _stack(c * x[..., 3] - s * x[..., 4], s * x[..., 3] + c * x[..., 4], x[..., 5])
 
 
 def update(x, P, z, H, R):
@@ -489,27 +581,29 @@ def update(x, P, z, H, R):
 
     S = H P H^T + R, K = P H^T S^-1, x <- x + K (z - H x), and the Joseph form
     P <- (I - K H) P (I - K H)^T + K R K^T (symmetric and positive semi-definite whatever K's
-    rounding), symmetrised.
+    rounding), symmetrised. Broadcasts over a leading axis of vehicles (x (N, n), P (N, n, n),
+    z (N, m); H and R shared).
     """
-    innovation = z - H @ x
+    innovation = z - _matvec(H, x)
     PHt = P @ H.T
     S = H @ PHt + R
-    K = np.linalg.solve(S.T, PHt.T).T  # P H^T S^-1 (S symmetric)
-    x_next = x + K @ innovation
-    I_KH = np.eye(len(x)) - K @ H
-    P_next = I_KH @ P @ I_KH.T + K @ R @ K.T
-    return x_next, 0.5 * (P_next + P_next.T), innovation
+    K = _transpose(np.linalg.solve(_transpose(S), _transpose(PHt)))  # P H^T S^-1 (S symmetric)
+    x_next = x + _matvec(K, innovation)
+    I_KH = np.eye(x.shape[-1]) - K @ H
+    P_next = I_KH @ P @ _transpose(I_KH) + K @ R @ _transpose(K)
+    return x_next, 0.5 * (P_next + _transpose(P_next)), innovation
 
 
 def reset_components(x, P, z, indices, R):
     """Initialise components ``indices`` of the estimate from a measurement: x[indices] = z,
-    their covariance = R, uncorrelated with the rest. Returns (x, P)."""
+    their covariance = R, uncorrelated with the rest. Returns (x, P). Broadcasts over a leading
+    axis of vehicles (x (N, n), P (N, n, n), z (N, m))."""
     x = x.copy()
     P = P.copy()
-    x[indices] = z
-    P[indices, :] = 0.0
-    P[:, indices] = 0.0
-    P[np.ix_(indices, indices)] = R
+    x[..., indices] = z
+    P[..., indices, :] = 0.0
+    P[..., :, indices] = 0.0
+    P[(Ellipsis,) + np.ix_(indices, indices)] = R
     return x, P
 
 
@@ -521,10 +615,12 @@ _CHANNELS = {
 
 
 def apply_measurement(x, P, channel, z, initializes, noise_covariances):
-    """Correct (x, P) with one measurement of ``channel`` (or initialise from it)."""
+    """Correct (x, P) with one measurement of ``channel`` (or initialise from it); x (n,) or a
+    stack (N, n) of vehicles that all have a measurement of this channel (z (N, m))."""
     H, indices = _CHANNELS[channel]
-    if len(x) != H.shape[1]:  # augmented state: the channels measure the pose only
-        H = np.hstack([H, np.zeros((H.shape[0], len(x) - H.shape[1]))])
+    n = x.shape[-1]
+    if n != H.shape[1]:  # augmented state: the channels measure the pose only
+        H = np.hstack([H, np.zeros((H.shape[0], n - H.shape[1]))])
     R = noise_covariances[channel]
     if initializes:
         return reset_components(x, P, z, indices, R)
@@ -850,16 +946,14 @@ class ExtendedKalmanFilter(LeafSystem):
         bookkeeping = context.get_discrete_state(self._BOOKKEEPING).get_value()
         dt = context.get_time() - bookkeeping[0] if bookkeeping[6] > 0 else 0.0
         if dt > 0:
-            x = x + dt * self.model.derivatives(x, self.thrust_command_input_port.Eval(context))
+            x = extrapolate(self.model, x, dt, self.thrust_command_input_port.Eval(context))
         return x
 
     def _calc_pose_estimate(self, context, output):
         output.SetFromVector(self.extrapolated_state(context)[:3])
 
     def _calc_world_velocity_estimate(self, context, output):
-        x = self.extrapolated_state(context)
-        c, s = math.cos(x[2]), math.sin(x[2])
-        output.SetFromVector(np.array([c * x[3] - s * x[4], s * x[3] + c * x[4], x[5]]))
+        output.SetFromVector(world_velocity(self.extrapolated_state(context)))
 
     def _calc_covariance_diagonal(self, context, output):
         output.SetFromVector(np.diag(self.estimate(context)[1])[:6].copy())
