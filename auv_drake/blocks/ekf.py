@@ -689,6 +689,76 @@ def refilter(model, history, start, measurements, process_noise_density, noise_c
     return x, P
 
 
+
+def refilter_rows(model, history, starts, log, log_sizes, process_noise_density,
+                  noise_covariances):
+    """:func:`refilter` for a stack of vehicles whose histories share their times, each from its
+    own start row through its own measurements; returns the posteriors (x (N, n), P (N, n, n)).
+
+    ``history`` (N, rows, 5 + n + n^2): vehicle i's rows as ``refilter``'s, ``history[i, k, 0]``
+    equal for every i (the vehicles update together); rows start_i + 1... overwritten in place.
+    ``starts`` (N,) int: each vehicle's start row. ``log`` (N, L, 5): each vehicle's measurement
+    log rows [t_m, channel, z0, z1, initialises] in time order (the first ``log_sizes[i]`` valid);
+    those at or after its start row's time are applied, as ``refilter``'s ``measurements``.
+
+    The same schedule as ``refilter``, vectorised over the vehicles with masks: at history row k
+    (from the earliest start) the vehicles that have started apply, in turn, their next pending
+    measurement before row k + 1's time (predict to t_m, correct: each channel's rows in one
+    call), then predict to row k + 1 and store the prior there; a vehicle's arithmetic is the
+    single call's (the tests check it equal). The Python loops run over history rows and over
+    the measurements pending within one row's interval, never over vehicles.
+    """
+    n = getattr(model, "state_size", 6)
+    project = projection_of(model)
+    _, _X, _P, _THRUST = history_row_layout(n)
+    vehicles = np.arange(len(starts))
+    starts = np.asarray(starts, dtype=int)
+    x = history[vehicles, starts, _X].copy()
+    P = history[vehicles, starts, _P].reshape(-1, n, n).copy()
+    times = history[0, :, 0]
+    size = history.shape[1]
+    valid = np.arange(log.shape[1])[None, :] < np.asarray(log_sizes)[:, None]
+    log_times = np.where(valid, log[:, :, 0], math.inf)
+    # Each vehicle's first measurement at or after its start row's time (the log is sorted).
+    pointer = np.sum(log_times < times[starts][:, None], axis=1)
+    t_current = times[starts].copy()
+    padded = np.concatenate([log_times, np.full((len(starts), 1), math.inf)], axis=1)
+    for k in range(int(starts.min()), size):
+        started = starts <= k
+        t_current[started] = times[k]
+        t_next = times[k + 1] if k + 1 < size else math.inf
+        while True:
+            due = started & (padded[vehicles, pointer] < t_next)
+            if not due.any():
+                break
+            rows = np.flatnonzero(due)
+            entries = log[rows, pointer[rows]]
+            xs, Ps = x[rows], P[rows]
+            if k + 1 < size:
+                t_m = np.maximum(entries[:, 0], t_current[rows])
+                xs, Ps = project(*predict(model, xs, Ps, history[rows, k + 1, _THRUST],
+                                          t_m - t_current[rows], process_noise_density))
+                t_current[rows] = t_m
+            for channel, width in ((POSITION_CHANNEL, 2), (HEADING_CHANNEL, 1)):
+                for initializes in (False, True):
+                    which = ((entries[:, 1] == channel)
+                             & ((entries[:, 4] != 0.0) == initializes))
+                    if which.any():
+                        xs[which], Ps[which] = project(*apply_measurement(
+                            xs[which], Ps[which], channel, entries[which, 2:2 + width],
+                            initializes, noise_covariances))
+            x[rows], P[rows] = xs, Ps
+            pointer[rows] += 1
+        if k + 1 >= size:
+            break
+        rows = np.flatnonzero(started)
+        xs, Ps = project(*predict(model, x[rows], P[rows], history[rows, k + 1, _THRUST],
+                                  t_next - t_current[rows], process_noise_density))
+        x[rows], P[rows] = xs, Ps
+        history[rows, k + 1, _X] = xs
+        history[rows, k + 1, _P] = Ps.reshape(len(rows), -1)
+    return x, P
+
 class ExtendedKalmanFilter(LeafSystem):
     """Extended Kalman filter on the nominal ODIN model, for the observer slot (issue 12, item 4).
 

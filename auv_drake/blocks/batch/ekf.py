@@ -1,0 +1,302 @@
+"""N extended Kalman filters on the nominal ODIN model (issue 12, item 4) in one sampled system."""
+
+import math
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
+
+from auv_drake.blocks.batch import batch_rows, check_batch_size
+from auv_drake.blocks.ekf import (
+    HEADING_CHANNEL,
+    NUM_THRUSTERS,
+    POSITION_CHANNEL,
+    ExtendedKalmanFilter,
+    ExtendedKalmanFilterConfig,
+    extrapolate,
+    predict,
+    refilter_rows,
+    world_velocity,
+)
+from auv_drake.blocks.pose_sensor import MEASUREMENT_INPUTS
+from auv_drake.model.vehicle import VehicleConfig
+
+#: Most floats the N vehicles' histories may hold together (2^27, 1 GiB): each update copies
+#: the whole history group (Drake's discrete state), so the batch's total is what costs.
+MAX_BATCH_HISTORY_FLOATS = 2 ** 27
+
+_ESTIMATE, _BOOKKEEPING, _HISTORY, _LOG = range(4)
+_LOG_ROW = ExtendedKalmanFilter._LOG_ROW
+#: Bookkeeping columns (the single filter's group 1).
+_T_LAST, _POSITION_SEEN, _HEADING_SEEN, _DROPPED, _POSITION_INIT, _HEADING_INIT, \
+    _HISTORY_SIZE, _LOG_SIZE = range(8)
+
+
+class BatchExtendedKalmanFilter(LeafSystem):
+    """N extended Kalman filters sharing one config and the sensors' timing, not the measurements.
+
+    The filter is ``ExtendedKalmanFilter``'s (see it for the model, Eq. 1 with the augmented
+    states, the update order and the state layout): its math (``predict``, ``update``,
+    ``reset_components``, ``apply_measurement``, ``NominalOdinModel``) is called on (N, k)
+    stacks, and the replay of delayed fixes is ``refilter_rows`` (``refilter``'s schedule with
+    per-vehicle masks). Each vehicle has its own measurements (dropouts and outliers differ):
+    on an update only the vehicles whose count changed correct, each replaying from its own
+    start row. Vehicle i's outputs and discrete state equal a single filter's fed vehicle i's
+    inputs (tests/test_batch_ekf.py).
+
+    Input ports (vehicles stacked; the pose sensors' outputs, contract of issue 14):
+      position_measurement (2 N), position_time (N), position_count (N): latest delivered
+        [x, y] (m, world), when it was taken (s), deliveries so far.
+      heading_measurement (N), heading_time (N), heading_count (N): likewise for psi (rad).
+      thrust_command (4 N): the commanded thrust T1..T4 per vehicle, N.
+      active (N): 1 to run, 0 to hold the vehicle's state (no prediction, no correction) and
+        its outputs (no extrapolation).
+      (All six measurement ports must be connected, as the single filter's: scenario
+      validation requires both channels for the EKF.)
+
+    Output ports (vehicle i's k-vector at [i k, (i + 1) k)):
+      pose_estimate (3 N), world_velocity_estimate (3 N): extrapolated to the context time
+        (state, time, thrust_command, active).
+      covariance_diagonal (6 N), dropped_measurement_count (N), model_force_estimate (3 N);
+      current_estimate (2 N, estimate_current), disturbance_estimate (3 N,
+      estimate_disturbance), disturbance_force_estimate (3 N, either), effectiveness_estimate
+      (4 N, estimate_thruster_loss): from state, as the single filter's.
+
+    Discrete state: the single filter's four groups, vehicles stacked (vehicle i's block equals
+    a single filter's group): estimate (N (n + n^2)), bookkeeping (8 N), history (N capacity
+    (5 + n + n^2)), measurement log (N 2 capacity 5). The history's rows have the same times
+    for every running vehicle (they update together). Its size is each vehicle's single bound
+    (``validation.check_history_rows``, in ``params.validate``) and, for the batch, at most
+    ``MAX_BATCH_HISTORY_FLOATS`` floats in total.
+    """
+
+    def __init__(self, vehicle: VehicleConfig | None, params: ExtendedKalmanFilterConfig | None,
+                 batch_size: int, model=None):
+        super().__init__()
+        self.batch_size = N = check_batch_size(batch_size)
+        self.filter = ExtendedKalmanFilter(vehicle, params, model)  # the equations and constants
+        params = self.params = self.filter.params
+        self.model = self.filter.model
+        n = self._n = self.filter._n
+        self._capacity = self.filter._capacity
+        self._row_size = self.filter._row_size
+        history_floats = N * self._capacity * self._row_size
+        if history_floats > MAX_BATCH_HISTORY_FLOATS:
+            raise ValueError(
+                f"BatchExtendedKalmanFilter: {N} vehicles' histories of {self._capacity} rows "
+                f"(ekf.history_length {params.history_length:g} s / prediction_period "
+                f"{params.prediction_period:g} s) of {self._row_size} floats are "
+                f"{history_floats} floats, more than {MAX_BATCH_HISTORY_FLOATS}: use a "
+                "smaller batch or a shorter history_length")
+        for name, size in MEASUREMENT_INPUTS.items():
+            setattr(self, f"{name}_input_port", self.DeclareVectorInputPort(name, size * N))
+        self.thrust_command_input_port = self.DeclareVectorInputPort("thrust_command", 4 * N)
+        self.active_input_port = self.DeclareVectorInputPort("active", N)
+
+        single_context = self.filter.CreateDefaultContext()
+        for group in range(4):
+            self.DeclareDiscreteState(BasicVector(np.tile(
+                single_context.get_discrete_state(group).get_value(), N)))
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=params.prediction_period, offset_sec=0.0, update=self._update)
+
+        extrapolation = {self.xd_ticket(), self.time_ticket(),
+                         self.thrust_command_input_port.ticket(),
+                         self.active_input_port.ticket()}
+        from_state = {self.xd_ticket()}
+        self._loss = self.filter._loss
+        self._disturbance = None
+        if params.estimate_disturbance:
+            start = n - 3 - (0 if self._loss is None else NUM_THRUSTERS)
+            self._disturbance = slice(start, start + 3)
+        outputs = [("pose_estimate", 3, self._calc_pose_estimate, extrapolation),
+                   ("world_velocity_estimate", 3, self._calc_world_velocity_estimate,
+                    extrapolation),
+                   ("covariance_diagonal", 6, self._calc_covariance_diagonal, from_state),
+                   ("dropped_measurement_count", 1, self._calc_dropped_measurement_count,
+                    from_state)]
+        if hasattr(self.model, "model_force"):
+            outputs.append(("model_force_estimate", 3, self._calc_model_force_estimate,
+                            from_state))
+        if params.estimate_current:
+            outputs.append(("current_estimate", 2, self._calc_current_estimate, from_state))
+        if params.estimate_disturbance:
+            outputs.append(("disturbance_estimate", 3, self._calc_disturbance_estimate,
+                            from_state))
+        if params.estimate_current or params.estimate_disturbance:
+            outputs.append(("disturbance_force_estimate", 3,
+                            self._calc_disturbance_force_estimate, from_state))
+        if params.estimate_thruster_loss:
+            outputs.append(("effectiveness_estimate", NUM_THRUSTERS,
+                            self._calc_effectiveness_estimate, from_state))
+        for name, size, calc, prerequisites in outputs:
+            setattr(self, f"{name}_output_port", self.DeclareVectorOutputPort(
+                name, size * N, calc, prerequisites_of_calc=prerequisites))
+
+    # -- state access -------------------------------------------------------
+    def _group(self, context, group) -> np.ndarray:
+        """Discrete state group ``group`` as a read-only (N, k) view (no copy)."""
+        return batch_rows(context.get_discrete_state(group).get_value(), self.batch_size)
+
+    def estimate(self, context):
+        """(x (N, n), P (N, n, n)) of the last update, copies."""
+        value = self._group(context, _ESTIMATE)
+        n = self._n
+        return value[:, :n].copy(), value[:, n:].reshape(-1, n, n).copy()
+
+    # -- the update -----------------------------------------------------------
+    def _update(self, context, discrete_state):
+        N, n, capacity = self.batch_size, self._n, self._capacity
+        params, filt = self.params, self.filter
+        t = context.get_time()
+        running = np.flatnonzero(self.active_input_port.Eval(context) > 0.5)
+        if len(running) == 0:
+            return EventStatus.Succeeded()  # every vehicle holds (the state is pre-copied)
+        estimate = self._group(context, _ESTIMATE)[running]
+        x = estimate[:, :n]
+        P = estimate[:, n:].reshape(-1, n, n)
+        bookkeeping = self._group(context, _BOOKKEEPING)[running]
+        # The running vehicles have updated together since the start: one time and history size.
+        t_last, history_size = bookkeeping[0, _T_LAST], int(bookkeeping[0, _HISTORY_SIZE])
+        history = np.array(self._group(context, _HISTORY)[running]).reshape(
+            len(running), capacity, self._row_size)[:, :history_size]
+        log = np.array(self._group(context, _LOG)[running]).reshape(
+            len(running), 2 * capacity, _LOG_ROW)
+        log_size = bookkeeping[:, _LOG_SIZE].astype(int)
+
+        def inputs(name):
+            return batch_rows(getattr(self, f"{name}_input_port").Eval(context), N)[running]
+
+        thrust = inputs("thrust_command")
+
+        # 1-2. Predict to t (not before the first update), store the prior, prune the history.
+        if history_size:
+            x, P = filt._project(*predict(self.model, x, P, thrust, t - t_last,
+                                          filt._process_noise_density))
+        history = np.concatenate([history, np.concatenate(
+            [np.full((len(running), 1), t), x, P.reshape(len(running), -1), thrust],
+            axis=1)[:, None, :]], axis=1)
+        times = history[0, :, 0]
+        t_oldest_kept = t - params.history_length - 1e-9 * params.prediction_period
+        first_kept = max(len(times) - capacity,
+                         int(np.searchsorted(times, t_oldest_kept)))
+        history = history[:, first_kept:]
+        t_oldest = history[0, 0, 0]
+
+        # 3. New measurements per vehicle (a changed count), dropped if older than the history.
+        seen = bookkeeping[:, [_POSITION_SEEN, _HEADING_SEEN]].copy()
+        initialized = bookkeeping[:, [_POSITION_INIT, _HEADING_INIT]].copy()
+        dropped = bookkeeping[:, _DROPPED].copy()
+        accepted, measured_at, initializes, values = [], [], [], []
+        for channel, name in ((POSITION_CHANNEL, "position"), (HEADING_CHANNEL, "heading")):
+            count = inputs(f"{name}_count")[:, 0]
+            new = count != seen[:, channel]
+            seen[new, channel] = count[new]
+            t_m = np.minimum(inputs(f"{name}_time")[:, 0], t)
+            too_old = new & (t_m < t_oldest)
+            dropped += too_old
+            kept = new & ~too_old
+            initializes.append(kept & bool(params.initialize_from_first_measurement)
+                               & ~(initialized[:, channel] != 0.0))
+            initialized[kept, channel] = 1.0
+            accepted.append(kept)
+            measured_at.append(t_m)
+            values.append(inputs(f"{name}_measurement"))
+        # Prune the log to the history's window (a prefix of each vehicle's sorted log).
+        slots = np.arange(2 * capacity)
+        stale = np.sum((slots[None, :] < log_size[:, None]) & (log[:, :, 0] < t_oldest), axis=1)
+        if stale.any():
+            log = np.take_along_axis(
+                log, np.minimum(slots[None, :] + stale[:, None], 2 * capacity - 1)[:, :, None],
+                axis=1)
+            log_size = log_size - stale
+        correcting = np.flatnonzero(accepted[0] | accepted[1])
+        if len(correcting):
+            for channel in (POSITION_CHANNEL, HEADING_CHANNEL):
+                rows = np.flatnonzero(accepted[channel])
+                entry = np.zeros((len(rows), _LOG_ROW))
+                entry[:, 0] = measured_at[channel][rows]
+                entry[:, 1] = channel
+                entry[:, 2:2 + values[channel].shape[1]] = values[channel][rows]
+                entry[:, 4] = initializes[channel][rows]
+                log[rows, log_size[rows]] = entry
+                log_size[rows] += 1
+            sub = log[correcting]
+            filled = slots[None, :] < log_size[correcting][:, None]
+            order = np.lexsort((sub[:, :, 1], np.where(filled, sub[:, :, 0], math.inf)),
+                               axis=-1)  # by time, then channel; empty slots last
+            log[correcting] = np.take_along_axis(sub, order[:, :, None], axis=1)
+            t_first = np.minimum(np.where(accepted[0], measured_at[0], math.inf),
+                                 np.where(accepted[1], measured_at[1], math.inf))[correcting]
+            starts = np.searchsorted(history[0, :, 0], t_first, side="right") - 1
+            replayed = history[correcting]
+            x, P = x.copy(), P.copy()
+            x[correcting], P[correcting] = refilter_rows(
+                self.model, replayed, starts, log[correcting], log_size[correcting],
+                filt._process_noise_density, filt._noise_covariances)
+            history[correcting] = replayed
+
+        # Write back (the frozen vehicles' rows as they were).
+        size = history.shape[1]
+        bookkeeping = np.column_stack([
+            np.full(len(running), t), seen[:, 0], seen[:, 1], dropped, initialized[:, 0],
+            initialized[:, 1], np.full(len(running), float(size)), log_size.astype(float)])
+        history_rows = np.zeros((len(running), capacity, self._row_size))
+        history_rows[:, :size] = history
+        log = np.where((slots[None, :] < log_size[:, None])[:, :, None], log, 0.0)
+        for group, value in ((_ESTIMATE, np.concatenate([x, P.reshape(len(running), -1)],
+                                                        axis=1)),
+                             (_BOOKKEEPING, bookkeeping),
+                             (_HISTORY, history_rows.reshape(len(running), -1)),
+                             (_LOG, log.reshape(len(running), -1))):
+            if len(running) == N:
+                discrete_state.set_value(group, value.ravel())
+            else:
+                full = np.array(self._group(context, group))
+                full[running] = value
+                discrete_state.set_value(group, full.ravel())
+        return EventStatus.Succeeded()
+
+    # -- outputs --------------------------------------------------------------
+    def extrapolated_state(self, context) -> np.ndarray:
+        """(N, n): each running vehicle's x_N + (t - t_N) f(x_N, T_cmd(t)); a frozen vehicle's
+        x_N."""
+        x = self._group(context, _ESTIMATE)[:, :self._n]
+        bookkeeping = self._group(context, _BOOKKEEPING)
+        running = (self.active_input_port.Eval(context) > 0.5) & (
+            bookkeeping[:, _HISTORY_SIZE] > 0)
+        dt = np.where(running, context.get_time() - bookkeeping[:, _T_LAST], 0.0)
+        return extrapolate(self.model, x, dt, batch_rows(
+            self.thrust_command_input_port.Eval(context), self.batch_size))
+
+    def _calc_pose_estimate(self, context, output):
+        output.SetFromVector(self.extrapolated_state(context)[:, :3].ravel())
+
+    def _calc_world_velocity_estimate(self, context, output):
+        output.SetFromVector(world_velocity(self.extrapolated_state(context)).ravel())
+
+    def _calc_covariance_diagonal(self, context, output):
+        n = self._n
+        P = self._group(context, _ESTIMATE)[:, n:].reshape(-1, n, n)
+        output.SetFromVector(np.diagonal(P, axis1=1, axis2=2)[:, :6].ravel())
+
+    def _calc_dropped_measurement_count(self, context, output):
+        output.SetFromVector(self._group(context, _BOOKKEEPING)[:, _DROPPED].copy())
+
+    def _state_estimate(self, context):
+        return self._group(context, _ESTIMATE)[:, :self._n]
+
+    def _calc_current_estimate(self, context, output):
+        output.SetFromVector(self._state_estimate(context)[:, 6:8].ravel())
+
+    def _calc_disturbance_estimate(self, context, output):
+        output.SetFromVector(self._state_estimate(context)[:, self._disturbance].ravel())
+
+    def _calc_effectiveness_estimate(self, context, output):
+        output.SetFromVector(self._state_estimate(context)[:, self._loss].ravel())
+
+    def _calc_model_force_estimate(self, context, output):
+        output.SetFromVector(self.model.model_force(self._state_estimate(context)).ravel())
+
+    def _calc_disturbance_force_estimate(self, context, output):
+        output.SetFromVector(
+            self.model.disturbance_force(self._state_estimate(context)).ravel())
