@@ -157,8 +157,12 @@ class BatchExtendedKalmanFilter(LeafSystem):
         bookkeeping = self._group(context, _BOOKKEEPING)[running]
         # The running vehicles have updated together since the start: one time and history size.
         t_last, history_size = bookkeeping[0, _T_LAST], int(bookkeeping[0, _HISTORY_SIZE])
-        history = np.array(self._group(context, _HISTORY)[running]).reshape(
-            len(running), capacity, self._row_size)[:, :history_size]
+        # The history is shifted in place in discrete_state (Drake pre-initialises it with the
+        # current values): the largest group, copied as few times as possible.
+        rows = slice(None) if len(running) == N else running
+        stored = self._group(context, _HISTORY).reshape(N, capacity, self._row_size)
+        history = discrete_state.get_mutable_vector(_HISTORY).get_mutable_value().reshape(
+            N, capacity, self._row_size)
         log = np.array(self._group(context, _LOG)[running]).reshape(
             len(running), 2 * capacity, _LOG_ROW)
         log_size = bookkeeping[:, _LOG_SIZE].astype(int)
@@ -172,15 +176,19 @@ class BatchExtendedKalmanFilter(LeafSystem):
         if history_size:
             x, P = filt._project(*predict(self.model, x, P, thrust, t - t_last,
                                           filt._process_noise_density))
-        history = np.concatenate([history, np.concatenate(
-            [np.full((len(running), 1), t), x, P.reshape(len(running), -1), thrust],
-            axis=1)[:, None, :]], axis=1)
-        times = history[0, :, 0]
+        times = np.append(stored[running[0], :history_size, 0], t)
         t_oldest_kept = t - params.history_length - 1e-9 * params.prediction_period
         first_kept = max(len(times) - capacity,
                          int(np.searchsorted(times, t_oldest_kept)))
-        history = history[:, first_kept:]
-        t_oldest = history[0, 0, 0]
+        size = len(times) - first_kept
+        if first_kept:
+            history[rows, :size - 1] = stored[rows, first_kept:history_size]
+        history[rows, size - 1] = np.concatenate(
+            [np.full((len(running), 1), t), x, P.reshape(len(running), -1), thrust], axis=1)
+        if size < history_size:
+            history[rows, size:history_size] = 0.0
+        times = times[first_kept:]
+        t_oldest = times[0]
 
         # 3. New measurements per vehicle (a changed count), dropped if older than the history.
         seen = bookkeeping[:, [_POSITION_SEEN, _HEADING_SEEN]].copy()
@@ -227,26 +235,24 @@ class BatchExtendedKalmanFilter(LeafSystem):
             log[correcting] = np.take_along_axis(sub, order[:, :, None], axis=1)
             t_first = np.minimum(np.where(accepted[0], measured_at[0], math.inf),
                                  np.where(accepted[1], measured_at[1], math.inf))[correcting]
-            starts = np.searchsorted(history[0, :, 0], t_first, side="right") - 1
-            replayed = history[correcting]
+            starts = np.searchsorted(times, t_first, side="right") - 1
+            first = int(starts.min())  # only the rows a replay reads or rewrites
+            vehicles = running[correcting]
+            replayed = history[vehicles, first:size]
             x, P = x.copy(), P.copy()
             x[correcting], P[correcting] = refilter_rows(
-                self.model, replayed, starts, log[correcting], log_size[correcting],
+                self.model, replayed, starts - first, log[correcting], log_size[correcting],
                 filt._process_noise_density, filt._noise_covariances)
-            history[correcting] = replayed
+            history[vehicles, first:size] = replayed
 
-        # Write back (the frozen vehicles' rows as they were).
-        size = history.shape[1]
+        # Write back (the frozen vehicles' rows as they were; the history is written above).
         bookkeeping = np.column_stack([
             np.full(len(running), t), seen[:, 0], seen[:, 1], dropped, initialized[:, 0],
             initialized[:, 1], np.full(len(running), float(size)), log_size.astype(float)])
-        history_rows = np.zeros((len(running), capacity, self._row_size))
-        history_rows[:, :size] = history
         log = np.where((slots[None, :] < log_size[:, None])[:, :, None], log, 0.0)
         for group, value in ((_ESTIMATE, np.concatenate([x, P.reshape(len(running), -1)],
                                                         axis=1)),
                              (_BOOKKEEPING, bookkeeping),
-                             (_HISTORY, history_rows.reshape(len(running), -1)),
                              (_LOG, log.reshape(len(running), -1))):
             if len(running) == N:
                 discrete_state.set_value(group, value.ravel())
@@ -300,3 +306,21 @@ class BatchExtendedKalmanFilter(LeafSystem):
     def _calc_disturbance_force_estimate(self, context, output):
         output.SetFromVector(
             self.model.disturbance_force(self._state_estimate(context)).ravel())
+
+
+def connect_batch_ekf(builder, ekf: BatchExtendedKalmanFilter, sensors, thrust_port,
+                      active_port) -> None:
+    """Wire ``ekf``'s inputs as ``build_closed_loop`` wires the single filter's: each of the six
+    measurement inputs from the one of ``sensors`` (systems, e.g. the batch position and heading
+    sensors) that has an output port of that name, ``thrust_command`` from ``thrust_port`` (the
+    thrust the observer is told: the allocation's ``thrust_command``, or with thruster dynamics
+    their ``thrust``; 4 N), ``active`` from ``active_port`` (the monitor's, N). ValueError
+    naming a measurement port that no sensor has (the single filter needs all six)."""
+    for name in MEASUREMENT_INPUTS:
+        sources = [sensor for sensor in sensors if sensor.HasOutputPort(name)]
+        if len(sources) != 1:
+            raise ValueError(f"connect_batch_ekf: {len(sources)} of the sensors have an output "
+                             f"port {name!r}; the EKF needs exactly one")
+        builder.Connect(sources[0].GetOutputPort(name), ekf.GetInputPort(name))
+    builder.Connect(thrust_port, ekf.GetInputPort("thrust_command"))
+    builder.Connect(active_port, ekf.GetInputPort("active"))
