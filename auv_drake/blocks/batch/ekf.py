@@ -220,14 +220,14 @@ class BatchExtendedKalmanFilter(LeafSystem):
         correcting = np.flatnonzero(accepted[0] | accepted[1])
         if len(correcting):
             for channel in (POSITION_CHANNEL, HEADING_CHANNEL):
-                rows = np.flatnonzero(accepted[channel])
-                entry = np.zeros((len(rows), _LOG_ROW))
-                entry[:, 0] = measured_at[channel][rows]
+                fixed = np.flatnonzero(accepted[channel])
+                entry = np.zeros((len(fixed), _LOG_ROW))
+                entry[:, 0] = measured_at[channel][fixed]
                 entry[:, 1] = channel
-                entry[:, 2:2 + values[channel].shape[1]] = values[channel][rows]
-                entry[:, 4] = initializes[channel][rows]
-                log[rows, log_size[rows]] = entry
-                log_size[rows] += 1
+                entry[:, 2:2 + values[channel].shape[1]] = values[channel][fixed]
+                entry[:, 4] = initializes[channel][fixed]
+                log[fixed, log_size[fixed]] = entry
+                log_size[fixed] += 1
             sub = log[correcting]
             filled = slots[None, :] < log_size[correcting][:, None]
             order = np.lexsort((sub[:, :, 1], np.where(filled, sub[:, :, 0], math.inf)),
