@@ -49,12 +49,13 @@ from typing import List, Optional
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput
+from pydrake.systems.primitives import Adder, Gain, LogVectorOutput
 
 from auv_drake.blocks.batch.allocation import BatchThrusterAllocation
 from auv_drake.blocks.batch.controller import BatchAdaptiveRnnController
 from auv_drake.blocks.batch.current import BatchOceanCurrent
 from auv_drake.blocks.batch.current_turn import BatchCurrentDirectionTurn
+from auv_drake.blocks.batch.ekf import BatchExtendedKalmanFilter, connect_batch_ekf
 from auv_drake.blocks.batch.faults import BatchThrusterFaultInjector
 from auv_drake.blocks.batch.hedge import BatchHedgeAcceleration
 from auv_drake.blocks.batch.measured_pose import BatchMeasuredPose
@@ -67,6 +68,7 @@ from auv_drake.blocks.batch.thruster_dynamics import BatchThrusterDynamics
 from auv_drake.blocks.current import ConstantCurrentConfig
 from auv_drake.model.validation import MAX_SEED, check_integer, check_vector
 from auv_drake.simulation.batch_monitor import BatchRunMonitor
+from auv_drake.simulation.diagram import FEEDFORWARD_PORTS
 from auv_drake.simulation.health import run_health
 from auv_drake.simulation.run import MAX_STEP_SLACK, DivergenceLimits, run_settings
 from auv_drake.simulation.scenario import MAX_POSITION, NAME_PATTERN, Scenario
@@ -81,7 +83,7 @@ _REFUSALS = (
      lambda s: f"the controller's velocity source {s.velocity_source()!r} "
                f"({'VelocitySensor' if s.velocity_source() == 'sensor' else 'the true velocity'})"
                f" has no batch form (only the SlidingModeObserver's estimate)"),
-    (lambda s: s.observer_kind != "sliding_mode",
+    (lambda s: s.observer_kind not in ("sliding_mode", "ekf"),
      lambda s: f"observer_kind {s.observer_kind!r}: its block "
                f"({_OBSERVER_BLOCKS.get(s.observer_kind, s.observer_kind)}) has no batch form"),
     (lambda s: s.effectiveness_estimator.enabled,
@@ -168,7 +170,7 @@ class BatchLoop:
     path: BatchDesiredPath
     reference: BatchReferenceModel
     hedge: BatchHedgeAcceleration
-    observer: BatchSlidingModeObserver
+    observer: object  # BatchSlidingModeObserver, or BatchExtendedKalmanFilter (observer_kind ekf)
     controller: BatchAdaptiveRnnController
     monitor: BatchRunMonitor
     loggers: dict
@@ -281,6 +283,11 @@ BATCH_LOGGED_SIGNALS = {
     "heading_time": ("heading_sensor", "heading_time", 1),
     "heading_count": ("heading_sensor", "heading_count", 1),
     "actuator_thrust": ("thruster_dynamics", "thrust", 4),
+    # The EKF's optional states (and "feedforward_force", its force port when the allocation
+    # reads it, 3 per vehicle).
+    "current_estimate": ("observer", "current_estimate", 2),
+    "disturbance_estimate": ("observer", "disturbance_estimate", 3),
+    "effectiveness_estimate": ("observer", "effectiveness_estimate", 4),
 }
 
 
@@ -304,7 +311,9 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
                                                      [s.initial_pose for s in scenarios]))
     lag_shortfall = first.thruster_dynamics.enabled and first.thruster_dynamics.hedge_lag_shortfall
     hedge = add("hedge", BatchHedgeAcceleration(vehicle, N, thrust_shortfall=lag_shortfall))
-    observer = add("observer", BatchSlidingModeObserver(vehicle, first.observer, N))
+    uses_ekf = first.observer_kind == "ekf"
+    observer = add("observer", BatchExtendedKalmanFilter(vehicle, first.ekf, N) if uses_ekf
+                   else BatchSlidingModeObserver(vehicle, first.observer, N))
     controller = add("controller", BatchAdaptiveRnnController(
         vehicle, [s.seeded_controller() for s in scenarios]))
     sensors = first.pose_sensors
@@ -354,11 +363,22 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
                  else measured_pose_port)
     connect(pose_port, into(controller, "measured_pose"))
     connect(pose_port, into(hedge, "pose"))
-    connect(measured_pose_port, into(observer, "measured_pose"))
+    if not uses_ekf:  # the paper's continuous observer reads the (held) pose and F_hat
+        connect(measured_pose_port, into(observer, "measured_pose"))
+        connect(port(controller, "unknown_dynamics_estimate"),
+                into(observer, "unknown_dynamics_estimate"))
     connect(port(observer, "world_velocity_estimate"), into(controller, "world_velocity_estimate"))
-    connect(port(controller, "generalized_force"), into(allocation, "generalized_force"))
-    connect(port(controller, "unknown_dynamics_estimate"),
-            into(observer, "unknown_dynamics_estimate"))
+    feedforward_port = None
+    if first.estimator_force_feedforward == "none":
+        connect(port(controller, "generalized_force"), into(allocation, "generalized_force"))
+    else:  # tau - F_ff, as build_closed_loop (Gain(-1) is its MatrixGain(-I), N-wide)
+        feedforward_port = port(observer, FEEDFORWARD_PORTS[first.estimator_force_feedforward])
+        negate = add("feedforward_negation", Gain(-1.0, 3 * N))
+        total = add("feedforward_sum", Adder(2, 3 * N))
+        connect(feedforward_port, negate.get_input_port())
+        connect(port(controller, "generalized_force"), total.get_input_port(0))
+        connect(negate.get_output_port(), total.get_input_port(1))
+        connect(total.get_output_port(), into(allocation, "generalized_force"))
     # The observer and the faults get the command, or with thruster dynamics the thrust they
     # deliver (the observer is told the thrust before any fault, as the single run).
     if thruster_dynamics is None:
@@ -368,7 +388,11 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
         told_thrust = port(thruster_dynamics, "thrust")
         if lag_shortfall:  # the hedge adds B thrust_shortfall to the unallocated force
             connect(port(thruster_dynamics, "thrust_shortfall"), into(hedge, "thrust_shortfall"))
-    connect(told_thrust, into(observer, "thrust_command"))
+    if uses_ekf:  # the six measurement ports, the told thrust and the active flag
+        connect_batch_ekf(builder, observer, [position_sensor, heading_sensor], told_thrust,
+                          port(monitor, "active"))
+    else:
+        connect(told_thrust, into(observer, "thrust_command"))
     connect(told_thrust, into(faults, "commanded_thrust"))
     connect(port(allocation, "unallocated_force"), into(hedge, "unallocated_force"))
     connect(port(hedge, "hedge_acceleration"), into(reference, "hedge_acceleration"))
@@ -378,7 +402,8 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
         connect(port(current, "current"), into(current_turn, "current"))
         plant_current = current_turn
     connect(port(plant_current, "current"), into(plant, "current"))
-    for block in (plant, current, reference, observer, controller, thruster_dynamics):
+    for block in (plant, current, reference, None if uses_ekf else observer, controller,
+                  thruster_dynamics):
         if block is not None:
             connect(port(monitor, "active"), into(block, "active"))
     for block, name in ((plant, "state"), (reference, "reference"), (path, "desired"),
@@ -393,8 +418,11 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
         period = first.log_period if log_period is None else log_period
         logged = dict(blocks, current=plant_current, thruster_dynamics=thruster_dynamics)
         for name, (block_name, output, _) in BATCH_LOGGED_SIGNALS.items():
-            if logged.get(block_name) is not None:
-                loggers[name] = LogVectorOutput(port(logged[block_name], output), builder, period)
+            block = logged.get(block_name)
+            if block is not None and block.HasOutputPort(output):
+                loggers[name] = LogVectorOutput(port(block, output), builder, period)
+        if feedforward_port is not None:
+            loggers["feedforward_force"] = LogVectorOutput(feedforward_port, builder, period)
     diagram = builder.Build()
     diagram.set_name(f"batch_of_{N}")
     return BatchLoop(diagram=diagram, scenarios=list(scenarios), monitor=monitor, loggers=loggers,
@@ -411,7 +439,7 @@ def _vehicle_logs(loop: BatchLoop, root_context, until) -> List[dict]:
         samples = logger.FindLog(root_context)
         data = samples.data().T
         times = samples.sample_times().copy() if times is None else times
-        size = BATCH_LOGGED_SIGNALS[name][2]
+        size = data.shape[1] // N  # the signal's width per vehicle
         for i in range(N):
             logs[i][name] = data[:len(times), i * size:(i + 1) * size].copy()
     for i, scenario in enumerate(loop.scenarios):
