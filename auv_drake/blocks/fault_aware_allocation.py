@@ -32,8 +32,9 @@ from pydrake.systems.framework import LeafSystem
 
 from auv_drake.blocks.allocation import ThrusterAllocationConfig
 from auv_drake.model.box_qp import BoxQpError, solve_box_qp
+from auv_drake.model.rows import matvec_rows, transpose_rows
 from auv_drake.model.validation import check_choice, check_number, check_vector
-from auv_drake.model.vehicle import VehicleConfig
+from auv_drake.model.vehicle import VehicleConfig, matvec
 
 
 #: Sane ranges of a force-error weight and of the effort weight.
@@ -95,15 +96,18 @@ class BoxConstrainedAllocationProblem:
         self._solver = ClarabelSolver()
 
     def effectiveness_used(self, effectiveness_loss) -> np.ndarray:
-        """e = 1 - k_hat, clipped to [0, 1], with thrusters below ``dead_effectiveness`` at 0."""
+        """e = 1 - k_hat, clipped to [0, 1], with thrusters below ``dead_effectiveness`` at 0
+        ((4,) or an (N, 4) batch)."""
         e = np.clip(1.0 - np.asarray(effectiveness_loss, dtype=float), 0.0, 1.0)
         e[e < self._dead] = 0.0
         return e
 
     def unallocated_force(self, generalized_force, effectiveness_loss, thrust) -> np.ndarray:
-        """tau - B diag(e) u, e of :meth:`effectiveness_used` (exact, for the hedge)."""
+        """tau - B diag(e) u, e of :meth:`effectiveness_used` (exact, for the hedge; (N, 3)
+        for a batch)."""
         e = self.effectiveness_used(effectiveness_loss)
-        return np.asarray(generalized_force, dtype=float) - self._B @ (e * np.asarray(thrust))
+        return np.asarray(generalized_force, dtype=float) - matvec(self._B,
+                                                                   e * np.asarray(thrust))
 
     def cost(self, generalized_force, effectiveness_loss, thrust) -> float:
         """The QP's objective ||W (tau - A u)||^2 + eps ||u||^2 at u = ``thrust``."""
@@ -111,25 +115,45 @@ class BoxConstrainedAllocationProblem:
         thrust = np.asarray(thrust, dtype=float)
         return float(error @ self._W2 @ error + self._eps * thrust @ thrust)
 
+    def bounds(self, e) -> np.ndarray:
+        """The upper bounds on |u| for effectiveness ``e``: the limits, 0 for a dead thruster."""
+        return np.where(e > 0.0, self._limits, 0.0)
+
+    def minimum_norm(self, A, tau, alive, upper):
+        """(u, fits): the error-free minimum-norm allocation A^+ tau over the thrusters
+        ``alive`` (a (4,) mask shared by the rows), 0 for the others, and whether it exists
+        (A's live columns of full row rank) and fits ``upper``. Broadcasts over a leading axis
+        of vehicles (A (N, 3, 4), tau (N, 3), upper (N, 4) -> (N, 4), (N,))."""
+        u = np.zeros(A.shape[:-2] + A.shape[-1:])
+        A_alive = A[..., alive]
+        if A_alive.shape[-1] < A.shape[-2]:
+            return u, np.zeros(A.shape[:-2], dtype=bool)
+        # A^+ tau from one SVD (the rank test of numpy's matrix_rank, then its pinv).
+        U, singular, Vt = np.linalg.svd(A_alive, full_matrices=False)
+        full_rank = np.all(singular > singular[..., :1] * max(A_alive.shape[-2:])
+                           * np.finfo(float).eps, axis=-1)
+        if A.ndim == 2 and not full_rank:
+            return u, full_rank
+        with np.errstate(divide="ignore", invalid="ignore"):  # rank-deficient rows: unused
+            u[..., alive] = matvec_rows(transpose_rows(Vt), matvec_rows(transpose_rows(U), tau) / singular)
+        return u, full_rank & np.all(np.abs(u) <= upper, axis=-1)
+
     def solve(self, generalized_force, effectiveness_loss, use_qp_only: bool = False):
         """(u, A) for tau = ``generalized_force`` and k_hat = ``effectiveness_loss``.
 
-        ``use_qp_only`` skips the exact minimum-norm path (tests compare the two)."""
+        ``use_qp_only`` skips the exact minimum-norm path (tests compare the two). For a batch
+        ((N, 3) forces and (N, 4) losses) see :meth:`solve_batch`."""
         tau = np.asarray(generalized_force, dtype=float)
+        if tau.ndim > 1:
+            return self.solve_batch(tau, effectiveness_loss, use_qp_only)
         e = self.effectiveness_used(effectiveness_loss)
         A = self._B * e
         alive = e > 0.0
-        upper = np.where(alive, self._limits, 0.0)
+        upper = self.bounds(e)
         if not use_qp_only:
-            u = np.zeros_like(e)
-            A_alive = A[:, alive]
-            if A_alive.shape[1] >= A.shape[0]:
-                # A^+ tau from one SVD (the rank test of numpy's matrix_rank, then its pinv).
-                U, singular, Vt = np.linalg.svd(A_alive, full_matrices=False)
-                if np.all(singular > singular[0] * max(A_alive.shape) * np.finfo(float).eps):
-                    u[alive] = Vt.T @ ((U.T @ tau) / singular)
-                    if np.all(np.abs(u) <= upper):
-                        return u, A
+            u, fits = self.minimum_norm(A, tau, alive, upper)
+            if fits:
+                return u, A
         # 0.5 u^T Q u + b^T u = ||W (tau - A u)||^2 + eps ||u||^2 - const.
         Q = 2.0 * (A.T @ self._W2 @ A + self._eps * np.eye(len(e)))
         b = -2.0 * A.T @ self._W2 @ tau
@@ -147,6 +171,35 @@ class BoxConstrainedAllocationProblem:
                                f"failed ({result.get_solution_result()}) for tau = {tau}, "
                                f"k_hat = {effectiveness_loss}")
         return np.clip(result.GetSolution(self._u), -upper, upper), A
+
+    def solve_batch(self, generalized_force, effectiveness_loss, use_qp_only: bool = False):
+        """(u (N, 4), A (N, 3, 4)) for N vehicles' forces (N, 3) and losses (N, 4), each row
+        :meth:`solve`'s. The minimum-norm path is vectorised (one stacked SVD per pattern of
+        live thrusters); the rows it does not serve (a saturated or rank-deficient allocation)
+        are solved one by one by :meth:`solve` (the active set iterates with per-vehicle
+        branching): a per-vehicle loop over those rows only. A row with a non-finite force or
+        loss gets NaN thrust (the batch's monitor then stops that vehicle) instead of raising
+        for the whole batch."""
+        tau = np.asarray(generalized_force, dtype=float)
+        k_hat = np.asarray(effectiveness_loss, dtype=float)
+        e = self.effectiveness_used(k_hat)
+        A = self._B * e[..., None, :]
+        upper = self.bounds(e)
+        u = np.full(e.shape, np.nan)
+        finite = np.all(np.isfinite(tau), axis=-1) & np.all(np.isfinite(k_hat), axis=-1)
+        served = np.zeros(len(e), dtype=bool)
+        if not use_qp_only:
+            alive = e > 0.0
+            patterns, group = np.unique(alive, axis=0, return_inverse=True)
+            for index, pattern in enumerate(patterns):
+                rows = np.flatnonzero((group.ravel() == index) & finite)
+                if rows.size:
+                    u_rows, fits = self.minimum_norm(A[rows], tau[rows], pattern, upper[rows])
+                    u[rows[fits]] = u_rows[fits]
+                    served[rows[fits]] = True
+        for row in np.flatnonzero(finite & ~served):
+            u[row] = self.solve(tau[row], k_hat[row], use_qp_only=True)[0]
+        return u, A
 
 
 class FaultAwareAllocation(LeafSystem):

@@ -85,6 +85,14 @@ from auv_drake.model.validation import (
     check_number,
     check_vector,
 )
+from auv_drake.model.rows import (
+    dot_rows,
+    matvec_rows,
+    solve_rows,
+    trailing_axis,
+    transpose_rows,
+    vecmat_rows,
+)
 from auv_drake.model.vehicle import VehicleConfig, hydrodynamic_force, rotation_matrix
 
 NUM_THRUSTERS = 4
@@ -224,19 +232,31 @@ class ThrusterEffectivenessEstimatorConfig:
         check_number(f"{name}.dead_threshold", self.dead_threshold, 0, strict=True, maximum=1)
 
 
+def _entry(vector, index):
+    """Entry ``index`` of one vehicle's (k,) vector (a scalar), or its column of an (N, k)
+    batch."""
+    return vector[index] if vector.ndim == 1 else vector[..., index]
+
+
+def _heading(pose):
+    """psi of a pose: a float for one vehicle, the (N,) column of a batch."""
+    return float(pose[2]) if pose.ndim == 1 else pose[..., 2]
+
+
 def kalman_update(x, covariance, measurement_matrix, measurement, noise_covariance, lower,
                   upper):
     """One measurement update of a Kalman filter, then the estimate projected onto the box
     ``[lower, upper]`` (the projection keeps every estimate in range whatever the data).
-    Returns (x, covariance, innovation, innovation covariance S)."""
+    Returns (x, covariance, innovation, innovation covariance S). Broadcasts over a leading
+    axis of vehicles (x (N, n), covariance (N, n, n), H (N, m, n), measurement (N, m))."""
     H = measurement_matrix
-    innovation = measurement - H @ x
-    S = H @ covariance @ H.T + noise_covariance
-    gain = np.linalg.solve(S, H @ covariance).T
-    x = np.clip(x + gain @ innovation, lower, upper)
+    innovation = measurement - matvec_rows(H, x)
+    S = H @ covariance @ transpose_rows(H) + noise_covariance
+    gain = transpose_rows(np.linalg.solve(S, H @ covariance))
+    x = np.clip(x + matvec_rows(gain, innovation), lower, upper)
     # Joseph form: stays symmetric and positive semi-definite.
-    A = np.eye(len(x)) - gain @ H
-    covariance = A @ covariance @ A.T + gain @ noise_covariance @ gain.T
+    A = np.eye(x.shape[-1]) - gain @ H
+    covariance = A @ covariance @ transpose_rows(A) + gain @ noise_covariance @ transpose_rows(gain)
     return x, covariance, innovation, S
 
 
@@ -346,19 +366,30 @@ class ThrusterEffectivenessEstimator(LeafSystem):
         along value while the mean is too small to give a direction. Without the widening, a
         direction still wrong in the first samples makes the filter believe the fluctuation
         cannot move along the true one, the mean's variance collapses there and the mean stops
-        learning (README, issue 13 section)."""
+        learning (README, issue 13 section). Broadcasts over a leading axis of vehicles ((N, 2)
+        means, (N, 2, 2) covariances -> (N, 2, 2))."""
         along, across = self._config.current_fluctuation_std
-        speed = float(np.hypot(*current_mean))
-        if speed < 0.05:
-            return along ** 2 * np.eye(2)
-        direction = np.asarray(current_mean) / speed
-        normal = np.array([-direction[1], direction[0]])
+        current_mean = np.asarray(current_mean)
+        speed = np.hypot(current_mean[..., 0], current_mean[..., 1])
+        isotropic = along ** 2 * np.eye(2)
+        small = speed < 0.05
+        if np.all(small):
+            return isotropic if current_mean.ndim == 1 else np.broadcast_to(
+                isotropic, current_mean.shape[:-1] + (2, 2))
+        safe = np.where(small, 1.0, speed) if current_mean.ndim > 1 else float(speed)
+        direction = current_mean / trailing_axis(safe)
+        normal = np.stack([-direction[..., 1], direction[..., 0]], axis=-1)
         angle_variance = 0.0
         if mean_covariance is not None:
-            angle_variance = min(float(normal @ mean_covariance @ normal) / speed ** 2, 1.0)
+            angle_variance = np.minimum(
+                dot_rows(vecmat_rows(normal, mean_covariance), normal) / safe ** 2, 1.0)
         across_variance = across ** 2 + along ** 2 * angle_variance
-        return (along ** 2 * np.outer(direction, direction)
-                + across_variance * np.outer(normal, normal))
+        covariance = (along ** 2 * (direction[..., :, None] * direction[..., None, :])
+                      + trailing_axis(trailing_axis(across_variance)) * (normal[..., :, None]
+                                                              * normal[..., None, :]))
+        if current_mean.ndim == 1:
+            return covariance
+        return np.where(small[..., None, None], isotropic, covariance)
 
     def _part(self, context, key) -> np.ndarray:
         return context.get_discrete_state(self._state_index).get_value()[self._slices[key]]
@@ -374,45 +405,83 @@ class ThrusterEffectivenessEstimator(LeafSystem):
         state[start:start + 4] = np.clip(effectiveness_loss, 0.0, 1.0)
 
     def _calc_estimate(self, context, output):
-        output.SetFromVector(self._part(context, "x")[LOSSES])
+        output.SetFromVector(self.estimate_of(self._state(context)))
 
     def _calc_uncertainty(self, context, output):
-        covariance = self._part(context, "covariance").reshape(NUM_STATES, NUM_STATES)
-        output.SetFromVector(np.sqrt(np.maximum(np.diag(covariance)[LOSSES], 0.0)))
+        output.SetFromVector(self.uncertainty_of(self._state(context)))
 
     def _calc_flags(self, context, output):
-        output.SetFromVector(self._part(context, "flags"))
+        output.SetFromVector(self.flags_of(self._state(context)))
 
     def _calc_flag_times(self, context, output):
-        output.SetFromVector(self._part(context, "flag_times"))
+        output.SetFromVector(self.flag_times_of(self._state(context)))
 
     def _calc_current(self, context, output):
-        x = self._part(context, "x")
-        output.SetFromVector(x[CURRENT_MEAN] + x[CURRENT_FLUCTUATION])
+        output.SetFromVector(self.current_of(self._state(context)))
 
     def _calc_delivered(self, context, output):
-        thrust = self.thrust_command_input_port.Eval(context)
-        output.SetFromVector((1.0 - self._part(context, "x")[LOSSES]) * thrust)
+        output.SetFromVector(self.delivered_thrust_of(
+            self._state(context), self.thrust_command_input_port.Eval(context)))
 
-    def _hydrodynamics(self, psi, nu, current_world):
-        """h(nu, nu_r) and J_c = dh/dV_c (3x2, forward differences) at the current estimate."""
-        step = 1e-6
-        # The current and its two perturbations as one batch of three: rows of world currents.
-        currents = np.zeros((3, 3))
-        currents[:, :2] = current_world
-        currents[1, 0] += step
-        currents[2, 1] += step
-        nu_r = nu - currents @ rotation_matrix(psi)
-        forces = hydrodynamic_force(self._vehicle, np.broadcast_to(nu, (3, 3)), nu_r)
-        return forces[0], (forces[1:] - forces[0]).T / step
+    def _state(self, context) -> np.ndarray:
+        return context.get_discrete_state(self._state_index).get_value()
+
+    # The outputs as functions of a discrete-state vector of this block (S,), or of the (N, S)
+    # rows of a batch (``auv_drake.blocks.batch.thruster_effectiveness``).
+
+    @property
+    def state_size(self) -> int:
+        """The length S of this block's discrete-state vector."""
+        return self._slices["time_above"].stop
 
     def estimate_of(self, state) -> np.ndarray:
         """k_hat (4) in a discrete-state vector of this block (e.g. from :meth:`step`)."""
-        return np.array(np.asarray(state)[self._slices["x"]][LOSSES])
+        return np.array(np.asarray(state)[..., self._slices["x"]][..., LOSSES])
+
+    def uncertainty_of(self, state) -> np.ndarray:
+        """The filter's standard deviation of each k_hat_i (4)."""
+        state = np.asarray(state)
+        covariance = state[..., self._slices["covariance"]].reshape(
+            state.shape[:-1] + (NUM_STATES, NUM_STATES))
+        variance = np.diagonal(covariance, axis1=-2, axis2=-1)[..., LOSSES]
+        return np.sqrt(np.maximum(variance, 0.0))
 
     def flags_of(self, state) -> np.ndarray:
         """The fault flags (4, 0/1) in a discrete-state vector of this block."""
-        return np.array(np.asarray(state)[self._slices["flags"]])
+        return np.array(np.asarray(state)[..., self._slices["flags"]])
+
+    def flag_times_of(self, state) -> np.ndarray:
+        """When each flag last rose (4, s; -1 if never)."""
+        return np.array(np.asarray(state)[..., self._slices["flag_times"]])
+
+    def current_of(self, state) -> np.ndarray:
+        """The estimated world current m + d (2, m/s)."""
+        x = np.asarray(state)[..., self._slices["x"]]
+        return x[..., CURRENT_MEAN] + x[..., CURRENT_FLUCTUATION]
+
+    def delivered_thrust_of(self, state, thrust_command) -> np.ndarray:
+        """(1 - k_hat) * thrust_command, element-wise (4, N)."""
+        return (1.0 - np.asarray(state)[..., self._slices["x"]][..., LOSSES]) * thrust_command
+
+    def _hydrodynamics(self, psi, nu, current_world):
+        """h(nu, nu_r) and J_c = dh/dV_c (3x2, forward differences) at the current estimate
+        (a batch: (N,) psi, (N, 3) nu, (N, 2) current -> (N, 3) and (N, 3, 2))."""
+        step = 1e-6
+        batch = np.shape(nu)[:-1]
+        # The current and its two perturbations as one batch of three: rows of world currents.
+        currents = np.zeros(batch + (3, 3))
+        currents[..., :, :2] = current_world[..., None, :] if batch else current_world
+        currents[..., 1, 0] += step
+        currents[..., 2, 1] += step
+        if not batch:
+            nu_r = nu - currents @ rotation_matrix(psi)
+            forces = hydrodynamic_force(self._vehicle, np.broadcast_to(nu, (3, 3)), nu_r)
+            return forces[0], (forces[1:] - forces[0]).T / step
+        nu_r = nu[..., None, :] - currents @ np.asarray(rotation_matrix(psi))
+        forces = hydrodynamic_force(
+            self._vehicle, np.broadcast_to(nu[..., None, :], nu_r.shape).reshape(-1, 3),
+            nu_r.reshape(-1, 3)).reshape(nu_r.shape)
+        return forces[..., 0, :], transpose_rows(forces[..., 1:, :] - forces[..., :1, :]) / step
 
     def initial_state(self) -> np.ndarray:
         """The default discrete state (a copy)."""
@@ -430,7 +499,12 @@ class ThrusterEffectivenessEstimator(LeafSystem):
 
     def step(self, state, t, thrust_command, pose, world_velocity_estimate) -> np.ndarray:
         """The discrete update as a function: the next state from ``state`` and the inputs at
-        sample time ``t`` (what the periodic event computes; for replays and tests)."""
+        sample time ``t`` (what the periodic event computes; for replays and tests).
+
+        Broadcasts over a leading axis of vehicles: (N, S) states and (N, k) inputs give the
+        (N, S) next states, each row the one-vehicle update (the branches of a vehicle, e.g.
+        a gated innovation or an isolated fault, become per-row selections); a one-vehicle
+        call, shape (S,), runs the operations it always ran."""
         config = self._config
         s = self._slices
         state = np.array(state, dtype=float)
@@ -438,165 +512,204 @@ class ThrusterEffectivenessEstimator(LeafSystem):
         pose = np.asarray(pose, dtype=float)
         if t < config.start_time - 1e-9:
             return state
+        batch = state.shape[:-1]
         T = config.period
-        samples = state[s["started"]][0]
-        pose_previous = state[s["pose_previous"]].copy()
-        state[s["pose_previous"]] = pose
-        u_previous = state[s["u_previous"]].copy()
-        state[s["u_previous"]] = u_now
+        started = s["started"].start
+        samples = state[..., started].copy()
+        pose_previous = state[..., s["pose_previous"]].copy()
+        state[..., s["pose_previous"]] = pose
+        u_previous = state[..., s["u_previous"]].copy()
+        state[..., s["u_previous"]] = u_now
+        waiting = np.zeros(batch, dtype=bool)
         if config.velocity_source == "pose":
             # nu at the middle of the past period from the pose's difference; the equation then
             # spans the two past half-periods (the commands held over them averaged) and h is
             # taken at the sample between them.
-            if samples == 0.0:
-                state[s["started"]] = 1.0
+            waiting = samples == 0.0
+            if np.all(waiting):
+                state[..., started] = 1.0
                 return state
+            state[..., started] = np.where(waiting, 1.0, samples)
             step = pose - pose_previous
-            step[2] = (step[2] + np.pi) % (2.0 * np.pi) - np.pi
-            psi = float(pose_previous[2])
-            nu = rotation_matrix(psi + 0.5 * step[2]).T @ (step / T)
+            step[..., 2] = (step[..., 2] + np.pi) % (2.0 * np.pi) - np.pi
+            psi = _heading(pose_previous)
+            nu = matvec_rows(transpose_rows(np.asarray(rotation_matrix(psi + 0.5 * _entry(step, 2)))), step / T)
             u = 0.5 * (u_now + u_previous)
             first = samples == 1.0
         else:
-            psi = float(pose[2])
-            nu = rotation_matrix(psi).T @ np.asarray(world_velocity_estimate, dtype=float)
+            psi = _heading(pose)
+            nu = matvec_rows(transpose_rows(np.asarray(rotation_matrix(psi))),
+                     np.asarray(world_velocity_estimate, dtype=float))
             u = u_now
             first = samples == 0.0
-        if first:
-            state[s["nu_previous"]] = nu
-            state[s["started"]] = samples + 1.0
+        if np.any(first):
+            state[..., s["nu_previous"]] = np.where(trailing_axis(first), nu,
+                                                    state[..., s["nu_previous"]])
+            state[..., started] = np.where(first, samples + 1.0, state[..., started])
+        held = waiting | first  # rows whose update ends here (in a batch, merged at the end)
+        if np.all(held):
             return state
+        before = state.copy() if np.any(held) else None
         detecting = t >= config.detection_start_time - 1e-9
         n = NUM_STATES
-        x = state[s["x"]].copy()
-        covariance = state[s["covariance"]].reshape(n, n).copy()
-        dead = state[s["dead"]] > 0.5
+        x = state[..., s["x"]].copy()
+        covariance = state[..., s["covariance"]].reshape(batch + (n, n)).copy()
+        dead = state[..., s["dead"]] > 0.5
         commanded = np.abs(u) >= config.minimum_command
         # Dead: flagged, past dead_threshold and no longer commanded: k_hat = 1, frozen (no
         # random walk, no covariance) until commanded again.
-        newly_dead = (~commanded & (x[LOSSES] > config.dead_threshold)
-                      & (state[s["flags"]] > 0.5))
+        newly_dead = (~commanded & (x[..., LOSSES] > config.dead_threshold)
+                      & (state[..., s["flags"]] > 0.5))
         dead = (dead | newly_dead) & ~commanded
-        x[LOSSES][newly_dead] = 1.0
+        x[..., LOSSES][newly_dead] = 1.0
         # Prediction: losses a random walk (with optional exponential forgetting), the
         # current's mean a random walk, its fluctuation first-order Gauss-Markov (Eq. 36).
         a = self._fluctuation_decay
-        x[CURRENT_FLUCTUATION] *= a
+        x[..., CURRENT_FLUCTUATION] *= a
         # Transition diag(1, .., 1, a, a): covariance rows and columns of d scaled by a.
-        covariance[CURRENT_FLUCTUATION, :] *= a
-        covariance[:, CURRENT_FLUCTUATION] *= a
-        noise = np.zeros((n, n))
-        noise[CURRENT_MEAN, CURRENT_MEAN] = config.current_mean_random_walk ** 2 * T * np.eye(2)
-        noise[CURRENT_FLUCTUATION, CURRENT_FLUCTUATION] = (
+        covariance[..., CURRENT_FLUCTUATION, :] *= a
+        covariance[..., :, CURRENT_FLUCTUATION] *= a
+        noise = np.zeros(batch + (n, n))
+        noise[..., CURRENT_MEAN, CURRENT_MEAN] = (config.current_mean_random_walk ** 2 * T
+                                                  * np.eye(2))
+        noise[..., CURRENT_FLUCTUATION, CURRENT_FLUCTUATION] = (
             (1.0 - a * a) * self._fluctuation_covariance(
-                x[CURRENT_MEAN], covariance[CURRENT_MEAN, CURRENT_MEAN]))
+                x[..., CURRENT_MEAN], covariance[..., CURRENT_MEAN, CURRENT_MEAN]))
         if detecting:
-            if not np.any(np.diag(covariance)[LOSSES]):
-                # Detection starts: the losses' prior.
-                covariance[LOSSES, LOSSES] = config.initial_loss_std ** 2 * np.eye(4)
+            # Detection starts: the losses' prior.
+            starting = ~np.any(np.diagonal(covariance, axis1=-2, axis2=-1)[..., LOSSES],
+                               axis=-1)
+            if np.any(starting):
+                covariance[..., LOSSES, LOSSES] = np.where(
+                    trailing_axis(trailing_axis(starting)), config.initial_loss_std ** 2 * np.eye(4),
+                    covariance[..., LOSSES, LOSSES])
             growing = ~dead
             scale = np.where(growing, 1.0 / np.sqrt(config.forgetting_factor), 1.0)
-            covariance[LOSSES, :] *= scale[:, None]
-            covariance[:, LOSSES] *= scale[None, :]
-            noise[LOSSES, LOSSES] = np.diag(np.where(growing, config.loss_random_walk ** 2 * T,
-                                                     0.0))
+            covariance[..., LOSSES, :] *= scale[..., :, None]
+            covariance[..., :, LOSSES] *= scale[..., None, :]
+            noise[..., LOSSES, LOSSES] = np.eye(4) * np.where(
+                growing, config.loss_random_walk ** 2 * T, 0.0)[..., None, :]
         covariance += noise
         # Cap each loss's variance (an unexcited thruster's grows to the cap, not beyond).
-        variance = np.diag(covariance)[LOSSES]
+        variance = np.diagonal(covariance, axis1=-2, axis2=-1)[..., LOSSES]
         cap = np.where(variance > config.maximum_loss_std ** 2,
                        config.maximum_loss_std / np.sqrt(np.maximum(variance, 1e-300)), 1.0)
-        covariance[LOSSES, :] *= cap[:, None]
-        covariance[:, LOSSES] *= cap[None, :]
-        dead_index = np.flatnonzero(dead)
-        covariance[dead_index, :] = 0.0
-        covariance[:, dead_index] = 0.0
+        covariance[..., LOSSES, :] *= cap[..., :, None]
+        covariance[..., :, LOSSES] *= cap[..., None, :]
+        if np.any(dead):
+            dead_rows = np.zeros(batch + (n,), dtype=bool)
+            dead_rows[..., LOSSES] = dead
+            covariance = np.where(dead_rows[..., :, None] | dead_rows[..., None, :], 0.0,
+                                  covariance)
         # Measurement over the past period, linearised about the current estimate (Eq. 1).
-        current = x[CURRENT_MEAN] + x[CURRENT_FLUCTUATION]
-        nu_previous = state[s["nu_previous"]]
+        current = x[..., CURRENT_MEAN] + x[..., CURRENT_FLUCTUATION]
+        nu_previous = state[..., s["nu_previous"]]
         h, current_jacobian = self._hydrodynamics(psi, 0.5 * (nu + nu_previous), current)
-        measurement = (self._M @ (nu - nu_previous) / T - self._B @ u - h
-                       + current_jacobian @ current)
-        H = np.zeros((3, n))
+        measurement = (matvec_rows(self._M, nu - nu_previous) / T - matvec_rows(self._B, u) - h
+                       + matvec_rows(current_jacobian, current))
+        H = np.zeros(batch + (3, n))
         if detecting:
-            H[:, LOSSES] = -self._B * u
-        H[:, CURRENT_MEAN] = current_jacobian
-        H[:, CURRENT_FLUCTUATION] = current_jacobian
-        innovation = measurement - H @ x
-        S = H @ covariance @ H.T + self._R
-        gated = detecting and innovation @ np.linalg.solve(S, innovation) > (
-            config.innovation_gate)
-        if gated:
-            x, covariance, gated = self._weigh_hypotheses(state, x, covariance, H, innovation,
-                                                          S, dead)
+            H[..., :, LOSSES] = -self._B * u[..., None, :]
+        H[..., :, CURRENT_MEAN] = current_jacobian
+        H[..., :, CURRENT_FLUCTUATION] = current_jacobian
+        innovation = measurement - matvec_rows(H, x)
+        S = H @ covariance @ transpose_rows(H) + self._R
+        gated = np.zeros(batch, dtype=bool)
+        if detecting:
+            gated = dot_rows(innovation, solve_rows(S, innovation)) > config.innovation_gate
+        if np.any(gated):
+            weighed = self._weigh_hypotheses(state, x, covariance, H, innovation, S, dead)
+            x_weighed, covariance_weighed, still_gated, sums = weighed
+            x = np.where(trailing_axis(gated), x_weighed, x)
+            covariance = np.where(trailing_axis(trailing_axis(gated)), covariance_weighed, covariance)
+            for key, value in sums.items():  # the hypotheses' sums, 0 where not gated
+                state[..., s[key]] = np.where(trailing_axis(gated),
+                                              np.reshape(value, np.shape(gated) + (-1,)), 0.0)
+            gated = gated & still_gated
         else:
-            state[s["hypothesis_a"]] = 0.0
-            state[s["hypothesis_b"]] = 0.0
-            state[s["hypothesis_energy"]] = 0.0
-            state[s["gated_time"]] = 0.0
-        if not gated:
-            x, covariance, _, _ = kalman_update(
+            for key in ("hypothesis_a", "hypothesis_b", "hypothesis_energy", "gated_time"):
+                state[..., s[key]] = 0.0
+        filtered = ~gated
+        if np.any(filtered):
+            x_filtered, covariance_filtered, _, _ = kalman_update(
                 x, covariance, H, measurement, self._R, self._lower, self._upper)
-        speed = np.hypot(*(x[CURRENT_MEAN] + x[CURRENT_FLUCTUATION]))
-        if speed > config.max_current_speed:
-            x[4:] *= config.max_current_speed / speed
-        state[s["nu_previous"]] = nu
+            x = np.where(trailing_axis(filtered), x_filtered, x)
+            covariance = np.where(trailing_axis(trailing_axis(filtered)), covariance_filtered, covariance)
+        current = x[..., CURRENT_MEAN] + x[..., CURRENT_FLUCTUATION]
+        speed = np.hypot(current[..., 0], current[..., 1])
+        too_fast = speed > config.max_current_speed
+        if np.any(too_fast):
+            factor = config.max_current_speed / np.where(too_fast, speed, 1.0)
+            x[..., 4:] = np.where(trailing_axis(too_fast), x[..., 4:] * trailing_axis(factor), x[..., 4:])
+        state[..., s["nu_previous"]] = nu
         if detecting:
-            self._update_flags(state, t, x[LOSSES])
-        state[s["x"]] = x
-        state[s["covariance"]] = covariance.ravel()
-        state[s["dead"]] = dead.astype(float)
+            self._update_flags(state, t, x[..., LOSSES])
+        state[..., s["x"]] = x
+        state[..., s["covariance"]] = covariance.reshape(batch + (n * n,))
+        state[..., s["dead"]] = dead.astype(float)
+        if before is not None:
+            state = np.where(trailing_axis(held), before, state)
         return state
 
     def _weigh_hypotheses(self, state, x, covariance, H, innovation, S, dead):
         """One gated sample for the bank of single-fault hypotheses (module doc). Returns (x,
-        covariance, still gated): a reset opens the gate for this sample's filter update."""
+        covariance, still gated, the hypotheses' sums {state key: value}): a reset opens the
+        gate for this sample's filter update. Broadcasts over a leading axis of vehicles (the
+        caller keeps the rows of the gated ones)."""
         config = self._config
         s = self._slices
-        columns = H[:, LOSSES]
+        columns = H[..., :, LOSSES]
         weighted = np.linalg.solve(S, columns)
-        a = state[s["hypothesis_a"]] + weighted.T @ innovation
-        b = state[s["hypothesis_b"]] + np.sum(columns * weighted, axis=0)
-        energy = state[s["hypothesis_energy"]][0] + innovation @ np.linalg.solve(S, innovation)
-        gated_for = state[s["gated_time"]][0] + config.period
-        delta, ell = single_fault_hypotheses(a, b, x[LOSSES])
-        explained = ell / energy
-        order = np.argsort(explained)
-        best = int(order[-1])
-        isolated = (gated_for >= config.confirmation_time - 1e-9
-                    and explained[best] >= config.explained_fraction
-                    and ell[best] - max(ell[order[-2]], 0.0) >= config.isolation_margin
-                    and abs(delta[best]) >= config.minimum_jump)
-        reset = []
-        if isolated:
-            reset = [best]
+        a = state[..., s["hypothesis_a"]] + matvec_rows(transpose_rows(weighted), innovation)
+        b = state[..., s["hypothesis_b"]] + np.sum(columns * weighted, axis=-2)
+        energy = (state[..., s["hypothesis_energy"].start]
+                  + dot_rows(innovation, solve_rows(S, innovation)))
+        gated_for = state[..., s["gated_time"].start] + config.period
+        delta, ell = single_fault_hypotheses(a, b, x[..., LOSSES])
+        explained = ell / trailing_axis(energy)
+        order = np.argsort(explained, axis=-1)
+        best, second = order[..., -1:], order[..., -2:-1]
+        pick = lambda values, index: np.take_along_axis(values, index, -1)[..., 0]  # noqa
+        isolated = ((gated_for >= config.confirmation_time - 1e-9)
+                    & (pick(explained, best) >= config.explained_fraction)
+                    & (pick(ell, best) - np.maximum(pick(ell, second), 0.0)
+                       >= config.isolation_margin)
+                    & (np.abs(pick(delta, best)) >= config.minimum_jump))
+        is_best = np.arange(NUM_THRUSTERS) == best
+        timed_out = ~isolated & (gated_for > config.maximum_gated_time + 1e-9)
+        # The losses reset: the isolated one, or every live one once gated too long.
+        reset = (trailing_axis(isolated) & is_best) | (trailing_axis(timed_out) & ~dead)
+        if np.any(isolated):
             x = x.copy()
-            x[best] = np.clip(x[best] + delta[best], 0.0, 1.0)
-        elif gated_for > config.maximum_gated_time + 1e-9:
-            reset = list(np.flatnonzero(~dead))
-        if reset:
-            covariance = covariance.copy()
-            covariance[reset, :] = 0.0
-            covariance[:, reset] = 0.0
-            covariance[reset, reset] = config.reset_std ** 2
-            a, b, energy, gated_for = np.zeros(4), np.zeros(4), 0.0, 0.0
-        state[s["hypothesis_a"]] = a
-        state[s["hypothesis_b"]] = b
-        state[s["hypothesis_energy"]] = energy
-        state[s["gated_time"]] = gated_for
-        return x, covariance, not reset
+            x[..., LOSSES] = np.where(trailing_axis(isolated) & is_best,
+                                      np.clip(x[..., LOSSES] + delta, 0.0, 1.0), x[..., LOSSES])
+        any_reset = np.any(reset, axis=-1)
+        if np.any(any_reset):
+            rows = np.zeros(reset.shape[:-1] + (NUM_STATES,), dtype=bool)
+            rows[..., LOSSES] = reset
+            covariance = np.where(rows[..., :, None] | rows[..., None, :], 0.0, covariance)
+            covariance = np.where(np.eye(NUM_STATES, dtype=bool) & rows[..., None, :],
+                                  config.reset_std ** 2, covariance)
+            a = np.where(trailing_axis(any_reset), 0.0, a)
+            b = np.where(trailing_axis(any_reset), 0.0, b)
+            energy = np.where(any_reset, 0.0, energy)
+            gated_for = np.where(any_reset, 0.0, gated_for)
+        sums = {"hypothesis_a": a, "hypothesis_b": b, "hypothesis_energy": energy,
+                "gated_time": gated_for}
+        return x, covariance, ~any_reset, sums
 
     def _update_flags(self, state, t, k_hat):
-        """Flags with hysteresis and a hold time."""
+        """Flags with hysteresis and a hold time (in place on ``state``, (S,) or (N, S))."""
         config = self._config
         s = self._slices
         above = np.where(k_hat > config.raise_threshold,
-                         state[s["time_above"]] + config.period, 0.0)
-        state[s["time_above"]] = above
-        flags = state[s["flags"]].copy()
-        times = state[s["flag_times"]].copy()
+                         state[..., s["time_above"]] + config.period, 0.0)
+        state[..., s["time_above"]] = above
+        flags = state[..., s["flags"]].copy()
+        times = state[..., s["flag_times"]].copy()
         rise = (flags == 0.0) & (above >= config.raise_hold_time - 1e-9)
         flags[rise] = 1.0
         times[rise] = t
         flags[(flags == 1.0) & (k_hat < config.clear_threshold)] = 0.0
-        state[s["flags"]] = flags
-        state[s["flag_times"]] = times
+        state[..., s["flags"]] = flags
+        state[..., s["flag_times"]] = times

@@ -13,6 +13,10 @@ Wiring (the paper's closed loop, ``auv_drake.simulation.diagram``, N-wide)::
     allocation (thrust_command) -> observer;  allocation (unallocated_force) -> hedge -> reference
     plant (pose) -> observer, controller, hedge;  observer -> controller;  controller -> observer
     monitor (active) -> plant, current, reference, observer, controller
+    with effectiveness_estimator.enabled: allocation (thrust_command), plant (pose), observer
+    (velocity) -> effectiveness_estimator -> fault-aware allocation (allocation_kind
+    fault_aware), observer (observer_uses_estimated_effectiveness: its (1 - k_hat) u instead
+    of the command), monitor (its metrics; with faults' effectiveness_loss)
 
 The ``BatchRunMonitor`` (``auv_drake.simulation.batch_monitor``) samples the logged signals at
 ``log_period``, accumulates each vehicle's metrics and freezes a vehicle that crosses a
@@ -30,7 +34,7 @@ handles the update events of an instant after the publish events that end the st
 import copy
 import dataclasses
 import time
-from typing import List, Optional
+from typing import List, Optional, Union
 
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
@@ -40,12 +44,14 @@ from pydrake.systems.primitives import LogVectorOutput
 from auv_drake.blocks.batch.allocation import BatchThrusterAllocation
 from auv_drake.blocks.batch.controller import BatchAdaptiveRnnController
 from auv_drake.blocks.batch.current import BatchOceanCurrent
+from auv_drake.blocks.batch.fault_aware_allocation import BatchFaultAwareAllocation
 from auv_drake.blocks.batch.faults import BatchThrusterFaultInjector
 from auv_drake.blocks.batch.hedge import BatchHedgeAcceleration
 from auv_drake.blocks.batch.observer import BatchSlidingModeObserver
 from auv_drake.blocks.batch.path import BatchDesiredPath
 from auv_drake.blocks.batch.plant import BatchOdinPlant
 from auv_drake.blocks.batch.reference import BatchReferenceModel
+from auv_drake.blocks.batch.thruster_effectiveness import BatchThrusterEffectivenessEstimator
 from auv_drake.blocks.current import ConstantCurrentConfig
 from auv_drake.model.validation import MAX_SEED, check_integer, check_vector
 from auv_drake.simulation.batch_monitor import BatchRunMonitor
@@ -73,12 +79,11 @@ _REFUSALS = (
                f"in a batch"),
     (lambda s: s.thruster_dynamics.enabled,
      lambda s: "thruster_dynamics: the ThrusterDynamics block has no batch form"),
-    (lambda s: s.effectiveness_estimator.enabled,
-     lambda s: "effectiveness_estimator: the ThrusterEffectivenessEstimator block has no batch "
-               "form"),
-    (lambda s: s.allocation_kind != "pseudo_inverse",
-     lambda s: f"allocation_kind {s.allocation_kind!r}: the FaultAwareAllocation block has no "
-               f"batch form"),
+    (lambda s: s.allocation_kind != "pseudo_inverse" and not (
+        s.allocation_kind == "fault_aware" and s.effectiveness_estimator.enabled),
+     lambda s: f"allocation_kind {s.allocation_kind!r} fed by the ExtendedKalmanFilter's loss "
+               f"states (ekf.estimate_thruster_loss): the FaultAwareAllocation has a batch form "
+               f"only when the ThrusterEffectivenessEstimator feeds it"),
     (lambda s: any(tau > 0 for tau in s.controller.command_filter_time_constant),
      lambda s: "controller.command_filter_time_constant: the AdaptiveRnnController's command "
                "filter has no batch form (BatchAdaptiveRnnController)"),
@@ -158,7 +163,7 @@ class BatchLoop:
     plant: BatchOdinPlant
     current: BatchOceanCurrent
     faults: BatchThrusterFaultInjector
-    allocation: BatchThrusterAllocation
+    allocation: Union[BatchThrusterAllocation, BatchFaultAwareAllocation]
     path: BatchDesiredPath
     reference: BatchReferenceModel
     hedge: BatchHedgeAcceleration
@@ -166,6 +171,8 @@ class BatchLoop:
     controller: BatchAdaptiveRnnController
     monitor: BatchRunMonitor
     loggers: dict
+    # With effectiveness_estimator.enabled (None otherwise).
+    effectiveness_estimator: Optional[BatchThrusterEffectivenessEstimator] = None
 
 
 def _same(a, b) -> bool:
@@ -255,6 +262,10 @@ BATCH_LOGGED_SIGNALS = {
     "unknown_dynamics_estimate": ("controller", "unknown_dynamics_estimate", 3),
     "sliding_variable": ("controller", "sliding_variable", 3),
     "generalized_force": ("controller", "generalized_force", 3),
+    # Only when the scenarios have the effectiveness estimator (the single run's optional logs).
+    "effectiveness_estimate": ("effectiveness_estimator", "effectiveness_estimate", 4),
+    "effectiveness_uncertainty": ("effectiveness_estimator", "effectiveness_uncertainty", 4),
+    "fault_flags": ("effectiveness_estimator", "fault_flags", 4),
 }
 
 
@@ -272,7 +283,11 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
     current = add("current", BatchOceanCurrent([_current_config(s) for s in scenarios],
                                                duration=first.duration))
     faults = add("faults", BatchThrusterFaultInjector([list(s.faults) for s in scenarios]))
-    allocation = add("allocation", BatchThrusterAllocation(vehicle, first.allocation, N))
+    if first.allocation_kind == "fault_aware":
+        allocation = add("allocation", BatchFaultAwareAllocation(
+            vehicle, first.allocation, first.fault_aware_allocation, N))
+    else:
+        allocation = add("allocation", BatchThrusterAllocation(vehicle, first.allocation, N))
     path = add("path", BatchDesiredPath([s.path for s in scenarios]))
     reference = add("reference", BatchReferenceModel(first.reference,
                                                      [s.initial_pose for s in scenarios]))
@@ -280,8 +295,16 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
     observer = add("observer", BatchSlidingModeObserver(vehicle, first.observer, N))
     controller = add("controller", BatchAdaptiveRnnController(
         vehicle, [s.seeded_controller() for s in scenarios]))
-    monitor = add("monitor", BatchRunMonitor(N, first.log_period, first.allocation.thrust_limits,
-                                             limits))
+    effectiveness_estimator = None
+    if first.effectiveness_estimator.enabled:
+        effectiveness_estimator = add("effectiveness_estimator",
+                                      BatchThrusterEffectivenessEstimator(
+                                          vehicle, first.effectiveness_estimator, N))
+    monitor = add("monitor", BatchRunMonitor(
+        N, first.log_period, first.allocation.thrust_limits, limits,
+        effectiveness_estimates=(("effectiveness_estimate",)
+                                 if effectiveness_estimator is not None else ()),
+        fault_flags=effectiveness_estimator is not None))
     connect = builder.Connect
     port = lambda block, name: block.GetOutputPort(name)  # noqa: E731
     into = lambda block, name: block.GetInputPort(name)  # noqa: E731
@@ -294,7 +317,27 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
     connect(port(controller, "generalized_force"), into(allocation, "generalized_force"))
     connect(port(controller, "unknown_dynamics_estimate"),
             into(observer, "unknown_dynamics_estimate"))
-    connect(port(allocation, "thrust_command"), into(observer, "thrust_command"))
+    # The observer is told the command (the allocation's), or with
+    # observer_uses_estimated_effectiveness the estimator's (1 - k_hat) u (as build_closed_loop).
+    told_thrust_port = port(allocation, "thrust_command")
+    if effectiveness_estimator is not None:
+        # The estimator reads what the observer would be told, the controller's pose and the
+        # observer's velocity estimate; its outputs are all discrete state (no loop).
+        connect(told_thrust_port, into(effectiveness_estimator, "thrust_command"))
+        connect(port(plant, "pose"), into(effectiveness_estimator, "pose"))
+        connect(port(observer, "world_velocity_estimate"),
+                into(effectiveness_estimator, "world_velocity_estimate"))
+        if first.allocation_kind == "fault_aware":
+            connect(port(effectiveness_estimator, "effectiveness_estimate"),
+                    into(allocation, "effectiveness_estimate"))
+        if first.observer_uses_estimated_effectiveness:
+            told_thrust_port = port(effectiveness_estimator, "estimated_delivered_thrust")
+        connect(port(monitor, "active"), into(effectiveness_estimator, "active"))
+        connect(port(effectiveness_estimator, "effectiveness_estimate"),
+                into(monitor, "effectiveness_estimate"))
+        connect(port(faults, "effectiveness_loss"), into(monitor, "effectiveness_loss"))
+        connect(port(effectiveness_estimator, "fault_flags"), into(monitor, "fault_flags"))
+    connect(told_thrust_port, into(observer, "thrust_command"))
     connect(port(allocation, "thrust_command"), into(faults, "commanded_thrust"))
     connect(port(allocation, "unallocated_force"), into(hedge, "unallocated_force"))
     connect(port(hedge, "hedge_acceleration"), into(reference, "hedge_acceleration"))
@@ -307,12 +350,15 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
                         (allocation, "thrust_command"), (controller, "generalized_force")):
         connect(port(block, name), into(monitor, name))
     blocks = dict(plant=plant, current=current, faults=faults, allocation=allocation, path=path,
-                  reference=reference, hedge=hedge, observer=observer, controller=controller)
+                  reference=reference, hedge=hedge, observer=observer, controller=controller,
+                  effectiveness_estimator=effectiveness_estimator)
     loggers = {}
     if keep_logs:
         period = first.log_period if log_period is None else log_period
         for name, (block_name, output, _) in BATCH_LOGGED_SIGNALS.items():
-            loggers[name] = LogVectorOutput(port(blocks[block_name], output), builder, period)
+            if blocks[block_name] is not None:
+                loggers[name] = LogVectorOutput(port(blocks[block_name], output), builder,
+                                                period)
     diagram = builder.Build()
     diagram.set_name(f"batch_of_{N}")
     return BatchLoop(diagram=diagram, scenarios=list(scenarios), monitor=monitor, loggers=loggers,

@@ -10,13 +10,22 @@ its time and signal are kept.
 
 Watch and metrics are one block because they read the same signals at the same instants and a
 frozen vehicle's metrics must stop at its divergence sample.
+
+Optional accumulators (constructor flags; their own input ports and columns): the effectiveness
+metrics of ``tracking_metrics`` (``effectiveness_estimate_final``, ``effectiveness_loss_final``,
+``effectiveness_mean_abs_error``, and the same with a prefix, e.g. ``observer_``, for another
+estimate of the losses) and the ``fault_flags`` events (every rise of a flag, kept in a
+fixed-capacity event table per vehicle: ``FAULT_FLAG_CAPACITY`` events; past it the later ones
+are dropped and the metrics say how many, ``fault_flags_dropped``).
 """
 
 import numpy as np
 from pydrake.systems.framework import EventStatus, LeafSystem
 
 from auv_drake.blocks.batch import batch_rows, check_batch_size
+from auv_drake.model.validation import check_integer
 from auv_drake.simulation.metrics import (
+    EFFECTIVENESS_METRIC_START_TIME,
     SATURATION_TOLERANCE,
     VELOCITY_METRIC_START_TIME,
     relative_rms_error,
@@ -50,9 +59,15 @@ DIVERGENCE_SIGNALS = {
 }
 
 
-def _layout():
+#: Rises of the fault flags kept per vehicle (the event table's capacity).
+FAULT_FLAG_CAPACITY = 64
+#: The input name of an effectiveness estimate: "<prefix>effectiveness_estimate".
+EFFECTIVENESS_ESTIMATE = "effectiveness_estimate"
+
+
+def _layout(extra=None):
     columns, start = {}, 0
-    for name, width in ACCUMULATOR_COLUMNS.items():
+    for name, width in {**ACCUMULATOR_COLUMNS, **(extra or {})}.items():
         columns[name] = slice(start, start + width)
         start += width
     return columns, start
@@ -74,20 +89,35 @@ class BatchRunMonitor(LeafSystem):
     One periodic discrete update at ``log_period`` from t = 0. Drake does not run update events
     at the end time of ``AdvanceTo``; :meth:`final_accumulators` adds the last sample (the one a
     logger publishes there).
+
+    Optional inputs (module doc): ``effectiveness_estimates``, names "<prefix>effectiveness_
+    estimate" (each 4 N, k_hat per vehicle; the metrics take the prefix), with them
+    effectiveness_loss (4 N, the true k of the faults block); ``fault_flags`` (4 N, 0/1) when
+    ``fault_flags`` is true. Their columns are appended to the accumulators.
     """
 
-    def __init__(self, batch_size: int, log_period: float, thrust_limits, limits):
+    def __init__(self, batch_size: int, log_period: float, thrust_limits, limits,
+                 effectiveness_estimates=(), fault_flags: bool = False,
+                 fault_flag_capacity: int = FAULT_FLAG_CAPACITY):
         super().__init__()
         self.batch_size = N = check_batch_size(batch_size)
         self.limits = limits
         self._at_limit = np.asarray(thrust_limits, dtype=float) * (1.0 - SATURATION_TOLERANCE)
-        self.columns, self.width = _layout()
+        self._estimates = self._effectiveness_prefixes(effectiveness_estimates)
+        self._fault_flags = bool(fault_flags)
+        self._flag_capacity = check_integer("fault_flag_capacity", fault_flag_capacity, 1)
+        self.columns, self.width = _layout(self._effectiveness_columns())
         self._sum_width = self.columns["count"].stop
         self._inputs = {}
         for name, size in (("state", 6), ("reference", 9), ("desired", 9), ("world_velocity", 3),
                            ("world_velocity_estimate", 3), ("thrust_command", 4),
                            ("generalized_force", 3)):
             self._inputs[name] = (self.DeclareVectorInputPort(name, size * N), size)
+        optional = [f"{prefix}{EFFECTIVENESS_ESTIMATE}" for prefix in self._estimates]
+        optional += ["effectiveness_loss"] if self._estimates else []
+        optional += ["fault_flags"] if self._fault_flags else []
+        for name in optional:
+            self._inputs[name] = (self.DeclareVectorInputPort(name, 4 * N), 4)
         self.active_index = self.DeclareDiscreteState(np.ones(N))
         self.divergence_time_index = self.DeclareDiscreteState(np.full(N, np.nan))
         self.divergence_code_index = self.DeclareDiscreteState(np.zeros(N))
@@ -167,6 +197,8 @@ class BatchRunMonitor(LeafSystem):
         a[:, c["previous_power"]] = power
         a[:, c["first_time"]] = np.where(first[:, None], t, a[:, c["first_time"]])
         a[:, c["last_time"]] = t
+        self._accumulate_effectiveness(t, context, a)
+        self._accumulate_fault_flags(t, context, a)
         if running.all():
             return a
         return np.where(running[:, None], a, accumulators)
@@ -245,6 +277,98 @@ class BatchRunMonitor(LeafSystem):
             row["thrust_variation_sum"] / duration if duration > 0 else np.zeros(4))
         metrics["thrust_at_limit_fraction"] = list(at_limit)
         metrics["thrust_energy_proxy"] = float(row["energy"][0])
+        metrics.update(self._effectiveness_metrics(row))
+        return metrics
+
+    # -- the optional effectiveness and fault-flag accumulators --------------------------------
+
+    @staticmethod
+    def _effectiveness_prefixes(names):
+        """The metric prefixes of the estimate inputs ``names``, "" first (ValueError for a name
+        that is not "<prefix>effectiveness_estimate" or a repeated one)."""
+        prefixes = []
+        for name in names:
+            if not (isinstance(name, str) and name.endswith(EFFECTIVENESS_ESTIMATE)):
+                raise ValueError(f"BatchRunMonitor: an effectiveness estimate input must be named "
+                                 f"'<prefix>{EFFECTIVENESS_ESTIMATE}', got {name!r}")
+            prefix = name[:-len(EFFECTIVENESS_ESTIMATE)]
+            if prefix in prefixes:
+                raise ValueError(f"BatchRunMonitor: effectiveness estimate {name!r} given twice")
+            prefixes.append(prefix)
+        return sorted(prefixes, key=lambda prefix: prefix != "")
+
+    def _effectiveness_columns(self) -> dict:
+        columns = {}
+        for prefix in self._estimates:
+            columns[f"{prefix}effectiveness_estimate_last"] = 4
+            columns[f"{prefix}effectiveness_abs_error_sum"] = 4
+        if self._estimates:
+            columns.update(effectiveness_loss_last=4, effectiveness_late_count=1)
+        if self._fault_flags:
+            capacity = self._flag_capacity
+            columns.update(fault_flags_previous=4, fault_flag_event_count=1,
+                           fault_flag_event_thruster=capacity, fault_flag_event_time=capacity)
+        return columns
+
+    def _accumulate_effectiveness(self, t, context, a):
+        """Add the sample at ``t`` to the effectiveness columns of ``a`` (in place): the last
+        estimates and truth, and from ``EFFECTIVENESS_METRIC_START_TIME`` on |k_hat - k|."""
+        if not self._estimates:
+            return
+        c = self.columns
+        truth = self._input(context, "effectiveness_loss")
+        late = t >= EFFECTIVENESS_METRIC_START_TIME
+        for prefix in self._estimates:
+            estimate = self._input(context, f"{prefix}{EFFECTIVENESS_ESTIMATE}")
+            a[:, c[f"{prefix}effectiveness_estimate_last"]] = estimate
+            if late:
+                a[:, c[f"{prefix}effectiveness_abs_error_sum"]] += np.abs(estimate - truth)
+        a[:, c["effectiveness_loss_last"]] = truth
+        if late:
+            a[:, c["effectiveness_late_count"]] += 1.0
+
+    def _accumulate_fault_flags(self, t, context, a):
+        """Append each flag that is up at ``t`` and was not at the previous sample (all down
+        before the first) to the vehicle's event table in ``a`` (in place), in thruster order;
+        the count goes on past the capacity (what is dropped)."""
+        if not self._fault_flags:
+            return
+        c = self.columns
+        flags = self._input(context, "fault_flags") > 0.5
+        rises = flags & ~(a[:, c["fault_flags_previous"]] > 0.5)
+        if rises.any():
+            count = a[:, c["fault_flag_event_count"]][:, 0].astype(int)
+            rank = np.cumsum(rises, axis=1) - 1
+            rows, thrusters = np.nonzero(rises)
+            slot = count[rows] + rank[rows, thrusters]
+            kept = slot < self._flag_capacity
+            rows, thrusters, slot = rows[kept], thrusters[kept], slot[kept]
+            a[rows, c["fault_flag_event_thruster"].start + slot] = thrusters + 1
+            a[rows, c["fault_flag_event_time"].start + slot] = t
+            a[:, c["fault_flag_event_count"]] += rises.sum(axis=1, keepdims=True)
+        a[:, c["fault_flags_previous"]] = flags
+
+    def _effectiveness_metrics(self, row) -> dict:
+        """The optional metrics (``tracking_metrics``' keys) from one vehicle's columns."""
+        as_list = lambda values: [float(v) for v in values]  # noqa: E731
+        metrics = {}
+        if self._fault_flags:
+            count = int(row["fault_flag_event_count"][0])
+            kept = min(count, self._flag_capacity)
+            metrics["fault_flags"] = [
+                {"thruster": int(row["fault_flag_event_thruster"][j]),
+                 "time": float(row["fault_flag_event_time"][j])} for j in range(kept)]
+            if count > kept:
+                metrics["fault_flags_dropped"] = count - kept
+        late = row["effectiveness_late_count"][0] if self._estimates else 0.0
+        for prefix in self._estimates:
+            metrics[f"{prefix}effectiveness_estimate_final"] = as_list(
+                row[f"{prefix}effectiveness_estimate_last"])
+            if not prefix:
+                metrics["effectiveness_loss_final"] = as_list(row["effectiveness_loss_last"])
+            metrics[f"{prefix}effectiveness_mean_abs_error"] = (
+                as_list(row[f"{prefix}effectiveness_abs_error_sum"] / late) if late > 0
+                else None)
         return metrics
 
     def divergence_message(self, time_s: float, code: int, values) -> tuple:
