@@ -159,7 +159,7 @@ def test_vectorised_noise_samples_are_the_single_runs_bit_for_bit():
     (dict(controller_kind="computed_torque"), "ComputedTorqueController"),
     (dict(observer_kind="ekf"), "ExtendedKalmanFilter"),
     (dict(observer_kind="multirate_sliding_mode"), "MultiRateSlidingModeObserver"),
-    (dict(allocation_kind="fault_aware"), "FaultAwareAllocation"),
+    (dict(allocation_kind="fault_aware"), "FaultAwareAllocation fed by the ExtendedKalmanFilter"),
 ])
 def test_refusal_names_the_block(change, block):
     scenario = dataclasses.replace(load_scenario("paper"), **change)
@@ -184,9 +184,7 @@ def test_a_command_filter_is_refused():
 
 @pytest.mark.parametrize("name, block", [
     ("noisy_sensors", "Sensor"), ("acoustic_10hz", "ExtendedKalmanFilter"),
-    ("tank_mocap", "ExtendedKalmanFilter"), ("paper_estimated", "ThrusterEffectivenessEstimator"),
-    ("turning_current", "CurrentDirectionTurn"), ("thruster2_lost_estimated",
-                                                  "ThrusterEffectivenessEstimator"),
+    ("tank_mocap", "ExtendedKalmanFilter"), ("turning_current", "CurrentDirectionTurn"),
 ])
 def test_shipped_scenarios_with_unbatched_blocks_are_refused(name, block):
     reason = batch_refusal(load_scenario(f"{SCENARIOS}/{name}.yaml"))

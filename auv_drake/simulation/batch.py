@@ -81,9 +81,9 @@ _REFUSALS = (
      lambda s: "thruster_dynamics: the ThrusterDynamics block has no batch form"),
     (lambda s: s.allocation_kind != "pseudo_inverse" and not (
         s.allocation_kind == "fault_aware" and s.effectiveness_estimator.enabled),
-     lambda s: f"allocation_kind {s.allocation_kind!r} fed by the ExtendedKalmanFilter's loss "
-               f"states (ekf.estimate_thruster_loss): the FaultAwareAllocation has a batch form "
-               f"only when the ThrusterEffectivenessEstimator feeds it"),
+     lambda s: f"allocation_kind {s.allocation_kind!r}: the FaultAwareAllocation fed by the "
+               f"ExtendedKalmanFilter's loss states (ekf.estimate_thruster_loss) has no batch "
+               f"form (only fed by the ThrusterEffectivenessEstimator)"),
     (lambda s: any(tau > 0 for tau in s.controller.command_filter_time_constant),
      lambda s: "controller.command_filter_time_constant: the AdaptiveRnnController's command "
                "filter has no batch form (BatchAdaptiveRnnController)"),
