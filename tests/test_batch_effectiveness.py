@@ -275,3 +275,23 @@ def test_batch_of_estimated_scenarios_matches_their_single_runs():
         assert_effectiveness_metrics_close(result.metrics, single.metrics, label)
         flagged += bool(single.metrics["fault_flags"])
     assert flagged >= 2  # thruster 2's loss is flagged in both of its runs
+
+
+def test_enumerated_box_qp_equals_the_active_set():
+    from auv_drake.model.box_qp import solve_box_qp, solve_box_qp_enumerated
+    rng = np.random.default_rng(5)
+    M, n = 300, 4
+    root = rng.normal(size=(M, n, n))
+    Q = root @ np.swapaxes(root, 1, 2) + 1e-3 * np.eye(n)
+    b = 10.0 * rng.normal(size=(M, n))
+    upper = rng.uniform(0.1, 2.0, size=(M, n))
+    upper[rng.uniform(size=(M, n)) < 0.1] = 0.0  # pinned (a dead thruster)
+    x, found = solve_box_qp_enumerated(Q, b, -upper, upper)
+    assert found.all()
+    for i in range(M):
+        np.testing.assert_allclose(x[i], solve_box_qp(Q[i], b[i], -upper[i], upper[i]),
+                                   rtol=1e-10, atol=1e-12, err_msg=f"row {i}")
+    Q[3] = -np.eye(n)  # not positive definite: not served, for solve_box_qp to name it
+    b[4, 0] = np.nan
+    _, found = solve_box_qp_enumerated(Q, b, -upper, upper)
+    assert not found[3] and not found[4] and found[5:].all()

@@ -31,7 +31,7 @@ from pydrake.solvers import ClarabelSolver, MathematicalProgram
 from pydrake.systems.framework import LeafSystem
 
 from auv_drake.blocks.allocation import ThrusterAllocationConfig
-from auv_drake.model.box_qp import BoxQpError, solve_box_qp
+from auv_drake.model.box_qp import BoxQpError, solve_box_qp, solve_box_qp_enumerated
 from auv_drake.model.rows import matvec_rows, transpose_rows
 from auv_drake.model.validation import check_choice, check_number, check_vector
 from auv_drake.model.vehicle import VehicleConfig, matvec
@@ -138,6 +138,14 @@ class BoxConstrainedAllocationProblem:
             u[..., alive] = matvec_rows(transpose_rows(Vt), matvec_rows(transpose_rows(U), tau) / singular)
         return u, full_rank & np.all(np.abs(u) <= upper, axis=-1)
 
+    def qp_coefficients(self, A, tau):
+        """(Q, b) of the QP for A = B diag(e) and tau (broadcasts over a leading axis)."""
+        A_T = transpose_rows(A)
+        # 0.5 u^T Q u + b^T u = ||W (tau - A u)||^2 + eps ||u||^2 - const.
+        Q = 2.0 * (A_T @ self._W2 @ A + self._eps * np.eye(A.shape[-1]))
+        b = matvec_rows(-2.0 * A_T @ self._W2, tau)
+        return Q, b
+
     def solve(self, generalized_force, effectiveness_loss, use_qp_only: bool = False):
         """(u, A) for tau = ``generalized_force`` and k_hat = ``effectiveness_loss``.
 
@@ -154,9 +162,7 @@ class BoxConstrainedAllocationProblem:
             u, fits = self.minimum_norm(A, tau, alive, upper)
             if fits:
                 return u, A
-        # 0.5 u^T Q u + b^T u = ||W (tau - A u)||^2 + eps ||u||^2 - const.
-        Q = 2.0 * (A.T @ self._W2 @ A + self._eps * np.eye(len(e)))
-        b = -2.0 * A.T @ self._W2 @ tau
+        Q, b = self.qp_coefficients(A, tau)
         if self._solver_name == "active_set":
             try:
                 return solve_box_qp(Q, b, -upper, upper), A
@@ -187,7 +193,7 @@ class BoxConstrainedAllocationProblem:
         upper = self.bounds(e)
         u = np.full(e.shape, np.nan)
         finite = np.all(np.isfinite(tau), axis=-1) & np.all(np.isfinite(k_hat), axis=-1)
-        served = np.zeros(len(e), dtype=bool)
+        served = ~finite
         if not use_qp_only:
             alive = e > 0.0
             patterns, group = np.unique(alive, axis=0, return_inverse=True)
@@ -197,7 +203,13 @@ class BoxConstrainedAllocationProblem:
                     u_rows, fits = self.minimum_norm(A[rows], tau[rows], pattern, upper[rows])
                     u[rows[fits]] = u_rows[fits]
                     served[rows[fits]] = True
-        for row in np.flatnonzero(finite & ~served):
+        rows = np.flatnonzero(~served)
+        if rows.size and self._solver_name == "active_set":
+            Q, b = self.qp_coefficients(A[rows], tau[rows])
+            u_rows, found = solve_box_qp_enumerated(Q, b, -upper[rows], upper[rows])
+            u[rows[found]] = u_rows[found]
+            rows = rows[~found]
+        for row in rows:  # Clarabel, or what the enumeration does not serve (it raises there)
             u[row] = self.solve(tau[row], k_hat[row], use_qp_only=True)[0]
         return u, A
 

@@ -17,6 +17,8 @@ lower bound >= 0), stop; otherwise release the held variable whose multiplier is
 Each step strictly decreases the cost or adds a bound, so no working set repeats.
 """
 
+import itertools
+
 import numpy as np
 
 #: Iterations before giving up (each one adds or releases one bound; 4 variables need a few).
@@ -100,3 +102,80 @@ def solve_box_qp(Q, b, lower, upper, max_iterations: int = MAX_ITERATIONS) -> np
         held[release] = False
     raise BoxQpError(f"box-constrained QP: no convergence in {max_iterations} active-set "
                      f"iterations")
+
+
+def solve_box_qp_enumerated(Q, b, lower, upper):
+    """:func:`solve_box_qp` for M problems at once, (M, n, n) Q, (M, n) b, lower and upper, by
+    enumerating the working sets (each variable free, or held at its lower or upper bound: 3^n
+    sets, 81 for the allocation's 4 thrusters), each solved for all M rows in one stacked solve,
+    fewest held first. A row takes the first set whose free solution lies in the box and whose
+    held variables' multipliers have the right sign within :func:`solve_box_qp`'s tolerance:
+    the conditions at which the active set stops, so for a strictly convex QP it is the same
+    working set and the same reduced solve (to rounding where several sets meet them, a
+    degenerate case). Returns (x (M, n), found (M,)); a row no set serves (non-finite data, Q
+    not positive definite) has found False and NaN x: give it to :func:`solve_box_qp`, which
+    names the problem."""
+    Q = np.asarray(Q, dtype=float)
+    b = np.asarray(b, dtype=float)
+    lower = np.asarray(lower, dtype=float)
+    upper = np.asarray(upper, dtype=float)
+    M, n = b.shape
+    x_found = np.full((M, n), np.nan)
+    found = np.zeros(M, dtype=bool)
+    with np.errstate(all="ignore"):
+        usable = np.all(np.isfinite(Q), axis=(1, 2)) & np.all(np.isfinite(b), axis=1)
+        usable &= ~np.any(np.isnan(lower) | np.isnan(upper) | (lower > upper), axis=1)
+        if not usable.any():
+            return x_found, found
+        # Symmetric positive definite, as solve_box_qp requires (else it names the problem).
+        symmetric = np.all(np.abs(Q - np.swapaxes(Q, 1, 2)) <= 1e-12 * np.abs(Q), axis=(1, 2))
+        usable &= symmetric
+        usable[usable] &= np.linalg.eigvalsh(Q[usable]).min(axis=1) > 0.0
+        Q = np.where(usable[:, None, None], Q, np.eye(n))  # the others are not solved
+        b = np.where(usable[:, None], b, 0.0)
+        pinned = lower >= upper
+        # solve_box_qp's tolerance on a multiplier's sign, from its first clipped point.
+        try:
+            start = np.clip(np.linalg.solve(Q, -b[..., None])[..., 0], lower, upper)
+        except np.linalg.LinAlgError:
+            return x_found, found
+        tolerance = 1e-12 * (np.abs(Q).max(axis=(1, 2))
+                             * np.maximum(1.0, np.abs(start).max(axis=1)) + np.abs(b).max(axis=1))
+        for held_count in range(n + 1):
+            for held_set in itertools.combinations(range(n), held_count):
+                if found[usable].all():
+                    return x_found, found
+                held = np.zeros(n, dtype=bool)
+                held[list(held_set)] = True
+                free = ~held
+                # A pinned variable is always held (at its one value, "upper").
+                rows = usable & ~found & ~np.any(pinned & free, axis=1)
+                for at_upper in itertools.product((False, True), repeat=held_count):
+                    candidates = np.flatnonzero(rows & ~found)
+                    if not candidates.size:
+                        break
+                    at_upper = np.array(at_upper, dtype=bool)
+                    low, high = lower[candidates], upper[candidates]
+                    x = np.zeros((candidates.size, n))
+                    held_at_upper = np.zeros((candidates.size, n), dtype=bool)
+                    held_at_upper[:, held] = at_upper
+                    x[:, held] = np.where(held_at_upper[:, held], high[:, held], low[:, held])
+                    q = Q[candidates]
+                    if free.any():
+                        rhs = -(b[candidates][:, free] + (q[:, free][:, :, held]
+                                                          @ x[:, held][..., None])[..., 0])
+                        try:
+                            x[:, free] = np.linalg.solve(q[:, free][:, :, free],
+                                                         rhs[..., None])[..., 0]
+                        except np.linalg.LinAlgError:
+                            continue
+                    inside = np.all((x[:, free] >= low[:, free]) & (x[:, free] <= high[:, free]),
+                                    axis=1)
+                    gradient = (q @ x[..., None])[..., 0] + b[candidates]
+                    wrong = np.where(held_at_upper, gradient, -gradient)
+                    wrong = np.where(held & ~pinned[candidates], wrong, -np.inf)
+                    kkt = np.all(wrong <= tolerance[candidates][:, None], axis=1)
+                    accept = inside & kkt
+                    x_found[candidates[accept]] = np.clip(x[accept], low[accept], high[accept])
+                    found[candidates[accept]] = True
+    return x_found, found
