@@ -182,8 +182,9 @@ class BoxConstrainedAllocationProblem:
         """(u (N, 4), A (N, 3, 4)) for N vehicles' forces (N, 3) and losses (N, 4), each row
         :meth:`solve`'s. The minimum-norm path is vectorised (one stacked SVD per pattern of
         live thrusters); the rows it does not serve (a saturated or rank-deficient allocation)
-        are solved one by one by :meth:`solve` (the active set iterates with per-vehicle
-        branching): a per-vehicle loop over those rows only. A row with a non-finite force or
+        are solved together by ``solve_box_qp_enumerated`` (active_set), and only the rows it
+        does not serve either, or every row with ``solver: clarabel``, one by one by
+        :meth:`solve` (a per-vehicle loop over those rows only). A row with a non-finite force or
         loss gets NaN thrust (the batch's monitor then stops that vehicle) instead of raising
         for the whole batch."""
         tau = np.asarray(generalized_force, dtype=float)
