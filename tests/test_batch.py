@@ -157,9 +157,8 @@ def test_vectorised_noise_samples_are_the_single_runs_bit_for_bit():
 @pytest.mark.parametrize("change, block", [
     (dict(controller_kind="pid"), "PidController"),
     (dict(controller_kind="computed_torque"), "ComputedTorqueController"),
-    (dict(observer_kind="ekf"), "ExtendedKalmanFilter"),
     (dict(observer_kind="multirate_sliding_mode"), "MultiRateSlidingModeObserver"),
-    (dict(allocation_kind="fault_aware"), "FaultAwareAllocation"),
+    (dict(controller_kind="rnn_measured_velocity"), "VelocitySensor"),
 ])
 def test_refusal_names_the_block(change, block):
     scenario = dataclasses.replace(load_scenario("paper"), **change)
@@ -180,16 +179,6 @@ def test_a_command_filter_is_not_refused():  # tests/test_batch_addons.py runs i
     assert batch_refusal(scenario) is None
     scenario.controller.command_filter_time_constant = [0.0, 0.0, 0.05]
     assert batch_refusal(scenario) is None
-
-
-@pytest.mark.parametrize("name, block", [
-    ("acoustic_10hz", "ExtendedKalmanFilter"),
-    ("tank_mocap", "ExtendedKalmanFilter"), ("paper_estimated", "ThrusterEffectivenessEstimator"),
-    ("thruster2_lost_estimated", "ThrusterEffectivenessEstimator"),
-])
-def test_shipped_scenarios_with_unbatched_blocks_are_refused(name, block):
-    reason = batch_refusal(load_scenario(f"{SCENARIOS}/{name}.yaml"))
-    assert reason is not None and block in reason
 
 
 def test_batch_key_separates_structures_and_keeps_per_vehicle_numbers_out():

@@ -27,6 +27,16 @@ and, as the single run, when the scenarios have them::
     allocation (thrust_command) -> thruster dynamics (thrust) -> faults, observer
     thruster dynamics (thrust_shortfall) -> hedge    (hedge_lag_shortfall: B shortfall added)
     monitor (active) -> thruster dynamics
+    with observer_kind ekf (``BatchExtendedKalmanFilter`` in the observer slot): position_sensor,
+    heading_sensor (measurements, times, counts), the told thrust -> EKF -> controller (velocity;
+    pose with controller_pose_source estimate), monitor (pose_estimate; its loss states, as
+    effectiveness_estimate or, beside the estimator, observer_effectiveness_estimate) and, with
+    estimator_force_feedforward, controller - EKF force -> allocation; with allocation_kind
+    fault_aware and no estimator, the EKF's loss states -> allocation
+    with effectiveness_estimator.enabled: allocation (thrust_command), plant (pose), observer
+    (velocity) -> effectiveness_estimator -> fault-aware allocation (allocation_kind
+    fault_aware), observer (observer_uses_estimated_effectiveness: its (1 - k_hat) u instead
+    of the command), monitor (its metrics; with faults' effectiveness_loss)
 
 The ``BatchRunMonitor`` (``auv_drake.simulation.batch_monitor``) samples the logged signals at
 ``log_period``, accumulates each vehicle's metrics and freezes a vehicle that crosses a
@@ -44,7 +54,7 @@ handles the update events of an instant after the publish events that end the st
 import copy
 import dataclasses
 import time
-from typing import List, Optional
+from typing import List, Optional, Union
 
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
@@ -56,6 +66,7 @@ from auv_drake.blocks.batch.controller import BatchAdaptiveRnnController
 from auv_drake.blocks.batch.current import BatchOceanCurrent
 from auv_drake.blocks.batch.current_turn import BatchCurrentDirectionTurn
 from auv_drake.blocks.batch.ekf import BatchExtendedKalmanFilter, connect_batch_ekf
+from auv_drake.blocks.batch.fault_aware_allocation import BatchFaultAwareAllocation
 from auv_drake.blocks.batch.faults import BatchThrusterFaultInjector
 from auv_drake.blocks.batch.hedge import BatchHedgeAcceleration
 from auv_drake.blocks.batch.measured_pose import BatchMeasuredPose
@@ -65,6 +76,7 @@ from auv_drake.blocks.batch.plant import BatchOdinPlant
 from auv_drake.blocks.batch.pose_sensor import BatchHeadingSensor, BatchPositionSensor
 from auv_drake.blocks.batch.reference import BatchReferenceModel
 from auv_drake.blocks.batch.thruster_dynamics import BatchThrusterDynamics
+from auv_drake.blocks.batch.thruster_effectiveness import BatchThrusterEffectivenessEstimator
 from auv_drake.blocks.current import ConstantCurrentConfig
 from auv_drake.model.validation import MAX_SEED, check_integer, check_vector
 from auv_drake.simulation.batch_monitor import BatchRunMonitor
@@ -86,12 +98,6 @@ _REFUSALS = (
     (lambda s: s.observer_kind not in ("sliding_mode", "ekf"),
      lambda s: f"observer_kind {s.observer_kind!r}: its block "
                f"({_OBSERVER_BLOCKS.get(s.observer_kind, s.observer_kind)}) has no batch form"),
-    (lambda s: s.effectiveness_estimator.enabled,
-     lambda s: "effectiveness_estimator: the ThrusterEffectivenessEstimator block has no batch "
-               "form"),
-    (lambda s: s.allocation_kind != "pseudo_inverse",
-     lambda s: f"allocation_kind {s.allocation_kind!r}: the FaultAwareAllocation block has no "
-               f"batch form"),
 )
 _CONTROLLER_BLOCKS = {"pid": "PidController", "computed_torque": "ComputedTorqueController",
                       "lqr": "LqrController", "rnn_measured_velocity": "VelocitySensor"}
@@ -166,7 +172,7 @@ class BatchLoop:
     plant: BatchOdinPlant
     current: BatchOceanCurrent
     faults: BatchThrusterFaultInjector
-    allocation: BatchThrusterAllocation
+    allocation: Union[BatchThrusterAllocation, BatchFaultAwareAllocation]
     path: BatchDesiredPath
     reference: BatchReferenceModel
     hedge: BatchHedgeAcceleration
@@ -183,6 +189,8 @@ class BatchLoop:
     position_sensor: Optional[BatchPositionSensor] = None
     heading_sensor: Optional[BatchHeadingSensor] = None
     measured_pose: Optional[BatchMeasuredPose] = None
+    # With effectiveness_estimator.enabled (None otherwise).
+    effectiveness_estimator: Optional[BatchThrusterEffectivenessEstimator] = None
 
 
 def _same(a, b) -> bool:
@@ -287,7 +295,10 @@ BATCH_LOGGED_SIGNALS = {
     # reads it, 3 per vehicle).
     "current_estimate": ("observer", "current_estimate", 2),
     "disturbance_estimate": ("observer", "disturbance_estimate", 3),
-    "effectiveness_estimate": ("observer", "effectiveness_estimate", 4),
+    # Only when the scenarios have the effectiveness estimator (the single run's optional logs).
+    "effectiveness_estimate": ("effectiveness_estimator", "effectiveness_estimate", 4),
+    "effectiveness_uncertainty": ("effectiveness_estimator", "effectiveness_uncertainty", 4),
+    "fault_flags": ("effectiveness_estimator", "fault_flags", 4),
 }
 
 
@@ -305,7 +316,11 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
     current = add("current", BatchOceanCurrent([_current_config(s) for s in scenarios],
                                                duration=first.duration))
     faults = add("faults", BatchThrusterFaultInjector([list(s.faults) for s in scenarios]))
-    allocation = add("allocation", BatchThrusterAllocation(vehicle, first.allocation, N))
+    if first.allocation_kind == "fault_aware":
+        allocation = add("allocation", BatchFaultAwareAllocation(
+            vehicle, first.allocation, first.fault_aware_allocation, N))
+    else:
+        allocation = add("allocation", BatchThrusterAllocation(vehicle, first.allocation, N))
     path = add("path", BatchDesiredPath([s.path for s in scenarios]))
     reference = add("reference", BatchReferenceModel(first.reference,
                                                      [s.initial_pose for s in scenarios]))
@@ -318,8 +333,20 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
         vehicle, [s.seeded_controller() for s in scenarios]))
     sensors = first.pose_sensors
     has_sensors = sensors.position.enabled or sensors.heading.enabled
-    monitor = add("monitor", BatchRunMonitor(N, first.log_period, first.allocation.thrust_limits,
-                                             limits, pose_estimate=has_sensors))
+    effectiveness_estimator = None
+    if first.effectiveness_estimator.enabled:
+        effectiveness_estimator = add("effectiveness_estimator",
+                                      BatchThrusterEffectivenessEstimator(
+                                          vehicle, first.effectiveness_estimator, N))
+    # The losses' estimates the metrics take: the estimator's, and the EKF's loss states (under
+    # the prefix "observer_" beside the estimator's), as build_closed_loop logs them.
+    ekf_losses = uses_ekf and first.ekf_estimates_thruster_loss()
+    estimates = (("effectiveness_estimate",) if effectiveness_estimator is not None else ()) + (
+        (("observer_effectiveness_estimate" if effectiveness_estimator is not None
+          else "effectiveness_estimate"),) if ekf_losses else ())
+    monitor = add("monitor", BatchRunMonitor(
+        N, first.log_period, first.allocation.thrust_limits, limits, pose_estimate=has_sensors,
+        effectiveness_estimates=estimates, fault_flags=effectiveness_estimator is not None))
     current_turn = thruster_dynamics = None
     if any(s.current.turning.enabled for s in scenarios):
         current_turn = add("current_turn", BatchCurrentDirectionTurn(
@@ -379,8 +406,9 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
         connect(port(controller, "generalized_force"), total.get_input_port(0))
         connect(negate.get_output_port(), total.get_input_port(1))
         connect(total.get_output_port(), into(allocation, "generalized_force"))
-    # The observer and the faults get the command, or with thruster dynamics the thrust they
-    # deliver (the observer is told the thrust before any fault, as the single run).
+    # The observer is told the thrust before any fault: the command, or with thruster dynamics
+    # what their lag and rate limit make of it (as the single run), or with
+    # observer_uses_estimated_effectiveness the estimator's (1 - k_hat) of that.
     if thruster_dynamics is None:
         told_thrust = port(allocation, "thrust_command")
     else:
@@ -388,12 +416,35 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
         told_thrust = port(thruster_dynamics, "thrust")
         if lag_shortfall:  # the hedge adds B thrust_shortfall to the unallocated force
             connect(port(thruster_dynamics, "thrust_shortfall"), into(hedge, "thrust_shortfall"))
+    connect(told_thrust, into(faults, "commanded_thrust"))
+    if effectiveness_estimator is not None:
+        # The estimator reads what the observer would be told, the controller's pose and the
+        # observer's velocity estimate; its outputs are all discrete state (no loop).
+        connect(told_thrust, into(effectiveness_estimator, "thrust_command"))
+        connect(pose_port, into(effectiveness_estimator, "pose"))
+        connect(port(observer, "world_velocity_estimate"),
+                into(effectiveness_estimator, "world_velocity_estimate"))
+        if first.allocation_kind == "fault_aware":
+            connect(port(effectiveness_estimator, "effectiveness_estimate"),
+                    into(allocation, "effectiveness_estimate"))
+        if first.observer_uses_estimated_effectiveness:
+            told_thrust = port(effectiveness_estimator, "estimated_delivered_thrust")
+        connect(port(monitor, "active"), into(effectiveness_estimator, "active"))
+        connect(port(effectiveness_estimator, "effectiveness_estimate"),
+                into(monitor, "effectiveness_estimate"))
+        connect(port(effectiveness_estimator, "fault_flags"), into(monitor, "fault_flags"))
+    elif first.allocation_kind == "fault_aware":  # the EKF's loss states (from its state)
+        connect(port(observer, "effectiveness_estimate"),
+                into(allocation, "effectiveness_estimate"))
+    if ekf_losses:
+        connect(port(observer, "effectiveness_estimate"), into(monitor, estimates[-1]))
+    if estimates:
+        connect(port(faults, "effectiveness_loss"), into(monitor, "effectiveness_loss"))
     if uses_ekf:  # the six measurement ports, the told thrust and the active flag
         connect_batch_ekf(builder, observer, [position_sensor, heading_sensor], told_thrust,
                           port(monitor, "active"))
     else:
         connect(told_thrust, into(observer, "thrust_command"))
-    connect(told_thrust, into(faults, "commanded_thrust"))
     connect(port(allocation, "unallocated_force"), into(hedge, "unallocated_force"))
     connect(port(hedge, "hedge_acceleration"), into(reference, "hedge_acceleration"))
     connect(port(faults, "delivered_thrust"), into(plant, "thrust"))
@@ -412,7 +463,8 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
         connect(port(block, name), into(monitor, name))
     blocks = dict(plant=plant, current=current, faults=faults, allocation=allocation, path=path,
                   reference=reference, hedge=hedge, observer=observer, controller=controller,
-                  position_sensor=position_sensor, heading_sensor=heading_sensor)
+                  position_sensor=position_sensor, heading_sensor=heading_sensor,
+                  effectiveness_estimator=effectiveness_estimator)
     loggers = {}
     if keep_logs:
         period = first.log_period if log_period is None else log_period
