@@ -689,7 +689,6 @@ def refilter(model, history, start, measurements, process_noise_density, noise_c
     return x, P
 
 
-
 def refilter_rows(model, history, starts, log, log_sizes, process_noise_density,
                   noise_covariances):
     """:func:`refilter` for a stack of vehicles whose histories share their times, each from its
@@ -758,6 +757,7 @@ def refilter_rows(model, history, starts, log, log_sizes, process_noise_density,
         history[rows, k + 1, _X] = xs
         history[rows, k + 1, _P] = Ps.reshape(len(rows), -1)
     return x, P
+
 
 class ExtendedKalmanFilter(LeafSystem):
     """Extended Kalman filter on the nominal ODIN model, for the observer slot (issue 12, item 4).
