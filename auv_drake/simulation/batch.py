@@ -201,13 +201,33 @@ def _same(a, b) -> bool:
     return repr(a) == repr(b)
 
 
-def _shares_structure(scenario: Scenario, first: Scenario) -> bool:
-    """Whether ``batch_key(scenario) == batch_key(first)``, compared field by field (cheaper)."""
-    return all(_same(getattr(scenario, field.name), getattr(first, field.name))
-               for field in dataclasses.fields(scenario)
-               if field.name not in PER_VEHICLE_FIELDS) and (
-        scenario.current.gauss_markov.sampling_period
-        == first.current.gauss_markov.sampling_period)
+def _difference(a, b, name: str) -> Optional[str]:
+    """The dotted name of the first field in which config values ``a`` and ``b`` differ (``name``
+    itself for unequal non-dataclass values), or None if they are equal."""
+    if dataclasses.is_dataclass(a) and type(a) is type(b):
+        for field in dataclasses.fields(a):
+            found = _difference(getattr(a, field.name), getattr(b, field.name),
+                                f"{name}.{field.name}")
+            if found is not None:
+                return found
+        return None
+    return None if _same(a, b) else name
+
+
+def _structure_difference(scenario: Scenario, first: Scenario) -> Optional[str]:
+    """The first shared field (dotted) in which ``scenario`` differs from ``first``, None when
+    ``batch_key(scenario) == batch_key(first)`` (compared field by field: cheaper)."""
+    for field in dataclasses.fields(scenario):
+        if field.name in PER_VEHICLE_FIELDS:
+            continue
+        found = _difference(getattr(scenario, field.name), getattr(first, field.name),
+                            field.name)
+        if found is not None:
+            return found
+    if (scenario.current.gauss_markov.sampling_period
+            != first.current.gauss_markov.sampling_period):
+        return "current.gauss_markov.sampling_period"
+    return None
 
 
 def _validate_per_vehicle(scenario: Scenario, first: Scenario) -> None:
@@ -248,10 +268,11 @@ def check_batch(scenarios: List[Scenario]) -> None:
         reason = batch_refusal(scenario)
         if reason is not None:
             raise ValueError(f"{label} cannot be batched: {reason}")
-        if index and not _shares_structure(scenario, first):
+        difference = _structure_difference(scenario, first) if index else None
+        if difference is not None:
             raise ValueError(f"{label} has a structure (batch_key) different from scenario 0's "
-                             f"({first.name}); only the seed, faults, current, path and "
-                             f"initial pose may differ within a batch")
+                             f"({first.name}): its {difference} differs; only the seed, faults, "
+                             f"current, path and initial pose may differ within a batch")
         try:
             scenario.validate() if index == 0 else _validate_per_vehicle(scenario, first)
         except ValueError as error:
@@ -475,6 +496,9 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
                 loggers[name] = LogVectorOutput(port(block, output), builder, period)
         if feedforward_port is not None:
             loggers["feedforward_force"] = LogVectorOutput(feedforward_port, builder, period)
+        if ekf_losses:  # the EKF's loss states, under the single run's log name
+            loggers[estimates[-1]] = LogVectorOutput(port(observer, "effectiveness_estimate"),
+                                                     builder, period)
     diagram = builder.Build()
     diagram.set_name(f"batch_of_{N}")
     return BatchLoop(diagram=diagram, scenarios=list(scenarios), monitor=monitor, loggers=loggers,
