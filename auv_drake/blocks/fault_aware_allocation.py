@@ -31,7 +31,7 @@ from pydrake.solvers import ClarabelSolver, MathematicalProgram
 from pydrake.systems.framework import LeafSystem
 
 from auv_drake.blocks.allocation import ThrusterAllocationConfig
-from auv_drake.model.box_qp import BoxQpError, solve_box_qp, solve_box_qp_enumerated
+from auv_drake.model.box_qp import BoxQpError, solve_box_qp, solve_box_qp_batch
 from auv_drake.model.rows import matvec_rows, transpose_rows
 from auv_drake.model.validation import check_choice, check_number, check_vector
 from auv_drake.model.vehicle import VehicleConfig, matvec
@@ -182,7 +182,7 @@ class BoxConstrainedAllocationProblem:
         """(u (N, 4), A (N, 3, 4)) for N vehicles' forces (N, 3) and losses (N, 4), each row
         :meth:`solve`'s. The minimum-norm path is vectorised (one stacked SVD per pattern of
         live thrusters); the rows it does not serve (a saturated or rank-deficient allocation)
-        are solved together by ``solve_box_qp_enumerated`` (active_set), and only the rows it
+        are solved together by ``solve_box_qp_batch`` (active_set), and only the rows it
         does not serve either, or every row with ``solver: clarabel``, one by one by
         :meth:`solve` (a per-vehicle loop over those rows only). A row with a non-finite force or
         loss gets NaN thrust (the batch's monitor then stops that vehicle) instead of raising
@@ -197,17 +197,16 @@ class BoxConstrainedAllocationProblem:
         served = ~finite
         if not use_qp_only:
             alive = e > 0.0
-            patterns, group = np.unique(alive, axis=0, return_inverse=True)
-            for index, pattern in enumerate(patterns):
-                rows = np.flatnonzero((group.ravel() == index) & finite)
-                if rows.size:
-                    u_rows, fits = self.minimum_norm(A[rows], tau[rows], pattern, upper[rows])
-                    u[rows[fits]] = u_rows[fits]
-                    served[rows[fits]] = True
+            code = alive @ (1 << np.arange(alive.shape[-1]))  # the live thrusters as bits
+            for value in np.unique(code[finite]):
+                rows = np.flatnonzero((code == value) & finite)
+                u_rows, fits = self.minimum_norm(A[rows], tau[rows], alive[rows[0]], upper[rows])
+                u[rows[fits]] = u_rows[fits]
+                served[rows[fits]] = True
         rows = np.flatnonzero(~served)
         if rows.size and self._solver_name == "active_set":
             Q, b = self.qp_coefficients(A[rows], tau[rows])
-            u_rows, found = solve_box_qp_enumerated(Q, b, -upper[rows], upper[rows])
+            u_rows, found = solve_box_qp_batch(Q, b, -upper[rows], upper[rows])
             u[rows[found]] = u_rows[found]
             rows = rows[~found]
         for row in rows:  # Clarabel, or what the enumeration does not serve (it raises there)

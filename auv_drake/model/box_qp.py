@@ -104,6 +104,101 @@ def solve_box_qp(Q, b, lower, upper, max_iterations: int = MAX_ITERATIONS) -> np
                      f"iterations")
 
 
+def _working_sets(n):
+    """The 3^n working sets in the enumeration's order (fewest held first; then the held
+    variables' combinations, then their bounds, lower before upper, as itertools yields them):
+    (held (S, n) bool, at_upper (S, n) bool, free_index (S,) int: the set's free variables as a
+    bit pattern, bit i for variable i free)."""
+    if n not in _WORKING_SETS:
+        held_sets, upper_sets = [], []
+        for held_count in range(n + 1):
+            for held_set in itertools.combinations(range(n), held_count):
+                held = np.zeros(n, dtype=bool)
+                held[list(held_set)] = True
+                for at_upper in itertools.product((False, True), repeat=held_count):
+                    upper = np.zeros(n, dtype=bool)
+                    upper[list(held_set)] = at_upper
+                    held_sets.append(held)
+                    upper_sets.append(upper)
+        held, at_upper = np.array(held_sets), np.array(upper_sets)
+        free_index = (~held) @ (1 << np.arange(n))
+        _WORKING_SETS[n] = held, at_upper, free_index
+    return _WORKING_SETS[n]
+
+
+_WORKING_SETS = {}
+
+
+def _try_working_set(Q, b, lower, upper, pinned, tolerance, held, at_upper):
+    """(x (M, n), accept (M,)): each row's solution with the variables ``held`` ((n,) bool,
+    shared) at their upper bound where ``at_upper`` ((n,) bool, over the held ones), else the
+    lower one, and the free ones the reduced minimiser, and whether it meets the active set's
+    stopping conditions (free variables in the box, held ones' multipliers of the right sign
+    within ``tolerance`` (M,)). The reduced solve is :func:`solve_box_qp`'s last one."""
+    free = ~held
+    M, n = b.shape
+    x = np.zeros((M, n))
+    held_at_upper = np.zeros((M, n), dtype=bool)
+    held_at_upper[:, held] = at_upper[held]
+    x[:, held] = np.where(held_at_upper[:, held], upper[:, held], lower[:, held])
+    if free.any():
+        rhs = -(b[:, free] + (Q[:, free][:, :, held] @ x[:, held][..., None])[..., 0])
+        try:
+            x[:, free] = np.linalg.solve(Q[:, free][:, :, free], rhs[..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            return x, np.zeros(M, dtype=bool)
+    inside = np.all((x[:, free] >= lower[:, free]) & (x[:, free] <= upper[:, free]), axis=1)
+    gradient = (Q @ x[..., None])[..., 0] + b
+    wrong = np.where(held_at_upper, gradient, -gradient)
+    wrong = np.where(held & ~pinned, wrong, -np.inf)
+    kkt = np.all(wrong <= tolerance[:, None], axis=1)
+    # A pinned variable is always held (at its one value).
+    accept = inside & kkt & ~np.any(pinned & free, axis=1)
+    return np.clip(x, lower, upper), accept
+
+
+def _usable(Q, b, lower, upper):
+    """(M,) bool: the rows :func:`solve_box_qp` accepts (finite Q and b, lower <= upper, Q
+    symmetric positive definite); the others it refuses, naming the problem."""
+    with np.errstate(all="ignore"):
+        usable = np.all(np.isfinite(Q), axis=(1, 2)) & np.all(np.isfinite(b), axis=1)
+        usable &= ~np.any(np.isnan(lower) | np.isnan(upper) | (lower > upper), axis=1)
+        if usable.any():
+            usable &= np.all(np.abs(Q - np.swapaxes(Q, 1, 2)) <= 1e-12 * np.abs(Q), axis=(1, 2))
+        if usable.any():  # solve_box_qp's test (Cholesky), one stacked call while all pass
+            try:
+                np.linalg.cholesky(Q[usable])
+            except np.linalg.LinAlgError:
+                usable[usable] &= np.linalg.eigvalsh(Q[usable]).min(axis=1) > 0.0
+    return usable
+
+
+def _start_and_tolerance(Q, b, lower, upper):
+    """:func:`solve_box_qp`'s first point (the clipped unconstrained minimiser) and its
+    tolerance on a multiplier's sign, for each row ((M, n), (M,))."""
+    start = np.clip(np.linalg.solve(Q, -b[..., None])[..., 0], lower, upper)
+    tolerance = 1e-12 * (np.abs(Q).max(axis=(1, 2))
+                         * np.maximum(1.0, np.abs(start).max(axis=1)) + np.abs(b).max(axis=1))
+    return start, tolerance
+
+
+def _enumerate(Q, b, lower, upper, pinned, tolerance):
+    """(x (M, n), found (M,)): each row's first working set (``_working_sets``' order) meeting
+    the active set's stopping conditions, set by set over the rows not yet served."""
+    M, n = b.shape
+    x_found = np.full((M, n), np.nan)
+    found = np.zeros(M, dtype=bool)
+    for held, at_upper in zip(*_working_sets(n)[:2]):
+        rows = np.flatnonzero(~found)
+        if not rows.size:
+            break
+        x, accept = _try_working_set(Q[rows], b[rows], lower[rows], upper[rows], pinned[rows],
+                                     tolerance[rows], held, at_upper)
+        x_found[rows[accept]] = x[accept]
+        found[rows[accept]] = True
+    return x_found, found
+
+
 def solve_box_qp_enumerated(Q, b, lower, upper):
     """:func:`solve_box_qp` for M problems at once, (M, n, n) Q, (M, n) b, lower and upper, by
     enumerating the working sets (each variable free, or held at its lower or upper bound: 3^n
@@ -114,7 +209,7 @@ def solve_box_qp_enumerated(Q, b, lower, upper):
     working set and the same reduced solve (to rounding where several sets meet them, a
     degenerate case). Returns (x (M, n), found (M,)); a row no set serves (non-finite data, Q
     not positive definite) has found False and NaN x: give it to :func:`solve_box_qp`, which
-    names the problem."""
+    names the problem. :func:`solve_box_qp_batch` is the fast form (the same answers)."""
     Q = np.asarray(Q, dtype=float)
     b = np.asarray(b, dtype=float)
     lower = np.asarray(lower, dtype=float)
@@ -122,60 +217,117 @@ def solve_box_qp_enumerated(Q, b, lower, upper):
     M, n = b.shape
     x_found = np.full((M, n), np.nan)
     found = np.zeros(M, dtype=bool)
+    rows = np.flatnonzero(_usable(Q, b, lower, upper))
+    if not rows.size:
+        return x_found, found
+    Q, b, lower, upper = Q[rows], b[rows], lower[rows], upper[rows]
     with np.errstate(all="ignore"):
-        usable = np.all(np.isfinite(Q), axis=(1, 2)) & np.all(np.isfinite(b), axis=1)
-        usable &= ~np.any(np.isnan(lower) | np.isnan(upper) | (lower > upper), axis=1)
-        if not usable.any():
-            return x_found, found
-        # Symmetric positive definite, as solve_box_qp requires (else it names the problem).
-        symmetric = np.all(np.abs(Q - np.swapaxes(Q, 1, 2)) <= 1e-12 * np.abs(Q), axis=(1, 2))
-        usable &= symmetric
-        usable[usable] &= np.linalg.eigvalsh(Q[usable]).min(axis=1) > 0.0
-        Q = np.where(usable[:, None, None], Q, np.eye(n))  # the others are not solved
-        b = np.where(usable[:, None], b, 0.0)
-        pinned = lower >= upper
-        # solve_box_qp's tolerance on a multiplier's sign, from its first clipped point.
         try:
-            start = np.clip(np.linalg.solve(Q, -b[..., None])[..., 0], lower, upper)
+            _, tolerance = _start_and_tolerance(Q, b, lower, upper)
         except np.linalg.LinAlgError:
             return x_found, found
-        tolerance = 1e-12 * (np.abs(Q).max(axis=(1, 2))
-                             * np.maximum(1.0, np.abs(start).max(axis=1)) + np.abs(b).max(axis=1))
-        for held_count in range(n + 1):
-            for held_set in itertools.combinations(range(n), held_count):
-                if found[usable].all():
-                    return x_found, found
-                held = np.zeros(n, dtype=bool)
-                held[list(held_set)] = True
-                free = ~held
-                # A pinned variable is always held (at its one value, "upper").
-                rows = usable & ~found & ~np.any(pinned & free, axis=1)
-                for at_upper in itertools.product((False, True), repeat=held_count):
-                    candidates = np.flatnonzero(rows & ~found)
-                    if not candidates.size:
-                        break
-                    at_upper = np.array(at_upper, dtype=bool)
-                    low, high = lower[candidates], upper[candidates]
-                    x = np.zeros((candidates.size, n))
-                    held_at_upper = np.zeros((candidates.size, n), dtype=bool)
-                    held_at_upper[:, held] = at_upper
-                    x[:, held] = np.where(held_at_upper[:, held], high[:, held], low[:, held])
-                    q = Q[candidates]
-                    if free.any():
-                        rhs = -(b[candidates][:, free] + (q[:, free][:, :, held]
-                                                          @ x[:, held][..., None])[..., 0])
-                        try:
-                            x[:, free] = np.linalg.solve(q[:, free][:, :, free],
-                                                         rhs[..., None])[..., 0]
-                        except np.linalg.LinAlgError:
-                            continue
-                    inside = np.all((x[:, free] >= low[:, free]) & (x[:, free] <= high[:, free]),
-                                    axis=1)
-                    gradient = (q @ x[..., None])[..., 0] + b[candidates]
-                    wrong = np.where(held_at_upper, gradient, -gradient)
-                    wrong = np.where(held & ~pinned[candidates], wrong, -np.inf)
-                    kkt = np.all(wrong <= tolerance[candidates][:, None], axis=1)
-                    accept = inside & kkt
-                    x_found[candidates[accept]] = np.clip(x[accept], low[accept], high[accept])
-                    found[candidates[accept]] = True
+        x_found[rows], found[rows] = _enumerate(Q, b, lower, upper, lower >= upper, tolerance)
+    return x_found, found
+
+
+#: Iterations of :func:`solve_box_qp_batch`'s stacked active set before it enumerates the rows
+#: left (the allocation's rows nearly all stop at the first).
+BATCH_ITERATIONS = 8
+
+
+def solve_box_qp_batch(Q, b, lower, upper, max_iterations: int = BATCH_ITERATIONS):
+    """:func:`solve_box_qp` for M problems at once ((M, n, n) Q, (M, n) b, lower and upper),
+    with its answers (to rounding) and a few stacked numpy calls per iteration for all rows:
+
+    1. :func:`solve_box_qp`'s iteration, all rows together (each row's reduced solve as one
+       n x n system with its held rows and columns replaced by the identity's, one stacked
+       solve per iteration; the same choices: first blocking bound, most wrong multiplier,
+       first index on ties), for at most ``max_iterations`` iterations;
+    2. each stopped row's working set re-solved and checked as the active set ends (the reduced
+       solve of :func:`solve_box_qp`'s last iteration, its stopping conditions; one stacked
+       solve per distinct working set);
+    3. the rows not served by 2 (not stopped in time, or a check failing at rounding) by
+       :func:`solve_box_qp_enumerated`'s enumeration.
+
+    Returns (x (M, n), found (M,)) as :func:`solve_box_qp_enumerated`: a row with unusable data
+    has found False and NaN x (give it to :func:`solve_box_qp`, which names the problem)."""
+    Q = np.asarray(Q, dtype=float)
+    b = np.asarray(b, dtype=float)
+    lower = np.asarray(lower, dtype=float)
+    upper = np.asarray(upper, dtype=float)
+    M, n = b.shape
+    x_found = np.full((M, n), np.nan)
+    found = np.zeros(M, dtype=bool)
+    rows = np.flatnonzero(_usable(Q, b, lower, upper))
+    if not rows.size:
+        return x_found, found
+    Q, b, lower, upper = Q[rows], b[rows], lower[rows], upper[rows]
+    with np.errstate(all="ignore"):
+        try:
+            x, tolerance = _start_and_tolerance(Q, b, lower, upper)
+        except np.linalg.LinAlgError:
+            return x_found, found
+        pinned = lower >= upper
+        held = pinned | (x <= lower) | (x >= upper)
+        stopped = np.zeros(rows.size, dtype=bool)
+        going = np.arange(rows.size)
+        identity = np.eye(n)
+        for _ in range(max_iterations):
+            if not going.size:
+                break
+            q, h, x_g = Q[going], held[going], x[going]
+            low, high, f = lower[going], upper[going], ~h
+            # The minimiser over the free variables, the held ones fixed.
+            system = np.where(f[:, :, None] & f[:, None, :], q, identity)
+            rhs = np.where(f, -(b[going] + (q @ np.where(h, x_g, 0.0)[..., None])[..., 0]), x_g)
+            try:
+                target = np.linalg.solve(system, rhs[..., None])[..., 0]
+            except np.linalg.LinAlgError:
+                break
+            target = np.where(h, x_g, target)
+            # The largest step in [0, 1] staying in the box, the first bound stopping it.
+            step = target - x_g
+            room = np.where(f & (step > 0.0) & (target > high), (high - x_g) / step,
+                            np.where(f & (step < 0.0) & (target < low), (low - x_g) / step,
+                                     np.inf))
+            blocking = np.argmin(room, axis=1)
+            fraction = room[np.arange(going.size), blocking]
+            blocked = fraction < 1.0
+            moved = x_g + np.where(blocked, fraction, 1.0)[:, None] * (target - x_g)
+            moved = np.where(blocked[:, None], moved, target)
+            b_rows = np.flatnonzero(blocked)
+            at = blocking[b_rows]
+            moved[b_rows, at] = np.where(target[b_rows, at] > moved[b_rows, at],
+                                         high[b_rows, at], low[b_rows, at])
+            h = h.copy()
+            h[b_rows, at] = True
+            # Unblocked: release the held variable whose multiplier is most wrong, or stop.
+            gradient = (q @ moved[..., None])[..., 0] + b[going]
+            wrong = np.where(moved >= high, gradient, -gradient)
+            wrong = np.where(h & ~pinned[going], wrong, -np.inf)
+            release = np.argmax(wrong, axis=1)
+            releasing = ~blocked & (wrong[np.arange(going.size), release] > tolerance[going])
+            r_rows = np.flatnonzero(releasing)
+            h[r_rows, release[r_rows]] = False
+            x[going], held[going] = moved, h
+            done = ~blocked & ~releasing
+            stopped[going[done]] = True
+            going = going[~done]
+        # The stopped rows' working sets, re-solved as the active set's last iteration.
+        served = np.zeros(rows.size, dtype=bool)
+        code = held @ (3 ** np.arange(n)) + (held & (x >= upper)) @ (3 ** np.arange(n))
+        for value in np.unique(code[stopped]):
+            group = np.flatnonzero(stopped & (code == value))
+            h, at_upper = held[group[0]], held[group[0]] & (x[group[0]] >= upper[group[0]])
+            x_group, accept = _try_working_set(Q[group], b[group], lower[group], upper[group],
+                                               pinned[group], tolerance[group], h, at_upper)
+            x_found[rows[group[accept]]] = x_group[accept]
+            served[group[accept]] = True
+        left = np.flatnonzero(~served)
+        if left.size:
+            x_left, found_left = _enumerate(Q[left], b[left], lower[left], upper[left],
+                                            pinned[left], tolerance[left])
+            x_found[rows[left]] = x_left
+            served[left] = found_left
+        found[rows] = served
     return x_found, found
