@@ -209,7 +209,7 @@ class BoxConstrainedAllocationProblem:
             u_rows, found = solve_box_qp_batch(Q, b, -upper[rows], upper[rows])
             u[rows[found]] = u_rows[found]
             rows = rows[~found]
-        for row in rows:  # Clarabel, or what the enumeration does not serve (it raises there)
+        for row in rows:  # Clarabel, or what solve_box_qp_batch does not serve (it raises there)
             u[row] = self.solve(tau[row], k_hat[row], use_qp_only=True)[0]
         return u, A
 

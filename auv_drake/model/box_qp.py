@@ -15,6 +15,10 @@ fixed; if that point leaves the box, step to the first bound hit and hold that v
 every held variable's multiplier has the right sign (at an upper bound the gradient is <= 0, at a
 lower bound >= 0), stop; otherwise release the held variable whose multiplier is most wrong.
 Each step strictly decreases the cost or adds a bound, so no working set repeats.
+
+For a batch of M problems (the batch allocation's saturated vehicles), :func:`solve_box_qp_batch`
+runs the same iteration on all rows at once and :func:`solve_box_qp_enumerated` tries every
+working set; both end at :func:`solve_box_qp`'s stopping conditions, so its answers to rounding.
 """
 
 import itertools
@@ -107,8 +111,7 @@ def solve_box_qp(Q, b, lower, upper, max_iterations: int = MAX_ITERATIONS) -> np
 def _working_sets(n):
     """The 3^n working sets in the enumeration's order (fewest held first; then the held
     variables' combinations, then their bounds, lower before upper, as itertools yields them):
-    (held (S, n) bool, at_upper (S, n) bool, free_index (S,) int: the set's free variables as a
-    bit pattern, bit i for variable i free)."""
+    (held (S, n) bool, at_upper (S, n) bool)."""
     if n not in _WORKING_SETS:
         held_sets, upper_sets = [], []
         for held_count in range(n + 1):
@@ -120,9 +123,7 @@ def _working_sets(n):
                     upper[list(held_set)] = at_upper
                     held_sets.append(held)
                     upper_sets.append(upper)
-        held, at_upper = np.array(held_sets), np.array(upper_sets)
-        free_index = (~held) @ (1 << np.arange(n))
-        _WORKING_SETS[n] = held, at_upper, free_index
+        _WORKING_SETS[n] = np.array(held_sets), np.array(upper_sets)
     return _WORKING_SETS[n]
 
 
@@ -188,7 +189,7 @@ def _enumerate(Q, b, lower, upper, pinned, tolerance):
     M, n = b.shape
     x_found = np.full((M, n), np.nan)
     found = np.zeros(M, dtype=bool)
-    for held, at_upper in zip(*_working_sets(n)[:2]):
+    for held, at_upper in zip(*_working_sets(n)):
         rows = np.flatnonzero(~found)
         if not rows.size:
             break
@@ -249,8 +250,9 @@ def solve_box_qp_batch(Q, b, lower, upper, max_iterations: int = BATCH_ITERATION
     3. the rows not served by 2 (not stopped in time, or a check failing at rounding) by
        :func:`solve_box_qp_enumerated`'s enumeration.
 
-    Returns (x (M, n), found (M,)) as :func:`solve_box_qp_enumerated`: a row with unusable data
-    has found False and NaN x (give it to :func:`solve_box_qp`, which names the problem)."""
+    Python loops run over iterations and distinct working sets only, never over rows. Returns
+    (x (M, n), found (M,)) as :func:`solve_box_qp_enumerated`: a row with unusable data has
+    found False and NaN x (give it to :func:`solve_box_qp`, which names the problem)."""
     Q = np.asarray(Q, dtype=float)
     b = np.asarray(b, dtype=float)
     lower = np.asarray(lower, dtype=float)
