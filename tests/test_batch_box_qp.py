@@ -1,6 +1,6 @@
-"""The batch's fast box-constrained QP (``box_qp.solve_box_qp_batch``: the active set stacked over
-the rows, each stopped row's working set re-solved and checked, the enumeration for the rest)
-gives :func:`solve_box_qp`'s answer row by row, and the batch allocation built on it the single
+"""The batch's fast box-constrained QP (``box_qp.solve_box_qp_batch``: the active set's iteration
+on all rows at once, the enumeration for the rows not stopped within its cap) gives
+:func:`solve_box_qp`'s answer row by row, and the batch allocation built on it the single
 allocation's."""
 
 import numpy as np
@@ -50,10 +50,10 @@ def test_batch_box_qp_equals_the_active_set(max_iterations):
     counts = [iterations(Q[i], b[i], lower[i], upper[i]) for i in range(len(b))]
     assert max(counts) >= 3 and sum(k > 1 for k in counts) > 20  # the iteration is exercised
     x, found = solve_box_qp_batch(Q, b, lower, upper, max_iterations=max_iterations)
-    assert_rows_are_the_active_sets(x, found, Q, b, lower, upper, rtol=1e-10)
+    assert_rows_are_the_active_sets(x, found, Q, b, lower, upper)
     x_enumerated, found_enumerated = solve_box_qp_enumerated(Q, b, lower, upper)
     assert found_enumerated.all()
-    np.testing.assert_allclose(x, x_enumerated, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(x, x_enumerated, rtol=1e-12, atol=1e-12)
 
 
 def test_batch_box_qp_degenerate_and_tied_rows():
@@ -99,8 +99,7 @@ def test_batch_box_qp_leaves_unusable_rows_to_the_active_set():
         with pytest.raises(BoxQpError):
             solve_box_qp(Q[i], b[i], lower[i], upper[i])
     assert_rows_are_the_active_sets(x[[0, 5, 6, 7]], found[[0, 5, 6, 7]], Q[[0, 5, 6, 7]],
-                                    b[[0, 5, 6, 7]], lower[[0, 5, 6, 7]], upper[[0, 5, 6, 7]],
-                                    rtol=1e-10)
+                                    b[[0, 5, 6, 7]], lower[[0, 5, 6, 7]], upper[[0, 5, 6, 7]])
     x_none, found_none = solve_box_qp_batch(Q[1:3], b[1:3], lower[1:3], upper[1:3])
     assert not found_none.any() and np.all(np.isnan(x_none))
 

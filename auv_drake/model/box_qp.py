@@ -237,22 +237,17 @@ BATCH_ITERATIONS = 8
 
 
 def solve_box_qp_batch(Q, b, lower, upper, max_iterations: int = BATCH_ITERATIONS):
-    """:func:`solve_box_qp` for M problems at once ((M, n, n) Q, (M, n) b, lower and upper),
-    with its answers (to rounding) and a few stacked numpy calls per iteration for all rows:
+    """:func:`solve_box_qp` for M problems at once ((M, n, n) Q, (M, n) b, lower and upper):
+    its iteration run on all rows together, each iteration's reduced solve one stacked
+    ``np.linalg.solve`` per group of rows holding the same variables (at most 2^n groups, the
+    same reduced system as :func:`solve_box_qp`'s), then its step (first blocking bound) or its
+    stopping test (the most wrong multiplier beyond its tolerance, first index on ties) for all
+    rows at once. A row not stopped after ``max_iterations`` iterations goes to
+    :func:`solve_box_qp_enumerated`'s enumeration. Python loops run over iterations and groups
+    of working sets only, never over rows.
 
-    1. :func:`solve_box_qp`'s iteration, all rows together (each row's reduced solve as one
-       n x n system with its held rows and columns replaced by the identity's, one stacked
-       solve per iteration; the same choices: first blocking bound, most wrong multiplier,
-       first index on ties), for at most ``max_iterations`` iterations;
-    2. each stopped row's working set re-solved and checked as the active set ends (the reduced
-       solve of :func:`solve_box_qp`'s last iteration, its stopping conditions; one stacked
-       solve per distinct working set);
-    3. the rows not served by 2 (not stopped in time, or a check failing at rounding) by
-       :func:`solve_box_qp_enumerated`'s enumeration.
-
-    Python loops run over iterations and distinct working sets only, never over rows. Returns
-    (x (M, n), found (M,)) as :func:`solve_box_qp_enumerated`: a row with unusable data has
-    found False and NaN x (give it to :func:`solve_box_qp`, which names the problem)."""
+    Returns (x (M, n), found (M,)) as :func:`solve_box_qp_enumerated`: a row with unusable data
+    has found False and NaN x (give it to :func:`solve_box_qp`, which names the problem)."""
     Q = np.asarray(Q, dtype=float)
     b = np.asarray(b, dtype=float)
     lower = np.asarray(lower, dtype=float)
@@ -273,20 +268,28 @@ def solve_box_qp_batch(Q, b, lower, upper, max_iterations: int = BATCH_ITERATION
         held = pinned | (x <= lower) | (x >= upper)
         stopped = np.zeros(rows.size, dtype=bool)
         going = np.arange(rows.size)
-        identity = np.eye(n)
+        bits = 1 << np.arange(n)
         for _ in range(max_iterations):
             if not going.size:
                 break
-            q, h, x_g = Q[going], held[going], x[going]
+            q, b_g, h, x_g = Q[going], b[going], held[going], x[going]
             low, high, f = lower[going], upper[going], ~h
-            # The minimiser over the free variables, the held ones fixed.
-            system = np.where(f[:, :, None] & f[:, None, :], q, identity)
-            rhs = np.where(f, -(b[going] + (q @ np.where(h, x_g, 0.0)[..., None])[..., 0]), x_g)
+            # The minimiser over the free variables, the held ones fixed, per working set.
+            target = x_g.copy()
+            pattern = h @ bits
             try:
-                target = np.linalg.solve(system, rhs[..., None])[..., 0]
+                for value in np.unique(pattern):
+                    members = np.flatnonzero(pattern == value)
+                    free, fixed = f[members[0]], h[members[0]]
+                    if not free.any():
+                        continue
+                    q_m, x_m = q[members], x_g[members]
+                    rhs = -(b_g[members][:, free]
+                            + (q_m[:, free][:, :, fixed] @ x_m[:, fixed][..., None])[..., 0])
+                    target[np.ix_(members, np.flatnonzero(free))] = np.linalg.solve(
+                        q_m[:, free][:, :, free], rhs[..., None])[..., 0]
             except np.linalg.LinAlgError:
                 break
-            target = np.where(h, x_g, target)
             # The largest step in [0, 1] staying in the box, the first bound stopping it.
             step = target - x_g
             room = np.where(f & (step > 0.0) & (target > high), (high - x_g) / step,
@@ -295,8 +298,7 @@ def solve_box_qp_batch(Q, b, lower, upper, max_iterations: int = BATCH_ITERATION
             blocking = np.argmin(room, axis=1)
             fraction = room[np.arange(going.size), blocking]
             blocked = fraction < 1.0
-            moved = x_g + np.where(blocked, fraction, 1.0)[:, None] * (target - x_g)
-            moved = np.where(blocked[:, None], moved, target)
+            moved = np.where(blocked[:, None], x_g + fraction[:, None] * (target - x_g), target)
             b_rows = np.flatnonzero(blocked)
             at = blocking[b_rows]
             moved[b_rows, at] = np.where(target[b_rows, at] > moved[b_rows, at],
@@ -304,7 +306,7 @@ def solve_box_qp_batch(Q, b, lower, upper, max_iterations: int = BATCH_ITERATION
             h = h.copy()
             h[b_rows, at] = True
             # Unblocked: release the held variable whose multiplier is most wrong, or stop.
-            gradient = (q @ moved[..., None])[..., 0] + b[going]
+            gradient = (q @ moved[..., None])[..., 0] + b_g
             wrong = np.where(moved >= high, gradient, -gradient)
             wrong = np.where(h & ~pinned[going], wrong, -np.inf)
             release = np.argmax(wrong, axis=1)
@@ -315,21 +317,12 @@ def solve_box_qp_batch(Q, b, lower, upper, max_iterations: int = BATCH_ITERATION
             done = ~blocked & ~releasing
             stopped[going[done]] = True
             going = going[~done]
-        # The stopped rows' working sets, re-solved as the active set's last iteration.
-        served = np.zeros(rows.size, dtype=bool)
-        code = held @ (3 ** np.arange(n)) + (held & (x >= upper)) @ (3 ** np.arange(n))
-        for value in np.unique(code[stopped]):
-            group = np.flatnonzero(stopped & (code == value))
-            h, at_upper = held[group[0]], held[group[0]] & (x[group[0]] >= upper[group[0]])
-            x_group, accept = _try_working_set(Q[group], b[group], lower[group], upper[group],
-                                               pinned[group], tolerance[group], h, at_upper)
-            x_found[rows[group[accept]]] = x_group[accept]
-            served[group[accept]] = True
-        left = np.flatnonzero(~served)
+        x_found[rows[stopped]] = np.clip(x[stopped], lower[stopped], upper[stopped])
+        left = np.flatnonzero(~stopped)
         if left.size:
             x_left, found_left = _enumerate(Q[left], b[left], lower[left], upper[left],
                                             pinned[left], tolerance[left])
             x_found[rows[left]] = x_left
-            served[left] = found_left
-        found[rows] = served
+            stopped[left] = found_left
+        found[rows] = stopped
     return x_found, found

@@ -17,13 +17,13 @@ class BatchFaultAwareAllocation(LeafSystem):
     The error-free minimum-norm allocation A^+ tau (the answer whenever it fits the limits) is
     vectorised over the batch (one stacked SVD per pattern of live thrusters). The vehicles it
     does not serve (a saturated command, fewer than three live thrusters) are solved together by
-    ``box_qp.solve_box_qp_batch`` (the single run's active set stacked over them, each one's
-    final working set re-solved and checked as the active set ends, the 81-set enumeration for
-    any left: its answers to rounding, a few dozen numpy calls per new input); only a vehicle
-    neither serves (non-finite or indefinite data) goes one by one to the single block's active
-    set (``solve_box_qp``, a per-vehicle loop, which raises naming the problem). At N = 50
-    (10 s paper_estimated runs) the allocation is about 15 % of a batch's CPU time, half of it
-    the minimum-norm SVDs. A vehicle with a non-finite force gets NaN thrust (the monitor then
+    ``box_qp.solve_box_qp_batch`` (the single run's active-set iteration on all of them at
+    once, one stacked reduced solve per group sharing a working set, the 81-set enumeration for
+    any not stopped in 8 iterations: its answers to rounding, a few dozen numpy calls per new
+    input); only a vehicle neither serves (non-finite or indefinite data) goes one by one to the
+    single block's active set (``solve_box_qp``, a per-vehicle loop, which raises naming the
+    problem). At N = 50 (10 s paper_estimated runs) the allocation is about an eighth of a
+    batch's CPU time, half of it the minimum-norm SVDs. A vehicle with a non-finite force gets NaN thrust (the monitor then
     freezes it) rather than stopping the batch.
 
     Input ports (vehicles stacked):
