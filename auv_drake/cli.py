@@ -493,8 +493,8 @@ def _add_campaign_execution_arguments(parser):
                              "worker and no run finishing (default 300)")
     parser.add_argument("--batch-size", metavar="N|auto", default=None,
                         help="runs simulated together in one diagram on a worker (default "
-                             "auto: as large as keeps every worker busy, at most 200; 1: every "
-                             "run alone)")
+                             "auto: as large as keeps every worker busy, 8 to 200, smaller "
+                             "groups run alone; 1: every run alone)")
 
 
 def make_parser() -> argparse.ArgumentParser:

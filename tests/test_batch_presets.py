@@ -9,6 +9,7 @@ import os
 import numpy as np
 import pytest
 
+from auv_drake.campaigns import batching
 from auv_drake.campaigns.execution import run_campaign
 from auv_drake.campaigns.spec import expand_campaign
 from auv_drake.simulation.batch import batch_refusal, simulate_batch
@@ -28,6 +29,7 @@ def test_no_shipped_scenario_is_refused_by_the_batch_runner(path):
 @pytest.mark.slow
 def test_every_shipped_scenario_mixed_in_one_batched_campaign_matches_its_single_runs(
         tmp_path, monkeypatch):
+    monkeypatch.setattr(batching, "MIN_AUTOMATIC_BATCH_SIZE", 2)  # two seeds a preset batch
     # 2 s: past the slowest preset's first fixes (10 Hz, 0.1 s latency) and the EKF's start-up;
     # two seeds each, so every structure forms a batch of at least two vehicles.
     specs = expand_campaign(PRESETS, seeds=[0, 1], duration=2.0)

@@ -8,7 +8,7 @@ import os
 
 import pytest
 
-from auv_drake.campaigns import execution
+from auv_drake.campaigns import batching, execution
 from auv_drake.campaigns.batching import (
     MAX_AUTOMATIC_BATCH_SIZE,
     automatic_batch_sizes,
@@ -98,7 +98,34 @@ def fake_batch(monkeypatch, make_result):
     return batches
 
 
+@pytest.fixture(autouse=True)
+def batches_of_any_size(monkeypatch):
+    """These tests check the batching mechanics on campaigns of a few tiny runs, which the
+    automatic rule would run one at a time (``MIN_AUTOMATIC_BATCH_SIZE``): let it batch them.
+    ``test_small_groups_run_alone_by_default`` checks the minimum itself."""
+    monkeypatch.setattr(batching, "MIN_AUTOMATIC_BATCH_SIZE", 1)
+
+
 # -- the grouping rule -------------------------------------------------------------------------
+
+def test_small_groups_run_alone_by_default():
+    minimum = 8  # the module's MIN_AUTOMATIC_BATCH_SIZE
+    assert automatic_batch_sizes(100, 2, minimum=minimum) == [50, 50]
+    assert automatic_batch_sizes(16, 2, minimum=minimum) == [8, 8]
+    assert automatic_batch_sizes(15, 2, minimum=minimum) == [8, 7]  # the largest decides
+    assert automatic_batch_sizes(14, 2, minimum=minimum) == [1] * 14
+    assert automatic_batch_sizes(7, 1, minimum=minimum) == [1] * 7
+    assert automatic_batch_sizes(8, 1, minimum=minimum) == [8]
+    specs = expand_campaign(["paper-no-fault"], seeds=list(range(6)), duration=0.1)
+    batching.MIN_AUTOMATIC_BATCH_SIZE = minimum  # undone by the fixture's monkeypatch
+    plan = plan_batches(specs, slots=2)
+    assert plan.items == [[index] for index in range(6)]
+    assert plan.describe() == [
+        "campaign: 6 runs not batched, run one at a time (6 share their structure with too few "
+        "other runs to gain from a batch)"]
+    assert plan_batches(specs, slots=2, batch_size=3).describe() == [
+        "campaign: 6 runs in 2 batches of 3 (--batch-size 3)"]
+
 
 def test_automatic_sizes_are_the_fewest_equal_batches_that_keep_every_worker_busy():
     assert automatic_batch_sizes(100, 2) == [50, 50]

@@ -16,6 +16,12 @@ from auv_drake.model.validation import check_integer
 #: The largest batch the automatic rule forms: a batch's memory, and the work that a Ctrl-C or a
 #: lost worker throws away (a batch's rows come when the whole batch ends), grow with it.
 MAX_AUTOMATIC_BATCH_SIZE = 200
+#: The smallest batch the automatic rule forms: below it the runs run one at a time, which is
+#: faster. A batch's fixed cost per step is several times a traced single run's, so a small batch
+#: loses: one batch of N against N single runs in one process, 4 s runs (session 8, loaded
+#: machine), paper 0.64 at N = 4 and 1.15 at 8; acoustic_10hz 0.97 at 4 and 2.6 at 8;
+#: noisy_sensors 0.83 at 8 and 1.24 at 16 (its observer steps ten times as often).
+MIN_AUTOMATIC_BATCH_SIZE = 8
 #: The largest ``--batch-size`` accepted.
 MAX_BATCH_SIZE = 100_000
 
@@ -37,22 +43,27 @@ def parse_batch_size(value, name: str = "--batch-size") -> Optional[int]:
     return check_integer(name, value, 1, MAX_BATCH_SIZE)
 
 
-def automatic_batch_sizes(count: int, slots: int,
-                          cap: int = MAX_AUTOMATIC_BATCH_SIZE) -> List[int]:
+def automatic_batch_sizes(count: int, slots: int, cap: int = MAX_AUTOMATIC_BATCH_SIZE,
+                          minimum: Optional[int] = None) -> List[int]:
     """The automatic rule: how ``count`` runs that can share a batch are split for ``slots``
     workers (local worker processes, or the Dask cluster's threads).
 
     The fewest batches that is a multiple of ``slots`` with none larger than ``cap``, never more
     batches than runs, sizes as equal as can be (they differ by at most 1, larger first). Every
     worker then gets the same share (both cores stay busy to the end), and each batch is as
-    large as that allows, because a batch's cost is mostly per call, not per vehicle. 100 runs
-    on 2 workers: [50, 50]; 3 runs: [2, 1]; 600 runs on 2 workers with cap 200: [150] * 4.
+    large as that allows, because a batch's cost is mostly per call, not per vehicle. When those
+    batches would be smaller than ``minimum`` (``MIN_AUTOMATIC_BATCH_SIZE`` by default), every run
+    runs alone (sizes of 1), which is faster. 100 runs on 2 workers: [50, 50]; 10 runs: [1] * 10;
+    600 runs on 2 workers with cap 200: [150] * 4.
     """
     if count <= 0:
         return []
     slots, cap = max(int(slots), 1), max(int(cap), 1)
+    minimum = MIN_AUTOMATIC_BATCH_SIZE if minimum is None else max(int(minimum), 1)
     batches = min(count, slots * math.ceil(count / (slots * cap)))
     size, larger = divmod(count, batches)
+    if size + (larger > 0) < minimum:
+        return [1] * count
     return [size + 1] * larger + [size] * (batches - larger)
 
 
@@ -114,7 +125,9 @@ class BatchPlan:
             why = [f"{count} refused by the batch runner: {reason}"
                    for reason, count in sorted(self.refused.items(), key=lambda kv: -kv[1])]
             if alone > refused:
-                why.append(f"{alone - refused} share their structure with no other run")
+                why.append(f"{alone - refused} share their structure with too few other runs "
+                           f"to gain from a batch" if self.batch_size is None else
+                           f"{alone - refused} share their structure with no other run")
             lines.append(f"campaign: {alone} runs not batched, run one at a time ("
                          + "; ".join(why) + ")")
         return lines
