@@ -422,3 +422,17 @@ def test_a_batch_parses_each_grid_points_text_once_and_gets_the_scenarios_a_full
         assert batch_key(scenario) == batch_key(expected)
         assert scenario.duration == expected.duration
     assert sorted({s.seed for s in scenarios}) == [0, 3, 7]
+
+
+def test_a_full_fault_flag_table_keeps_the_count_and_says_the_list_is_cut():
+    spec = expand_campaign(**TINY)[0].to_dict()
+    events = [{"thruster": 1, "time": 5.0}, {"thruster": 2, "time": 6.0}]
+    full = BatchRunResult(metrics={"fault_flags": events, "fault_flags_dropped": 3},
+                          diverged=False)
+    row = execution._batch_row(spec, full, 1.0)
+    assert row["fault_flag_count"] == 5 and json.loads(row["fault_flags"]) == events
+    assert row["status"] == "ok" and "first 2 rises only" in row["message"]
+    assert "3 later ones" in row["message"]
+    room = execution._batch_row(spec, BatchRunResult(metrics={"fault_flags": events},
+                                                     diverged=False), 1.0)
+    assert room["fault_flag_count"] == 2 and room["message"] == ""

@@ -117,6 +117,12 @@ def _batch_row(spec: dict, result, wall_time_s: float) -> dict:
                     else "(unknown)")
             message = (f"simulation diverged at t = {when} s: "
                        f"{result.divergence_reason or 'no reason given'}")
+    dropped = (result.metrics or {}).get("fault_flags_dropped")
+    if dropped:  # the batch monitor's event table was full: the row lists the first rises only
+        message = "; ".join(part for part in (message, (
+            f"fault_flags lists the first {len(result.metrics['fault_flags'])} rises only "
+            f"(the batch's table); {dropped} later ones are counted in fault_flag_count, not "
+            f"listed: rerun it with --batch-size 1 for the list")) if part)
     row = metrics_row(spec, status, message, result.metrics or {})
     row["run_wall_time_s"] = wall_time_s
     row["worker"] = f"{os.uname().nodename}:{os.getpid()}"

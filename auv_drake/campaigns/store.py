@@ -101,7 +101,9 @@ def metrics_row(spec: dict, status: str, message: str, metrics: dict) -> dict:
         row[name] = _finite_or_none(metrics.get(name))
     if "fault_flags" in metrics:  # Runs with the effectiveness estimator: every flag raised.
         flags = metrics["fault_flags"]
-        row["fault_flag_count"] = len(flags)
+        # A batch's monitor lists at most FAULT_FLAG_CAPACITY rises a vehicle and counts the
+        # rest (fault_flags_dropped): the count stays every rise, the list the first ones.
+        row["fault_flag_count"] = len(flags) + int(metrics.get("fault_flags_dropped", 0))
         row["fault_flags"] = json.dumps(flags)
     for name in ESTIMATOR_THRUSTER_METRICS:
         values = metrics.get(name)
