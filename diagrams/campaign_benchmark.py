@@ -73,11 +73,12 @@ def measure_campaign_throughput(seeds: int = 100, workers: int = 2,
                                 duration: Optional[float] = None,
                                 batch_sizes: Sequence[Optional[int]] = (None,),
                                 stream=sys.stdout, scenario: str = "paper") -> dict:
-    """Runs per minute of the ``seeds``-seed campaign of ``scenario`` (the paper's by default) on ``workers`` local workers through
-    ``auv-drake sweep``: at batch size 1 (``single_runs_per_minute``) and at each of
-    ``batch_sizes`` (None: the automatic size), the fastest of which gives
-    ``best_runs_per_minute`` and ``best_batch_size`` (the automatic size as a number).
-    ``duration``: override the scenario's (the paper's 60 s). Progress goes to ``stream`` (None: silent)."""
+    """Runs per minute of the ``seeds``-seed campaign of ``scenario`` (the paper's by default)
+    on ``workers`` local workers through ``auv-drake sweep``: at batch size 1
+    (``single_runs_per_minute``) and at each of ``batch_sizes`` (None: the automatic size), the
+    fastest of which gives ``best_runs_per_minute`` and ``best_batch_size`` (the automatic size
+    as a number). ``duration``: override the scenario's (the paper's 60 s). Progress goes to
+    ``stream`` (None: silent)."""
     def say(text):
         if stream is not None:
             print(text, file=stream, flush=True)

@@ -135,7 +135,8 @@ class BoxConstrainedAllocationProblem:
         if A.ndim == 2 and not full_rank:
             return u, full_rank
         with np.errstate(divide="ignore", invalid="ignore"):  # rank-deficient rows: unused
-            u[..., alive] = matvec_rows(transpose_rows(Vt), matvec_rows(transpose_rows(U), tau) / singular)
+            projected = matvec_rows(transpose_rows(U), tau) / singular
+            u[..., alive] = matvec_rows(transpose_rows(Vt), projected)
         return u, full_rank & np.all(np.abs(u) <= upper, axis=-1)
 
     def qp_coefficients(self, A, tau):

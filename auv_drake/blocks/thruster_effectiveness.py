@@ -533,7 +533,8 @@ class ThrusterEffectivenessEstimator(LeafSystem):
             step = pose - pose_previous
             step[..., 2] = (step[..., 2] + np.pi) % (2.0 * np.pi) - np.pi
             psi = _heading(pose_previous)
-            nu = matvec_rows(transpose_rows(np.asarray(rotation_matrix(psi + 0.5 * _entry(step, 2)))), step / T)
+            midpoint_rotation = np.asarray(rotation_matrix(psi + 0.5 * _entry(step, 2)))
+            nu = matvec_rows(transpose_rows(midpoint_rotation), step / T)
             u = 0.5 * (u_now + u_previous)
             first = samples == 1.0
         else:
@@ -580,9 +581,9 @@ class ThrusterEffectivenessEstimator(LeafSystem):
             starting = ~np.any(np.diagonal(covariance, axis1=-2, axis2=-1)[..., LOSSES],
                                axis=-1)
             if np.any(starting):
+                prior = config.initial_loss_std ** 2 * np.eye(4)
                 covariance[..., LOSSES, LOSSES] = np.where(
-                    trailing_axis(trailing_axis(starting)), config.initial_loss_std ** 2 * np.eye(4),
-                    covariance[..., LOSSES, LOSSES])
+                    trailing_axis(trailing_axis(starting)), prior, covariance[..., LOSSES, LOSSES])
             growing = ~dead
             scale = np.where(growing, 1.0 / np.sqrt(config.forgetting_factor), 1.0)
             covariance[..., LOSSES, :] *= scale[..., :, None]
@@ -621,7 +622,8 @@ class ThrusterEffectivenessEstimator(LeafSystem):
             weighed = self._weigh_hypotheses(state, x, covariance, H, innovation, S, dead)
             x_weighed, covariance_weighed, still_gated, sums = weighed
             x = np.where(trailing_axis(gated), x_weighed, x)
-            covariance = np.where(trailing_axis(trailing_axis(gated)), covariance_weighed, covariance)
+            covariance = np.where(trailing_axis(trailing_axis(gated)), covariance_weighed,
+                                  covariance)
             for key, value in sums.items():  # the hypotheses' sums, 0 where not gated
                 state[..., s[key]] = np.where(trailing_axis(gated),
                                               np.reshape(value, np.shape(gated) + (-1,)), 0.0)
@@ -634,13 +636,15 @@ class ThrusterEffectivenessEstimator(LeafSystem):
             x_filtered, covariance_filtered, _, _ = kalman_update(
                 x, covariance, H, measurement, self._R, self._lower, self._upper)
             x = np.where(trailing_axis(filtered), x_filtered, x)
-            covariance = np.where(trailing_axis(trailing_axis(filtered)), covariance_filtered, covariance)
+            covariance = np.where(trailing_axis(trailing_axis(filtered)), covariance_filtered,
+                                  covariance)
         current = x[..., CURRENT_MEAN] + x[..., CURRENT_FLUCTUATION]
         speed = np.hypot(current[..., 0], current[..., 1])
         too_fast = speed > config.max_current_speed
         if np.any(too_fast):
             factor = config.max_current_speed / np.where(too_fast, speed, 1.0)
-            x[..., 4:] = np.where(trailing_axis(too_fast), x[..., 4:] * trailing_axis(factor), x[..., 4:])
+            x[..., 4:] = np.where(trailing_axis(too_fast), x[..., 4:] * trailing_axis(factor),
+                                  x[..., 4:])
         state[..., s["nu_previous"]] = nu
         if detecting:
             self._update_flags(state, t, x[..., LOSSES])

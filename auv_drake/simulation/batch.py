@@ -4,8 +4,9 @@ A campaign is bound by the cost of each block evaluation (a Python or pybind11 c
 arithmetic on a vehicle's few dozen floats. ``simulate_batch`` builds ONE closed loop whose blocks
 (``auv_drake.blocks.batch``) each evaluate all N vehicles in one call, with the N vehicles'
 vectors stacked on every port and state, and the single run's error-controlled integrator
-settings. Per vehicle: seed (initial weights, current noise), current, fault schedule, path and
-initial pose; the rest of the scenario is shared (``batch_key``).
+settings. Per vehicle: seed (initial weights, current noise, sensor noise, dropouts and outliers),
+current (and its turn), fault schedule, path and initial pose; the rest of the scenario is shared
+(``batch_key``).
 
 Wiring (the paper's closed loop, ``auv_drake.simulation.diagram``, N-wide)::
 

@@ -23,8 +23,8 @@ class BatchFaultAwareAllocation(LeafSystem):
     input); only a vehicle neither serves (non-finite or indefinite data) goes one by one to the
     single block's active set (``solve_box_qp``, a per-vehicle loop, which raises naming the
     problem). At N = 50 (10 s paper_estimated runs) the allocation is about an eighth of a
-    batch's CPU time, half of it the minimum-norm SVDs. A vehicle with a non-finite force gets NaN thrust (the monitor then
-    freezes it) rather than stopping the batch.
+    batch's CPU time, half of it the minimum-norm SVDs. A vehicle with a non-finite force gets
+    NaN thrust (the monitor then freezes it) rather than stopping the batch.
 
     Input ports (vehicles stacked):
       generalized_force (3 N): tau = [X (N), Y (N), N (N m)] per vehicle, body frame.
