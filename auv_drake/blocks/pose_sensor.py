@@ -21,9 +21,11 @@ any order, and changing a probability does not shift the noise of other samples.
 per block rather than per sample: building a generator costs far more than a draw.)
 
 One copy of the math. ``ChannelModel`` holds a channel's timing, draws (``draw_block``,
-``ChannelModel.sample_errors``) and buffer update (``ChannelModel.advance``), on arrays with a
-leading axis of vehicles: ``SampledPoseChannel`` calls it with one vehicle, the batch channels of
-``auv_drake.blocks.batch.pose_sensor`` with N.
+``ChannelModel.sample_errors``) and buffer update (``ChannelModel.advance``), for one vehicle
+(``SampledPoseChannel``: per-vehicle values are scalars, the buffer (capacity, 1 + m), so its
+update stays scalar work) or for N on arrays with a leading axis of vehicles (the batch channels
+of ``auv_drake.blocks.batch.pose_sensor``); small helpers (``_where``, ``_any``, ...) give both the
+same per-vehicle result.
 """
 
 # No `from __future__ import annotations`: yaml_load_typed needs real type hints on the configs.
@@ -178,9 +180,11 @@ def draw_block(generator: np.random.Generator, num_components: int):
 
 
 class ChannelState(NamedTuple):
-    """A channel's discrete state for N vehicles (N = 1 for ``SampledPoseChannel``):
-    measurement (N, m), time (N,), count (N,) floats; pending (N, capacity, 1 + m) rows
-    [k, value] oldest first (zero beyond num_pending); num_pending (N,) and next_sample (N,) int."""
+    """A channel's discrete state for N vehicles: measurement (N, m), time (N,), count (N,)
+    floats; pending (N, capacity, 1 + m) rows [k, value] oldest first (zero beyond num_pending);
+    num_pending (N,) and next_sample (N,) int. For one vehicle (``SampledPoseChannel``) the same
+    without the vehicle axis: measurement (m,), time and count floats, pending (capacity, 1 + m),
+    num_pending and next_sample ints."""
     measurement: np.ndarray
     time: np.ndarray
     count: np.ndarray
@@ -259,72 +263,65 @@ class ChannelModel:
         """Whether sample(s) k (taken at k T) are due for delivery at t."""
         return k * self.period + self.latency <= t + self.tolerance
 
+    def _num_due(self, pending, num_pending, t):
+        """The number of due samples at the head of each buffer: k T + L is non-decreasing in k
+        and the rows are oldest first, so the due ones lead (rows beyond num_pending are not
+        samples)."""
+        if isinstance(num_pending, np.ndarray):
+            return ((self._slots < num_pending[:, None])
+                    & self._due(pending[:, :, 0], t)).sum(axis=1)
+        num_due = 0  # one vehicle: a scalar loop (numpy's masked sum costs about 20 us here)
+        while num_due < num_pending and self._due(pending[num_due, 0], t):
+            num_due += 1
+        return num_due
+
     def advance(self, t: float, state: ChannelState, read_pose, draw,
                 running: Optional[np.ndarray] = None) -> ChannelState:
         """The state after the update at time ``t``: deliver the due pending samples, oldest
         first (the newest of them is the output), then take sample k if t is its sample time and
         it has not been taken yet (delivered at once if due, else buffered). ``read_pose()``
-        gives the (N, 3) pose, ``draw(k)`` the (dropped (N,), error (N, m)) of sample k; both are
-        called only when needed. ``running`` (N,) bool: the vehicles whose buffer overflow raises
-        (all by default; the others' results are to be discarded)."""
+        gives the pose ((3,) for one vehicle, (N, 3) for N), ``draw(k)`` the (dropped, error) of
+        sample k (bool and (m,), or (N,) and (N, m)); both are called only when needed.
+        ``running`` (N,) bool: the vehicles whose buffer overflow raises (all by default; the
+        others' results are to be discarded). A group that does not change is returned as the
+        same object (``state``'s own)."""
         pending, num_pending, next_sample = state.pending, state.num_pending, state.next_sample
-        count = state.count
-        N, capacity, width = pending.shape
-        delivered, rows = np.zeros(N, dtype=bool), None
-        if num_pending.any():
-            # k T + L is non-decreasing in k and the rows are oldest first: the due ones lead.
-            num_due = ((self._slots < num_pending[:, None])
-                       & self._due(pending[:, :, 0], t)).sum(axis=1)
-            if num_due.any():
+        measurement, time, count = state.measurement, state.time, state.count
+        capacity = pending.shape[-2]
+        if _any(num_pending):
+            num_due = self._num_due(pending, num_pending, t)
+            if _any(num_due):
                 delivered = num_due > 0
-                rows = pending[np.arange(N), np.maximum(num_due - 1, 0)]
-                pending = self._shifted(pending, num_due)
+                row = _last_due_row(pending, num_due)
+                measurement = _where(_column(delivered), row[..., 1:], measurement)
+                time = _where(delivered, row[..., 0] * self.period, time)
+                pending = _shifted(pending, num_due)
                 num_pending = num_pending - num_due
                 count = count + num_due
         k = int(round(t / self.period))
         if abs(t - k * self.period) <= self.tolerance:
             take = next_sample <= k
-            if take.any():
-                next_sample = np.where(take, k + 1, next_sample)
+            if _any(take):
+                next_sample = _where(take, k + 1, next_sample)
                 dropped, error = draw(k)
-                keep = take & ~dropped
-                if keep.any():
-                    row = np.empty((N, width))
-                    row[:, 0] = float(k)
-                    row[:, 1:] = read_pose()[:, self.component_list] + error
+                keep = _where(dropped, False, take)
+                if _any(keep):
+                    value = read_pose()[..., self.component_list] + error
                     if self._due(k, t):
-                        rows = row if rows is None else np.where(keep[:, None], row, rows)
-                        delivered = delivered | keep
+                        measurement = _where(_column(keep), value, measurement)
+                        time = _where(keep, k * self.period, time)
                         count = count + keep
                     else:
                         full = keep & (num_pending >= capacity)
                         if running is not None:
                             full = full & running
-                        if full.any():
+                        if _any(full):
                             raise RuntimeError(f"{self.channel}: pending-sample buffer overflow "
                                                f"at t = {t} (capacity {capacity})")
-                        pending = pending.copy()
-                        index = np.flatnonzero(keep)
-                        pending[index, np.minimum(num_pending[index], capacity - 1)] = row[index]
+                        pending = _appended(pending, num_pending, keep, k, value,
+                                            copy=pending is state.pending)
                         num_pending = num_pending + keep
-        if rows is None:
-            measurement, time = state.measurement, state.time
-        else:
-            measurement = np.where(delivered[:, None], rows[:, 1:], state.measurement)
-            time = np.where(delivered, rows[:, 0] * self.period, state.time)
-        return ChannelState(measurement=measurement, time=time, count=count, pending=pending,
-                            num_pending=num_pending, next_sample=next_sample)
-
-    @staticmethod
-    def _shifted(pending: np.ndarray, num_due: np.ndarray) -> np.ndarray:
-        """Each vehicle's buffer with its first num_due rows removed, zeros filling the end."""
-        N, capacity, width = pending.shape
-        if (num_due == num_due[0]).all():
-            return np.concatenate([pending[:, num_due[0]:],
-                                   np.zeros((N, num_due[0], width))], axis=1)
-        source = np.arange(capacity)[None, :] + num_due[:, None]
-        return np.where((source < capacity)[:, :, None], np.take_along_axis(
-            pending, np.minimum(source, capacity - 1)[:, :, None], axis=1), 0.0)
+        return ChannelState(measurement, time, count, pending, num_pending, next_sample)
 
     def initialize(self, t: float, state: ChannelState, read_pose, draw) -> ChannelState:
         """The initialization update: ``advance`` (sample 0), then, until the first delivery
@@ -332,11 +329,72 @@ class ChannelModel:
         known)."""
         state = self.advance(t, state, read_pose, draw)
         undelivered = state.count == 0.0
-        if not undelivered.any():
+        if not _any(undelivered):
             return state
-        exact = read_pose()[:, self.component_list]
-        return state._replace(measurement=np.where(undelivered[:, None], exact,
-                                                   state.measurement))
+        exact = read_pose()[..., self.component_list]
+        return state._replace(measurement=_where(_column(undelivered), exact, state.measurement))
+
+
+# -- one vehicle or N ------------------------------------------------------------------------
+# ChannelModel's per-vehicle values are scalars for one vehicle (Python bool, int, float: the
+# single channel's update stays scalar work) and arrays (N,) for N; these helpers give both the
+# same per-vehicle result.
+
+def _any(values) -> bool:
+    """Whether any vehicle's value is true (non-zero)."""
+    return bool(values.any()) if isinstance(values, np.ndarray) else bool(values)
+
+
+def _where(condition, if_true, if_false):
+    """Per vehicle ``if_true`` where ``condition`` holds, else ``if_false`` (np.where for N;
+    for one vehicle, one of the two objects itself)."""
+    if isinstance(condition, np.ndarray):
+        return np.where(condition, if_true, if_false)
+    return if_true if condition else if_false
+
+
+def _column(values):
+    """Per-vehicle values (N,) as a column (N, 1), to select rows of (N, m); a scalar as is."""
+    return values[:, None] if isinstance(values, np.ndarray) else values
+
+
+def _last_due_row(pending, num_due):
+    """Each vehicle's buffer row num_due - 1 (row 0 for a vehicle with none due, not to be used):
+    pending (capacity, w) and an int >= 1, or (N, capacity, w) and (N,)."""
+    if isinstance(num_due, np.ndarray):
+        return pending[np.arange(len(num_due)), np.maximum(num_due - 1, 0)]
+    return pending[num_due - 1]
+
+
+def _shifted(pending: np.ndarray, num_due) -> np.ndarray:
+    """Each vehicle's buffer with its first num_due rows removed, zeros filling the end."""
+    capacity, width = pending.shape[-2:]
+    if isinstance(num_due, np.ndarray) and not (num_due == num_due[0]).all():
+        source = np.arange(capacity)[None, :] + num_due[:, None]
+        return np.where((source < capacity)[:, :, None], np.take_along_axis(
+            pending, np.minimum(source, capacity - 1)[:, :, None], axis=1), 0.0)
+    shift = int(num_due[0]) if isinstance(num_due, np.ndarray) else int(num_due)
+    if shift == capacity:
+        return np.zeros(pending.shape)
+    return np.concatenate([pending[..., shift:, :],
+                           np.zeros(pending.shape[:-2] + (shift, width))], axis=-2)
+
+
+def _appended(pending: np.ndarray, num_pending, keep, k: int, value, copy: bool) -> np.ndarray:
+    """The buffers with the row [k, value] (value (m,) or (N, m)) appended after the num_pending
+    rows of the vehicles that ``keep`` (which have room): a copy if ``copy``, else ``pending``
+    itself, written."""
+    if copy:
+        pending = pending.copy()
+    if isinstance(keep, np.ndarray):
+        index = np.flatnonzero(keep)
+        slot = np.minimum(num_pending[index], pending.shape[1] - 1)
+        pending[index, slot, 0] = k
+        pending[index, slot, 1:] = value[index]
+    else:
+        pending[num_pending, 0] = k
+        pending[num_pending, 1:] = value
+    return pending
 
 
 class SampledPoseChannel(LeafSystem):
@@ -412,49 +470,58 @@ class SampledPoseChannel(LeafSystem):
         return self.count_output_port
 
     def _draw_block(self, block: int):
-        """The random numbers of samples block * SAMPLES_PER_DRAW ... (cached: the last block)."""
+        """(dropped, outlier, error) of samples block * SAMPLES_PER_DRAW ...: ``sample_errors``
+        of the block's ``draw_block`` (cached: the last block)."""
         if self._cached_block is None or self._cached_block[0] != block:
-            self._cached_block = (block,) + draw_block(
-                seeded_generator(self.seed, self.stream, block), self.model.num_components)
+            dropped, outlier, error = self.model.sample_errors(*draw_block(
+                seeded_generator(self.seed, self.stream, block), self.model.num_components))
+            self._cached_block = (block, dropped.tolist(), outlier.tolist(), error)
         return self._cached_block[1:]
+
+    def _draw(self, k: int):
+        """(dropped, error (m,)) of sample k (``draw`` of ``ChannelModel.advance``; the error is
+        the cached block's, not to be written)."""
+        if not self.model.is_random:
+            return False, self.model.bias
+        dropped, _, error = self._draw_block(k // SAMPLES_PER_DRAW)
+        i = k % SAMPLES_PER_DRAW
+        return dropped[i], error[i]
 
     def sample(self, k: int) -> ChannelSample:
         """The random part of sample k: a pure function of (seed, stream, k)."""
         if not self.model.is_random:
             return ChannelSample(dropped=False, outlier=False, error=self.model.bias.copy())
+        dropped, outlier, error = self._draw_block(k // SAMPLES_PER_DRAW)
         i = k % SAMPLES_PER_DRAW
-        dropped, outlier, error = self.model.sample_errors(
-            *(values[i] for values in self._draw_block(k // SAMPLES_PER_DRAW)))
-        return ChannelSample(dropped=bool(dropped), outlier=bool(outlier), error=error)
-
-    def _draw(self, k: int):
-        draw = self.sample(k)
-        return np.array([draw.dropped]), draw.error[None, :]
+        return ChannelSample(dropped=dropped[i], outlier=outlier[i], error=error[i].copy())
 
     def _state(self, context) -> ChannelState:
+        """The discrete state, one vehicle (read-only views of the arrays, scalars)."""
         values = context.get_discrete_state()
-        value = lambda index: values.get_vector(index).get_value()  # noqa: E731
-        num_pending, next_sample = value(self._bookkeeping_index)
+        num_pending, next_sample = values.value(self._bookkeeping_index).tolist()
         return ChannelState(
-            measurement=value(self._measurement_index)[None, :],
-            time=value(self._time_index), count=value(self._count_index),
-            pending=value(self._pending_index).reshape(1, self.capacity, -1),
-            num_pending=np.array([int(num_pending)]), next_sample=np.array([int(next_sample)]))
+            values.value(self._measurement_index), values.value(self._time_index)[0],
+            values.value(self._count_index)[0],
+            values.value(self._pending_index).reshape(self.capacity, self.model.row_width),
+            int(num_pending), int(next_sample))
 
     def _write(self, old: ChannelState, new: ChannelState, discrete_state):
-        """Write the groups of ``new`` that are not ``old``'s own arrays (unchanged)."""
-        for index, name in ((self._measurement_index, "measurement"),
-                            (self._time_index, "time"), (self._count_index, "count"),
-                            (self._pending_index, "pending")):
-            if getattr(new, name) is not getattr(old, name):
-                discrete_state.set_value(index, getattr(new, name).reshape(-1))
-        if new.num_pending is not old.num_pending or new.next_sample is not old.next_sample:
+        """Write the groups of ``new`` that are not ``old``'s own (unchanged)."""
+        if new.measurement is not old.measurement:
+            discrete_state.set_value(self._measurement_index, new.measurement)
+        if new.time is not old.time:
+            discrete_state.set_value(self._time_index, [new.time])
+        if new.count is not old.count:
+            discrete_state.set_value(self._count_index, [new.count])
+        if new.pending is not old.pending:
+            discrete_state.set_value(self._pending_index, new.pending.reshape(-1))
+        if new.num_pending != old.num_pending or new.next_sample != old.next_sample:
             discrete_state.set_value(self._bookkeeping_index,
-                                     [float(new.num_pending[0]), float(new.next_sample[0])])
+                                     [float(new.num_pending), float(new.next_sample)])
         return EventStatus.Succeeded()
 
     def _read_pose(self, context):
-        return lambda: self.pose_input_port.Eval(context)[None, :]
+        return lambda: self.pose_input_port.Eval(context)
 
     def _initialize(self, context, discrete_state):
         """Sample 0; until the first delivery the held measurement is the exact initial pose
