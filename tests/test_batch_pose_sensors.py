@@ -16,9 +16,14 @@ from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer, Traj
 from pydrake.trajectories import PiecewisePolynomial
 
 from auv_drake.blocks.batch.measured_pose import BatchMeasuredPose
-from auv_drake.blocks.batch.pose_sensor import BatchHeadingSensor, BatchPositionSensor
+from auv_drake.blocks.batch.pose_sensor import (
+    DRAW_WINDOW_BLOCKS,
+    BatchHeadingSensor,
+    BatchPositionSensor,
+)
 from auv_drake.blocks.faults import FaultConfig
 from auv_drake.blocks.pose_sensor import (
+    SAMPLES_PER_DRAW,
     HeadingSensor,
     MeasurementChannelConfig,
     PositionSensor,
@@ -105,15 +110,21 @@ def test_noise_free_channel_and_duration_beyond_the_drawn_table():
     batch, single = channel_outputs(config, PositionSensor, BatchPositionSensor, [1, 2])
     for b, s in zip(batch, single):
         np.testing.assert_array_equal(b, s)
-    # Drawn for 0.5 s at construction, simulated 3 s: later blocks are drawn when needed.
+    # Nothing is drawn at construction; a window of DRAW_WINDOW_BLOCKS blocks from the sample
+    # needed, the next window past it, and an earlier sample again (drawn anew): all the single
+    # channel's draws.
     builder_config = faulty(0.01, 0.015, 2)
-    sensor = BatchPositionSensor(builder_config, [3, 4], duration=0.5)
-    assert sensor._dropped.shape[1] == 256
-    dropped, error = sensor._draw(700)
-    for i, seed in enumerate([3, 4]):
-        sample = PositionSensor(builder_config, seed=seed).sample(700)
-        assert dropped[i] == sample.dropped
-        np.testing.assert_array_equal(error[i], sample.error)
+    sensor = BatchPositionSensor(builder_config, [3, 4], duration=3600.0)
+    assert sensor._dropped.shape[1] == 0
+    window = DRAW_WINDOW_BLOCKS * SAMPLES_PER_DRAW
+    singles = [PositionSensor(builder_config, seed=seed) for seed in (3, 4)]
+    for k in (700, 700 + window - 1, 700 + window + 5, 3, 360_000):
+        dropped, error = sensor._draw(k)
+        assert sensor._dropped.shape[1] == window
+        for i, single in enumerate(singles):
+            sample = single.sample(k)
+            assert dropped[i] == sample.dropped
+            np.testing.assert_array_equal(error[i], sample.error)
 
 
 def test_a_frozen_vehicle_holds_its_channel():

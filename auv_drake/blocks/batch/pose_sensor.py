@@ -15,8 +15,12 @@ from auv_drake.blocks.pose_sensor import (
     MeasurementChannelConfig,
     draw_block,
 )
-from auv_drake.model.seeding import sample_index, seeded_generators
+from auv_drake.model.seeding import seeded_generators
 from auv_drake.model.validation import MAX_SEED, check_integer
+
+#: Blocks of ``SAMPLES_PER_DRAW`` samples drawn at once for every vehicle (the window the channel
+#: keeps: 4,096 samples, 41 s at 100 Hz; N = 200 position channels hold about 20 MB of draws).
+DRAW_WINDOW_BLOCKS = 16
 
 
 class BatchSampledPoseChannel(LeafSystem):
@@ -27,11 +31,13 @@ class BatchSampledPoseChannel(LeafSystem):
     for bit those of ``SampledPoseChannel(config, channel, components, seeds[i], stream)`` fed
     vehicle i's pose. Events: the single channel's (``ChannelModel.declare_events``).
 
-    Draws: the random numbers of samples [0, duration] are drawn at construction, one block of
-    ``SAMPLES_PER_DRAW`` per (vehicle, block) from its ``(seed, stream, block)`` generator
-    (``seeding.seeded_generators``: the N x B generators seeded vectorised; the draws loop over
-    them in Python at construction only), turned into dropouts and errors in one
-    ``sample_errors`` call; later samples are drawn when first needed.
+    Draws: one block of ``SAMPLES_PER_DRAW`` samples per (vehicle, block) from its ``(seed,
+    stream, block)`` generator (``seeding.seeded_generators``: the N x B generators seeded
+    vectorised; the draws loop over them in Python once per window, not per step), turned into
+    dropouts and errors in one ``sample_errors`` call. The channel keeps a window of
+    ``DRAW_WINDOW_BLOCKS`` blocks from the block of the sample it needs (samples are taken in
+    time order) and draws the next window when a sample falls past it: memory does not grow
+    with the duration. ``duration`` is accepted for the other batch blocks' signature; unused.
 
     Input ports: pose (3 N): [x, y, psi] per vehicle (m, m, rad); active (N): 1 to run, 0 to
     hold every state of the vehicle (frozen).
@@ -64,36 +70,36 @@ class BatchSampledPoseChannel(LeafSystem):
         for what in ("measurement", "time", "count"):
             setattr(self, f"{what}_output_port", self.DeclareStateOutputPort(
                 f"{channel}_{what}", self._indices[what]))
+        # The drawn window: samples [first, first + width) (a cache of the pure draws).
+        self._first_sample = 0
         self._dropped = np.zeros((N, 0), dtype=bool)
         self._error = np.zeros((N, 0, m))
-        if model.is_random:
-            self._extend_draws(sample_index(duration, model.period) // SAMPLES_PER_DRAW + 1)
         model.declare_events(self, self._initialize, self._update)
 
-    def _extend_draws(self, num_blocks: int):
-        """Draw the blocks b < num_blocks not drawn yet (a cache of the pure draws)."""
-        start = self._dropped.shape[1] // SAMPLES_PER_DRAW
-        if num_blocks <= start:
-            return
+    def _draw_window(self, first_block: int):
+        """Draw blocks [first_block, first_block + DRAW_WINDOW_BLOCKS) of every vehicle into the
+        window, replacing it."""
         N, m = self.batch_size, self.model.num_components
-        blocks = np.arange(start, num_blocks)
+        blocks = np.arange(first_block, first_block + DRAW_WINDOW_BLOCKS)
         entropy = np.stack([np.repeat(self.seeds, len(blocks)), np.full(N * len(blocks),
                             self.stream), np.tile(blocks, N)], axis=1)
         draws = [draw_block(generator, m) for generator in seeded_generators(entropy)]
         shape = (N, len(blocks) * SAMPLES_PER_DRAW)
-        dropped, _, error = self.model.sample_errors(
+        self._dropped, _, self._error = self.model.sample_errors(
             *(np.concatenate([draw[part] for draw in draws]).reshape(shape + (m,) * (part > 1))
               for part in range(4)))
-        self._dropped = np.concatenate([self._dropped, dropped], axis=1)
-        self._error = np.concatenate([self._error, error], axis=1)
+        self._first_sample = first_block * SAMPLES_PER_DRAW
 
     def _draw(self, k: int):
         """(dropped (N,), error (N, m)) of sample k: ``SampledPoseChannel.sample`` per vehicle."""
         if not self.model.is_random:
             return (np.zeros(self.batch_size, dtype=bool),
                     np.tile(self.model.bias, (self.batch_size, 1)))
-        self._extend_draws(k // SAMPLES_PER_DRAW + 1)
-        return self._dropped[:, k], self._error[:, k]
+        offset = k - self._first_sample
+        if not 0 <= offset < self._dropped.shape[1]:
+            self._draw_window(k // SAMPLES_PER_DRAW)
+            offset = k - self._first_sample
+        return self._dropped[:, offset], self._error[:, offset]
 
     def _state(self, context) -> ChannelState:
         N = self.batch_size
