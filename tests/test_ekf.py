@@ -12,12 +12,11 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource
 
-from auv_drake.blocks.ekf import (
-    ExtendedKalmanFilter,
-    ExtendedKalmanFilterConfig,
-    NominalOdinModel,
-    POSITION_MEASUREMENT_MATRIX,
+from auv_drake.blocks.ekf import ExtendedKalmanFilter, ExtendedKalmanFilterConfig
+from auv_drake.model.ekf_model import (
     HEADING_MEASUREMENT_MATRIX,
+    POSITION_MEASUREMENT_MATRIX,
+    NominalOdinModel,
     predict,
     update,
 )

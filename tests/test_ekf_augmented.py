@@ -10,11 +10,8 @@ import scipy.linalg
 from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
 from pydrake.systems.analysis import Simulator
 
-from auv_drake.blocks.ekf import (
-    ExtendedKalmanFilter,
-    ExtendedKalmanFilterConfig,
-    NominalOdinModel,
-)
+from auv_drake.blocks.ekf import ExtendedKalmanFilter, ExtendedKalmanFilterConfig
+from auv_drake.model.ekf_model import NominalOdinModel
 from auv_drake.model.seeding import seeded_generator
 from auv_drake.model.vehicle import VehicleConfig, hydrodynamic_force, plant_state_derivatives
 from auv_drake.simulation.diagram import build_closed_loop

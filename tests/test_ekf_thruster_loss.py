@@ -16,12 +16,8 @@ from pydrake.systems.primitives import (
     Sine,
 )
 
-from auv_drake.blocks.ekf import (
-    ExtendedKalmanFilter,
-    ExtendedKalmanFilterConfig,
-    NominalOdinModel,
-    history_row_layout,
-)
+from auv_drake.blocks.ekf import ExtendedKalmanFilter, ExtendedKalmanFilterConfig
+from auv_drake.model.ekf_model import NominalOdinModel, history_row_layout
 from auv_drake.blocks.plant import OdinPlant
 from auv_drake.model.vehicle import VehicleConfig, plant_state_derivatives
 from auv_drake.simulation.diagram import build_closed_loop

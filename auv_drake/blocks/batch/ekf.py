@@ -6,12 +6,11 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
 from auv_drake.blocks.batch import batch_rows, check_batch_size
-from auv_drake.blocks.ekf import (
+from auv_drake.blocks.ekf import ExtendedKalmanFilter, ExtendedKalmanFilterConfig
+from auv_drake.model.ekf_model import (
     HEADING_CHANNEL,
     NUM_THRUSTERS,
     POSITION_CHANNEL,
-    ExtendedKalmanFilter,
-    ExtendedKalmanFilterConfig,
     extrapolate,
     predict,
     refilter_rows,

@@ -1,0 +1,650 @@
+"""The extended Kalman filter's math (issue 12, item 4): the nominal ODIN model, the prediction,
+the correction, the replay of delayed fixes and the bookkeeping of the history and the measurement
+log, for one vehicle or a stack of them.
+
+The Drake blocks are ``auv_drake.blocks.ekf.ExtendedKalmanFilter`` (one vehicle; its docstring
+gives the filter's equations, update order and state layout) and
+``auv_drake.blocks.batch.ekf.BatchExtendedKalmanFilter`` (N vehicles): both call these functions,
+the single block with one vehicle (shapes (k,), the bookkeeping (1, k)), the batch with N.
+
+The model interface (``model.derivatives(x, thrust) -> (n,)``, ``model.jacobian(x, thrust) ->
+(n, n)``) is met by :class:`NominalOdinModel`, Eq. 1 with the estimated current and losses, in
+closed form; a test may drive the same code with a linear model.
+"""
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from auv_drake.model.validation import MAX_FREQUENCY, MAX_SPEED, check_number, check_vector
+from auv_drake.model.vehicle import VehicleConfig, mass_matrix
+
+
+#: Thrusters of the vehicle (the loss states' count).
+NUM_THRUSTERS = 4
+#: Cap on each loss estimate's variance (standard deviation 1: the whole of [0, 1]).
+MAX_LOSS_VARIANCE = 1.0
+
+#: Channel numbers of the measurement log.
+POSITION_CHANNEL = 0
+HEADING_CHANNEL = 1
+
+#: H of each channel (Eq. of the measurement models z = H x + noise).
+POSITION_MEASUREMENT_MATRIX = np.array([[1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                                        [0.0, 1.0, 0.0, 0.0, 0.0, 0.0]])
+HEADING_MEASUREMENT_MATRIX = np.array([[0.0, 0.0, 1.0, 0.0, 0.0, 0.0]])
+
+
+# -- broadcasting over a leading axis of vehicles --------------------------------------------
+# The filter's math takes one vehicle (x (n,), P (n, n), thrust (4,)) or a stack (x (N, n),
+# P (N, n, n), thrust (N, 4); auv_drake.blocks.batch.ekf). These helpers keep a one-vehicle call
+# on exactly the operations it ran before (math.cos, M @ v, A.T) and give a stack the same
+# per-row arithmetic (np.cos, stacked matmul: the tests check row i against the single call).
+
+def _cos_sin(angle):
+    """(cos, sin) of a scalar (math) or of an array (numpy)."""
+    if isinstance(angle, np.ndarray):
+        return np.cos(angle), np.sin(angle)
+    return math.cos(angle), math.sin(angle)
+
+
+def _components(array):
+    """A stack (N, n) or (N, n, n) indexed by its components first: a view (n, N) or (n, n, N),
+    so that ``view[i]`` / ``view[i, j]`` read and write component i (or (i, j)) of every vehicle
+    as the single call's ``array[i]`` does (the callers use ``array`` itself for one vehicle)."""
+    return np.moveaxis(array, 0, -1)
+
+
+def _matvec(matrix, vector):
+    """matrix @ vector for one vector (k,); for a stack of vectors (N, k) each row's product
+    (``matrix`` (m, k) shared or (N, m, k) per row)."""
+    if vector.ndim == 1:
+        return matrix @ vector
+    return (matrix @ vector[..., None])[..., 0]
+
+
+def _transpose(matrix):
+    """matrix.T, or each matrix's transpose for a stack (N, m, k)."""
+    return matrix.T if matrix.ndim == 2 else np.swapaxes(matrix, -1, -2)
+
+
+def _stack(*components):
+    """The vector of ``components`` (scalars: (k,); arrays (N,): (N, k))."""
+    for component in components:
+        if isinstance(component, np.ndarray):
+            return np.stack(np.broadcast_arrays(*components), axis=-1)
+    return np.array(components)
+
+
+
+
+class NominalOdinModel:
+    """The nominal ODIN model of the filter: Eq. 1 driven by the commanded thrust (with the
+    estimated current and losses when the filter has those states).
+
+    f(x, thrust) = [J(psi) nu; M^-1 (B (I - K) thrust - C_RB(nu) nu - C_A(nu_r) nu_r - D(nu_r)
+    nu_r) (+ b)], x = [eta; nu (; V_cx, V_cy) (; b) (; k)], nu_r = nu - J(psi)^T V_c (nu without
+    the current state), K = diag(k) (0 without the loss states). The hydrodynamic force and the
+    Jacobian F = df/dx are written out in closed form for ODIN's structure (diagonal added mass
+    and drag, ``auv_drake.model.vehicle``'s parameters) in floats: one filter step calls f four
+    times and F once, and the generic matrix helpers cost most of a step in Python. The tests
+    check f against ``plant_state_derivatives`` and F against AutoDiffXd through it, with and
+    without a current and losses.
+    """
+
+    def __init__(self, vehicle: VehicleConfig, estimate_current: bool = False,
+                 estimate_disturbance: bool = False, current_reversion_rate: float = 0.0,
+                 current_mean=(0.0, 0.0), estimate_thruster_loss: bool = False):
+        vehicle.validate()
+        self._vehicle = vehicle
+        # Constant parts of Eq. 1, computed once (the filter calls f ~10 times a step).
+        self._thruster_matrix = vehicle.thruster_matrix_array()
+        self._mass_matrix = mass_matrix(vehicle)
+        self._mass_matrix_inverse = np.linalg.inv(self._mass_matrix)
+        # Augmented states (ExtendedKalmanFilterConfig.estimate_current / estimate_disturbance):
+        # x = [eta, nu, (V_cx, V_cy), (b_u, b_v, b_r), (k_1..k_4)].
+        self.estimate_current = bool(estimate_current)
+        self.estimate_disturbance = bool(estimate_disturbance)
+        self.estimate_thruster_loss = bool(estimate_thruster_loss)
+        self._current = slice(6, 8) if self.estimate_current else None
+        start = 6 + 2 * self.estimate_current
+        self._disturbance = slice(start, start + 3) if self.estimate_disturbance else None
+        start += 3 * self.estimate_disturbance
+        self.loss = (slice(start, start + NUM_THRUSTERS) if self.estimate_thruster_loss
+                     else None)
+        self.state_size = start + NUM_THRUSTERS * self.estimate_thruster_loss
+        # The current state's mean reversion (ExtendedKalmanFilterConfig.current_reversion_rate).
+        self._current_reversion_rate = check_number("current_reversion_rate",
+                                                    current_reversion_rate, 0.0,
+                                                    ceiling=MAX_FREQUENCY)
+        self._current_mean = np.array(check_vector("current_mean", current_mean, 2,
+                                                   minimum=-MAX_SPEED, maximum=MAX_SPEED),
+                                      dtype=float)
+
+    def _relative_velocity_terms(self, state):
+        """(c, s, u_r, v_r, current offset terms) of nu_r = nu - J(psi)^T [V_cx, V_cy, 0]."""
+        x = state if state.ndim == 1 else _components(state)
+        c, s = _cos_sin(x[2])
+        u, v = x[3], x[4]
+        if self._current is None:
+            return c, s, u, v, 0.0, 0.0
+        current_x, current_y = x[6], x[7]
+        along = c * current_x + s * current_y     # J^T V_c, body x
+        across = -s * current_x + c * current_y   # J^T V_c, body y
+        return c, s, u - along, v - across, along, across
+
+    def relative_velocity(self, state) -> np.ndarray:
+        """nu_r = nu - J(psi)^T [V_cx, V_cy, 0] (nu without a current state)."""
+        _, _, u_r, v_r, _, _ = self._relative_velocity_terms(state)
+        return _stack(u_r, v_r, state[..., 5])
+
+    def _hydrodynamic_force(self, u, v, r, u_r, v_r):
+        """-C_RB(nu) nu - C_A(nu_r) nu_r - D(nu_r) nu_r of ``vehicle.hydrodynamic_force``,
+        written out for ODIN's diagonal added mass and drag (r_r = r: the current does not
+        rotate), in floats. The tests check it against the vehicle's function."""
+        vehicle = self._vehicle
+        m, Xa, Ya = vehicle.mass, vehicle.added_mass_surge, vehicle.added_mass_sway
+        return (m * v * r + Ya * v_r * r
+                - (vehicle.linear_drag_surge + vehicle.quadratic_drag_surge * abs(u_r)) * u_r,
+                -m * u * r - Xa * u_r * r
+                - (vehicle.linear_drag_sway + vehicle.quadratic_drag_sway * abs(v_r)) * v_r,
+                (Xa - Ya) * u_r * v_r
+                - (vehicle.linear_drag_yaw + vehicle.quadratic_drag_yaw * abs(r)) * r)
+
+    def project(self, x, P):
+        """(x, P) with each loss estimate projected onto [0, 1] and its variance capped at
+        ``MAX_LOSS_VARIANCE`` (an unexcited thruster's random walk would otherwise grow far past
+        the range; the row and column are scaled, which keeps P positive semi-definite);
+        unchanged without the loss states. Called after every prediction and correction."""
+        if self.loss is None:
+            return x, P
+        x = x.copy()
+        x[..., self.loss] = np.clip(x[..., self.loss], 0.0, 1.0)
+        variance = np.diagonal(P, axis1=-2, axis2=-1)[..., self.loss]
+        if np.any(variance > MAX_LOSS_VARIANCE):
+            # (A stack: rows without an excess variance are scaled by exactly 1.)
+            scale = np.ones(x.shape)
+            scale[..., self.loss] = np.sqrt(np.minimum(1.0, MAX_LOSS_VARIANCE / variance))
+            P = P * (np.outer(scale, scale) if scale.ndim == 1
+                     else scale[..., :, None] * scale[..., None, :])
+        return x, P
+
+    def delivered_thrust(self, state, thrust) -> np.ndarray:
+        """(I - K) thrust, N: the thrust with the estimated losses (``thrust`` without them)."""
+        if self.loss is None:
+            return thrust
+        return (1.0 - state[..., self.loss]) * thrust
+
+    def derivatives(self, state, thrust) -> np.ndarray:
+        """x_dot = f(x, thrust), shape (n,): ``plant_state_derivatives`` with the estimated
+        current (zero without the current state) and the estimated losses, plus the bias on
+        nu_dot; the augmented states' derivatives are 0 (random walks), the current's -mu (V_c -
+        mean) with a reversion rate. Closed form (``_hydrodynamic_force``), constant matrices
+        computed once."""
+        single = state.ndim == 1
+        c, s, u_r, v_r, _, _ = self._relative_velocity_terms(state)
+        x = state if single else _components(state)
+        u, v, r = x[3], x[4], x[5]
+        derivative = np.zeros(state.shape[:-1] + (self.state_size,))
+        d = derivative if single else _components(derivative)
+        d[0] = c * u - s * v
+        d[1] = s * u + c * v
+        d[2] = r
+        hydrodynamic_force = self._hydrodynamic_force(u, v, r, u_r, v_r)
+        if not single:  # a stack: the three (N,) components as (N, 3)
+            hydrodynamic_force = _stack(*hydrodynamic_force)
+        derivative[..., 3:6] = _matvec(self._mass_matrix_inverse, (
+            _matvec(self._thruster_matrix, self.delivered_thrust(state, thrust))
+            + hydrodynamic_force))
+        if self._disturbance is not None:
+            derivative[..., 3:6] += state[..., self._disturbance]
+        if self._current is not None and self._current_reversion_rate:
+            derivative[..., self._current] = -self._current_reversion_rate * (
+                state[..., self._current] - self._current_mean)
+        return derivative
+
+    def model_force(self, state) -> np.ndarray:
+        """Every non-thrust body force (N, N, N m) of the model at ``state``:
+        hydro(nu, nu_r) + M b (M nu_dot = B (I - K) thrust + this)."""
+        _, _, u_r, v_r, _, _ = self._relative_velocity_terms(state)
+        x = state if state.ndim == 1 else _components(state)
+        force = _stack(*self._hydrodynamic_force(x[3], x[4], x[5], u_r, v_r))
+        if self._disturbance is not None:
+            force = force + _matvec(self._mass_matrix, state[..., self._disturbance])
+        return force
+
+    def disturbance_force(self, state) -> np.ndarray:
+        """The body force (N, N, N m) the augmented states add to the nominal model at ``state``:
+        hydro(nu, nu_r) - hydro(nu, nu) + M b (zeros for the 6-state model)."""
+        x = state if state.ndim == 1 else _components(state)
+        u, v, r = x[3], x[4], x[5]
+        force = np.zeros(state.shape[:-1] + (3,))
+        if self._current is not None:
+            _, _, u_r, v_r, _, _ = self._relative_velocity_terms(state)
+            force += (_stack(*self._hydrodynamic_force(u, v, r, u_r, v_r))
+                      - _stack(*self._hydrodynamic_force(u, v, r, u, v)))
+        if self._disturbance is not None:
+            force += _matvec(self._mass_matrix, state[..., self._disturbance])
+        return force
+
+    def jacobian(self, state, thrust) -> np.ndarray:
+        """F = df/dx at (state, thrust), n x n, analytic (the thrust enters linearly, so F
+        depends on it only through the loss columns, -M^-1 B diag(thrust)). With no current f
+        does not depend on the position (Eq. 1 reads it nowhere): those columns are zero; with
+        the current state they stay zero (the current is uniform). The quadratic drag's
+        d(|a| a)/da = 2 |a|.
+        """
+        vehicle = self._vehicle
+        m, Xa, Ya = vehicle.mass, vehicle.added_mass_surge, vehicle.added_mass_sway
+        c, s, u_r, v_r, along, across = self._relative_velocity_terms(state)
+        n = self.state_size
+        single = state.ndim == 1
+        x = state if single else _components(state)
+        u, v, r = x[3], x[4], x[5]
+        vector = np.array if single else (lambda components: _stack(*components))
+        jacobian = np.zeros(state.shape[:-1] + (n, n))
+        J = jacobian if single else _components(jacobian)
+        # Kinematics eta_dot = J(psi) nu.
+        J[0, 2] = -s * u - c * v
+        J[1, 2] = c * u - s * v
+        J[0, 3], J[0, 4] = c, -s
+        J[1, 3], J[1, 4] = s, c
+        J[2, 5] = 1.0
+        # d hydro / d (u_r, v_r, r) at fixed (u, v), and the explicit d/du, d/dv (C_RB).
+        d_u_r = vector([-(vehicle.linear_drag_surge
+                          + 2.0 * vehicle.quadratic_drag_surge * abs(u_r)),
+                        -Xa * r, (Xa - Ya) * v_r])
+        d_v_r = vector([Ya * r, -(vehicle.linear_drag_sway
+                                  + 2.0 * vehicle.quadratic_drag_sway * abs(v_r)),
+                        (Xa - Ya) * u_r])
+        d_r = vector([m * v + Ya * v_r, -m * u - Xa * u_r,
+                      -(vehicle.linear_drag_yaw + 2.0 * vehicle.quadratic_drag_yaw * abs(r))])
+        hydro = np.zeros(state.shape[:-1] + (3, n))
+        hydro[..., :, 3] = d_u_r + vector([0.0, -m * r, 0.0])  # du_r/du = 1
+        hydro[..., :, 4] = d_v_r + vector([m * r, 0.0, 0.0])   # dv_r/dv = 1
+        hydro[..., :, 5] = d_r
+        if self._current is not None:
+            # u_r = u - (c V_x + s V_y), v_r = v - (-s V_x + c V_y).
+            if not single:  # per-vehicle factors of the (N, 3) columns
+                c, s, along, across = (value[:, None] for value in (c, s, along, across))
+            hydro[..., :, 2] = -d_u_r * across + d_v_r * along  # du_r/dpsi, dv_r/dpsi
+            hydro[..., :, 6] = -c * d_u_r + s * d_v_r
+            hydro[..., :, 7] = -s * d_u_r - c * d_v_r
+        jacobian[..., 3:6, :] = self._mass_matrix_inverse @ hydro
+        if self._disturbance is not None:
+            start = self._disturbance.start
+            jacobian[..., 3:6, start:start + 3] += np.eye(3)
+        if self._current is not None and self._current_reversion_rate:
+            J[6, 6] = J[7, 7] = -self._current_reversion_rate
+        if self.loss is not None:
+            thrust = np.asarray(thrust, dtype=float)
+            jacobian[..., 3:6, self.loss] = -self._mass_matrix_inverse @ (
+                self._thruster_matrix * (thrust if single else thrust[:, None, :]))
+        return jacobian
+
+
+def predict(model, x, P, thrust, dt, process_noise_density):
+    """Propagate (x, P) over dt with the thrust held; returns new (x, P).
+
+    Mean: one classical RK4 step of x_dot = f(x, thrust). Covariance: P <- Phi P Phi^T + Q_c dt,
+    Phi = I + A + A^2/2 + A^3/6 + A^4/24 with A = F dt, F = df/dx at the start of the interval: the
+    transition matrix of that RK4 step for the linearised model (for a linear model it is exactly
+    the RK4 step's matrix, so mean and covariance see the same discretisation). P is symmetrised.
+    dt <= 0 returns the inputs unchanged.
+
+    Broadcasts over a leading axis of vehicles (x (N, n), P (N, n, n), thrust (N, 4)) with dt a
+    scalar or one per vehicle (N,): a vehicle whose dt <= 0 keeps its rows unchanged.
+    """
+    if np.ndim(dt) == 0:
+        if not dt > 0:
+            return x, P
+        dt_x = dt_P = dt
+    else:
+        dt = np.asarray(dt, dtype=float)
+        moved = dt > 0
+        if not moved.all():  # predict the moving rows only
+            x, P = x.copy(), P.copy()
+            if moved.any():
+                x[moved], P[moved] = predict(model, x[moved], P[moved],
+                                             np.asarray(thrust)[moved], dt[moved],
+                                             process_noise_density)
+            return x, P
+        dt_x, dt_P = dt[:, None], dt[:, None, None]
+    f = model.derivatives
+    k1 = f(x, thrust)
+    k2 = f(x + 0.5 * dt_x * k1, thrust)
+    k3 = f(x + 0.5 * dt_x * k2, thrust)
+    k4 = f(x + dt_x * k3, thrust)
+    x_next = x + (dt_x / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    A = model.jacobian(x, thrust) * dt_P
+    identity = np.eye(x.shape[-1])
+    Phi = identity + A @ (identity + A @ (identity / 2.0 + A @ (identity / 6.0 + A / 24.0)))
+    P_next = Phi @ P @ _transpose(Phi) + process_noise_density * dt_P
+    return x_next, 0.5 * (P_next + _transpose(P_next))
+
+
+def extrapolate(model, x, dt, thrust):
+    """x + dt f(x, thrust): the last posterior carried to the output's time by one Euler step of
+    the model (x itself where dt <= 0). x (n,) with a scalar dt, or a stack (N, n) with dt (N,)."""
+    if np.ndim(dt) == 0:
+        return x + dt * model.derivatives(x, thrust) if dt > 0 else x
+    dt = np.asarray(dt, dtype=float)
+    moved = dt > 0
+    if not moved.any():
+        return x
+    return np.where(moved[:, None], x + dt[:, None] * model.derivatives(x, thrust), x)
+
+
+def world_velocity(x):
+    """eta_dot = J(psi) nu = [c u - s v, s u + c v, r] of a state x (n,) or a stack (N, n)."""
+    c, s = _cos_sin(x[..., 2])
+    return _stack(c * x[..., 3] - s * x[..., 4], s * x[..., 3] + c * x[..., 4], x[..., 5])
+
+
+def update(x, P, z, H, R):
+    """Kalman correction with measurement z = H x + v, v ~ N(0, R); returns (x, P, innovation).
+
+    S = H P H^T + R, K = P H^T S^-1, x <- x + K (z - H x), and the Joseph form
+    P <- (I - K H) P (I - K H)^T + K R K^T (symmetric and positive semi-definite whatever K's
+    rounding), symmetrised. Broadcasts over a leading axis of vehicles (x (N, n), P (N, n, n),
+    z (N, m); H and R shared).
+    """
+    innovation = z - _matvec(H, x)
+    PHt = P @ H.T
+    S = H @ PHt + R
+    K = _transpose(np.linalg.solve(_transpose(S), _transpose(PHt)))  # P H^T S^-1 (S symmetric)
+    x_next = x + _matvec(K, innovation)
+    I_KH = np.eye(x.shape[-1]) - K @ H
+    P_next = I_KH @ P @ _transpose(I_KH) + K @ R @ _transpose(K)
+    return x_next, 0.5 * (P_next + _transpose(P_next)), innovation
+
+
+def reset_components(x, P, z, indices, R):
+    """Initialise components ``indices`` of the estimate from a measurement: x[indices] = z,
+    their covariance = R, uncorrelated with the rest. Returns (x, P). Broadcasts over a leading
+    axis of vehicles (x (N, n), P (N, n, n), z (N, m))."""
+    x = x.copy()
+    P = P.copy()
+    x[..., indices] = z
+    P[..., indices, :] = 0.0
+    P[..., :, indices] = 0.0
+    P[(Ellipsis,) + np.ix_(indices, indices)] = R
+    return x, P
+
+
+#: Measurement channel -> (H, indices of the state it measures).
+_CHANNELS = {
+    POSITION_CHANNEL: (POSITION_MEASUREMENT_MATRIX, [0, 1]),
+    HEADING_CHANNEL: (HEADING_MEASUREMENT_MATRIX, [2]),
+}
+
+
+def apply_measurement(x, P, channel, z, initializes, noise_covariances):
+    """Correct (x, P) with one measurement of ``channel`` (or initialise from it); x (n,) or a
+    stack (N, n) of vehicles that all have a measurement of this channel (z (N, m))."""
+    H, indices = _CHANNELS[channel]
+    n = x.shape[-1]
+    if n != H.shape[1]:  # augmented state: the channels measure the pose only
+        H = np.hstack([H, np.zeros((H.shape[0], n - H.shape[1]))])
+    R = noise_covariances[channel]
+    if initializes:
+        return reset_components(x, P, z, indices, R)
+    x, P, _ = update(x, P, z, H, R)
+    return x, P
+
+
+#: Columns of a history row: [t, prior x (n), prior P (n^2, row-major), thrust (4)]; for the
+#: 6-state filter 47.
+HISTORY_ROW_SIZE = 47
+
+
+def history_row_layout(n: int):
+    """(row size, x slice, P slice, thrust slice) of a history row of an n-state filter."""
+    return 1 + n + n * n + 4, slice(1, 1 + n), slice(1 + n, 1 + n + n * n), \
+        slice(1 + n + n * n, 5 + n + n * n)
+
+
+def projection_of(model):
+    """``model.project`` (x, P) -> (x, P) (NominalOdinModel: the losses onto [0, 1]), or the
+    identity for a model without one."""
+    return getattr(model, "project", None) or (lambda x, P: (x, P))
+
+
+# -- bookkeeping of the history and the measurement log -------------------------------------
+# Written once for a leading axis of vehicles: the single filter calls it with one vehicle
+# (arrays (1, ...)), the batch with N. The history's row times are shared by the vehicles (they
+# update together); everything else is per vehicle.
+
+#: Columns of the bookkeeping group: [t_N, position count seen, heading count seen, dropped
+#: count, position initialised, heading initialised, history size, log size].
+(T_LAST, POSITION_SEEN, HEADING_SEEN, DROPPED, POSITION_INITIALIZED, HEADING_INITIALIZED,
+ HISTORY_SIZE, LOG_SIZE) = range(8)
+BOOKKEEPING_SIZE = 8
+#: Columns of a measurement-log row: [t_m, channel, z0, z1 (0 for the heading), initialises].
+LOG_ROW_SIZE = 5
+#: The channels in the bookkeeping's and the log's order, with their measurement's width.
+CHANNEL_WIDTHS = ((POSITION_CHANNEL, 2), (HEADING_CHANNEL, 1))
+
+
+def first_kept_row(times, t, history_length, prediction_period, capacity) -> int:
+    """Index of the oldest history row kept at an update at t: ``times`` are the history's row
+    times in order, t's row appended; kept are the rows within ``history_length`` of t (a margin
+    of 1e-9 ``prediction_period`` for rounding), at most ``capacity`` of them."""
+    t_oldest_kept = t - history_length - 1e-9 * prediction_period
+    return max(len(times) - capacity, int(np.searchsorted(times, t_oldest_kept)))
+
+
+class NewFixes(NamedTuple):
+    """:func:`take_new_fixes`' result, per vehicle (rows) and channel (columns, position then
+    heading): the bookkeeping's new counts seen (N, 2), initialised flags (N, 2) and dropped
+    count (N,); which channels' fixes are accepted (N, 2, bool), which of those initialise
+    (N, 2, bool), and when each channel's newest fix was taken (N, 2, s; meaningful where
+    accepted)."""
+    seen: np.ndarray
+    initialized: np.ndarray
+    dropped: np.ndarray
+    accepted: np.ndarray
+    initializes: np.ndarray
+    measured_at: np.ndarray
+
+
+def take_new_fixes(bookkeeping, counts, times, t, t_oldest,
+                   initialize_from_first_measurement) -> NewFixes:
+    """Step 3's intake at an update at t, for N vehicles: a channel whose count input changed
+    since the last update (``bookkeeping`` (N, 8)'s counts seen) has a new fix (only the newest
+    of several is seen), taken at min(time input, t); one older than ``t_oldest`` (the oldest
+    history row) is dropped and counted, the others accepted. A channel's first accepted fix
+    initialises its pose components if ``initialize_from_first_measurement``. ``counts``,
+    ``times`` (N, 2): the channels' count and time inputs."""
+    seen = bookkeeping[:, [POSITION_SEEN, HEADING_SEEN]]
+    initialized = bookkeeping[:, [POSITION_INITIALIZED, HEADING_INITIALIZED]]
+    new = counts != seen
+    measured_at = np.minimum(times, t)
+    too_old = new & (measured_at < t_oldest)
+    accepted = new & ~too_old
+    initializes = accepted & (initialized == 0.0) & bool(initialize_from_first_measurement)
+    return NewFixes(np.where(new, counts, seen), np.where(accepted, 1.0, initialized),
+                    bookkeeping[:, DROPPED] + np.sum(too_old, axis=1), accepted, initializes,
+                    measured_at)
+
+
+def prune_log(log, sizes, t_oldest):
+    """Each vehicle's measurement log without its rows older than ``t_oldest`` (the oldest
+    history row): ``log`` (N, L, 5) rows [t_m, channel, z0, z1, initialises] in time order, the
+    first ``sizes[i]`` (N,) valid; the stale rows are a prefix, the rest move to the front.
+    Returns (log, sizes), ``log`` itself where nothing is stale (rows past a size: any)."""
+    slots = np.arange(log.shape[1])
+    stale = np.sum((slots < sizes[:, None]) & (log[:, :, 0] < t_oldest), axis=1)
+    if not stale.any():
+        return log, sizes
+    shifted = np.minimum(slots + stale[:, None], log.shape[1] - 1)
+    return np.take_along_axis(log, shifted[:, :, None], axis=1), sizes - stale
+
+
+def log_fixes(log, sizes, fixes: NewFixes, values):
+    """The logs with ``fixes``' accepted ones appended, each vehicle's sorted by time, then
+    channel (stable: of equal keys the older entry first), rows past a size last. ``log``
+    (N, L, 5), ``sizes`` (N,) as :func:`prune_log`'s; ``values(channel)`` gives that channel's
+    measurement inputs (N, width), called only for a channel with an accepted fix. Writes into
+    ``log``; returns (log, sizes)."""
+    sizes = sizes.copy()
+    for channel, width in CHANNEL_WIDTHS:
+        fixed = np.flatnonzero(fixes.accepted[:, channel])
+        if len(fixed) == 0:
+            continue
+        entry = np.zeros((len(fixed), LOG_ROW_SIZE))
+        entry[:, 0] = fixes.measured_at[fixed, channel]
+        entry[:, 1] = channel
+        entry[:, 2:2 + width] = values(channel)[fixed]
+        entry[:, 4] = fixes.initializes[fixed, channel]
+        log[fixed, sizes[fixed]] = entry
+        sizes[fixed] += 1
+    changed = np.flatnonzero(fixes.accepted.any(axis=1))
+    sub = log[changed]
+    filled = np.arange(log.shape[1])[None, :] < sizes[changed][:, None]
+    order = np.lexsort((sub[:, :, 1], np.where(filled, sub[:, :, 0], math.inf)), axis=-1)
+    log[changed] = np.take_along_axis(sub, order[:, :, None], axis=1)
+    return log, sizes
+
+
+def cleared_log(log, sizes):
+    """``log`` (N, L, 5) with the rows past each vehicle's size zeroed (as the state stores it)."""
+    return np.where((np.arange(log.shape[1])[None, :] < sizes[:, None])[:, :, None], log, 0.0)
+
+
+def replay_starts(times, fixes: NewFixes):
+    """Each vehicle's replay start (N,): the newest history row (row times ``times``) at or
+    before its oldest accepted fix (the last row for a vehicle without one)."""
+    t_first = np.min(np.where(fixes.accepted, fixes.measured_at, math.inf), axis=1)
+    return np.searchsorted(times, t_first, side="right") - 1
+
+
+def bookkeeping_rows(t, fixes: NewFixes, history_size, log_sizes):
+    """The bookkeeping group's rows (N, 8) after an update at t."""
+    count = len(log_sizes)
+    return np.column_stack([
+        np.full(count, float(t)), fixes.seen, fixes.dropped, fixes.initialized,
+        np.full(count, float(history_size)), np.asarray(log_sizes, dtype=float)])
+
+
+def log_measurements(rows, t_start):
+    """Log rows [t_m, channel, z0, z1, initialises] (valid, in time order) taken at or after
+    ``t_start`` as :func:`refilter`'s measurements (t_m, channel, z, initializes)."""
+    return [(row[0], int(row[1]),
+             row[2:4].copy() if int(row[1]) == POSITION_CHANNEL else row[2:3].copy(),
+             bool(row[4])) for row in rows if row[0] >= t_start]
+
+
+def refilter(model, history, start, measurements, process_noise_density, noise_covariances):
+    """Re-run the filter from history row ``start`` to the newest row; returns the posterior.
+
+    ``history`` is a (rows, 5 + n + n^2) array of rows [t, x (n), P (n^2, row-major), thrust (4)]
+    (n = ``model.state_size``, 6 without the attribute; 47 columns for n = 6) in time
+    order: the *prior* (predicted, before that time's corrections) at t, and the thrust held over
+    the interval that led to t. Rows start+1... are overwritten in place with the new priors.
+    ``measurements`` are (t_m, channel, z, initializes) with t_m >= history[start, 0], sorted by
+    time; each is applied at its own time t_m: predict to t_m with the thrust of the interval
+    containing it, correct, predict on. Returns (x, P) at the newest row's time, after every
+    correction up to it. A model with ``project(x, P)`` (NominalOdinModel: the losses onto
+    [0, 1]) has it applied after every prediction and correction, stored priors included.
+    """
+    n = getattr(model, "state_size", 6)
+    project = projection_of(model)
+    _, _X, _P, _THRUST = history_row_layout(n)
+    x = history[start, _X].copy()
+    P = history[start, _P].reshape(n, n).copy()
+    pending = list(measurements)
+    size = len(history)
+    for k in range(start, size):
+        if k + 1 < size:
+            t_next, thrust_next = history[k + 1, 0], history[k + 1, _THRUST]
+        else:
+            t_next, thrust_next = math.inf, None
+        t_current = history[k, 0]
+        while pending and pending[0][0] < t_next:
+            t_m, channel, z, initializes = pending.pop(0)
+            t_m = max(t_m, t_current)
+            if thrust_next is not None:
+                x, P = project(*predict(model, x, P, thrust_next, t_m - t_current,
+                                        process_noise_density))
+                t_current = t_m
+            x, P = project(*apply_measurement(x, P, channel, z, initializes,
+                                              noise_covariances))
+        if thrust_next is None:
+            break
+        x, P = project(*predict(model, x, P, thrust_next, t_next - t_current,
+                                process_noise_density))
+        history[k + 1, _X] = x
+        history[k + 1, _P] = P.reshape(-1)
+    return x, P
+
+
+def refilter_rows(model, history, starts, log, log_sizes, process_noise_density,
+                  noise_covariances):
+    """:func:`refilter` for a stack of vehicles whose histories share their times, each from its
+    own start row through its own measurements; returns the posteriors (x (N, n), P (N, n, n)).
+
+    ``history`` (N, rows, 5 + n + n^2): vehicle i's rows as ``refilter``'s, ``history[i, k, 0]``
+    equal for every i (the vehicles update together); rows start_i + 1... overwritten in place.
+    ``starts`` (N,) int: each vehicle's start row. ``log`` (N, L, 5): each vehicle's measurement
+    log rows [t_m, channel, z0, z1, initialises] in time order (the first ``log_sizes[i]`` valid);
+    those at or after its start row's time are applied, as ``refilter``'s ``measurements``.
+
+    The same schedule as ``refilter``, vectorised over the vehicles with masks: at history row k
+    (from the earliest start) the vehicles that have started apply, in turn, their next pending
+    measurement before row k + 1's time (predict to t_m, correct: each channel's rows in one
+    call), then predict to row k + 1 and store the prior there; a vehicle's arithmetic is the
+    single call's (the tests check it equal). The Python loops run over history rows and over
+    the measurements pending within one row's interval, never over vehicles.
+    """
+    n = getattr(model, "state_size", 6)
+    project = projection_of(model)
+    _, _X, _P, _THRUST = history_row_layout(n)
+    vehicles = np.arange(len(starts))
+    starts = np.asarray(starts, dtype=int)
+    x = history[vehicles, starts, _X].copy()
+    P = history[vehicles, starts, _P].reshape(-1, n, n).copy()
+    times = history[0, :, 0]
+    size = history.shape[1]
+    valid = np.arange(log.shape[1])[None, :] < np.asarray(log_sizes)[:, None]
+    log_times = np.where(valid, log[:, :, 0], math.inf)
+    # Each vehicle's first measurement at or after its start row's time (the log is sorted).
+    pointer = np.sum(log_times < times[starts][:, None], axis=1)
+    t_current = times[starts].copy()
+    padded = np.concatenate([log_times, np.full((len(starts), 1), math.inf)], axis=1)
+    for k in range(int(starts.min()), size):
+        started = starts <= k
+        t_current[started] = times[k]
+        t_next = times[k + 1] if k + 1 < size else math.inf
+        while True:
+            due = started & (padded[vehicles, pointer] < t_next)
+            if not due.any():
+                break
+            rows = np.flatnonzero(due)
+            entries = log[rows, pointer[rows]]
+            xs, Ps = x[rows], P[rows]
+            if k + 1 < size:
+                t_m = np.maximum(entries[:, 0], t_current[rows])
+                xs, Ps = project(*predict(model, xs, Ps, history[rows, k + 1, _THRUST],
+                                          t_m - t_current[rows], process_noise_density))
+                t_current[rows] = t_m
+            for channel, width in ((POSITION_CHANNEL, 2), (HEADING_CHANNEL, 1)):
+                for initializes in (False, True):
+                    which = ((entries[:, 1] == channel)
+                             & ((entries[:, 4] != 0.0) == initializes))
+                    if which.any():
+                        xs[which], Ps[which] = project(*apply_measurement(
+                            xs[which], Ps[which], channel, entries[which, 2:2 + width],
+                            initializes, noise_covariances))
+            x[rows], P[rows] = xs, Ps
+            pointer[rows] += 1
+        if k + 1 >= size:
+            break
+        rows = np.flatnonzero(started)
+        xs, Ps = project(*predict(model, x[rows], P[rows], history[rows, k + 1, _THRUST],
+                                  t_next - t_current[rows], process_noise_density))
+        x[rows], P[rows] = xs, Ps
+        history[rows, k + 1, _X] = xs
+        history[rows, k + 1, _P] = Ps.reshape(len(rows), -1)
+    return x, P
