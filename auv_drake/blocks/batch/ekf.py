@@ -1,19 +1,27 @@
 """N extended Kalman filters on the nominal ODIN model (issue 12, item 4) in one sampled system."""
 
-import math
-
 import numpy as np
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
 from auv_drake.blocks.batch import batch_rows, check_batch_size
 from auv_drake.blocks.ekf import ExtendedKalmanFilter, ExtendedKalmanFilterConfig
 from auv_drake.model.ekf_model import (
-    HEADING_CHANNEL,
+    DROPPED,
+    HISTORY_SIZE,
+    LOG_ROW_SIZE,
+    LOG_SIZE,
     NUM_THRUSTERS,
-    POSITION_CHANNEL,
+    T_LAST,
+    bookkeeping_rows,
+    cleared_log,
     extrapolate,
+    first_kept_row,
+    log_fixes,
     predict,
+    prune_log,
     refilter_rows,
+    replay_starts,
+    take_new_fixes,
     world_velocity,
 )
 from auv_drake.blocks.pose_sensor import MEASUREMENT_INPUTS
@@ -24,10 +32,6 @@ from auv_drake.model.vehicle import VehicleConfig
 MAX_BATCH_HISTORY_FLOATS = 2 ** 27
 
 _ESTIMATE, _BOOKKEEPING, _HISTORY, _LOG = range(4)
-_LOG_ROW = ExtendedKalmanFilter._LOG_ROW
-#: Bookkeeping columns (the single filter's group 1).
-_T_LAST, _POSITION_SEEN, _HEADING_SEEN, _DROPPED, _POSITION_INIT, _HEADING_INIT, \
-    _HISTORY_SIZE, _LOG_SIZE = range(8)
 
 
 class BatchExtendedKalmanFilter(LeafSystem):
@@ -155,7 +159,7 @@ class BatchExtendedKalmanFilter(LeafSystem):
         P = estimate[:, n:].reshape(-1, n, n)
         bookkeeping = self._group(context, _BOOKKEEPING)[running]
         # The running vehicles have updated together since the start: one time and history size.
-        t_last, history_size = bookkeeping[0, _T_LAST], int(bookkeeping[0, _HISTORY_SIZE])
+        t_last, history_size = bookkeeping[0, T_LAST], int(bookkeeping[0, HISTORY_SIZE])
         # The history is shifted in place in discrete_state (Drake pre-initialises it with the
         # current values): the largest group, copied as few times as possible.
         rows = slice(None) if len(running) == N else running
@@ -163,8 +167,8 @@ class BatchExtendedKalmanFilter(LeafSystem):
         history = discrete_state.get_mutable_vector(_HISTORY).get_mutable_value().reshape(
             N, capacity, self._row_size)
         log = np.array(self._group(context, _LOG)[running]).reshape(
-            len(running), 2 * capacity, _LOG_ROW)
-        log_size = bookkeeping[:, _LOG_SIZE].astype(int)
+            len(running), 2 * capacity, LOG_ROW_SIZE)
+        log_size = bookkeeping[:, LOG_SIZE].astype(int)
 
         def inputs(name):
             return batch_rows(getattr(self, f"{name}_input_port").Eval(context), N)[running]
@@ -176,9 +180,8 @@ class BatchExtendedKalmanFilter(LeafSystem):
             x, P = filt._project(*predict(self.model, x, P, thrust, t - t_last,
                                           filt._process_noise_density))
         times = np.append(stored[running[0], :history_size, 0], t)
-        t_oldest_kept = t - params.history_length - 1e-9 * params.prediction_period
-        first_kept = max(len(times) - capacity,
-                         int(np.searchsorted(times, t_oldest_kept)))
+        first_kept = first_kept_row(times, t, params.history_length, params.prediction_period,
+                                    capacity)
         size = len(times) - first_kept
         if first_kept:
             history[rows, :size - 1] = stored[rows, first_kept:history_size]
@@ -189,52 +192,18 @@ class BatchExtendedKalmanFilter(LeafSystem):
         times = times[first_kept:]
         t_oldest = times[0]
 
-        # 3. New measurements per vehicle (a changed count), dropped if older than the history.
-        seen = bookkeeping[:, [_POSITION_SEEN, _HEADING_SEEN]].copy()
-        initialized = bookkeeping[:, [_POSITION_INIT, _HEADING_INIT]].copy()
-        dropped = bookkeeping[:, _DROPPED].copy()
-        accepted, measured_at, initializes, values = [], [], [], []
-        for channel, name in ((POSITION_CHANNEL, "position"), (HEADING_CHANNEL, "heading")):
-            count = inputs(f"{name}_count")[:, 0]
-            new = count != seen[:, channel]
-            seen[new, channel] = count[new]
-            t_m = np.minimum(inputs(f"{name}_time")[:, 0], t)
-            too_old = new & (t_m < t_oldest)
-            dropped += too_old
-            kept = new & ~too_old
-            initializes.append(kept & bool(params.initialize_from_first_measurement)
-                               & ~(initialized[:, channel] != 0.0))
-            initialized[kept, channel] = 1.0
-            accepted.append(kept)
-            measured_at.append(t_m)
-            values.append(inputs(f"{name}_measurement"))
-        # Prune the log to the history's window (a prefix of each vehicle's sorted log).
-        slots = np.arange(2 * capacity)
-        stale = np.sum((slots[None, :] < log_size[:, None]) & (log[:, :, 0] < t_oldest), axis=1)
-        if stale.any():
-            log = np.take_along_axis(
-                log, np.minimum(slots[None, :] + stale[:, None], 2 * capacity - 1)[:, :, None],
-                axis=1)
-            log_size = log_size - stale
-        correcting = np.flatnonzero(accepted[0] | accepted[1])
+        # 3. New measurements per vehicle (a changed count), dropped if older than the history;
+        # the log pruned to the history's window, the accepted fixes logged in time order.
+        fixes = take_new_fixes(
+            bookkeeping, np.column_stack([inputs("position_count"), inputs("heading_count")]),
+            np.column_stack([inputs("position_time"), inputs("heading_time")]),
+            t, t_oldest, params.initialize_from_first_measurement)
+        log, log_size = prune_log(log, log_size, t_oldest)
+        correcting = np.flatnonzero(fixes.accepted.any(axis=1))
         if len(correcting):
-            for channel in (POSITION_CHANNEL, HEADING_CHANNEL):
-                fixed = np.flatnonzero(accepted[channel])
-                entry = np.zeros((len(fixed), _LOG_ROW))
-                entry[:, 0] = measured_at[channel][fixed]
-                entry[:, 1] = channel
-                entry[:, 2:2 + values[channel].shape[1]] = values[channel][fixed]
-                entry[:, 4] = initializes[channel][fixed]
-                log[fixed, log_size[fixed]] = entry
-                log_size[fixed] += 1
-            sub = log[correcting]
-            filled = slots[None, :] < log_size[correcting][:, None]
-            order = np.lexsort((sub[:, :, 1], np.where(filled, sub[:, :, 0], math.inf)),
-                               axis=-1)  # by time, then channel; empty slots last
-            log[correcting] = np.take_along_axis(sub, order[:, :, None], axis=1)
-            t_first = np.minimum(np.where(accepted[0], measured_at[0], math.inf),
-                                 np.where(accepted[1], measured_at[1], math.inf))[correcting]
-            starts = np.searchsorted(times, t_first, side="right") - 1
+            log, log_size = log_fixes(log, log_size, fixes, lambda channel: inputs(
+                ("position_measurement", "heading_measurement")[channel]))
+            starts = replay_starts(times, fixes)[correcting]
             first = int(starts.min())  # only the rows a replay reads or rewrites
             vehicles = running[correcting]
             replayed = history[vehicles, first:size]
@@ -245,14 +214,10 @@ class BatchExtendedKalmanFilter(LeafSystem):
             history[vehicles, first:size] = replayed
 
         # Write back (the frozen vehicles' rows as they were; the history is written above).
-        bookkeeping = np.column_stack([
-            np.full(len(running), t), seen[:, 0], seen[:, 1], dropped, initialized[:, 0],
-            initialized[:, 1], np.full(len(running), float(size)), log_size.astype(float)])
-        log = np.where((slots[None, :] < log_size[:, None])[:, :, None], log, 0.0)
         for group, value in ((_ESTIMATE, np.concatenate([x, P.reshape(len(running), -1)],
                                                         axis=1)),
-                             (_BOOKKEEPING, bookkeeping),
-                             (_LOG, log.reshape(len(running), -1))):
+                             (_BOOKKEEPING, bookkeeping_rows(t, fixes, size, log_size)),
+                             (_LOG, cleared_log(log, log_size).reshape(len(running), -1))):
             if len(running) == N:
                 discrete_state.set_value(group, value.ravel())
             else:
@@ -268,8 +233,8 @@ class BatchExtendedKalmanFilter(LeafSystem):
         x = self._group(context, _ESTIMATE)[:, :self._n]
         bookkeeping = self._group(context, _BOOKKEEPING)
         running = (self.active_input_port.Eval(context) > 0.5) & (
-            bookkeeping[:, _HISTORY_SIZE] > 0)
-        dt = np.where(running, context.get_time() - bookkeeping[:, _T_LAST], 0.0)
+            bookkeeping[:, HISTORY_SIZE] > 0)
+        dt = np.where(running, context.get_time() - bookkeeping[:, T_LAST], 0.0)
         return extrapolate(self.model, x, dt, batch_rows(
             self.thrust_command_input_port.Eval(context), self.batch_size))
 
@@ -285,7 +250,7 @@ class BatchExtendedKalmanFilter(LeafSystem):
         output.SetFromVector(np.diagonal(P, axis1=1, axis2=2)[:, :6].ravel())
 
     def _calc_dropped_measurement_count(self, context, output):
-        output.SetFromVector(self._group(context, _BOOKKEEPING)[:, _DROPPED].copy())
+        output.SetFromVector(self._group(context, _BOOKKEEPING)[:, DROPPED].copy())
 
     def _state_estimate(self, context):
         return self._group(context, _ESTIMATE)[:, :self._n]
