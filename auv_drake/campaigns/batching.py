@@ -57,10 +57,13 @@ def automatic_batch_sizes(count: int, slots: int,
 
 
 def group_runs(keys: Sequence[Optional[Hashable]], slots: int,
-               batch_size: Optional[int] = None) -> List[List[int]]:
+               batch_size: Optional[int] = None,
+               limits: Optional[Dict[Hashable, int]] = None) -> List[List[int]]:
     """Group run indices 0..len(keys)-1 into batches: runs with equal keys may share a batch;
     a None key runs alone. ``batch_size`` None: :func:`automatic_batch_sizes` for each group of
     equal keys; N: each group cut into batches of N (the last one shorter); 1: every run alone.
+    ``limits``: key -> the most runs one batch of that key may carry (``simulation.batch.
+    batch_size_limit``), which caps both the automatic size and N.
 
     The items come largest first (a long item started last would leave the other workers
     idle), then in the order of their first run; the runs of a batch are in campaign order.
@@ -72,10 +75,14 @@ def group_runs(keys: Sequence[Optional[Hashable]], slots: int,
             items.append([index])
         else:
             groups.setdefault(key, []).append(index)
-    for members in groups.values():
-        sizes = (automatic_batch_sizes(len(members), slots) if batch_size is None
-                 else [min(batch_size, len(members) - start)
-                       for start in range(0, len(members), batch_size)])
+    for key, members in groups.items():
+        limit = max(1, (limits or {}).get(key, MAX_BATCH_SIZE))
+        if batch_size is None:
+            sizes = automatic_batch_sizes(len(members), slots,
+                                          min(MAX_AUTOMATIC_BATCH_SIZE, limit))
+        else:
+            step = min(batch_size, limit)
+            sizes = [min(step, len(members) - start) for start in range(0, len(members), step)]
         start = 0
         for size in sizes:
             items.append(members[start:start + size])
@@ -121,21 +128,26 @@ class BatchPlan:
 
 
 def _batching_key(yaml_text: str, run_id: str):
-    """(batch key, None) for a run that may share a batch, else (None, why not)."""
+    """(batch key, None, the most runs of a batch of that key or None) for a run that may share a
+    batch, else (None, why not, None)."""
     try:
-        from auv_drake.simulation.batch import batch_key, batch_refusal
+        from auv_drake.simulation.batch import batch_key, batch_refusal, batch_size_limit
         from auv_drake.simulation.scenario import load_scenario_text
 
         scenario = load_scenario_text(yaml_text, source=f"run {run_id}")
         reason = batch_refusal(scenario)
         if reason is not None:
-            return None, str(reason)
+            return None, str(reason), None
         key = batch_key(scenario)
         hash(key)
-        return key, None
+        try:
+            limit = batch_size_limit(scenario)
+        except ValueError:  # An invalid config: the batch's check (or the run alone) names it.
+            limit = None
+        return key, None, limit
     except Exception as error:  # The run alone will record what is wrong with it.
         text = str(error).splitlines()[0] if str(error) else ""
-        return None, f"its scenario cannot be batched ({type(error).__name__}: {text[:120]})"
+        return None, f"its scenario cannot be batched ({type(error).__name__}: {text[:120]})", None
 
 
 def plan_batches(specs: Sequence[RunSpec], slots: int,
@@ -148,14 +160,16 @@ def plan_batches(specs: Sequence[RunSpec], slots: int,
     """
     if batch_size == 1:
         return BatchPlan([[index] for index in range(len(specs))], {}, 1, slots)
-    cache, keys, refused = {}, [], {}
+    cache, keys, refused, limits = {}, [], {}, {}
     for spec in specs:
         template = without_seed(spec.yaml_text)
         if template not in cache:
             cache[template] = _batching_key(spec.yaml_text, spec.run_id)
-        key, reason = cache[template]
+        key, reason, limit = cache[template]
         # Wrapped, so that a batch key of None is still a key.
         keys.append(None if reason is not None else (key,))
         if reason is not None:
             refused[reason] = refused.get(reason, 0) + 1
-    return BatchPlan(group_runs(keys, slots, batch_size), refused, batch_size, slots)
+        elif limit is not None:
+            limits[(key,)] = limit
+    return BatchPlan(group_runs(keys, slots, batch_size, limits), refused, batch_size, slots)

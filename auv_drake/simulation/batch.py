@@ -65,7 +65,13 @@ from auv_drake.blocks.batch.allocation import BatchThrusterAllocation
 from auv_drake.blocks.batch.controller import BatchAdaptiveRnnController
 from auv_drake.blocks.batch.current import BatchOceanCurrent
 from auv_drake.blocks.batch.current_turn import BatchCurrentDirectionTurn
-from auv_drake.blocks.batch.ekf import BatchExtendedKalmanFilter, connect_batch_ekf
+from auv_drake.blocks.batch.ekf import (
+    MAX_BATCH_HISTORY_FLOATS,
+    BatchExtendedKalmanFilter,
+    connect_batch_ekf,
+    history_floats,
+    max_batch_size,
+)
 from auv_drake.blocks.batch.fault_aware_allocation import BatchFaultAwareAllocation
 from auv_drake.blocks.batch.faults import BatchThrusterFaultInjector
 from auv_drake.blocks.batch.hedge import BatchHedgeAcceleration
@@ -236,10 +242,21 @@ def _validate_per_vehicle(scenario: Scenario, first: Scenario) -> None:
             raise ValueError(f"scenario.faults[{index}]: {error}") from None
 
 
+def batch_size_limit(scenario: Scenario) -> Optional[int]:
+    """The most vehicles of ``scenario``'s structure one batch may carry, None for no limit: with
+    observer_kind ekf, the EKF histories' cap (``blocks.batch.ekf.max_batch_size``: 1342
+    acoustic_10hz vehicles). ValueError if the EKF's config is invalid."""
+    if scenario.observer_kind == "ekf":
+        scenario.ekf.validate()
+        return max_batch_size(scenario.ekf)
+    return None
+
+
 def check_batch(scenarios: List[Scenario]) -> None:
     """Raise ValueError, naming the scenario index, if ``scenarios`` cannot share one batch: a
     scenario that is invalid, refused (``batch_refusal``) or of another structure than the
-    first (``batch_key``)."""
+    first (``batch_key``), or more scenarios than the structure allows (``batch_size_limit``,
+    checked once scenario 0 is valid, before the others are)."""
     if not scenarios:
         raise ValueError("simulate_batch: no scenarios")
     first = scenarios[0]
@@ -256,6 +273,16 @@ def check_batch(scenarios: List[Scenario]) -> None:
             scenario.validate() if index == 0 else _validate_per_vehicle(scenario, first)
         except ValueError as error:
             raise ValueError(f"{label} is invalid: {error}") from None
+        limit = batch_size_limit(scenario) if index == 0 else None
+        if limit is not None and len(scenarios) > limit:
+            ekf = scenario.ekf
+            raise ValueError(
+                f"{label}: a batch of {len(scenarios)} vehicles is more than the {limit} its "
+                f"EKF histories allow (each {ekf.history_capacity()} rows, ekf.history_length "
+                f"{ekf.history_length:g} s / prediction_period {ekf.prediction_period:g} s, of "
+                f"{history_floats(ekf) // ekf.history_capacity()} floats; at most "
+                f"{MAX_BATCH_HISTORY_FLOATS} floats in all): use a batch of at most {limit} or a "
+                "shorter ekf.history_length")
 
 
 def _current_config(scenario: Scenario):

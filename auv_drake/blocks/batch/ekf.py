@@ -16,6 +16,7 @@ from auv_drake.model.ekf_model import (
     cleared_log,
     extrapolate,
     first_kept_row,
+    history_row_layout,
     log_fixes,
     predict,
     prune_log,
@@ -27,9 +28,22 @@ from auv_drake.model.ekf_model import (
 from auv_drake.blocks.pose_sensor import MEASUREMENT_INPUTS
 from auv_drake.model.vehicle import VehicleConfig
 
-#: Most floats the N vehicles' histories may hold together (2^27, 1 GiB): each update copies
-#: the whole history group (Drake's discrete state), so the batch's total is what costs.
-MAX_BATCH_HISTORY_FLOATS = 2 ** 27
+#: Most floats the N vehicles' histories may hold together (2^24, 128 MiB): each update copies
+#: the whole history group (Drake's discrete state; the bare block at N = 1000 acoustic_10hz,
+#: 100 MB of history, added 402 MB), so the batch's total is what costs. 1342 acoustic_10hz
+#: vehicles, 2401 tank_mocap ones.
+MAX_BATCH_HISTORY_FLOATS = 2 ** 24
+
+
+def history_floats(params: ExtendedKalmanFilterConfig) -> int:
+    """Floats of one vehicle's history: ``history_capacity()`` rows of 5 + n + n^2."""
+    return params.history_capacity() * history_row_layout(params.state_size())[0]
+
+
+def max_batch_size(params: ExtendedKalmanFilterConfig) -> int:
+    """The most vehicles whose histories fit ``MAX_BATCH_HISTORY_FLOATS`` (validated params)."""
+    return MAX_BATCH_HISTORY_FLOATS // history_floats(params)
+
 
 _ESTIMATE, _BOOKKEEPING, _HISTORY, _LOG = range(4)
 
@@ -82,14 +96,14 @@ class BatchExtendedKalmanFilter(LeafSystem):
         n = self._n = self.filter._n
         self._capacity = self.filter._capacity
         self._row_size = self.filter._row_size
-        history_floats = N * self._capacity * self._row_size
-        if history_floats > MAX_BATCH_HISTORY_FLOATS:
+        if N > max_batch_size(params):
             raise ValueError(
                 f"BatchExtendedKalmanFilter: {N} vehicles' histories of {self._capacity} rows "
                 f"(ekf.history_length {params.history_length:g} s / prediction_period "
                 f"{params.prediction_period:g} s) of {self._row_size} floats are "
-                f"{history_floats} floats, more than {MAX_BATCH_HISTORY_FLOATS}: use a "
-                "smaller batch or a shorter history_length")
+                f"{N * history_floats(params)} floats, more than {MAX_BATCH_HISTORY_FLOATS} "
+                f"(at most {max_batch_size(params)} vehicles): use a smaller batch or a shorter "
+                "history_length")
         for name, size in MEASUREMENT_INPUTS.items():
             setattr(self, f"{name}_input_port", self.DeclareVectorInputPort(name, size * N))
         self.thrust_command_input_port = self.DeclareVectorInputPort("thrust_command", 4 * N)
