@@ -52,10 +52,12 @@ class BatchExtendedKalmanFilter(LeafSystem):
     """N extended Kalman filters sharing one config and the sensors' timing, not the measurements.
 
     The filter is ``ExtendedKalmanFilter``'s (see it for the model, Eq. 1 with the augmented
-    states, the update order and the state layout): its math (``predict``, ``update``,
-    ``reset_components``, ``apply_measurement``, ``NominalOdinModel``) is called on (N, k)
-    stacks, and the replay of delayed fixes is ``refilter_rows`` (``refilter``'s schedule with
-    per-vehicle masks). Each vehicle has its own measurements (dropouts and outliers differ):
+    states, the update order and the state layout): its math (``auv_drake.model.ekf_model``:
+    ``predict``, ``update``, ``reset_components``, ``apply_measurement``, ``NominalOdinModel``)
+    is called on (N, k) stacks, and so is the bookkeeping the single filter calls with one
+    vehicle (``take_new_fixes``, ``prune_log``, ``log_fixes``, ``replay_starts``,
+    ``first_kept_row``, ``bookkeeping_rows``); the replay of delayed fixes is ``refilter_rows``
+    (``refilter``'s schedule with per-vehicle masks). Each vehicle has its own measurements (dropouts and outliers differ):
     on an update only the vehicles whose count changed correct, each replaying from its own
     start row. Vehicle i's outputs and discrete state equal a single filter's fed vehicle i's
     inputs (tests/test_batch_ekf.py).
@@ -83,7 +85,8 @@ class BatchExtendedKalmanFilter(LeafSystem):
     (5 + n + n^2)), measurement log (N 2 capacity 5). The history's rows have the same times
     for every running vehicle (they update together). Its size is each vehicle's single bound
     (``validation.check_history_rows``, in ``params.validate``) and, for the batch, at most
-    ``MAX_BATCH_HISTORY_FLOATS`` floats in total.
+    ``MAX_BATCH_HISTORY_FLOATS`` floats in total (``max_batch_size`` vehicles; a scenario batch
+    larger than that is refused by ``simulation.batch.check_batch`` before any block is built).
     """
 
     def __init__(self, vehicle: VehicleConfig | None, params: ExtendedKalmanFilterConfig | None,
