@@ -457,8 +457,8 @@ def take_new_fixes(bookkeeping, counts, times, t, t_oldest,
     history row) is dropped and counted, the others accepted. A channel's first accepted fix
     initialises its pose components if ``initialize_from_first_measurement``. ``counts``,
     ``times`` (N, 2): the channels' count and time inputs."""
-    seen = bookkeeping[:, [POSITION_SEEN, HEADING_SEEN]]
-    initialized = bookkeeping[:, [POSITION_INITIALIZED, HEADING_INITIALIZED]]
+    seen = bookkeeping[:, POSITION_SEEN:HEADING_SEEN + 1]
+    initialized = bookkeeping[:, POSITION_INITIALIZED:HEADING_INITIALIZED + 1]
     new = counts != seen
     measured_at = np.minimum(times, t)
     too_old = new & (measured_at < t_oldest)
@@ -474,12 +474,12 @@ def prune_log(log, sizes, t_oldest):
     history row): ``log`` (N, L, 5) rows [t_m, channel, z0, z1, initialises] in time order, the
     first ``sizes[i]`` (N,) valid; the stale rows are a prefix, the rest move to the front.
     Returns (log, sizes), ``log`` itself where nothing is stale (rows past a size: any)."""
-    slots = np.arange(log.shape[1])
-    stale = np.sum((slots < sizes[:, None]) & (log[:, :, 0] < t_oldest), axis=1)
-    if not stale.any():
+    if not np.any((sizes > 0) & (log[:, 0, 0] < t_oldest)):  # the oldest row is kept
         return log, sizes
+    slots = np.arange(log.shape[1])
+    stale = np.count_nonzero((slots < sizes[:, None]) & (log[:, :, 0] < t_oldest), axis=1)
     shifted = np.minimum(slots + stale[:, None], log.shape[1] - 1)
-    return np.take_along_axis(log, shifted[:, :, None], axis=1), sizes - stale
+    return log[np.arange(len(log))[:, None], shifted], sizes - stale
 
 
 def log_fixes(log, sizes, fixes: NewFixes, values):
@@ -488,23 +488,27 @@ def log_fixes(log, sizes, fixes: NewFixes, values):
     (N, L, 5), ``sizes`` (N,) as :func:`prune_log`'s; ``values(channel)`` gives that channel's
     measurement inputs (N, width), called only for a channel with an accepted fix. Writes into
     ``log``; returns (log, sizes)."""
-    sizes = sizes.copy()
+    # The accepted (vehicle, channel) pairs, a vehicle's position before its heading.
+    vehicles, channels = np.nonzero(fixes.accepted)
+    entry = np.zeros((len(vehicles), LOG_ROW_SIZE))
+    entry[:, 0] = fixes.measured_at[vehicles, channels]
+    entry[:, 1] = channels
+    entry[:, 4] = fixes.initializes[vehicles, channels]
     for channel, width in CHANNEL_WIDTHS:
-        fixed = np.flatnonzero(fixes.accepted[:, channel])
-        if len(fixed) == 0:
-            continue
-        entry = np.zeros((len(fixed), LOG_ROW_SIZE))
-        entry[:, 0] = fixes.measured_at[fixed, channel]
-        entry[:, 1] = channel
-        entry[:, 2:2 + width] = values(channel)[fixed]
-        entry[:, 4] = fixes.initializes[fixed, channel]
-        log[fixed, sizes[fixed]] = entry
-        sizes[fixed] += 1
+        which = channels == channel
+        if which.any():
+            entry[which, 2:2 + width] = values(channel)[vehicles[which]]
+    # A heading after its vehicle's accepted position goes one slot further.
+    slot = sizes[vehicles] + ((channels == HEADING_CHANNEL)
+                              & fixes.accepted[vehicles, POSITION_CHANNEL])
+    log[vehicles, slot] = entry
+    sizes = sizes + np.count_nonzero(fixes.accepted, axis=1)
     changed = np.flatnonzero(fixes.accepted.any(axis=1))
-    sub = log[changed]
-    filled = np.arange(log.shape[1])[None, :] < sizes[changed][:, None]
+    width = int(sizes[changed].max())  # the slots past every changed log's size stay last
+    sub = log[changed, :width]
+    filled = np.arange(width)[None, :] < sizes[changed][:, None]
     order = np.lexsort((sub[:, :, 1], np.where(filled, sub[:, :, 0], math.inf)), axis=-1)
-    log[changed] = np.take_along_axis(sub, order[:, :, None], axis=1)
+    log[changed, :width] = sub[np.arange(len(changed))[:, None], order]
     return log, sizes
 
 
@@ -522,10 +526,14 @@ def replay_starts(times, fixes: NewFixes):
 
 def bookkeeping_rows(t, fixes: NewFixes, history_size, log_sizes):
     """The bookkeeping group's rows (N, 8) after an update at t."""
-    count = len(log_sizes)
-    return np.column_stack([
-        np.full(count, float(t)), fixes.seen, fixes.dropped, fixes.initialized,
-        np.full(count, float(history_size)), np.asarray(log_sizes, dtype=float)])
+    rows = np.empty((len(log_sizes), BOOKKEEPING_SIZE))
+    rows[:, T_LAST] = t
+    rows[:, POSITION_SEEN:HEADING_SEEN + 1] = fixes.seen
+    rows[:, DROPPED] = fixes.dropped
+    rows[:, POSITION_INITIALIZED:HEADING_INITIALIZED + 1] = fixes.initialized
+    rows[:, HISTORY_SIZE] = history_size
+    rows[:, LOG_SIZE] = log_sizes
+    return rows
 
 
 def log_measurements(rows, t_start):
