@@ -9,6 +9,7 @@ import os
 import pytest
 
 from auv_drake.blocks.batch.ekf import MAX_BATCH_HISTORY_FLOATS, history_floats, max_batch_size
+from auv_drake.campaigns import batching
 from auv_drake.campaigns.batching import MAX_AUTOMATIC_BATCH_SIZE, group_runs, plan_batches
 from auv_drake.campaigns.spec import expand_campaign
 from auv_drake.simulation import batch as batch_module
@@ -57,7 +58,8 @@ def test_the_shipped_ekf_presets_allow_the_automatic_batch_size():
     assert paper.observer_kind != "ekf" and batch_size_limit(paper) is None
 
 
-def test_group_runs_cuts_batches_to_the_keys_limit():
+def test_group_runs_cuts_batches_to_the_keys_limit(monkeypatch):
+    monkeypatch.setattr(batching, "MIN_AUTOMATIC_BATCH_SIZE", 1)  # groups of 10 batch too
     keys = [("a",)] * 10 + [("b",)] * 10
     limits = {("a",): 3}
     for batch_size in (None, 8):
