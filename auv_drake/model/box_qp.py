@@ -211,17 +211,9 @@ def solve_box_qp_enumerated(Q, b, lower, upper):
     degenerate case). Returns (x (M, n), found (M,)); a row no set serves (non-finite data, Q
     not positive definite) has found False and NaN x: give it to :func:`solve_box_qp`, which
     names the problem. :func:`solve_box_qp_batch` is the fast form (the same answers)."""
-    Q = np.asarray(Q, dtype=float)
-    b = np.asarray(b, dtype=float)
-    lower = np.asarray(lower, dtype=float)
-    upper = np.asarray(upper, dtype=float)
-    M, n = b.shape
-    x_found = np.full((M, n), np.nan)
-    found = np.zeros(M, dtype=bool)
-    rows = np.flatnonzero(_usable(Q, b, lower, upper))
+    (Q, b, lower, upper), rows, x_found, found = _usable_rows(Q, b, lower, upper)
     if not rows.size:
         return x_found, found
-    Q, b, lower, upper = Q[rows], b[rows], lower[rows], upper[rows]
     with np.errstate(all="ignore"):
         try:
             _, tolerance = _start_and_tolerance(Q, b, lower, upper)
@@ -229,6 +221,16 @@ def solve_box_qp_enumerated(Q, b, lower, upper):
             return x_found, found
         x_found[rows], found[rows] = _enumerate(Q, b, lower, upper, lower >= upper, tolerance)
     return x_found, found
+
+
+def _usable_rows(Q, b, lower, upper):
+    """((Q, b, lower, upper) of the usable rows as float arrays, their indices, and the results
+    to fill in: x (M, n) NaN and found (M,) False) for M problems."""
+    Q, b, lower, upper = (np.asarray(a, dtype=float) for a in (Q, b, lower, upper))
+    M, n = b.shape
+    rows = np.flatnonzero(_usable(Q, b, lower, upper))
+    return ((Q[rows], b[rows], lower[rows], upper[rows]), rows, np.full((M, n), np.nan),
+            np.zeros(M, dtype=bool))
 
 
 #: Iterations of :func:`solve_box_qp_batch`'s stacked active set before it enumerates the rows
@@ -248,17 +250,10 @@ def solve_box_qp_batch(Q, b, lower, upper, max_iterations: int = BATCH_ITERATION
 
     Returns (x (M, n), found (M,)) as :func:`solve_box_qp_enumerated`: a row with unusable data
     has found False and NaN x (give it to :func:`solve_box_qp`, which names the problem)."""
-    Q = np.asarray(Q, dtype=float)
-    b = np.asarray(b, dtype=float)
-    lower = np.asarray(lower, dtype=float)
-    upper = np.asarray(upper, dtype=float)
-    M, n = b.shape
-    x_found = np.full((M, n), np.nan)
-    found = np.zeros(M, dtype=bool)
-    rows = np.flatnonzero(_usable(Q, b, lower, upper))
+    (Q, b, lower, upper), rows, x_found, found = _usable_rows(Q, b, lower, upper)
     if not rows.size:
         return x_found, found
-    Q, b, lower, upper = Q[rows], b[rows], lower[rows], upper[rows]
+    n = b.shape[1]
     with np.errstate(all="ignore"):
         try:
             x, tolerance = _start_and_tolerance(Q, b, lower, upper)
