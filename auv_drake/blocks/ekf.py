@@ -51,6 +51,7 @@ from auv_drake.model.ekf_model import (
     POSITION_CHANNEL,
     T_LAST,
     NominalOdinModel,
+    any_accepted,
     bookkeeping_rows,
     cleared_log,
     extrapolate,
@@ -450,15 +451,15 @@ class ExtendedKalmanFilter(LeafSystem):
         t = context.get_time()
         params = self.params
         x, P = self.estimate(context)
-        # The bookkeeping and the log as a stack of one vehicle (the functions shared with the
-        # batch filter, auv_drake.model.ekf_model, take a leading vehicle axis).
-        bookkeeping = np.array(context.get_discrete_state(self._BOOKKEEPING).get_value())[None]
-        history = self._read_history(context, int(bookkeeping[0, HISTORY_SIZE]))
+        # One vehicle without the vehicle axis for the bookkeeping shared with the batch filter
+        # (auv_drake.model.ekf_model): its values as Python floats, the log (L, 5).
+        bookkeeping = context.get_discrete_state(self._BOOKKEEPING).get_value().tolist()
+        history = self._read_history(context, int(bookkeeping[HISTORY_SIZE]))
         thrust = np.array(self.thrust_command_input_port.Eval(context))
 
         # 1-2. Predict to t (not before the first update: the initial estimate is valid then).
         if len(history):
-            x, P = self._project(*predict(self.model, x, P, thrust, t - bookkeeping[0, T_LAST],
+            x, P = self._project(*predict(self.model, x, P, thrust, t - bookkeeping[T_LAST],
                                           self._process_noise_density))
         history = np.vstack([history, np.concatenate([[t], x, P.reshape(-1), thrust])])
         history = history[first_kept_row(history[:, 0], t, params.history_length,
@@ -469,27 +470,27 @@ class ExtendedKalmanFilter(LeafSystem):
         # initialises its pose components (if so configured).
         t_oldest = history[0, 0]
         fixes = take_new_fixes(
-            bookkeeping, np.array([[self.position_count_input_port.Eval(context)[0],
-                                    self.heading_count_input_port.Eval(context)[0]]]),
-            np.array([[self.position_time_input_port.Eval(context)[0],
-                       self.heading_time_input_port.Eval(context)[0]]]),
+            bookkeeping, (self.position_count_input_port.Eval(context)[0],
+                          self.heading_count_input_port.Eval(context)[0]),
+            (self.position_time_input_port.Eval(context)[0],
+             self.heading_time_input_port.Eval(context)[0]),
             t, t_oldest, params.initialize_from_first_measurement)
         log, log_size = prune_log(
             np.array(context.get_discrete_state(self._LOG).get_value()).reshape(
-                1, 2 * self._capacity, LOG_ROW_SIZE),
-            bookkeeping[:, LOG_SIZE].astype(int), t_oldest)
-        if fixes.accepted.any():
+                2 * self._capacity, LOG_ROW_SIZE),
+            int(bookkeeping[LOG_SIZE]), t_oldest)
+        if any_accepted(fixes):
             log, log_size = log_fixes(log, log_size, fixes, lambda channel: np.array(
-                self._measurement_ports[channel].Eval(context))[None])
-            start = int(replay_starts(history[:, 0], fixes)[0])
+                self._measurement_ports[channel].Eval(context)))
+            start = replay_starts(history[:, 0], fixes)
             x, P = refilter(self.model, history, start,
-                            log_measurements(log[0, :log_size[0]], history[start, 0]),
+                            log_measurements(log[:log_size], history[start, 0]),
                             self._process_noise_density, self._noise_covariances)
 
         # Write back.
         discrete_state.set_value(self._ESTIMATE, np.concatenate([x, P.reshape(-1)]))
         discrete_state.set_value(self._BOOKKEEPING,
-                                 bookkeeping_rows(t, fixes, len(history), log_size)[0])
+                                 bookkeeping_rows(t, fixes, len(history), log_size))
         history_rows = np.zeros((self._capacity, self._row_size))
         history_rows[:len(history)] = history
         discrete_state.set_value(self._HISTORY, history_rows.reshape(-1))

@@ -5,7 +5,7 @@ log, for one vehicle or a stack of them.
 The Drake blocks are ``auv_drake.blocks.ekf.ExtendedKalmanFilter`` (one vehicle; its docstring
 gives the filter's equations, update order and state layout) and
 ``auv_drake.blocks.batch.ekf.BatchExtendedKalmanFilter`` (N vehicles): both call these functions,
-the single block with one vehicle (shapes (k,), the bookkeeping (1, k)), the batch with N.
+the single block with one vehicle (shapes (k,), the bookkeeping without a vehicle axis), the batch with N.
 
 The model interface (``model.derivatives(x, thrust) -> (n,)``, ``model.jacobian(x, thrust) ->
 (n, n)``) is met by :class:`NominalOdinModel`, Eq. 1 with the estimated current and losses, in
@@ -412,9 +412,14 @@ def projection_of(model):
 
 
 # -- bookkeeping of the history and the measurement log -------------------------------------
-# Written once for a leading axis of vehicles: the single filter calls it with one vehicle
-# (arrays (1, ...)), the batch with N. The history's row times are shared by the vehicles (they
-# update together); everything else is per vehicle.
+# Written once for one vehicle or a stack (the technique of auv_drake.blocks.pose_sensor's
+# ChannelModel): the single filter passes one vehicle WITHOUT the vehicle axis (the bookkeeping a
+# sequence of 8 floats, per-vehicle values Python scalars, the log (L, 5), its size an int: the
+# single update stays scalar work), the batch N vehicles with it (the bookkeeping (N, 8),
+# per-vehicle values (N,), the log (N, L, 5), the sizes (N,) int); the small helpers below give
+# both the same per-vehicle result. Per-channel values are pairs (position, heading) of
+# per-vehicle values. The history's row times are shared by the vehicles (they update together);
+# everything else is per vehicle.
 
 #: Columns of the bookkeeping group: [t_N, position count seen, heading count seen, dropped
 #: count, position initialised, heading initialised, history size, log size].
@@ -427,6 +432,32 @@ LOG_ROW_SIZE = 5
 CHANNEL_WIDTHS = ((POSITION_CHANNEL, 2), (HEADING_CHANNEL, 1))
 
 
+def _any(values) -> bool:
+    """Whether any vehicle's value is true (non-zero)."""
+    return bool(values.any()) if isinstance(values, np.ndarray) else bool(values)
+
+
+def _where(condition, if_true, if_false):
+    """Per vehicle ``if_true`` where ``condition`` holds, else ``if_false`` (np.where for N;
+    for one vehicle, one of the two objects itself)."""
+    if isinstance(condition, np.ndarray):
+        return np.where(condition, if_true, if_false)
+    return if_true if condition else if_false
+
+
+def _minimum(a, b):
+    """Per vehicle the smaller of a and b (np.minimum for N, min for one vehicle)."""
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return np.minimum(a, b)
+    return min(a, b)
+
+
+def _field(bookkeeping, column):
+    """Each vehicle's bookkeeping value in ``column``: (N,) of an (N, 8) array, or one
+    vehicle's (a sequence of 8)."""
+    return bookkeeping[:, column] if isinstance(bookkeeping, np.ndarray) else bookkeeping[column]
+
+
 def first_kept_row(times, t, history_length, prediction_period, capacity) -> int:
     """Index of the oldest history row kept at an update at t: ``times`` are the history's row
     times in order, t's row appended; kept are the rows within ``history_length`` of t (a margin
@@ -436,103 +467,161 @@ def first_kept_row(times, t, history_length, prediction_period, capacity) -> int
 
 
 class NewFixes(NamedTuple):
-    """:func:`take_new_fixes`' result, per vehicle (rows) and channel (columns, position then
-    heading): the bookkeeping's new counts seen (N, 2), initialised flags (N, 2) and dropped
-    count (N,); which channels' fixes are accepted (N, 2, bool), which of those initialise
-    (N, 2, bool), and when each channel's newest fix was taken (N, 2, s; meaningful where
-    accepted)."""
-    seen: np.ndarray
-    initialized: np.ndarray
-    dropped: np.ndarray
-    accepted: np.ndarray
-    initializes: np.ndarray
-    measured_at: np.ndarray
+    """:func:`take_new_fixes`' result, per vehicle: the bookkeeping's new counts seen and
+    initialised flags (pairs, position then heading) and dropped count; which channels' fixes
+    are accepted (a pair of bools), which of those initialise (a pair), and when each channel's
+    newest fix was taken (a pair, s; meaningful where accepted). Each per-vehicle value is a
+    scalar (one vehicle) or (N,)."""
+    seen: tuple
+    initialized: tuple
+    dropped: object
+    accepted: tuple
+    initializes: tuple
+    measured_at: tuple
 
 
 def take_new_fixes(bookkeeping, counts, times, t, t_oldest,
                    initialize_from_first_measurement) -> NewFixes:
-    """Step 3's intake at an update at t, for N vehicles: a channel whose count input changed
-    since the last update (``bookkeeping`` (N, 8)'s counts seen) has a new fix (only the newest
-    of several is seen), taken at min(time input, t); one older than ``t_oldest`` (the oldest
-    history row) is dropped and counted, the others accepted. A channel's first accepted fix
-    initialises its pose components if ``initialize_from_first_measurement``. ``counts``,
-    ``times`` (N, 2): the channels' count and time inputs."""
-    seen = bookkeeping[:, POSITION_SEEN:HEADING_SEEN + 1]
-    initialized = bookkeeping[:, POSITION_INITIALIZED:HEADING_INITIALIZED + 1]
-    new = counts != seen
-    measured_at = np.minimum(times, t)
-    too_old = new & (measured_at < t_oldest)
-    accepted = new & ~too_old
-    initializes = accepted & (initialized == 0.0) & bool(initialize_from_first_measurement)
-    return NewFixes(np.where(new, counts, seen), np.where(accepted, 1.0, initialized),
-                    bookkeeping[:, DROPPED] + np.sum(too_old, axis=1), accepted, initializes,
-                    measured_at)
+    """Step 3's intake at an update at t: a channel whose count input changed since the last
+    update (``bookkeeping``'s counts seen) has a new fix (only the newest of several is seen),
+    taken at min(time input, t); one older than ``t_oldest`` (the oldest history row) is
+    dropped and counted, the others accepted. A channel's first accepted fix initialises its
+    pose components if ``initialize_from_first_measurement``. ``counts``, ``times``: pairs
+    (position, heading) of the channels' count and time inputs per vehicle."""
+    seen, initialized, accepted, initializes, measured_at = [], [], [], [], []
+    dropped = _field(bookkeeping, DROPPED)
+    for channel in (POSITION_CHANNEL, HEADING_CHANNEL):
+        count = counts[channel]
+        was_seen = _field(bookkeeping, POSITION_SEEN + channel)
+        was_initialized = _field(bookkeeping, POSITION_INITIALIZED + channel)
+        new = count != was_seen
+        t_m = _minimum(times[channel], t)
+        too_old = new & (t_m < t_oldest)
+        accept = new & ~too_old if isinstance(new, np.ndarray) else new and not too_old
+        seen.append(_where(new, count, was_seen))
+        initialized.append(_where(accept, 1.0, was_initialized))
+        dropped = dropped + too_old
+        accepted.append(accept)
+        initializes.append(accept & (was_initialized == 0.0)
+                           & bool(initialize_from_first_measurement))
+        measured_at.append(t_m)
+    return NewFixes(tuple(seen), tuple(initialized), dropped, tuple(accepted),
+                    tuple(initializes), tuple(measured_at))
+
+
+def any_accepted(fixes: NewFixes):
+    """Per vehicle whether any channel's fix was accepted."""
+    return fixes.accepted[POSITION_CHANNEL] | fixes.accepted[HEADING_CHANNEL]
+
+
+def _num_stale(log, sizes, t_oldest):
+    """The number of each log's leading valid rows older than ``t_oldest`` (the rows are in time
+    order, so the stale ones lead; rows past a size are not entries)."""
+    if isinstance(sizes, np.ndarray):
+        return np.count_nonzero((np.arange(log.shape[1]) < sizes[:, None])
+                                & (log[:, :, 0] < t_oldest), axis=1)
+    stale = 0  # one vehicle: a scalar loop
+    while stale < sizes and log[stale, 0] < t_oldest:
+        stale += 1
+    return stale
 
 
 def prune_log(log, sizes, t_oldest):
     """Each vehicle's measurement log without its rows older than ``t_oldest`` (the oldest
-    history row): ``log`` (N, L, 5) rows [t_m, channel, z0, z1, initialises] in time order, the
-    first ``sizes[i]`` (N,) valid; the stale rows are a prefix, the rest move to the front.
-    Returns (log, sizes), ``log`` itself where nothing is stale (rows past a size: any)."""
-    if not np.any((sizes > 0) & (log[:, 0, 0] < t_oldest)):  # the oldest row is kept
+    history row): ``log`` rows [t_m, channel, z0, z1, initialises] in time order ((L, 5), or
+    (N, L, 5)), the first ``sizes`` valid; the stale rows are a prefix, the rest move to the
+    front. Returns (log, sizes), ``log`` itself where nothing is stale (rows past a size: any)."""
+    oldest = log[:, 0, 0] if isinstance(sizes, np.ndarray) else log[0, 0]
+    if not _any((sizes > 0) & (oldest < t_oldest)):  # the oldest row is kept
         return log, sizes
-    slots = np.arange(log.shape[1])
-    stale = np.count_nonzero((slots < sizes[:, None]) & (log[:, :, 0] < t_oldest), axis=1)
-    shifted = np.minimum(slots + stale[:, None], log.shape[1] - 1)
-    return log[np.arange(len(log))[:, None], shifted], sizes - stale
+    stale = _num_stale(log, sizes, t_oldest)
+    if isinstance(sizes, np.ndarray):
+        slots = np.arange(log.shape[1])
+        shifted = np.minimum(slots + stale[:, None], log.shape[1] - 1)
+        return log[np.arange(len(log))[:, None], shifted], sizes - stale
+    return np.concatenate([log[stale:], log[:stale]]), sizes - stale
+
+
+def _append_rows(log, sizes, which, row):
+    """Writes ``row`` (columns [t_m, channel, z (width), ...] of per-vehicle values; z (width,)
+    or (N, width)) at slot ``sizes`` of the logs of the vehicles ``which``."""
+    t_m, channel, z, initializes = row
+    if isinstance(which, np.ndarray):
+        vehicles = np.flatnonzero(which)
+        entry = np.zeros((len(vehicles), LOG_ROW_SIZE))
+        entry[:, 0] = t_m[vehicles]
+        entry[:, 1] = channel
+        entry[:, 2:2 + z.shape[1]] = z[vehicles]
+        entry[:, 4] = initializes[vehicles]
+        log[vehicles, sizes[vehicles]] = entry
+    elif which:
+        entry = np.zeros(LOG_ROW_SIZE)
+        entry[0], entry[1] = t_m, channel
+        entry[2:2 + len(z)] = z
+        entry[4] = initializes
+        log[sizes] = entry
+
+
+def _sort_logs(log, sizes, changed):
+    """Sorts the valid rows of the logs of the vehicles ``changed`` by time, then channel
+    (stable: of equal keys the older entry first), rows past a size last; in place."""
+    if isinstance(changed, np.ndarray):
+        changed = np.flatnonzero(changed)
+        width = int(sizes[changed].max())  # the slots past every changed log's size stay last
+        sub = log[changed, :width]
+        filled = np.arange(width)[None, :] < sizes[changed][:, None]
+        order = np.lexsort((sub[:, :, 1], np.where(filled, sub[:, :, 0], math.inf)), axis=-1)
+        log[changed, :width] = sub[np.arange(len(changed))[:, None], order]
+    elif changed:
+        sub = log[:sizes]
+        log[:sizes] = sub[np.lexsort((sub[:, 1], sub[:, 0]))]
 
 
 def log_fixes(log, sizes, fixes: NewFixes, values):
     """The logs with ``fixes``' accepted ones appended, each vehicle's sorted by time, then
-    channel (stable: of equal keys the older entry first), rows past a size last. ``log``
-    (N, L, 5), ``sizes`` (N,) as :func:`prune_log`'s; ``values(channel)`` gives that channel's
-    measurement inputs (N, width), called only for a channel with an accepted fix. Writes into
+    channel (stable: of equal keys the older entry first), rows past a size last. ``log``,
+    ``sizes`` as :func:`prune_log`'s; ``values(channel)`` gives that channel's measurement
+    inputs ((width,) or (N, width)), called only for a channel with an accepted fix. Writes into
     ``log``; returns (log, sizes)."""
-    # The accepted (vehicle, channel) pairs, a vehicle's position before its heading.
-    vehicles, channels = np.nonzero(fixes.accepted)
-    entry = np.zeros((len(vehicles), LOG_ROW_SIZE))
-    entry[:, 0] = fixes.measured_at[vehicles, channels]
-    entry[:, 1] = channels
-    entry[:, 4] = fixes.initializes[vehicles, channels]
-    for channel, width in CHANNEL_WIDTHS:
-        which = channels == channel
-        if which.any():
-            entry[which, 2:2 + width] = values(channel)[vehicles[which]]
-    # A heading after its vehicle's accepted position goes one slot further.
-    slot = sizes[vehicles] + ((channels == HEADING_CHANNEL)
-                              & fixes.accepted[vehicles, POSITION_CHANNEL])
-    log[vehicles, slot] = entry
-    sizes = sizes + np.count_nonzero(fixes.accepted, axis=1)
-    changed = np.flatnonzero(fixes.accepted.any(axis=1))
-    width = int(sizes[changed].max())  # the slots past every changed log's size stay last
-    sub = log[changed, :width]
-    filled = np.arange(width)[None, :] < sizes[changed][:, None]
-    order = np.lexsort((sub[:, :, 1], np.where(filled, sub[:, :, 0], math.inf)), axis=-1)
-    log[changed, :width] = sub[np.arange(len(changed))[:, None], order]
+    for channel, _ in CHANNEL_WIDTHS:  # a vehicle's position before its heading
+        accepted = fixes.accepted[channel]
+        if _any(accepted):
+            _append_rows(log, sizes, accepted, (fixes.measured_at[channel], channel,
+                                                values(channel), fixes.initializes[channel]))
+            sizes = sizes + accepted
+    _sort_logs(log, sizes, any_accepted(fixes))
     return log, sizes
 
 
 def cleared_log(log, sizes):
-    """``log`` (N, L, 5) with the rows past each vehicle's size zeroed (as the state stores it)."""
-    return np.where((np.arange(log.shape[1])[None, :] < sizes[:, None])[:, :, None], log, 0.0)
+    """``log`` ((L, 5) or (N, L, 5)) with the rows past each vehicle's size zeroed (as the state
+    stores it)."""
+    if isinstance(sizes, np.ndarray):
+        return np.where((np.arange(log.shape[1])[None, :] < sizes[:, None])[:, :, None],
+                        log, 0.0)
+    cleared = np.zeros(log.shape)
+    cleared[:sizes] = log[:sizes]
+    return cleared
 
 
 def replay_starts(times, fixes: NewFixes):
-    """Each vehicle's replay start (N,): the newest history row (row times ``times``) at or
-    before its oldest accepted fix (the last row for a vehicle without one)."""
-    t_first = np.min(np.where(fixes.accepted, fixes.measured_at, math.inf), axis=1)
-    return np.searchsorted(times, t_first, side="right") - 1
+    """Each vehicle's replay start: the newest history row (row times ``times``) at or before its
+    oldest accepted fix (the last row for a vehicle without one)."""
+    t_first = _minimum(*(_where(accepted, measured_at, math.inf)
+                         for accepted, measured_at in zip(fixes.accepted, fixes.measured_at)))
+    if isinstance(t_first, np.ndarray):
+        return np.searchsorted(times, t_first, side="right") - 1
+    return int(np.searchsorted(times, t_first, side="right")) - 1
 
 
 def bookkeeping_rows(t, fixes: NewFixes, history_size, log_sizes):
-    """The bookkeeping group's rows (N, 8) after an update at t."""
+    """The bookkeeping group's rows after an update at t: (8,) for one vehicle, (N, 8) for N."""
+    values = (t, *fixes.seen, fixes.dropped, *fixes.initialized, history_size, log_sizes)
+    if not isinstance(log_sizes, np.ndarray):
+        return np.array(values, dtype=float)
     rows = np.empty((len(log_sizes), BOOKKEEPING_SIZE))
-    rows[:, T_LAST] = t
-    rows[:, POSITION_SEEN:HEADING_SEEN + 1] = fixes.seen
-    rows[:, DROPPED] = fixes.dropped
-    rows[:, POSITION_INITIALIZED:HEADING_INITIALIZED + 1] = fixes.initialized
-    rows[:, HISTORY_SIZE] = history_size
-    rows[:, LOG_SIZE] = log_sizes
+    for column, value in enumerate(values):
+        rows[:, column] = value
     return rows
 
 

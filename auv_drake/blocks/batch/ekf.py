@@ -12,6 +12,7 @@ from auv_drake.model.ekf_model import (
     LOG_SIZE,
     NUM_THRUSTERS,
     T_LAST,
+    any_accepted,
     bookkeeping_rows,
     cleared_log,
     extrapolate,
@@ -212,11 +213,11 @@ class BatchExtendedKalmanFilter(LeafSystem):
         # 3. New measurements per vehicle (a changed count), dropped if older than the history;
         # the log pruned to the history's window, the accepted fixes logged in time order.
         fixes = take_new_fixes(
-            bookkeeping, np.column_stack([inputs("position_count"), inputs("heading_count")]),
-            np.column_stack([inputs("position_time"), inputs("heading_time")]),
+            bookkeeping, (inputs("position_count")[:, 0], inputs("heading_count")[:, 0]),
+            (inputs("position_time")[:, 0], inputs("heading_time")[:, 0]),
             t, t_oldest, params.initialize_from_first_measurement)
         log, log_size = prune_log(log, log_size, t_oldest)
-        correcting = np.flatnonzero(fixes.accepted.any(axis=1))
+        correcting = np.flatnonzero(any_accepted(fixes))
         if len(correcting):
             log, log_size = log_fixes(log, log_size, fixes, lambda channel: inputs(
                 ("position_measurement", "heading_measurement")[channel]))
