@@ -5,7 +5,8 @@ log, for one vehicle or a stack of them.
 The Drake blocks are ``auv_drake.blocks.ekf.ExtendedKalmanFilter`` (one vehicle; its docstring
 gives the filter's equations, update order and state layout) and
 ``auv_drake.blocks.batch.ekf.BatchExtendedKalmanFilter`` (N vehicles): both call these functions,
-the single block with one vehicle (shapes (k,), the bookkeeping without a vehicle axis), the batch with N.
+the single block with one vehicle (shapes (k,); the bookkeeping without a vehicle axis), the
+batch with N.
 
 The model interface (``model.derivatives(x, thrust) -> (n,)``, ``model.jacobian(x, thrust) ->
 (n, n)``) is met by :class:`NominalOdinModel`, Eq. 1 with the estimated current and losses, in
