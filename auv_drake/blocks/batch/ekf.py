@@ -58,9 +58,9 @@ class BatchExtendedKalmanFilter(LeafSystem):
     is called on (N, k) stacks, and so is the bookkeeping the single filter calls with one
     vehicle (``take_new_fixes``, ``prune_log``, ``log_fixes``, ``replay_starts``,
     ``first_kept_row``, ``bookkeeping_rows``); the replay of delayed fixes is ``refilter_rows``
-    (``refilter``'s schedule with per-vehicle masks). Each vehicle has its own measurements (dropouts and outliers differ):
-    on an update only the vehicles whose count changed correct, each replaying from its own
-    start row. Vehicle i's outputs and discrete state equal a single filter's fed vehicle i's
+    (``refilter``'s schedule with per-vehicle masks). Each vehicle has its own measurements
+    (dropouts and outliers differ): on an update only the vehicles whose count changed correct,
+    each replaying from its own start row. Vehicle i's outputs and discrete state equal a single filter's fed vehicle i's
     inputs (tests/test_batch_ekf.py).
 
     Input ports (vehicles stacked; the pose sensors' outputs, contract of issue 14):
