@@ -101,15 +101,14 @@ _REFUSALS = (
     (lambda s: s.velocity_source() != "observer",
      lambda s: f"the controller's velocity source {s.velocity_source()!r} "
                f"({'VelocitySensor' if s.velocity_source() == 'sensor' else 'the true velocity'})"
-               f" has no batch form (only the SlidingModeObserver's estimate)"),
+               f" has no batch form (only the observer's estimate)"),
     (lambda s: s.observer_kind not in ("sliding_mode", "ekf"),
      lambda s: f"observer_kind {s.observer_kind!r}: its block "
                f"({_OBSERVER_BLOCKS.get(s.observer_kind, s.observer_kind)}) has no batch form"),
 )
 _CONTROLLER_BLOCKS = {"pid": "PidController", "computed_torque": "ComputedTorqueController",
                       "lqr": "LqrController", "rnn_measured_velocity": "VelocitySensor"}
-_OBSERVER_BLOCKS = {"multirate_sliding_mode": "MultiRateSlidingModeObserver",
-                    "ekf": "ExtendedKalmanFilter"}
+_OBSERVER_BLOCKS = {"multirate_sliding_mode": "MultiRateSlidingModeObserver"}
 
 
 def batch_refusal(scenario: Scenario) -> Optional[str]:
