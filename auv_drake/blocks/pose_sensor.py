@@ -38,6 +38,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 from pydrake.systems.primitives import Demultiplexer, Multiplexer
 
+from auv_drake.model.rows import any_vehicle, where_vehicle
 from auv_drake.model.seeding import seeded_generator
 from auv_drake.model.validation import MAX_PERIOD, MAX_TIME, MIN_PERIOD, check_bool, \
     check_number
@@ -288,34 +289,34 @@ class ChannelModel:
         pending, num_pending, next_sample = state.pending, state.num_pending, state.next_sample
         measurement, time, count = state.measurement, state.time, state.count
         capacity = pending.shape[-2]
-        if _any(num_pending):
+        if any_vehicle(num_pending):
             num_due = self._num_due(pending, num_pending, t)
-            if _any(num_due):
+            if any_vehicle(num_due):
                 delivered = num_due > 0
                 row = _last_due_row(pending, num_due)
-                measurement = _where(_column(delivered), row[..., 1:], measurement)
-                time = _where(delivered, row[..., 0] * self.period, time)
+                measurement = where_vehicle(_column(delivered), row[..., 1:], measurement)
+                time = where_vehicle(delivered, row[..., 0] * self.period, time)
                 pending = _shifted(pending, num_due)
                 num_pending = num_pending - num_due
                 count = count + num_due
         k = int(round(t / self.period))
         if abs(t - k * self.period) <= self.tolerance:
             take = next_sample <= k
-            if _any(take):
-                next_sample = _where(take, k + 1, next_sample)
+            if any_vehicle(take):
+                next_sample = where_vehicle(take, k + 1, next_sample)
                 dropped, error = draw(k)
-                keep = _where(dropped, False, take)
-                if _any(keep):
+                keep = where_vehicle(dropped, False, take)
+                if any_vehicle(keep):
                     value = read_pose()[..., self.component_list] + error
                     if self._due(k, t):
-                        measurement = _where(_column(keep), value, measurement)
-                        time = _where(keep, k * self.period, time)
+                        measurement = where_vehicle(_column(keep), value, measurement)
+                        time = where_vehicle(keep, k * self.period, time)
                         count = count + keep
                     else:
                         full = keep & (num_pending >= capacity)
                         if running is not None:
                             full = full & running
-                        if _any(full):
+                        if any_vehicle(full):
                             raise RuntimeError(f"{self.channel}: pending-sample buffer overflow "
                                                f"at t = {t} (capacity {capacity})")
                         pending = _appended(pending, num_pending, keep, k, value,
@@ -329,29 +330,17 @@ class ChannelModel:
         known)."""
         state = self.advance(t, state, read_pose, draw)
         undelivered = state.count == 0.0
-        if not _any(undelivered):
+        if not any_vehicle(undelivered):
             return state
         exact = read_pose()[..., self.component_list]
-        return state._replace(measurement=_where(_column(undelivered), exact, state.measurement))
+        return state._replace(
+            measurement=where_vehicle(_column(undelivered), exact, state.measurement))
 
 
 # -- one vehicle or N ------------------------------------------------------------------------
 # ChannelModel's per-vehicle values are scalars for one vehicle (Python bool, int, float: the
-# single channel's update stays scalar work) and arrays (N,) for N; these helpers give both the
-# same per-vehicle result.
-
-def _any(values) -> bool:
-    """Whether any vehicle's value is true (non-zero)."""
-    return bool(values.any()) if isinstance(values, np.ndarray) else bool(values)
-
-
-def _where(condition, if_true, if_false):
-    """Per vehicle ``if_true`` where ``condition`` holds, else ``if_false`` (np.where for N;
-    for one vehicle, one of the two objects itself)."""
-    if isinstance(condition, np.ndarray):
-        return np.where(condition, if_true, if_false)
-    return if_true if condition else if_false
-
+# single channel's update stays scalar work) and arrays (N,) for N; these helpers (and
+# model.rows' any_vehicle, where_vehicle) give both the same per-vehicle result.
 
 def _column(values):
     """Per-vehicle values (N,) as a column (N, 1), to select rows of (N, m); a scalar as is."""

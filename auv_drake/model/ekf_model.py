@@ -18,6 +18,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from auv_drake.model.rows import any_vehicle, matvec_rows, transpose_rows, where_vehicle
 from auv_drake.model.validation import MAX_FREQUENCY, MAX_SPEED, check_number, check_vector
 from auv_drake.model.vehicle import VehicleConfig, mass_matrix
 
@@ -55,19 +56,6 @@ def _components(array):
     so that ``view[i]`` / ``view[i, j]`` read and write component i (or (i, j)) of every vehicle
     as the single call's ``array[i]`` does (the callers use ``array`` itself for one vehicle)."""
     return np.moveaxis(array, 0, -1)
-
-
-def _matvec(matrix, vector):
-    """matrix @ vector for one vector (k,); for a stack of vectors (N, k) each row's product
-    (``matrix`` (m, k) shared or (N, m, k) per row)."""
-    if vector.ndim == 1:
-        return matrix @ vector
-    return (matrix @ vector[..., None])[..., 0]
-
-
-def _transpose(matrix):
-    """matrix.T, or each matrix's transpose for a stack (N, m, k)."""
-    return matrix.T if matrix.ndim == 2 else np.swapaxes(matrix, -1, -2)
 
 
 def _stack(*components):
@@ -195,8 +183,8 @@ class NominalOdinModel:
         hydrodynamic_force = self._hydrodynamic_force(u, v, r, u_r, v_r)
         if not single:  # a stack: the three (N,) components as (N, 3)
             hydrodynamic_force = _stack(*hydrodynamic_force)
-        derivative[..., 3:6] = _matvec(self._mass_matrix_inverse, (
-            _matvec(self._thruster_matrix, self.delivered_thrust(state, thrust))
+        derivative[..., 3:6] = matvec_rows(self._mass_matrix_inverse, (
+            matvec_rows(self._thruster_matrix, self.delivered_thrust(state, thrust))
             + hydrodynamic_force))
         if self._disturbance is not None:
             derivative[..., 3:6] += state[..., self._disturbance]
@@ -212,7 +200,7 @@ class NominalOdinModel:
         x = state if state.ndim == 1 else _components(state)
         force = _stack(*self._hydrodynamic_force(x[3], x[4], x[5], u_r, v_r))
         if self._disturbance is not None:
-            force = force + _matvec(self._mass_matrix, state[..., self._disturbance])
+            force = force + matvec_rows(self._mass_matrix, state[..., self._disturbance])
         return force
 
     def disturbance_force(self, state) -> np.ndarray:
@@ -226,7 +214,7 @@ class NominalOdinModel:
             force += (_stack(*self._hydrodynamic_force(u, v, r, u_r, v_r))
                       - _stack(*self._hydrodynamic_force(u, v, r, u, v)))
         if self._disturbance is not None:
-            force += _matvec(self._mass_matrix, state[..., self._disturbance])
+            force += matvec_rows(self._mass_matrix, state[..., self._disturbance])
         return force
 
     def jacobian(self, state, thrust) -> np.ndarray:
@@ -321,8 +309,8 @@ def predict(model, x, P, thrust, dt, process_noise_density):
     A = model.jacobian(x, thrust) * dt_P
     identity = np.eye(x.shape[-1])
     Phi = identity + A @ (identity + A @ (identity / 2.0 + A @ (identity / 6.0 + A / 24.0)))
-    P_next = Phi @ P @ _transpose(Phi) + process_noise_density * dt_P
-    return x_next, 0.5 * (P_next + _transpose(P_next))
+    P_next = Phi @ P @ transpose_rows(Phi) + process_noise_density * dt_P
+    return x_next, 0.5 * (P_next + transpose_rows(P_next))
 
 
 def extrapolate(model, x, dt, thrust):
@@ -351,14 +339,15 @@ def update(x, P, z, H, R):
     rounding), symmetrised. Broadcasts over a leading axis of vehicles (x (N, n), P (N, n, n),
     z (N, m); H and R shared).
     """
-    innovation = z - _matvec(H, x)
+    innovation = z - matvec_rows(H, x)
     PHt = P @ H.T
     S = H @ PHt + R
-    K = _transpose(np.linalg.solve(_transpose(S), _transpose(PHt)))  # P H^T S^-1 (S symmetric)
-    x_next = x + _matvec(K, innovation)
+    # P H^T S^-1 (S symmetric)
+    K = transpose_rows(np.linalg.solve(transpose_rows(S), transpose_rows(PHt)))
+    x_next = x + matvec_rows(K, innovation)
     I_KH = np.eye(x.shape[-1]) - K @ H
-    P_next = I_KH @ P @ _transpose(I_KH) + K @ R @ _transpose(K)
-    return x_next, 0.5 * (P_next + _transpose(P_next)), innovation
+    P_next = I_KH @ P @ transpose_rows(I_KH) + K @ R @ transpose_rows(K)
+    return x_next, 0.5 * (P_next + transpose_rows(P_next)), innovation
 
 
 def reset_components(x, P, z, indices, R):
@@ -417,8 +406,8 @@ def projection_of(model):
 # ChannelModel): the single filter passes one vehicle WITHOUT the vehicle axis (the bookkeeping a
 # sequence of 8 floats, per-vehicle values Python scalars, the log (L, 5), its size an int: the
 # single update stays scalar work), the batch N vehicles with it (the bookkeeping (N, 8),
-# per-vehicle values (N,), the log (N, L, 5), the sizes (N,) int); the small helpers below give
-# both the same per-vehicle result. Per-channel values are pairs (position, heading) of
+# per-vehicle values (N,), the log (N, L, 5), the sizes (N,) int); the small helpers below (and
+# model.rows' any_vehicle, where_vehicle) give both the same per-vehicle result. Per-channel values are pairs (position, heading) of
 # per-vehicle values. The history's row times are shared by the vehicles (they update together);
 # everything else is per vehicle.
 
@@ -431,19 +420,6 @@ BOOKKEEPING_SIZE = 8
 LOG_ROW_SIZE = 5
 #: The channels in the bookkeeping's and the log's order, with their measurement's width.
 CHANNEL_WIDTHS = ((POSITION_CHANNEL, 2), (HEADING_CHANNEL, 1))
-
-
-def _any(values) -> bool:
-    """Whether any vehicle's value is true (non-zero)."""
-    return bool(values.any()) if isinstance(values, np.ndarray) else bool(values)
-
-
-def _where(condition, if_true, if_false):
-    """Per vehicle ``if_true`` where ``condition`` holds, else ``if_false`` (np.where for N;
-    for one vehicle, one of the two objects itself)."""
-    if isinstance(condition, np.ndarray):
-        return np.where(condition, if_true, if_false)
-    return if_true if condition else if_false
 
 
 def _minimum(a, b):
@@ -499,8 +475,8 @@ def take_new_fixes(bookkeeping, counts, times, t, t_oldest,
         t_m = _minimum(times[channel], t)
         too_old = new & (t_m < t_oldest)
         accept = new & ~too_old if isinstance(new, np.ndarray) else new and not too_old
-        seen.append(_where(new, count, was_seen))
-        initialized.append(_where(accept, 1.0, was_initialized))
+        seen.append(where_vehicle(new, count, was_seen))
+        initialized.append(where_vehicle(accept, 1.0, was_initialized))
         dropped = dropped + too_old
         accepted.append(accept)
         initializes.append(accept & (was_initialized == 0.0)
@@ -533,7 +509,7 @@ def prune_log(log, sizes, t_oldest):
     (N, L, 5)), the first ``sizes`` valid; the stale rows are a prefix, the rest move to the
     front. Returns (log, sizes), ``log`` itself where nothing is stale (rows past a size: any)."""
     oldest = log[:, 0, 0] if isinstance(sizes, np.ndarray) else log[0, 0]
-    if not _any((sizes > 0) & (oldest < t_oldest)):  # the oldest row is kept
+    if not any_vehicle((sizes > 0) & (oldest < t_oldest)):  # the oldest row is kept
         return log, sizes
     stale = _num_stale(log, sizes, t_oldest)
     if isinstance(sizes, np.ndarray):
@@ -586,7 +562,7 @@ def log_fixes(log, sizes, fixes: NewFixes, values):
     ``log``; returns (log, sizes)."""
     for channel, _ in CHANNEL_WIDTHS:  # a vehicle's position before its heading
         accepted = fixes.accepted[channel]
-        if _any(accepted):
+        if any_vehicle(accepted):
             _append_rows(log, sizes, accepted, (fixes.measured_at[channel], channel,
                                                 values(channel), fixes.initializes[channel]))
             sizes = sizes + accepted
@@ -608,7 +584,7 @@ def cleared_log(log, sizes):
 def replay_starts(times, fixes: NewFixes):
     """Each vehicle's replay start: the newest history row (row times ``times``) at or before its
     oldest accepted fix (the last row for a vehicle without one)."""
-    t_first = _minimum(*(_where(accepted, measured_at, math.inf)
+    t_first = _minimum(*(where_vehicle(accepted, measured_at, math.inf)
                          for accepted, measured_at in zip(fixes.accepted, fixes.measured_at)))
     if isinstance(t_first, np.ndarray):
         return np.searchsorted(times, t_first, side="right") - 1

@@ -1,4 +1,5 @@
-"""Small linear algebra on one vehicle's arrays or row by row on a batch (leading vehicle axis).
+"""Small linear algebra on one vehicle's arrays or row by row on a batch (leading vehicle axis),
+and per-vehicle selections on one vehicle's scalars or a batch's (N,) arrays.
 
 Each function on one vehicle's (k,) vector runs exactly the numpy call it names (so a block's
 single-run arithmetic is unchanged); on an (N, k) batch it makes the same call on each row's
@@ -48,3 +49,20 @@ def trailing_axis(value):
     """``value`` with a trailing axis of 1 (a scalar becomes an array of one), to broadcast a
     per-vehicle scalar against its vectors."""
     return np.asarray(value)[..., None]
+
+
+# -- per-vehicle values: a scalar for one vehicle (Python bool, int, float: scalar work), an (N,)
+# array for N. Both forms give the same per-vehicle result (pose_sensor.ChannelModel and the
+# EKF's bookkeeping in ekf_model pass one vehicle without the vehicle axis).
+
+def any_vehicle(values) -> bool:
+    """Whether any vehicle's value is true (non-zero)."""
+    return bool(values.any()) if isinstance(values, np.ndarray) else bool(values)
+
+
+def where_vehicle(condition, if_true, if_false):
+    """Per vehicle ``if_true`` where ``condition`` holds, else ``if_false`` (np.where for N;
+    for one vehicle, one of the two objects itself)."""
+    if isinstance(condition, np.ndarray):
+        return np.where(condition, if_true, if_false)
+    return if_true if condition else if_false
