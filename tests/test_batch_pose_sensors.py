@@ -52,7 +52,7 @@ def channel_outputs(config, sensor_class, batch_class, seeds, active=None, durat
     N = len(seeds)
     builder = DiagramBuilder()
     source = builder.AddSystem(TrajectorySource(poses(N)))
-    batch = builder.AddSystem(batch_class(config, seeds, duration=duration))
+    batch = builder.AddSystem(batch_class(config, seeds))
     builder.Connect(source.get_output_port(), batch.GetInputPort("pose"))
     flags = builder.AddSystem(ConstantVectorSource(np.ones(N) if active is None else active))
     builder.Connect(flags.get_output_port(), batch.GetInputPort("active"))
@@ -114,7 +114,7 @@ def test_noise_free_channel_and_duration_beyond_the_drawn_table():
     # needed, the next window past it, and an earlier sample again (drawn anew): all the single
     # channel's draws.
     builder_config = faulty(0.01, 0.015, 2)
-    sensor = BatchPositionSensor(builder_config, [3, 4], duration=3600.0)
+    sensor = BatchPositionSensor(builder_config, [3, 4])
     assert sensor._dropped.shape[1] == 0
     window = DRAW_WINDOW_BLOCKS * SAMPLES_PER_DRAW
     singles = [PositionSensor(builder_config, seed=seed) for seed in (3, 4)]

@@ -419,12 +419,12 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
         connect(port(observer, "pose_estimate"), into(monitor, "pose_estimate"))
     if sensors.position.enabled:
         position_sensor = add("position_sensor", BatchPositionSensor(
-            sensors.position, seeds, duration=first.duration))
+            sensors.position, seeds))
         connect(port(position_sensor, "position_measurement"),
                 into(measured_pose, "position_measurement"))
     if sensors.heading.enabled:
         heading_sensor = add("heading_sensor", BatchHeadingSensor(
-            sensors.heading, seeds, duration=first.duration))
+            sensors.heading, seeds))
         connect(port(heading_sensor, "heading_measurement"),
                 into(measured_pose, "heading_measurement"))
     for sensor in (position_sensor, heading_sensor):

@@ -37,7 +37,7 @@ class BatchSampledPoseChannel(LeafSystem):
     dropouts and errors in one ``sample_errors`` call. The channel keeps a window of
     ``DRAW_WINDOW_BLOCKS`` blocks from the block of the sample it needs (samples are taken in
     time order) and draws the next window when a sample falls past it: memory does not grow
-    with the duration. ``duration`` is accepted for the other batch blocks' signature; unused.
+    with the duration.
 
     Input ports: pose (3 N): [x, y, psi] per vehicle (m, m, rad); active (N): 1 to run, 0 to
     hold every state of the vehicle (frozen).
@@ -49,7 +49,7 @@ class BatchSampledPoseChannel(LeafSystem):
     """
 
     def __init__(self, config: MeasurementChannelConfig, channel: str, components, seeds,
-                 stream: int, duration: float = 0.0):
+                 stream: int):
         super().__init__()
         seeds = [check_integer(f"{channel} sensor seeds[{i}]", seed, 0, MAX_SEED)
                  for i, seed in enumerate(seeds)]
@@ -144,15 +144,13 @@ class BatchPositionSensor(BatchSampledPoseChannel):
     """N position channels (``PositionSensor``): ports ``"pose"`` (3 N), ``"active"`` (N) in,
     ``"position_measurement"`` (2 N), ``"position_time"`` (N), ``"position_count"`` (N) out."""
 
-    def __init__(self, config: MeasurementChannelConfig, seeds, duration: float = 0.0):
-        super().__init__(config, "position", POSITION_COMPONENTS, seeds, POSITION_CHANNEL_STREAM,
-                         duration)
+    def __init__(self, config: MeasurementChannelConfig, seeds):
+        super().__init__(config, "position", POSITION_COMPONENTS, seeds, POSITION_CHANNEL_STREAM)
 
 
 class BatchHeadingSensor(BatchSampledPoseChannel):
     """N heading channels (``HeadingSensor``): ports ``"pose"`` (3 N), ``"active"`` (N) in,
     ``"heading_measurement"`` (N), ``"heading_time"`` (N), ``"heading_count"`` (N) out."""
 
-    def __init__(self, config: MeasurementChannelConfig, seeds, duration: float = 0.0):
-        super().__init__(config, "heading", HEADING_COMPONENTS, seeds, HEADING_CHANNEL_STREAM,
-                         duration)
+    def __init__(self, config: MeasurementChannelConfig, seeds):
+        super().__init__(config, "heading", HEADING_COMPONENTS, seeds, HEADING_CHANNEL_STREAM)
