@@ -99,7 +99,7 @@ def _assert_design_is_valid(design, eps0, sigma, decay_rate=0.0):
     check = check_observer_gains(np.array(design.P), design.L1, design.L2, design.T2, eps0, sigma,
                                  decay_rate)
     assert check.feasible, check.failures
-    assert check.margin <= -0.9 * design.request["required_margin"]
+    assert check.margin <= -design.request["required_margin"]
     _, _, _, A_o = observer_matrices(design.T2, design.L1, design.L2)
     assert np.max(np.linalg.eigvals(A_o).real) < -decay_rate
     P = np.array(design.P)
@@ -110,6 +110,10 @@ def _assert_design_is_valid(design, eps0, sigma, decay_rate=0.0):
     gains = np.hypot(design.L1, design.L2)
     assert np.all(gains <= design.gain_bound + 1e-9)
     assert design.gain_bound <= design.request["max_gain"]
+    # The bound is the top of the bisection's final bracket, no wider than its tolerance.
+    low, high = design.gain_bound_bracket
+    assert 0 <= low < high == design.gain_bound
+    assert high - low <= 1e-3 * high
     assert design.solver in ("CLARABEL", "SCS")
 
 
@@ -197,3 +201,24 @@ def test_cli_text_and_failure(capsys):
     assert "feasible" in text and "A_o eigenvalues" in text
     assert cli_main(["observer-design", "--decay-rate", "50"]) == 1
     assert "unreachable" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("spoil", ["margin", "gain bound"])
+def test_a_solver_answer_numpy_does_not_confirm_is_never_accepted(monkeypatch, spoil):
+    # Every solver answer is spoiled before the numpy acceptance test: P shrunk a thousandfold
+    # (the LMI's -eps0 I block then dominates less and the margin is lost), or gains far beyond
+    # the bound. The design must refuse rather than report an unverified answer.
+    from auv_drake.model import observer_lmi
+
+    real_solve = observer_lmi._AxisProblem.solve
+
+    def spoiled_solve(self, gain_bound, solver):
+        result = real_solve(self, gain_bound, solver)
+        if result is None:
+            return None
+        P_axis, gains = result
+        return (P_axis * 1e-3, gains) if spoil == "margin" else (P_axis, 10.0 * gains)
+
+    monkeypatch.setattr(observer_lmi._AxisProblem, "solve", spoiled_solve)
+    with pytest.raises(ObserverDesignError, match=r"LMI \(Eq. 25\) infeasible"):
+        design_observer_gains(T2=1.2, eps0=1.0, sigma=0.5, max_gain=20.0, decay_rate=1.0)

@@ -194,18 +194,73 @@ def test_cli_prints_the_report_and_fails_on_infeasible(capsys):
     assert "gain bound" in capsys.readouterr().out
 
 
-def test_a_noise_gain_failure_is_not_blamed_on_the_decay_rate(capsys):
-    """position_weight 1e6 at 0.1 s: the decay constraint alone holds at 1 1/s (up to 40 1/s),
-    so the message must name the noise-gain LMI (b), not say the decay rate is too fast."""
+def test_a_noise_gain_failure_is_not_blamed_on_the_decay_rate(monkeypatch, capsys):
+    """When no solver certifies the noise-gain LMI (b) while the decay constraint (a) alone
+    holds, the message names (b) and what each solver answered, not the decay rate. The
+    failure is forced (every solve of (b) refused), so the test does not hang on one solver's
+    residuals."""
     from auv_drake.cli import main
+    from auv_drake.model import sampled_observer_lmi
 
+    real_solve = sampled_observer_lmi._Problem.solve
+
+    def refuse_the_noise_gain(self, alpha, solvers, accept=None):
+        if self.g is None:
+            return real_solve(self, alpha, solvers, accept)
+        self.attempts = [f"{solver}: infeasible" for solver in solvers]
+        return None
+
+    monkeypatch.setattr(sampled_observer_lmi._Problem, "solve", refuse_the_noise_gain)
     with pytest.raises(SampledObserverDesignError) as error:
         design_sampled_observer_gains(0.1, 0.0, 1.0, 1.0, position_weight=1e6)
     message = str(error.value)
     assert "noise gain (b)" in message and "position_weight = 1e+06" in message, message
     assert "decay constraint (a) infeasible" not in message
+    assert "solvers tried: CLARABEL: infeasible; SCS: infeasible" in message, message
     # --json keeps printing JSON when the design fails.
     assert main(["observer-design", "--sample-period", "0.1", "--position-weight", "1e6",
                  "--json"]) == 1
     output = json.loads(capsys.readouterr().out)
     assert output["designed"] is None and "noise gain (b)" in output["design_error"]
+
+
+def test_a_badly_scaled_noise_gain_lmi_is_certified_or_refused_by_name():
+    """position_weight 1e6 at 0.1 s scales LMI (b) badly: depending on the solver version the
+    design is certified or refused. Either way a returned design passes the numpy check and a
+    refusal names (b) and the solvers tried."""
+    try:
+        design = design_sampled_observer_gains(0.1, 0.0, 1.0, 1.0, position_weight=1e6)
+    except SampledObserverDesignError as error:
+        message = str(error.value)
+        assert "noise gain (b)" in message and "solvers tried: CLARABEL" in message, message
+        assert "decay constraint (a) infeasible" not in message
+    else:
+        check = check_sampled_observer_gains(design.K, np.array(design.P), 0.1, design.alpha,
+                                             design.noise_gain, 0.0, 1e6)
+        assert check.feasible, check.failure
+
+
+def test_an_answer_failing_the_numpy_check_is_retried_with_the_next_solver(monkeypatch):
+    """The first solver's answer is spoiled (its gains negated): the design must come from
+    the second solver, and the spoiled answer must be named when every solver is spoiled."""
+    from auv_drake.model import sampled_observer_lmi
+
+    real_solve = sampled_observer_lmi._Problem.solve
+    answers_to_spoil = [0]
+
+    def spoil(self, alpha, solvers, accept=None):
+        def spoiling_accept(K, P, gamma):
+            if self.g is not None and answers_to_spoil[0] > 0:
+                answers_to_spoil[0] -= 1
+                K = -K
+            return accept(K, P, gamma)
+        return real_solve(self, alpha, solvers, spoiling_accept if accept else None)
+
+    monkeypatch.setattr(sampled_observer_lmi._Problem, "solve", spoil)
+    answers_to_spoil[0] = 1
+    design = design_sampled_observer_gains(0.1, 0.1, 0.02, 2.0)
+    assert design.solver == "SCS"
+    answers_to_spoil[0] = 2
+    with pytest.raises(SampledObserverDesignError, match=r"CLARABEL: answer failed the numpy "
+                                                         r"check .*SCS: answer failed"):
+        design_sampled_observer_gains(0.1, 0.1, 0.02, 2.0)

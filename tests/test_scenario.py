@@ -3,12 +3,20 @@
 import numpy as np
 import pytest
 
-from auv_drake.model.observer_lmi import check_observer_gains, design_observer_gains
+from auv_drake.model.observer_lmi import (
+    check_observer_gains,
+    design_observer_gains,
+    lmi_matrix,
+    observer_matrices,
+    per_axis_P,
+)
 from auv_drake.simulation.scenario import (
     BUILTIN_SCENARIOS,
+    LMI_OBSERVER_CERTIFIED_MARGIN,
     LMI_OBSERVER_DESIGN_REQUEST,
     LMI_OBSERVER_L1,
     LMI_OBSERVER_L2,
+    LMI_OBSERVER_P_BLOCKS,
     lmi_observer_parameters,
     load_scenario,
     paper_scenario,
@@ -85,13 +93,41 @@ def test_stored_lmi_gains_pass_the_independent_check():
     assert np.max(np.real(check.A_o_eigenvalues)) <= -LMI_OBSERVER_DESIGN_REQUEST["decay_rate"]
 
 
+def test_stored_lmi_gains_certify_their_margin_in_numpy():
+    # Eq. 25 for the stored gains, formed and decomposed in numpy: the largest eigenvalue of the
+    # LMI matrix is the certified margin, P is positive definite and A_o decays at the rate asked.
+    request = LMI_OBSERVER_DESIGN_REQUEST
+    P = per_axis_P(*LMI_OBSERVER_P_BLOCKS)
+    L1 = np.full(3, LMI_OBSERVER_L1)
+    L2 = np.full(3, LMI_OBSERVER_L2)
+    lmi = lmi_matrix(P, L1, L2, 1.2, request["eps0"], request["sigma"], request["decay_rate"])
+    assert np.max(np.linalg.eigvalsh(0.5 * (lmi + lmi.T))) <= -LMI_OBSERVER_CERTIFIED_MARGIN
+    assert np.min(np.linalg.eigvalsh(P)) > 0
+    _, _, _, A_o = observer_matrices(1.2, L1, L2)
+    assert np.max(np.linalg.eigvals(A_o).real) <= -request["decay_rate"]
+
+
 @pytest.mark.slow
-def test_stored_lmi_gains_are_what_the_design_returns():
+def test_the_design_for_the_stored_request_meets_what_it_reports():
+    # What the design guarantees, whichever solver and version answered: the margin asked, in
+    # numpy; gains within the reported bound, by the certificate L^T P L <= gamma^2 lambda_min(P);
+    # the bound at the top of a bisection bracket no wider than the tolerance asked; the decay.
     request = LMI_OBSERVER_DESIGN_REQUEST
     design = design_observer_gains(T2=1.2, eps0=request["eps0"], sigma=request["sigma"],
                                    max_gain=request["max_gain"],
                                    decay_rate=request["decay_rate"])
-    np.testing.assert_allclose(np.diag(np.atleast_2d(design.L1)) if np.ndim(design.L1) == 2
-                               else design.L1, LMI_OBSERVER_L1, rtol=1e-3)
-    np.testing.assert_allclose(np.diag(np.atleast_2d(design.L2)) if np.ndim(design.L2) == 2
-                               else design.L2, LMI_OBSERVER_L2, rtol=1e-3)
+    required = design.request["required_margin"]
+    P = np.array(design.P)
+    lmi = lmi_matrix(P, design.L1, design.L2, 1.2, request["eps0"], request["sigma"],
+                     request["decay_rate"])
+    assert np.max(np.linalg.eigvalsh(0.5 * (lmi + lmi.T))) <= -required
+    low, high = design.gain_bound_bracket
+    assert 0 <= low < high == design.gain_bound <= request["max_gain"]
+    assert high - low <= 1e-3 * high
+    for axis in range(3):
+        P_axis = P[np.ix_([axis, axis + 3], [axis, axis + 3])]
+        gains = np.array([design.L1[axis], design.L2[axis]])
+        assert gains @ P_axis @ gains <= high**2 * np.linalg.eigvalsh(P_axis)[0] * (1 + 1e-6)
+        assert np.hypot(*gains) <= high
+    _, _, _, A_o = observer_matrices(1.2, design.L1, design.L2)
+    assert np.max(np.linalg.eigvals(A_o).real) <= -request["decay_rate"]

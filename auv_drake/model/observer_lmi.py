@@ -53,6 +53,11 @@ PAPER_P_BLOCKS = (0.9760, -0.6078, 1.1705)  # [[p1 I, p2 I], [p2 I, p3 I]]
 
 #: Solvers tried in order by ``design_observer_gains`` (all installed with cvxpy here).
 DEFAULT_SOLVERS = ("CLARABEL", "SCS")
+#: The SDP is solved for a margin this much larger (relative) than the one asked, so that an
+#: accurate solution passes the numpy acceptance test at the margin asked despite rounding.
+MARGIN_HEADROOM = 0.02
+#: Relative slack of the numpy gain-bound test ``L^T P L <= gamma^2 lambda_min(P)`` (rounding).
+GAIN_BOUND_ROUNDING = 1e-6
 
 
 def per_axis_P(p1, p2, p3) -> np.ndarray:
@@ -263,6 +268,9 @@ class ObserverDesign(DesignRecord):
     A_o_eigenvalues: list
     # The gain bound gamma reached: ||[l1_i, l2_i]|| <= gamma on every axis.
     gain_bound: float
+    # The bisection's final bracket [low, high] of the smallest certifiable gamma (high is
+    # ``gain_bound``; low is the largest gamma at which no solver produced a verified design).
+    gain_bound_bracket: list
     # The cvxpy solver that produced the design (e.g. "CLARABEL").
     solver: str
     # What was asked: eps0, sigma, max_gain, decay_rate, required_margin.
@@ -272,27 +280,41 @@ class ObserverDesign(DesignRecord):
 
 
 class _AxisProblem:
-    """The per-axis SDP of Eq. 25 (2 states), with the gain bound gamma^2 as a cvxpy parameter."""
+    """The per-axis SDP of Eq. 25 (2 states), with the gain bound gamma^2 as a cvxpy parameter.
+
+    The SDP is posed in the scaled state ``[p; v / s]`` (``S = diag(1, 1 / s)``, ``s`` of the order
+    of the observer's bandwidth), which is the same problem by congruence: with
+    ``P = S P_s S``, ``L = S^-1 L_s`` and ``D = S^-2``, Eq. 25 <= -margin I becomes
+    ``[[P_s A_s + A_s^T P_s - m_s C - C^T m_s^T + S^-1 phi S^-1 + 2 alpha P_s, P_s],
+    [P_s, -eps0 D]] <= -margin diag(D, D)`` and ``P >= p_lo I`` becomes ``P_s >= p_lo D``.
+    In the original coordinates fast designs have ``P`` entries spread over four decades
+    (p3 ~ 1e-2 against p1 ~ 20), on which interior-point solvers declare feasible problems
+    infeasible; scaled, the entries are of one order.
+    """
 
     def __init__(self, T2_entry, eps0, sigma, decay_rate, required_margin):
         import cvxpy as cp
 
-        self.A = np.array([[T2_entry, 1.0], [-T2_entry**2, -T2_entry]])  # Eq. 16, one axis
-        self.C = np.array([[1.0, 0.0]])
+        self.scale = max(1.0, 2.0 * (decay_rate + T2_entry))  # s, in 1/s
+        s = self.scale
+        A = np.array([[T2_entry, s], [-T2_entry**2 / s, -T2_entry]])  # Eq. 16, S A S^-1
+        C = np.array([[1.0, 0.0]])
+        D = np.diag([1.0, s**2])
         self.P = cp.Variable((2, 2), symmetric=True)
-        self.m = cp.Variable((2, 1))  # [M1_ii; M2_ii]
+        self.m = cp.Variable((2, 1))  # P_s L_s: [M1_ii; M2_ii / s]
         self.p_low = cp.Variable()
         self.gain_bound_squared = cp.Parameter(nonneg=True)
-        phi = np.diag([0.0, eps0 * sigma**2])  # Eq. 20, one axis
-        top_left = (self.P @ self.A + self.A.T @ self.P - self.m @ self.C - self.C.T @ self.m.T
+        phi = np.diag([0.0, eps0 * sigma**2 * s**2])  # Eq. 20, one axis, S^-1 phi S^-1
+        top_left = (self.P @ A + A.T @ self.P - self.m @ C - C.T @ self.m.T
                     + phi + 2.0 * decay_rate * self.P)
-        lmi = cp.bmat([[top_left, self.P], [self.P, -eps0 * np.eye(2)]])  # Eq. 25, one axis
+        lmi = cp.bmat([[top_left, self.P], [self.P, -eps0 * D]])  # Eq. 25, one axis
         gain = cp.bmat([[self.P, self.m],
                         [self.m.T, cp.reshape(self.gain_bound_squared * self.p_low, (1, 1),
                                               order="C")]])
+        margin = np.kron(np.eye(2), D)
         constraints = [
-            0.5 * (lmi + lmi.T) << -required_margin * np.eye(4),
-            self.P >> self.p_low * np.eye(2),
+            0.5 * (lmi + lmi.T) << -required_margin * margin,
+            self.P >> self.p_low * D,
             self.p_low >= 1e-9,
             0.5 * (gain + gain.T) >> 0,
         ]
@@ -316,10 +338,12 @@ class _AxisProblem:
             return None
         if self.problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or self.P.value is None:
             return None
-        P = 0.5 * (self.P.value + self.P.value.T)
-        if np.linalg.eigvalsh(P)[0] <= 0:
+        P_scaled = 0.5 * (self.P.value + self.P.value.T)
+        if np.linalg.eigvalsh(P_scaled)[0] <= 0:
             return None
-        return P, np.linalg.solve(P, self.m.value).ravel()
+        S = np.diag([1.0, 1.0 / self.scale])
+        gains_scaled = np.linalg.solve(P_scaled, self.m.value).ravel()
+        return S @ P_scaled @ S, np.linalg.solve(S, gains_scaled)
 
 
 def _axis_check(P_axis, gains, T2_entry, eps0, sigma, decay_rate):
@@ -341,7 +365,10 @@ def design_observer_gains(T2=PAPER_T2, eps0=1.0, sigma=0.5, max_gain=20.0, decay
     ``2 decay_rate P`` added when a decay rate is asked for), return the one with the smallest
     per-axis gain bound gamma (``||[l1_i, l2_i]|| <= gamma``), found by bisection on
     ``(0, max_gain]``. Small gains keep the observer's noise amplification low; ask for a decay
-    rate to make it faster.
+    rate to make it faster. A solver's answer counts as feasible only when numpy confirms both
+    the margin and the gain bound, so the bracket does not depend on which solver returned an
+    inaccurate point; the design's gains within the final bracket still may (the problem is flat
+    near its optimum), which is why ``gain_bound_bracket`` is reported.
 
     Args:
       T2: the state-transformation gain (Eq. 16; scalar or 3 positive entries; not designed).
@@ -384,15 +411,30 @@ def design_observer_gains(T2=PAPER_T2, eps0=1.0, sigma=0.5, max_gain=20.0, decay
     per_entry = {}
     used_solver = None
     for T2_entry in sorted(set(T2_diagonal.tolist())):
-        axis = _AxisProblem(T2_entry, eps0, sigma, alpha, required_margin)
+        axis = _AxisProblem(T2_entry, eps0, sigma, alpha,
+                            required_margin * (1.0 + MARGIN_HEADROOM))
 
         def feasible(gain_bound):
             for solver in usable:
                 result = axis.solve(gain_bound, solver)
-                # The solver's tolerance is ~1e-8; accept only what the numpy check confirms.
-                if result is not None and _axis_check(*result, T2_entry, eps0, sigma, alpha) < 0:
+                # A solver's answer is only a candidate: near the edge of feasibility some
+                # solvers return "optimal_inaccurate" points that break a constraint by far more
+                # than their tolerance. Accept only what numpy confirms, for every guarantee the
+                # design reports: the margin asked and the gain bound.
+                if result is not None and _verified(*result, gain_bound):
                     return result, solver
             return None, None
+
+        def _verified(P_axis, gains, gain_bound):
+            # The gain-bound certificate with its best p_lo = lambda_min(P):
+            # L^T P L <= gamma^2 lambda_min(P), which implies ||L|| <= gamma. Testing the
+            # certificate rather than ||L|| alone makes the accepted set exactly the SDP's
+            # feasible set, whichever solver proposed the point.
+            margin = _axis_check(P_axis, gains, T2_entry, eps0, sigma, alpha)
+            certificate = float(gains @ P_axis @ gains)
+            p_low = float(np.linalg.eigvalsh(P_axis)[0])
+            return (margin <= -required_margin and p_low > 0 and certificate
+                    <= gain_bound**2 * p_low * (1.0 + GAIN_BOUND_ROUNDING))
 
         best, solver = feasible(max_gain)
         if best is None:
@@ -407,29 +449,32 @@ def design_observer_gains(T2=PAPER_T2, eps0=1.0, sigma=0.5, max_gain=20.0, decay
                 low = middle
             else:
                 high, best, solver = middle, result, result_solver
-        per_entry[T2_entry] = (best, high)
+        per_entry[T2_entry] = (best, (low, high))
         used_solver = solver if used_solver in (None, solver) else f"{used_solver}+{solver}"
 
     p_blocks = np.zeros((3, 3))  # rows: p1, p2, p3 per axis
     L1 = np.zeros(3)
     L2 = np.zeros(3)
-    gain_bound = 0.0
+    bracket = (0.0, 0.0)
     for i, T2_entry in enumerate(T2_diagonal.tolist()):
-        (P_axis, gains), bound = per_entry[T2_entry]
+        (P_axis, gains), axis_bracket = per_entry[T2_entry]
         p_blocks[:, i] = [P_axis[0, 0], P_axis[0, 1], P_axis[1, 1]]
         L1[i], L2[i] = gains
-        gain_bound = max(gain_bound, bound)
+        bracket = max(bracket, axis_bracket, key=lambda pair: pair[1])
+    gain_bound = bracket[1]
     P = np.block([[np.diag(p_blocks[0]), np.diag(p_blocks[1])],
                   [np.diag(p_blocks[1]), np.diag(p_blocks[2])]])
     check = check_observer_gains(P, L1, L2, T2_diagonal, eps0, sigma, alpha)
-    if not check.feasible:
-        raise ObserverDesignError(f"the designed gains fail the independent check: {check.failure} "
+    if not check.feasible or check.margin > -required_margin:
+        failure = check.failure or f"margin below the {required_margin:g} asked"
+        raise ObserverDesignError(f"the designed gains fail the independent check: {failure} "
                                   f"(margin {check.margin:+.3g})")
     return ObserverDesign(
         T2=T2_diagonal.tolist(), L1=L1.tolist(), L2=L2.tolist(), P=P.tolist(),
         margin=check.margin, riccati_margin=check.riccati_margin,
         A_o_eigenvalues=[[float(z.real), float(z.imag)] for z in check.A_o_eigenvalues],
-        gain_bound=float(gain_bound), solver=used_solver, request=request, check=check)
+        gain_bound=float(gain_bound), gain_bound_bracket=[float(bracket[0]), float(bracket[1])],
+        solver=used_solver, request=request, check=check)
 
 
 def format_eigenvalues(eigenvalues) -> str:

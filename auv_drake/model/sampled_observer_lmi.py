@@ -332,11 +332,17 @@ class _Problem:
                             self.p_low >= LMI_MARGIN]
         self.problem = cp.Problem(objective, constraints)
 
-    def solve(self, alpha, solvers):
-        """(K, P, gamma or None, solver) or None when no solver finds a solution."""
+    def solve(self, alpha, solvers, accept=None):
+        """(K, P, gamma or None, solver) or None when no solver finds a solution.
+
+        Each solver is tried in turn until one answers with a solution that ``accept(K, P,
+        gamma)`` (when given) returns None for; otherwise ``accept`` returns why it refuses.
+        ``self.attempts`` lists, per solver tried, what it answered (for error messages).
+        """
         import cvxpy as cp
 
         self.alpha_squared.value = float(alpha) ** 2
+        self.attempts = []
         for solver in solvers:
             try:
                 with warnings.catch_warnings():
@@ -345,19 +351,26 @@ class _Problem:
                     warnings.filterwarnings("ignore", message="Solution may be inaccurate",
                                             category=UserWarning)
                     self.problem.solve(solver=solver)
-            except cp.error.SolverError:
+            except cp.error.SolverError as error:
+                self.attempts.append(f"{solver}: solver error ({str(error).splitlines()[0]})")
                 continue
             if (self.problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
                     or self.P.value is None):
+                self.attempts.append(f"{solver}: {self.problem.status}")
                 continue
             P_scaled = 0.5 * (self.P.value + self.P.value.T)
             if np.linalg.eigvalsh(P_scaled)[0] <= 0:
+                self.attempts.append(f"{solver}: P not positive definite")
                 continue
             K = np.linalg.inv(self.scale) @ np.linalg.solve(P_scaled, self.Y.value)
             # z was scaled by h, so the certificate of the unscaled output is P / h^2 (divide
             # the bounded-real inequality's Schur complement by h^2).
             P = self.scale @ P_scaled @ self.scale / self.h**2
             gamma = None if self.g is None else math.sqrt(max(0.0, float(self.g.value))) / self.h
+            refusal = None if accept is None else accept(K.ravel(), P, gamma)
+            if refusal is not None:
+                self.attempts.append(f"{solver}: answer failed the numpy check ({refusal})")
+                continue
             return K.ravel(), P, gamma, solver
         return None
 
@@ -426,14 +439,19 @@ def design_sampled_observer_gains(sample_period, latency=0.0, noise_std=0.0, dec
     h = float(sample_period)
     alpha = math.exp(-float(decay_rate) * h)
     problem = _Problem(h, latency, position_weight, max_gain)
-    result = problem.solve(alpha * (1.0 - ALPHA_TIGHTENING), usable)
-    check = None
-    if result is not None:
-        K, P, gamma, solver = result
+
+    def independently_checked(K, P, gamma):
         check = check_sampled_observer_gains(K, P, h, alpha, gamma, latency, position_weight)
-    if result is None or not check.feasible:
+        return None if check.feasible else check.failure
+
+    # A solver's answer that fails the numpy check is a failure of that solver: the next one is
+    # tried, and the error names what each answered.
+    result = problem.solve(alpha * (1.0 - ALPHA_TIGHTENING), usable, independently_checked)
+    if result is None:
         _raise_infeasible(h, latency, position_weight, decay_rate, alpha, max_gain, usable,
-                          check)
+                          "; ".join(problem.attempts))
+    K, P, gamma, solver = result
+    check = check_sampled_observer_gains(K, P, h, alpha, gamma, latency, position_weight)
     if max_noise_gain is not None and gamma > max_noise_gain:
         raise SampledObserverDesignError(
             f"noise gain bound (b) infeasible: decay rate {decay_rate:g} 1/s at h = {h:g} s needs "
@@ -458,9 +476,11 @@ def design_sampled_observer_gains(sample_period, latency=0.0, noise_std=0.0, dec
         max_gain=math.inf if max_gain is None else float(max_gain), solver=solver, check=check)
 
 
-def _raise_infeasible(h, latency, position_weight, decay_rate, alpha, max_gain, solvers, check):
-    """Find the binding constraint by relaxing them one at a time, and raise naming it."""
-    detail = f" (the solver's answer failed the numpy check: {check.failure})" if check else ""
+def _raise_infeasible(h, latency, position_weight, decay_rate, alpha, max_gain, solvers,
+                      attempts):
+    """Find the binding constraint by relaxing them one at a time, and raise naming it and what
+    each solver answered (``attempts``)."""
+    detail = f" (solvers tried: {attempts})"
     asked = f"decay rate {decay_rate:g} 1/s at h = {h:g} s (alpha = {alpha:.4g})"
     if max_gain is not None:
         unbounded = _Problem(h, latency, position_weight, None).solve(
@@ -481,12 +501,12 @@ def _raise_infeasible(h, latency, position_weight, decay_rate, alpha, max_gain, 
                   if position_weight > 0 else "")
         raise SampledObserverDesignError(
             f"noise gain (b) could not be certified with the {asked}: the decay constraint "
-            f"(a) alone holds (up to {-math.log(fastest) / h:.4g} 1/s), but the solver found no "
+            f"(a) alone holds (up to {-math.log(fastest) / h:.4g} 1/s), but no solver certified an "
             f"l2 gain bound from the noise to the error together with it{weight}{detail}")
     reach = ("nothing" if fastest is None else
              f"alpha >= {fastest:.4g}, i.e. at most {-math.log(fastest) / h:.4g} 1/s")
     raise SampledObserverDesignError(
-        f"decay constraint (a) infeasible: {asked} is below the lower bound the solver can "
+        f"decay constraint (a) infeasible: {asked} is below the lower bound the solvers can "
         f"certify ({reach}); lower the decay rate or shorten the sample period"
         f"{detail}")
 

@@ -510,11 +510,16 @@ class Scenario:
 
 
 #: The observer design request behind :func:`lmi_observer_parameters` (Eq. 25 with the paper's
-#: T2, eps0 = 1 and sigma = 0.5, decay rate 15 1/s, gains bounded by 20000). Reproduce with
-#: ``auv-drake observer-design --decay-rate 15 --max-gain 20000``; the numbers below are that
-#: design's output (SCS), stored so that a run needs no solver. ``tests/test_scenario.py`` checks
-#: them against the independent LMI check.
+#: T2, eps0 = 1 and sigma = 0.5, decay rate 15 1/s, gains bounded by 20000). The numbers below
+#: are one answer of ``auv-drake observer-design --decay-rate 15 --max-gain 20000`` (SCS), stored
+#: so that a run needs no solver and gives the same result on every machine. The design problem is
+#: flat near its optimum, so other solvers and versions answer with other gains of the same
+#: guarantees (L1 between about 65 and 74); ``tests/test_scenario.py`` checks the stored ones in
+#: numpy: Eq. 25 holds with largest eigenvalue <= -LMI_OBSERVER_CERTIFIED_MARGIN, and A_o decays at
+#: 15 1/s or faster.
 LMI_OBSERVER_DESIGN_REQUEST = dict(eps0=1.0, sigma=0.5, decay_rate=15.0, max_gain=20000.0)
+#: The margin the stored gains certify (the LMI's largest eigenvalue is -0.04903).
+LMI_OBSERVER_CERTIFIED_MARGIN = 0.049
 LMI_OBSERVER_L1 = 73.40282509300893
 LMI_OBSERVER_L2 = 2310.339807899533
 LMI_OBSERVER_P_BLOCKS = (21.466754630140297, -0.42622857529714475, 0.01312337282965037)  # p1, p2, p3
