@@ -402,7 +402,9 @@ def _cmd_observer_design(args) -> int:
             print(f"  L2 = {[round(v, 4) for v in design.L2]}")
             blocks = [round(design.P[0][0], 4), round(design.P[0][3], 4), round(design.P[3][3], 4)]
             print(f"  P blocks [[p1 I, p2 I], [p2 I, p3 I]]: p = {blocks}")
-            print(f"  gain bound {design.gain_bound:.4f}, LMI largest eigenvalue "
+            low, high = design.gain_bound_bracket
+            print(f"  gain bound {design.gain_bound:.4f} (bisection bracket [{low:.4f}, "
+                  f"{high:.4f}]), LMI largest eigenvalue "
                   f"{design.margin:+.4f}")
             print(f"  A_o eigenvalues: {format_eigenvalues(design.check.A_o_eigenvalues)}")
     return 0 if design is not None else 1
