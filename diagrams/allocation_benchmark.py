@@ -1,5 +1,5 @@
 """Per-sample cost of the fault-aware allocation's QP: the exact active set against Drake's
-ClarabelSolver on the same problems (issue 13). Prints figures, asserts nothing.
+ClarabelSolver on the same problems. Prints figures, asserts nothing.
 
 The problems: ``--samples`` generalised forces drawn from N(0, 150 N) per axis (most of them
 saturate some thruster) and losses k_hat from U(0, 0.6), a third of them with one thruster dead;

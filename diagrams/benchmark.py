@@ -79,7 +79,7 @@ QUICK_SWEEP = (("runge_kutta3", 1e-3, True), ("runge_kutta3", 1e-4, True),
 SECTIONS = ("run", "profile", "memory", "sweep", "campaign", "floor", "batch")
 #: Batch sizes of the batch section.
 BATCH_SIZES = (1, 10, 100, 1000)
-#: Wall time of the 60 s paper run at a real-time factor of 100 (issue 7's target).
+#: Wall time of the 60 s paper run at a real-time factor of 100 (the project's speed target).
 TARGET_WALL_TIME_S = 0.6
 
 

@@ -1,4 +1,4 @@
-"""Campaign throughput through ``auv-drake sweep``'s own code path (issue 14's ``batch`` figures):
+"""Campaign throughput through ``auv-drake sweep``'s own code path (the ``batch`` figures):
 runs per minute of the paper campaign (or another scenario's: ``--scenario``) over N seeds on W
 local worker processes, at batch size 1 (the campaign path before batching) and at the automatic
 batch size.

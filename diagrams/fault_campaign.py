@@ -1,4 +1,4 @@
-"""Fault campaign of issue 13: each fault case with thruster-effectiveness estimation off and on.
+"""Fault campaign: each fault case with thruster-effectiveness estimation off and on.
 
 Cases (the paper's path, current and seed): each thruster lost completely at 5 s and at 30 s, the
 paper's ramp (Eq. 41, thruster 1), thrusters 1 and 2 stepping to 40 % loss at 20 s, an

@@ -1,4 +1,4 @@
-"""Figure of the estimated effectiveness loss k_hat against the true k(t) (issue 13).
+"""Figure of the estimated effectiveness loss k_hat against the true k(t).
 
 Usage: PYTHONPATH=. python diagrams/plot_effectiveness.py OUT.png RUN_DIR [RUN_DIR ...]
 (each RUN_DIR a run of a scenario with ``effectiveness_estimator.enabled``; one panel per run,

@@ -1,4 +1,4 @@
-"""An extended Kalman filter with the nominal ODIN model (issue 12, item 4) as a Drake system.
+"""An extended Kalman filter with the nominal ODIN model as a Drake system.
 
 The estimator a practitioner would try first: the vehicle model of Eq. 1 with no current and no
 fault, driven by the commanded thrust, corrected by the position and heading channels of
@@ -282,7 +282,7 @@ class ExtendedKalmanFilterConfig:
 
 
 class ExtendedKalmanFilter(LeafSystem):
-    """Extended Kalman filter on the nominal ODIN model, for the observer slot (issue 12, item 4).
+    """Extended Kalman filter on the nominal ODIN model, for the observer slot.
 
     Model (Eq. 1 with V_c = 0 and no fault; ``NominalOdinModel``), x = [eta; nu] = [x, y, psi,
     u, v, r] (with ``estimate_current`` also the world current [V_cx, V_cy] in the drag, with

@@ -28,7 +28,7 @@ from auv_drake.model.vehicle import VehicleConfig, input_matrix_world
 
 #: How the default gains were designed (``design_sampled_observer_gains(**...)``): position at
 #: 10 Hz with 0.1 s latency and 2 cm noise, heading at 50 Hz with 20 ms and 2 mrad (the
-#: ``acoustic_10hz`` preset of issue 12), decay rates 2 1/s and 5 1/s. The test suite re-runs the
+#: ``acoustic_10hz`` preset), decay rates 2 1/s and 5 1/s. The test suite re-runs the
 #: design and compares.
 DEFAULT_POSITION_GAIN_DESIGN = dict(sample_period=0.1, latency=0.1, noise_std=0.02,
                                     decay_rate=2.0)

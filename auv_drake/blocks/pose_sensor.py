@@ -4,7 +4,7 @@ Each channel has its own clock (``sample_period``), a pure delay (``latency``, a
 real: whole or fractional sample periods), Gaussian noise, a constant bias, random dropouts and
 random outliers (a gross error of a configurable size), and every delivered measurement carries
 the time at which it was taken. The ports follow the measurement interface shared with the
-estimators (issue 12): ``"<channel>_measurement"``, ``"<channel>_time"``, ``"<channel>_count"``.
+estimators: ``"<channel>_measurement"``, ``"<channel>_time"``, ``"<channel>_count"``.
 
 Timing. Sample k is taken at ``t_k = k * sample_period`` (k >= 0, including t = 0) and, unless it
 is dropped, delivered at ``t_k + latency``. Both happen in discrete updates: an initialization

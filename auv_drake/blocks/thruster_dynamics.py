@@ -10,7 +10,7 @@ per thruster, so a small step is followed with time constant ``time_constant`` a
 at the slew rate ``rate_limit`` (the lag's rate ``|step| / time_constant`` exceeds the limit for
 steps larger than ``rate_limit * time_constant``, 60 N with the defaults).
 
-Default figures (``ThrusterDynamicsConfig``): 0.15 s and 400 N/s, the values issue 12 proposes
+Default figures (``ThrusterDynamicsConfig``): 0.15 s and 400 N/s, the values proposed
 for the sensor presets. No published figure for ODIN's own thrusters was found (searched: ROV
 and AUV thruster identification, simulator thruster models). What was found agrees on the
 order of magnitude only: the thruster models of UUV Simulator (Yoerger et al. 1990; Bessa et
@@ -37,9 +37,9 @@ from auv_drake.model.vehicle import matvec
 #: Largest thrust rate limit, N/s.
 MAX_RATE_LIMIT = 1e9
 
-#: Default first-order time constant of a thruster, s (issue 12's figure; see the module doc).
+#: Default first-order time constant of a thruster, s (see the module doc).
 DEFAULT_TIME_CONSTANT = 0.15
-#: Default rate limit of a thruster's thrust, N/s (issue 12's figure; see the module doc).
+#: Default rate limit of a thruster's thrust, N/s (see the module doc).
 DEFAULT_RATE_LIMIT = 400.0
 
 
@@ -60,7 +60,7 @@ class ThrusterDynamicsConfig:
     rate_limit: list[float] = dataclasses.field(
         default_factory=lambda: [DEFAULT_RATE_LIMIT] * 4)
     # Whether the hedge also sees what the lag and rate limit hold back (B * thrust_shortfall,
-    # read by the diagram wiring; true: issue 12's "the hedge sees what the thrusters can really
+    # read by the diagram wiring; true: "the hedge sees what the thrusters can really
     # deliver"). False: the hedge sees only what saturation cut, as without thruster dynamics.
     # With hedging gain g the lag term closes a loop command -> shortfall -> reference
     # acceleration -> command of gain about -g per controller period (the shortfall of a new

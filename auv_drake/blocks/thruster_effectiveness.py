@@ -1,4 +1,4 @@
-"""Online thruster-effectiveness estimation and fault detection (issue 13).
+"""Online thruster-effectiveness estimation and fault detection.
 
 The paper's fault model is ``tau = B (I - K) u`` with ``K = diag(k_1, .., k_4)``, ``k_i`` in [0, 1]
 (Eq. 1-5, paper-notes §1, §3). This block estimates ``k`` from what was sent (the thrust command
@@ -120,7 +120,7 @@ class ThrusterEffectivenessEstimatorConfig:
     # Prior standard deviation of each loss when detection starts, and the cap on it (an
     # unexcited thruster's variance grows to it, not beyond), (0, 1]. The prior is small: at
     # detection start the current's fluctuation estimate can still be a few tenths of a m/s
-    # off, and a wide loss prior takes that as losses (README, issue 13: a false flag); a real
+    # off, and a wide loss prior takes that as losses (README, "Knowing the fault": a false flag); a real
     # jump is the hypotheses' business, a drift the random walk's.
     initial_loss_std: float = 0.02
     maximum_loss_std: float = 0.5
@@ -366,7 +366,7 @@ class ThrusterEffectivenessEstimator(LeafSystem):
         along value while the mean is too small to give a direction. Without the widening, a
         direction still wrong in the first samples makes the filter believe the fluctuation
         cannot move along the true one, the mean's variance collapses there and the mean stops
-        learning (README, issue 13 section). Broadcasts over a leading axis of vehicles ((N, 2)
+        learning (README, "Knowing the fault"). Broadcasts over a leading axis of vehicles ((N, 2)
         means, (N, 2, 2) covariances -> (N, 2, 2))."""
         along, across = self._config.current_fluctuation_std
         current_mean = np.asarray(current_mean)

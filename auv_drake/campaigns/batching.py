@@ -1,4 +1,4 @@
-"""How a campaign's runs are grouped into batches (issue 14): :func:`plan_batches` groups the
+"""How a campaign's runs are grouped into batches: :func:`plan_batches` groups the
 runs whose scenarios share a structure (equal ``simulation.batch.batch_key``) and cuts each group
 into batches, of the automatic size (:func:`automatic_batch_sizes`) or of a given ``--batch-size``
 (:func:`parse_batch_size`; 1: every run alone). A run whose scenario
@@ -18,8 +18,8 @@ from auv_drake.model.validation import check_integer
 MAX_AUTOMATIC_BATCH_SIZE = 200
 #: The smallest batch the automatic rule forms: below it the runs run one at a time, which is
 #: faster. A batch's fixed cost per step is several times a traced single run's, so a small batch
-#: loses: one batch of N against N single runs in one process, 4 s runs (session 8, loaded
-#: machine), paper 0.64 at N = 4 and 1.15 at 8; acoustic_10hz 0.97 at 4 and 2.6 at 8;
+#: loses: one batch of N against N single runs in one process, 4 s runs (2 cores,
+#: loaded machine), paper 0.64 at N = 4 and 1.15 at 8; acoustic_10hz 0.97 at 4 and 2.6 at 8;
 #: noisy_sensors 0.83 at 8 and 1.24 at 16 (its observer steps ten times as often).
 MIN_AUTOMATIC_BATCH_SIZE = 8
 #: The largest ``--batch-size`` accepted.

@@ -17,7 +17,7 @@ at the end), so that only a run that kills its worker alone is recorded as lost.
 Dask worker is gone for ``worker_timeout_s`` with no run finishing, or the scheduler is lost,
 :class:`WorkersLost` is raised after recording every finished row.
 
-Batches (issue 14): the runs to do are grouped (``batching.plan_batches``) into batches of runs
+Batches: the runs to do are grouped (``batching.plan_batches``) into batches of runs
 whose scenarios share a structure (equal ``simulation.batch.batch_key``); a batch is one task on
 a local worker or on Dask, simulated in one call of ``simulation.batch.simulate_batch``
 (:func:`execute_batch`), and each of its vehicles is a row exactly as a run alone would be (a

@@ -1,4 +1,4 @@
-"""The extended Kalman filter's math (issue 12, item 4): the nominal ODIN model, the prediction,
+"""The extended Kalman filter's math: the nominal ODIN model, the prediction,
 the correction, the replay of delayed fixes and the bookkeeping of the history and the measurement
 log, for one vehicle or a stack of them.
 

@@ -55,7 +55,7 @@ def build_open_loop(vehicle: VehicleConfig,
                     faults=(),
                     allocation: ThrusterAllocationConfig = None,
                     log_period: float = 0.01) -> OpenLoop:
-    """Open-loop rig (issue 2 item 6): a body-frame force command through allocation and faults.
+    """Open-loop rig: a body-frame force command through allocation and faults.
 
     ``force_command``: a constant 3-vector [X N, Y N, N N m] or any Drake system whose output 0 is
     the 3-vector command (e.g. a ``pydrake.systems.primitives.TrajectorySource`` for a schedule).

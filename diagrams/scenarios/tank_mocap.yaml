@@ -14,7 +14,7 @@ pose_sensors:
   position: {enabled: true, sample_period: 0.01, latency: 0.01, noise_std: [0.001, 0.001]}
   heading: {enabled: true, sample_period: 0.01, latency: 0.01, noise_std: [0.0005]}
 # Estimator: the EKF (nominal ODIN model, no F_hat), not the multi-rate sliding-mode observer.
-# Why (tuning of issue 12, 60 s runs): the multi-rate observer predicts with the network's F_hat;
+# Why (60 s runs): the multi-rate observer predicts with the network's F_hat;
 # with its sampled gains (L2 = k_v / h of order 10-100 1/s^2 instead of the continuous observer's
 # 2310) an F_hat that is wrong during start-up drives the velocity estimate, the network adapts on
 # it (on acoustic_10hz it diverged within seconds once the controller gains were lowered). Here,
@@ -29,7 +29,7 @@ observer_kind: ekf
 # more saturation and total variation for no gain in error; 0.01 raised the error). Yaw 0.3 for
 # the fault's unmodelled yaw moment: heading error 3.3 mrad against 4.1 with 0.1 (k = 25); 0.5-1.0
 # added chatter without lowering it.
-# Augmented states (issue 12 follow-up): the current and a body acceleration bias, so the
+# Augmented states: the current and a body acceleration bias, so the
 # prediction carries the 0.5 m/s current's drag instead of leaving it to the noise densities:
 # velocity relative RMS [0.031, 0.044] -> [0.008, 0.012] over 20 s. Current density 0.1 m s^-1.5:
 # the paper's Gauss-Markov current moves about 0.05 m/s in 0.1 s and 0.12 m/s in 1 s (its

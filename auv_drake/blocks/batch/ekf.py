@@ -1,4 +1,4 @@
-"""N extended Kalman filters on the nominal ODIN model (issue 12, item 4) in one sampled system."""
+"""N extended Kalman filters on the nominal ODIN model in one sampled system."""
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
@@ -63,7 +63,7 @@ class BatchExtendedKalmanFilter(LeafSystem):
     each replaying from its own start row. Vehicle i's outputs and discrete state equal a single filter's fed vehicle i's
     inputs (tests/test_batch_ekf.py).
 
-    Input ports (vehicles stacked; the pose sensors' outputs, contract of issue 14):
+    Input ports (vehicles stacked; the pose sensors' outputs):
       position_measurement (2 N), position_time (N), position_count (N): latest delivered
         [x, y] (m, world), when it was taken (s), deliveries so far.
       heading_measurement (N), heading_time (N), heading_count (N): likewise for psi (rad).

@@ -1,4 +1,4 @@
-"""N thruster-effectiveness estimators (issue 13: Kalman filter on the losses, single-fault
+"""N thruster-effectiveness estimators (Kalman filter on the losses, single-fault
 hypotheses, fault flags) in one sampled system."""
 
 import copy
