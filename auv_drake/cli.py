@@ -650,13 +650,21 @@ def make_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    from auv_drake import stopping
+
     argv = list(sys.argv[1:] if argv is None else argv)
-    try:
-        args = make_parser().parse_args(argv)
-        return args.func(args)
-    except ValueError as error:
-        print(f"auv-drake: error: {error}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    with stopping.broken_pipes_guarded(), stopping.handled():
+        try:
+            args = make_parser().parse_args(argv)
+            status = args.func(args)
+        except ValueError as error:
+            print(f"auv-drake: error: {error}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except KeyboardInterrupt:
+            # Where no command stops cleanly by itself (before any work, between its steps).
+            print(f"auv-drake: {stopping.stopped_by()}", file=sys.stderr)
+            return stopping.exit_status()
+        return stopping.exit_status() if status == EXIT_INTERRUPTED else status
 
 
 if __name__ == "__main__":

@@ -52,6 +52,7 @@ import time
 import traceback
 from typing import Callable, List, Optional, Sequence
 
+from auv_drake import stopping
 from auv_drake.campaigns.batching import parse_batch_size, plan_batches
 from auv_drake.campaigns.spec import RunSpec, code_version, with_seed
 from auv_drake.campaigns.store import (
@@ -303,8 +304,10 @@ def _run_locked(specs, out_dir, workers, client, retry_failed, stream, on_row,
 
     def deliver(output):
         # Every row of a task is on disk before anything else happens (a Ctrl-C in a progress
-        # line or in on_row must not lose the rest of a batch).
-        store.add_many(output["rows"], order)
+        # line or in on_row must not lose the rest of a batch), and whole: a Ctrl-C while the
+        # rows are appended or the tables rewritten waits for the end of it.
+        with stopping.held():
+            store.add_many(output["rows"], order)
         for note in output["notes"]:
             if stream is not None:
                 print(note, file=stream, flush=True)
@@ -324,27 +327,47 @@ def _run_locked(specs, out_dir, workers, client, retry_failed, stream, on_row,
     def recorded():
         return len(store.table(order))
 
+    flight = _Flight()
     try:
         if not todo:
             pass
         elif client is not None:
-            _run_dask(items, client, deliver, worker_timeout_s, address, stream)
+            _run_dask(items, client, deliver, worker_timeout_s, address, stream, flight)
         elif workers <= 0:
             for item in items:
+                flight.items = {None: item}
                 deliver(execute_item(item))
+            flight.items = {}
         else:
-            _run_processes(items, workers, deliver, stream)
+            _run_processes(items, workers, deliver, stream, flight)
     except KeyboardInterrupt:
-        store.write_tables(order)
+        # The tables are rebuilt from results.jsonl whole: a further Ctrl-C waits for them.
+        with stopping.held(reraise=False):
+            store.write_tables(order)
+        lost = (f" (the {flight.runs()} runs in flight were stopped and not recorded)"
+                if flight.runs() else "")
         raise CampaignInterrupted(
-            f"interrupted: {recorded()} of {len(specs)} runs recorded in {store.jsonl_path}; "
-            "run the same command again to resume") from None
+            f"{stopping.stopped_by()}: {recorded()} of {len(specs)} runs recorded in {store.jsonl_path} "
+            f"and its tables{lost}; run the same command again to resume") from None
     except WorkersLost as error:
-        store.write_tables(order)
+        with stopping.held(reraise=False):
+            store.write_tables(order)
         raise WorkersLost(f"{error}; {recorded()} of {len(specs)} runs recorded in "
                           f"{store.jsonl_path}; run the same command again to resume") from None
-    store.write_tables(order)
+    with stopping.held():
+        store.write_tables(order)
     return store.table(order)
+
+
+class _Flight:
+    """The items (lists of payloads) submitted and not yet delivered, by future (for the
+    interruption's message)."""
+
+    def __init__(self):
+        self.items = {}
+
+    def runs(self) -> int:
+        return sum(len(item) for item in self.items.values())
 
 
 def _worker_lost_row(payload: dict, error: BaseException) -> dict:
@@ -386,6 +409,8 @@ def _initialize_worker(parent_pid: int, started) -> None:
     """Pool worker start-up: a daemon thread ends the worker when its parent dies (a SIGKILLed
     campaign leaves no orphan simulating on), and runs are announced on ``started``."""
     global _STARTED
+    stopping.ignore_in_worker()  # The campaign process handles Ctrl-C and ends its workers.
+    stopping.guard_broken_pipes()
     _STARTED = started
     threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True,
                      name="auv-drake-parent-watch").start()
@@ -408,7 +433,17 @@ def make_worker_pool(workers: int, started=None):
         initargs=(os.getpid(), started))
 
 
-def _run_pool(queue, workers, deliver):
+def _kill_workers(executor) -> None:
+    """End a pool's worker processes at once (SIGKILL: they ignore SIGINT and SIGTERM), so that
+    an interrupted campaign does not wait for the runs in flight."""
+    for process in list((getattr(executor, "_processes", None) or {}).values()):
+        try:
+            process.kill()
+        except (OSError, ValueError, AttributeError):
+            pass
+
+
+def _run_pool(queue, workers, deliver, flight):
     """Run the items of ``queue`` (a deque of lists of payloads, consumed) on a fresh pool,
     passing each item's output to ``deliver``. Returns None when all finished, or, if a worker
     died, (items in flight that had started, items not started).
@@ -418,13 +453,15 @@ def _run_pool(queue, workers, deliver):
 
     started_queue = multiprocessing.get_context("spawn").SimpleQueue()
     executor = make_worker_pool(workers, started_queue)
-    in_flight = {}
+    in_flight = flight.items = {}
     broken = None
     try:
         while queue or in_flight:
             while queue and len(in_flight) < workers + 2 and broken is None:
                 item = queue.popleft()
-                in_flight[executor.submit(_pool_execute_item, item)] = item
+                with stopping.blocked():  # A worker started here starts with them blocked.
+                    future = executor.submit(_pool_execute_item, item)
+                in_flight[future] = item
             if not in_flight:
                 break
             done, _ = concurrent.futures.wait(list(in_flight),
@@ -443,6 +480,7 @@ def _run_pool(queue, workers, deliver):
             if broken is not None:
                 break
     except BaseException:
+        _kill_workers(executor)
         executor.shutdown(wait=False, cancel_futures=True)
         raise
     if broken is None:
@@ -461,27 +499,27 @@ def _run_pool(queue, workers, deliver):
             [item for item in unfinished if item[0]["run_id"] not in started])
 
 
-def _rerun_alone(item, deliver) -> None:
+def _rerun_alone(item, deliver, flight) -> None:
     """Rerun an item that was in flight when a worker died on a pool of one; a batch that kills
     its worker again is rerun run by run, and a run that does is recorded as lost."""
     from concurrent.futures.process import BrokenProcessPool
 
-    if _run_pool(collections.deque([item]), 1, deliver) is None:
+    if _run_pool(collections.deque([item]), 1, deliver, flight) is None:
         return
     if len(item) > 1:
         for payload in item:
-            _rerun_alone([payload], deliver)
+            _rerun_alone([payload], deliver, flight)
         return
     deliver(_rows_output(item, _worker_lost_row, BrokenProcessPool(
         "its worker process died (killed, or out of memory) while running it")))
 
 
-def _run_processes(items, workers, deliver, stream):
+def _run_processes(items, workers, deliver, stream, flight):
     """Run on a pool of ``workers`` processes; when a worker dies, rerun the items (runs or
     batches) that were in flight alone (:func:`_rerun_alone`), then go on with a new pool."""
     queue = collections.deque(items)
     while queue:
-        outcome = _run_pool(queue, workers, deliver)
+        outcome = _run_pool(queue, workers, deliver, flight)
         if outcome is None:
             return
         suspects, not_started = outcome
@@ -492,7 +530,7 @@ def _run_processes(items, workers, deliver, stream):
                   f"({len(suspects)} tasks) one task at a time, then a new pool goes on",
                   file=stream, flush=True)
         for item in suspects:
-            _rerun_alone(item, deliver)
+            _rerun_alone(item, deliver, flight)
 
 
 # -- Dask ----------------------------------------------------------------------------------------
@@ -509,7 +547,7 @@ def _item_id(item) -> tuple:
     return tuple(payload["run_id"] for payload in item)
 
 
-def _run_dask(items, client, deliver, worker_timeout_s, address, stream):
+def _run_dask(items, client, deliver, worker_timeout_s, address, stream, flight):
     from distributed.client import FutureCancelledError
 
     try:
@@ -523,7 +561,7 @@ def _run_dask(items, client, deliver, worker_timeout_s, address, stream):
     # processing): rerun at the end one at a time, a batch that dies again run by run, so that
     # only a run that kills its worker alone is recorded as lost.
     suspects, isolated = collections.deque(), set()
-    in_flight = {}
+    in_flight = flight.items = {}
     last_progress = time.monotonic()
     no_workers_since = None
     last_check = -float("inf")
