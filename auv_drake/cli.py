@@ -447,6 +447,9 @@ def _check_campaign_arguments(args, out_dir: str) -> None:
     check_integer("--workers", args.workers, 0, 1024)
     args.batch_size = parse_batch_size(args.batch_size)
     check_number("--worker-timeout", args.worker_timeout, 0.0, strict=True)
+    if args.scheduler is not None:
+        from auv_drake.campaigns.execution import check_scheduler_address
+        check_scheduler_address(args.scheduler)
     if args.duration is not None:
         check_number("--duration", args.duration, 0.0, strict=True)
     prepare_campaign_folder(out_dir)

@@ -41,6 +41,7 @@ SIGKILL before running it (how the tests stand in for a worker killed by the OOM
 """
 
 import collections
+import contextlib
 import dataclasses
 import json
 import multiprocessing
@@ -71,6 +72,8 @@ KILL_WORKER_HOOK = "AUV_DRAKE_TEST_KILL_WORKER_RUN_IDS"
 DEFAULT_WORKER_TIMEOUT_S = 300.0
 #: How long connecting to a Dask scheduler may take before the address is refused, s.
 SCHEDULER_CONNECT_TIMEOUT_S = 5.0
+#: The address schemes of Dask's comms (``distributed.comm``).
+SCHEDULER_SCHEMES = ("tcp", "tls", "inproc", "ucx", "ws", "wss")
 
 
 def _test_hook_kill(run_id: str) -> None:
@@ -237,9 +240,38 @@ def _clock(seconds: float) -> str:
     return f"{seconds // 60}:{seconds % 60:02d}"
 
 
+def check_scheduler_address(address) -> str:
+    """``address`` if it has the form of a Dask scheduler address, ``SCHEME://HOST:PORT`` (a
+    scheme of ``SCHEDULER_SCHEMES``; ``inproc://`` takes any rest) or ``HOST:PORT``; ValueError
+    naming it otherwise (checked before any connection is tried)."""
+    expected = "expected SCHEME://HOST:PORT or HOST:PORT, e.g. tcp://127.0.0.1:8786"
+    if not isinstance(address, str) or not address:
+        raise ValueError(f"--scheduler {address!r}: empty ({expected})")
+    if any(character.isspace() for character in address):
+        raise ValueError(f"--scheduler {address!r}: holds white space ({expected})")
+    scheme, separator, rest = address.partition("://")
+    if not separator:
+        scheme, rest = None, address
+    elif scheme not in SCHEDULER_SCHEMES:
+        raise ValueError(f"--scheduler {address!r}: unknown scheme {scheme!r} (one of "
+                         f"{', '.join(SCHEDULER_SCHEMES)}; {expected})")
+    if scheme == "inproc":
+        if not rest:
+            raise ValueError(f"--scheduler {address!r}: no address after inproc://")
+        return address
+    host, colon, port = rest.rpartition(":")
+    if not colon or not host or "/" in rest or (":" in host and not (
+            host.startswith("[") and host.endswith("]"))):
+        raise ValueError(f"--scheduler {address!r}: no HOST:PORT ({expected})")
+    if not (port.isdigit() and 1 <= int(port) <= 65535):
+        raise ValueError(f"--scheduler {address!r}: port {port!r} is not a number in 1..65535")
+    return address
+
+
 def connect_scheduler(address: str, timeout_s: float = SCHEDULER_CONNECT_TIMEOUT_S):
-    """A ``distributed.Client`` on ``address``; ValueError naming the address if it cannot be
-    reached within ``timeout_s``."""
+    """A ``distributed.Client`` on ``address``; ValueError naming the address if it is not one
+    (:func:`check_scheduler_address`) or cannot be reached within ``timeout_s``."""
+    check_scheduler_address(address)
     try:
         from distributed import Client
     except ImportError:
@@ -248,9 +280,27 @@ def connect_scheduler(address: str, timeout_s: float = SCHEDULER_CONNECT_TIMEOUT
     try:
         return Client(address, timeout=timeout_s, set_as_default=False)
     except Exception as error:  # OSError / TimeoutError (refused, unreachable), bad address.
+        _drop_unborn_client(error, Client)
         reason = str(error).splitlines()[0] if str(error) else type(error).__name__
         raise ValueError(f"--scheduler {address}: cannot connect within {timeout_s:g} s "
                          f"({reason})") from None
+
+
+def _drop_unborn_client(error: BaseException, client_type) -> None:
+    """Close the half-made Client a failed constructor leaves (found in ``error``'s traceback)
+    without talking to any scheduler: its ``__del__`` would otherwise wait on its event loop
+    and print a traceback at exit."""
+    frame_tb = error.__traceback__
+    while frame_tb is not None:
+        client = frame_tb.tb_frame.f_locals.get("self")
+        if isinstance(client, client_type):
+            try:
+                client.status = "closed"
+                client._loop_runner.stop()
+            except Exception:  # Nothing more to let go of.
+                pass
+            return
+        frame_tb = frame_tb.tb_next
 
 
 def run_campaign(specs: Sequence[RunSpec], out_dir: str, workers: int = 2,
@@ -274,18 +324,47 @@ def run_campaign(specs: Sequence[RunSpec], out_dir: str, workers: int = 2,
     """
     batch_size = parse_batch_size(batch_size, "batch_size")
     prepare_campaign_folder(out_dir)
-    client = connect_scheduler(scheduler) if isinstance(scheduler, str) else scheduler
-    try:
+    if not isinstance(scheduler, str):
         with CampaignLock(out_dir):
-            return _run_locked(specs, out_dir, workers, client, retry_failed, stream, on_row,
-                               worker_timeout_s,
-                               scheduler if isinstance(scheduler, str) else None, batch_size)
-    finally:
-        if client is not None and client is not scheduler:
+            return _run_locked(specs, out_dir, workers, scheduler, retry_failed, stream, on_row,
+                               worker_timeout_s, None, batch_size)
+    check_scheduler_address(scheduler)
+    with _quiet_distributed():
+        client = connect_scheduler(scheduler)
+        try:
+            with CampaignLock(out_dir):
+                return _run_locked(specs, out_dir, workers, client, retry_failed, stream,
+                                   on_row, worker_timeout_s, scheduler, batch_size)
+        finally:
             try:
                 client.close(timeout=2)
-            except Exception:  # The scheduler may be gone; nothing to close cleanly.
+            except BaseException:  # The scheduler may be gone; nothing to close cleanly.
                 pass
+
+
+@contextlib.contextmanager
+def _quiet_distributed():
+    """Dask distributed's own log lines (a lost scheduler's reconnection errors and
+    tracebacks) silenced for a campaign on a scheduler given by address: what went wrong is
+    said once, in WorkersLost or the connection's ValueError."""
+    import logging
+
+    try:
+        import distributed  # noqa: F401  (its logging configuration comes with it)
+    except ImportError:  # connect_scheduler says so.
+        pass
+    names = ["distributed"] + [name for name in logging.root.manager.loggerDict
+                               if name.startswith("distributed.")]
+    # Each one: dask's configuration gives some (distributed.client) levels of their own.
+    loggers = {name: logging.getLogger(name) for name in names}
+    levels = {name: logger.level for name, logger in loggers.items()}
+    for logger in loggers.values():
+        logger.setLevel(logging.CRITICAL + 1)
+    try:
+        yield
+    finally:
+        for name, logger in loggers.items():
+            logger.setLevel(levels[name])
 
 
 def _run_locked(specs, out_dir, workers, client, retry_failed, stream, on_row,

@@ -128,10 +128,20 @@ def is_infrastructure_failure(row: dict) -> bool:
     return str(row.get("message", "")).startswith(("worker failed:", "worker lost"))
 
 
+#: The files of a single run's folder (``auv-drake run``) that no campaign folder holds.
+RUN_FOLDER_FILES = ("metrics.json", "scenario.yaml", "log.npz")
+
+
 def prepare_campaign_folder(out_dir: str) -> str:
-    """Create ``out_dir`` if needed and check that it is a writable folder, before any run
-    (ValueError naming it otherwise)."""
+    """Create ``out_dir`` if needed and check that it is a writable folder and not a single
+    run's folder, before any run (ValueError naming it otherwise)."""
     check_writable_folder(f"--out {out_dir}", out_dir)
+    run_files = [name for name in RUN_FOLDER_FILES
+                 if os.path.isfile(os.path.join(out_dir, name))]
+    if run_files:
+        raise ValueError(f"--out {out_dir}: holds a single run's results "
+                         f"({', '.join(run_files)}), not a campaign's; choose an empty folder "
+                         "or a campaign's folder (whose runs are resumed)")
     for name in (RESULTS_JSONL, RESULTS_CSV, RESULTS_PARQUET):
         path = os.path.join(out_dir, name)
         if os.path.isdir(path):
