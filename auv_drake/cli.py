@@ -125,6 +125,7 @@ EXIT_INTERRUPTED = 130
 
 
 def _cmd_run(args) -> int:
+    from auv_drake import stopping
     from auv_drake.model.validation import excerpt
     from auv_drake.simulation.health import format_health
     from auv_drake.simulation.run import RunInterrupted, check_run_folder, run_scenario, \
@@ -175,7 +176,9 @@ def _cmd_run(args) -> int:
         print("auv-drake: interrupted while the diagram was built or the results were "
               "collected (not during the simulation); nothing written", file=sys.stderr)
         return EXIT_INTERRUPTED
-    paths = write_run(result, out_dir, playback=not args.no_playback)
+    # Written whole: a Ctrl-C (or SIGTERM) while the files are written waits for the last one.
+    with stopping.held(reraise=False):
+        paths = write_run(result, out_dir, playback=not args.no_playback)
     metrics = result.metrics
     summary = {key: metrics.get(key) for key in (
         "status", "health", "health_reasons", "mean_abs_error", "std_error", "max_abs_error",
@@ -191,6 +194,10 @@ def _cmd_run(args) -> int:
         print(health_line, file=sys.stderr)
         return EXIT_INTERRUPTED if result.status == "interrupted" else EXIT_DIVERGED
     print(health_line, file=sys.stderr)
+    if stopping.received() is not None:
+        print(f"auv-drake: {stopping.stopped_by()} while the results were written; every one "
+              f"is in {out_dir}", file=sys.stderr)
+        return EXIT_INTERRUPTED
     if meshcat is not None and not args.quiet:
         from auv_drake.viewer.server import serve_until_interrupted
         serve_until_interrupted(meshcat)

@@ -370,6 +370,38 @@ def _quiet_distributed():
 def _run_locked(specs, out_dir, workers, client, retry_failed, stream, on_row,
                 worker_timeout_s, address, batch_size):
     store = ResultStore(out_dir, stream=stream)
+    order = [spec.run_id for spec in specs]
+
+    def recorded():
+        return len(store.table(order))
+
+    flight = _Flight()
+    try:
+        _execute(specs, store, order, flight, workers, client, retry_failed, stream, on_row,
+                 worker_timeout_s, address, batch_size)
+    except KeyboardInterrupt:
+        # The tables are rebuilt from results.jsonl whole: a further Ctrl-C waits for them.
+        with stopping.held(reraise=False):
+            store.write_tables(order)
+        lost = (f" (the {flight.runs()} runs in flight were stopped and not recorded)"
+                if flight.runs() else "")
+        raise CampaignInterrupted(
+            f"{stopping.stopped_by()}: {recorded()} of {len(specs)} runs recorded in "
+            f"{store.jsonl_path} and its tables{lost}; run the same command again to resume"
+        ) from None
+    except WorkersLost as error:
+        with stopping.held(reraise=False):
+            store.write_tables(order)
+        raise WorkersLost(f"{error}; {recorded()} of {len(specs)} runs recorded in "
+                          f"{store.jsonl_path}; run the same command again to resume") from None
+    with stopping.held():
+        store.write_tables(order)
+    return store.table(order)
+
+
+def _execute(specs, store, order, flight, workers, client, retry_failed, stream, on_row,
+             worker_timeout_s, address, batch_size):
+    """The body of :func:`_run_locked`: the runs not recorded in ``store``, delivered to it."""
     version = code_version()
     todo = [spec for spec in specs if not store.done(spec.run_id, retry_failed, version)]
     stale = [spec for spec in todo if store.done(spec.run_id, retry_failed)]
@@ -378,8 +410,6 @@ def _run_locked(specs, out_dir, workers, client, retry_failed, stream, on_row,
               f"{store.rows[stale[0].run_id].get('code_version')}; now {version}) and run again",
               file=stream, flush=True)
     progress = _Progress(len(todo), len(specs) - len(todo), stream)
-
-    order = [spec.run_id for spec in specs]
 
     def deliver(output):
         # Every row of a task is on disk before anything else happens (a Ctrl-C in a progress
@@ -402,40 +432,17 @@ def _run_locked(specs, out_dir, workers, client, retry_failed, stream, on_row,
             print(line, file=stream, flush=True)
     # Each item's payloads are built as it is submitted (a payload holds its scenario's text).
     items = ([todo[index].to_dict() for index in item] for item in plan.items)
-
-    def recorded():
-        return len(store.table(order))
-
-    flight = _Flight()
-    try:
-        if not todo:
-            pass
-        elif client is not None:
-            _run_dask(items, client, deliver, worker_timeout_s, address, stream, flight)
-        elif workers <= 0:
-            for item in items:
-                flight.items = {None: item}
-                deliver(execute_item(item))
-            flight.items = {}
-        else:
-            _run_processes(items, workers, deliver, stream, flight)
-    except KeyboardInterrupt:
-        # The tables are rebuilt from results.jsonl whole: a further Ctrl-C waits for them.
-        with stopping.held(reraise=False):
-            store.write_tables(order)
-        lost = (f" (the {flight.runs()} runs in flight were stopped and not recorded)"
-                if flight.runs() else "")
-        raise CampaignInterrupted(
-            f"{stopping.stopped_by()}: {recorded()} of {len(specs)} runs recorded in {store.jsonl_path} "
-            f"and its tables{lost}; run the same command again to resume") from None
-    except WorkersLost as error:
-        with stopping.held(reraise=False):
-            store.write_tables(order)
-        raise WorkersLost(f"{error}; {recorded()} of {len(specs)} runs recorded in "
-                          f"{store.jsonl_path}; run the same command again to resume") from None
-    with stopping.held():
-        store.write_tables(order)
-    return store.table(order)
+    if not todo:
+        return
+    if client is not None:
+        _run_dask(items, client, deliver, worker_timeout_s, address, stream, flight)
+    elif workers <= 0:
+        for item in items:
+            flight.items = {None: item}
+            deliver(execute_item(item))
+        flight.items = {}
+    else:
+        _run_processes(items, workers, deliver, stream, flight)
 
 
 class _Flight:
@@ -539,8 +546,7 @@ def _run_pool(queue, workers, deliver, flight):
             while queue and len(in_flight) < workers + 2 and broken is None:
                 item = queue.popleft()
                 with stopping.blocked():  # A worker started here starts with them blocked.
-                    future = executor.submit(_pool_execute_item, item)
-                in_flight[future] = item
+                    in_flight[executor.submit(_pool_execute_item, item)] = item
             if not in_flight:
                 break
             done, _ = concurrent.futures.wait(list(in_flight),
