@@ -19,9 +19,11 @@ Exit status: 0 success, 2 bad input, 3 the simulation diverged (results are stil
 130 when interrupted (the results up to then are written). ``observer-design`` exits 1 when no
 design meets the request. ``sweep`` and ``compare`` exit 0 when the campaign ran (diverged and
 failed runs are rows of the table, not an exit status), 2 on bad input before any run (including
-an ``--out`` another campaign holds, or an unreachable ``--scheduler``), 4 when the Dask scheduler
-or every Dask worker was lost, and 130 when interrupted; in both the finished runs are recorded,
-and rerunning resumes.
+an ``--out`` another campaign holds or a single run's folder, or a ``--scheduler`` that is no
+address or does not answer), 4 when the Dask scheduler or every Dask worker was lost, and 130
+when interrupted; in both the finished runs are recorded, and rerunning resumes. SIGTERM stops any
+command as Ctrl-C does, with exit status 143; a second Ctrl-C or SIGTERM while a command stops is
+ignored (``auv_drake.campaigns.stopping``).
 """
 
 from __future__ import annotations
@@ -120,12 +122,13 @@ EXIT_DIVERGED = 3
 #: recorded; rerun to resume).
 EXIT_WORKERS_LOST = 4
 #: Stopped by Ctrl-C: a campaign (its finished runs are recorded; rerun to resume) or a run (the
-#: results up to then are written, status "interrupted").
+#: results up to then are written, status "interrupted"). SIGTERM does the same and exits 143
+#: (128 + the signal's number: ``auv_drake.campaigns.stopping.exit_status``).
 EXIT_INTERRUPTED = 130
 
 
 def _cmd_run(args) -> int:
-    from auv_drake import stopping
+    from auv_drake.campaigns import stopping
     from auv_drake.model.validation import excerpt
     from auv_drake.simulation.health import format_health
     from auv_drake.simulation.run import RunInterrupted, check_run_folder, run_scenario, \
@@ -497,7 +500,7 @@ def _add_campaign_execution_arguments(parser):
                         help="local worker processes (default 2; 0 runs in this process)")
     parser.add_argument("--scheduler", metavar="ADDRESS",
                         help="run on this Dask distributed scheduler (e.g. tcp://host:8786; "
-                             "refused after 5 s if unreachable)")
+                             "refused at once if not an address, after 5 s if unreachable)")
     parser.add_argument("--worker-timeout", type=float, default=300.0, metavar="SECONDS",
                         help="with --scheduler: stop (exit 4) after this long with no Dask "
                              "worker and no run finishing (default 300)")
@@ -660,7 +663,7 @@ def make_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    from auv_drake import stopping
+    from auv_drake.campaigns import stopping
 
     argv = list(sys.argv[1:] if argv is None else argv)
     with stopping.broken_pipes_guarded(), stopping.handled():

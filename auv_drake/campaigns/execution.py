@@ -30,6 +30,13 @@ that batch is redone alone (a note says so); if a worker dies, each batch that w
 rerun alone, and one that kills its worker again is rerun run by run, so that only a run that
 kills its worker alone is recorded as lost.
 
+Ctrl-C (``KeyboardInterrupt``; SIGTERM too under ``auv-drake``, see ``campaigns.stopping``)
+stops a campaign at once: pool workers ignore SIGINT and SIGTERM themselves (a terminal's Ctrl-C
+reaches the whole process group) and are killed by the campaign process, so the runs in flight
+are dropped, not waited for; every delivered row is appended whole, and the tables are rewritten
+from ``results.jsonl`` before :class:`CampaignInterrupted` is raised, whose message counts what
+was recorded and what was in flight.
+
 Interrupted, the same call resumes: runs whose ``run_id`` is recorded with this code's
 ``code_version`` are skipped; a run recorded by other code is run again (its old row stays in
 ``results.jsonl``), and so is a run whose worker was lost. One campaign at a time holds a folder
@@ -53,7 +60,7 @@ import time
 import traceback
 from typing import Callable, List, Optional, Sequence
 
-from auv_drake import stopping
+from auv_drake.campaigns import stopping
 from auv_drake.campaigns.batching import parse_batch_size, plan_batches
 from auv_drake.campaigns.spec import RunSpec, code_version, with_seed
 from auv_drake.campaigns.store import (

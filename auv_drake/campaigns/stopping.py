@@ -1,18 +1,18 @@
 """Stopping cleanly: Ctrl-C and SIGTERM, and output whose reader went away.
 
-:func:`handled` (the ``auv-drake`` command runs in it) makes SIGTERM stop the command as Ctrl-C
-(SIGINT) does, by raising ``KeyboardInterrupt`` in the main thread, once: a further SIGINT or
-SIGTERM while the command stops is ignored, so that the cleanup (recording
-what finished, writing its tables and files) is not cut short. :func:`received` tells which
-signal came first (the exit status: 130 for SIGINT, 143 for SIGTERM).
+:func:`handled` (every ``auv-drake`` command runs in it, ``run`` as well as ``sweep``) makes
+SIGTERM stop the command as Ctrl-C (SIGINT) does, by raising ``KeyboardInterrupt`` in the main
+thread, once: a further SIGINT or SIGTERM while the command stops is ignored, so that the cleanup
+(recording what finished, writing its tables and files) is not cut short. :func:`received` tells
+which signal came first (the exit status: 130 for SIGINT, 143 for SIGTERM).
 
 :func:`held` is a block in which the first signal waits until the block ends (a write that must
 finish whole); :func:`blocked` blocks both signals in the calling thread, so that a child process
 started in it starts with them blocked (a pool worker then ignores them: :func:`ignore_in_worker`).
 
-:func:`broken_pipes_guarded` wraps ``sys.stdout`` and ``sys.stderr`` so that a write to a pipe whose
-reader is gone (``auv-drake sweep ... 2>&1 | head``) is dropped instead of raising: the work goes
-on without its progress lines.
+:func:`broken_pipes_guarded` wraps ``sys.stdout`` and ``sys.stderr`` so that a write to a pipe
+whose reader is gone (``auv-drake sweep ... 2>&1 | head``) is dropped instead of raising: the work
+goes on without its progress lines.
 """
 
 import contextlib
@@ -82,14 +82,14 @@ def exit_status(default: int = 130) -> int:
 @contextlib.contextmanager
 def held(reraise: bool = True):
     """A block in which SIGINT and SIGTERM wait: the first one raises ``KeyboardInterrupt`` when
-    the block ends (if ``reraise``; else it is only remembered, see :func:`received`). Outside the
-    main thread, or outside :func:`handled`, SIGINT alone is held (the process's own
-    SIGTERM is left alone)."""
+    the block ends (if ``reraise``; else it is only remembered, see :func:`received`). Outside
+    :func:`handled`, SIGINT alone is held (unless it is ignored; the process's SIGTERM is left
+    alone); outside the main thread, nothing is."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     previous = None
-    if not _state["installed"]:
+    if not _state["installed"] and signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
         previous = signal.signal(signal.SIGINT, _on_signal)
     _state["holding"] += 1
     try:
