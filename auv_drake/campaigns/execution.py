@@ -301,7 +301,7 @@ def _drop_unborn_client(error: BaseException, client_type) -> None:
     while frame_tb is not None:
         client = frame_tb.tb_frame.f_locals.get("self")
         if isinstance(client, client_type):
-            try:
+            try:  # Client's own attributes: what its close() ends with, minus the talk.
                 client.status = "closed"
                 client._loop_runner.stop()
             except Exception:  # Nothing more to let go of.
@@ -335,7 +335,6 @@ def run_campaign(specs: Sequence[RunSpec], out_dir: str, workers: int = 2,
         with CampaignLock(out_dir):
             return _run_locked(specs, out_dir, workers, scheduler, retry_failed, stream, on_row,
                                worker_timeout_s, None, batch_size)
-    check_scheduler_address(scheduler)
     with _quiet_distributed():
         client = connect_scheduler(scheduler)
         try:
@@ -345,7 +344,7 @@ def run_campaign(specs: Sequence[RunSpec], out_dir: str, workers: int = 2,
         finally:
             try:
                 client.close(timeout=2)
-            except BaseException:  # The scheduler may be gone; nothing to close cleanly.
+            except Exception:  # The scheduler may be gone; nothing to close cleanly.
                 pass
 
 
@@ -528,7 +527,11 @@ def make_worker_pool(workers: int, started=None):
 
 def _kill_workers(executor) -> None:
     """End a pool's worker processes at once (SIGKILL: they ignore SIGINT and SIGTERM), so that
-    an interrupted campaign does not wait for the runs in flight."""
+    an interrupted campaign does not wait for the runs in flight (``kill_workers`` from Python
+    3.14 on; before it, the executor's own table of processes)."""
+    if hasattr(executor, "kill_workers"):
+        executor.kill_workers()
+        return
     for process in list((getattr(executor, "_processes", None) or {}).values()):
         try:
             process.kill()

@@ -144,29 +144,23 @@ class _PipeGuard:
             pass
 
     def write(self, text):
-        if self.broken:
-            return len(text)
-        try:
-            return self._stream.write(text)
-        except BrokenPipeError:
-            self._broke()
-        except OSError as error:
-            if error.errno != errno.EPIPE:
-                raise
-            self._broke()
+        if not self.broken:
+            try:
+                return self._stream.write(text)
+            except OSError as error:  # BrokenPipeError is EPIPE.
+                if error.errno != errno.EPIPE:
+                    raise
+                self._broke()
         return len(text)
 
     def flush(self):
-        if self.broken:
-            return
-        try:
-            self._stream.flush()
-        except BrokenPipeError:
-            self._broke()
-        except OSError as error:
-            if error.errno != errno.EPIPE:
-                raise
-            self._broke()
+        if not self.broken:
+            try:
+                self._stream.flush()
+            except OSError as error:
+                if error.errno != errno.EPIPE:
+                    raise
+                self._broke()
 
     def __getattr__(self, name):
         return getattr(self._stream, name)
