@@ -281,3 +281,29 @@ def test_a_second_ctrl_c_while_a_run_is_written_loses_nothing(tmp_path):
     names = set(os.listdir(out))
     assert {"log.npz", "scenario.yaml", "fig2_path.png", "fig3_thrust.png", "fig4_errors.png",
             "fig5_velocity.png", "playback.html"} <= names
+
+
+def test_ctrl_c_while_a_finished_run_is_written_waits_for_its_files(tmp_path, monkeypatch,
+                                                                    capsys):
+    from auv_drake.simulation import run as run_module
+
+    write_run = run_module.write_run
+
+    def interrupted_while_writing(result, out_dir, **options):
+        os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C as the first file is written.
+        return write_run(result, out_dir, **options)
+    monkeypatch.setattr(run_module, "write_run", interrupted_while_writing)
+    scenario = tmp_path / "short.yaml"
+    scenario.write_text("name: short\nduration: 0.5\n")
+    out = tmp_path / "run"
+    before = signal.getsignal(signal.SIGINT)
+    try:
+        code = cli_main(["run", str(scenario), "--out", str(out), "--quiet", "--no-playback"])
+    finally:
+        signal.signal(signal.SIGINT, before)  # The command leaves it ignored, as it exits.
+    error = capsys.readouterr().err
+    assert code == EXIT_INTERRUPTED
+    assert error.strip().splitlines()[-1] == (
+        f"auv-drake: interrupted while the results were written; every one is in {out}")
+    assert json.loads((out / "metrics.json").read_text())["status"] == "ok"
+    assert (out / "fig4_errors.png").stat().st_size > 0
