@@ -19,9 +19,11 @@ Exit status: 0 success, 2 bad input, 3 the simulation diverged (results are stil
 130 when interrupted (the results up to then are written). ``observer-design`` exits 1 when no
 design meets the request. ``sweep`` and ``compare`` exit 0 when the campaign ran (diverged and
 failed runs are rows of the table, not an exit status), 2 on bad input before any run (including
-an ``--out`` another campaign holds, or an unreachable ``--scheduler``), 4 when the Dask scheduler
-or every Dask worker was lost, and 130 when interrupted; in both the finished runs are recorded,
-and rerunning resumes.
+an ``--out`` another campaign holds or a single run's folder, or a ``--scheduler`` that is no
+address or does not answer), 4 when the Dask scheduler or every Dask worker was lost, and 130
+when interrupted; in both the finished runs are recorded, and rerunning resumes. SIGTERM stops any
+command as Ctrl-C does, with exit status 143; a second Ctrl-C or SIGTERM while a command stops is
+ignored (``auv_drake.campaigns.stopping``).
 """
 
 from __future__ import annotations
@@ -120,11 +122,13 @@ EXIT_DIVERGED = 3
 #: recorded; rerun to resume).
 EXIT_WORKERS_LOST = 4
 #: Stopped by Ctrl-C: a campaign (its finished runs are recorded; rerun to resume) or a run (the
-#: results up to then are written, status "interrupted").
+#: results up to then are written, status "interrupted"). SIGTERM does the same and exits 143
+#: (128 + the signal's number: ``auv_drake.campaigns.stopping.exit_status``).
 EXIT_INTERRUPTED = 130
 
 
 def _cmd_run(args) -> int:
+    from auv_drake.campaigns import stopping
     from auv_drake.model.validation import excerpt
     from auv_drake.simulation.health import format_health
     from auv_drake.simulation.run import RunInterrupted, check_run_folder, run_scenario, \
@@ -175,7 +179,9 @@ def _cmd_run(args) -> int:
         print("auv-drake: interrupted while the diagram was built or the results were "
               "collected (not during the simulation); nothing written", file=sys.stderr)
         return EXIT_INTERRUPTED
-    paths = write_run(result, out_dir, playback=not args.no_playback)
+    # Written whole: a Ctrl-C (or SIGTERM) while the files are written waits for the last one.
+    with stopping.held(reraise=False):
+        paths = write_run(result, out_dir, playback=not args.no_playback)
     metrics = result.metrics
     summary = {key: metrics.get(key) for key in (
         "status", "health", "health_reasons", "mean_abs_error", "std_error", "max_abs_error",
@@ -191,6 +197,10 @@ def _cmd_run(args) -> int:
         print(health_line, file=sys.stderr)
         return EXIT_INTERRUPTED if result.status == "interrupted" else EXIT_DIVERGED
     print(health_line, file=sys.stderr)
+    if stopping.received() is not None:
+        print(f"auv-drake: {stopping.stopped_by()} while the results were written; every one "
+              f"is in {out_dir}", file=sys.stderr)
+        return EXIT_INTERRUPTED
     if meshcat is not None and not args.quiet:
         from auv_drake.viewer.server import serve_until_interrupted
         serve_until_interrupted(meshcat)
@@ -449,6 +459,9 @@ def _check_campaign_arguments(args, out_dir: str) -> None:
     check_integer("--workers", args.workers, 0, 1024)
     args.batch_size = parse_batch_size(args.batch_size)
     check_number("--worker-timeout", args.worker_timeout, 0.0, strict=True)
+    if args.scheduler is not None:
+        from auv_drake.campaigns.execution import check_scheduler_address
+        check_scheduler_address(args.scheduler)
     if args.duration is not None:
         check_number("--duration", args.duration, 0.0, strict=True)
     prepare_campaign_folder(out_dir)
@@ -489,7 +502,7 @@ def _add_campaign_execution_arguments(parser):
                         help="local worker processes (default 2; 0 runs in this process)")
     parser.add_argument("--scheduler", metavar="ADDRESS",
                         help="run on this Dask distributed scheduler (e.g. tcp://host:8786; "
-                             "refused after 5 s if unreachable)")
+                             "refused at once if not an address, after 5 s if unreachable)")
     parser.add_argument("--worker-timeout", type=float, default=300.0, metavar="SECONDS",
                         help="with --scheduler: stop (exit 4) after this long with no Dask "
                              "worker and no run finishing (default 300)")
@@ -652,13 +665,21 @@ def make_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    from auv_drake.campaigns import stopping
+
     argv = list(sys.argv[1:] if argv is None else argv)
-    try:
-        args = make_parser().parse_args(argv)
-        return args.func(args)
-    except ValueError as error:
-        print(f"auv-drake: error: {error}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    with stopping.broken_pipes_guarded(), stopping.handled():
+        try:
+            args = make_parser().parse_args(argv)
+            status = args.func(args)
+        except ValueError as error:
+            print(f"auv-drake: error: {error}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except KeyboardInterrupt:
+            # Where no command stops cleanly by itself (before any work, between its steps).
+            print(f"auv-drake: {stopping.stopped_by()}", file=sys.stderr)
+            return stopping.exit_status()
+        return stopping.exit_status() if status == EXIT_INTERRUPTED else status
 
 
 if __name__ == "__main__":

@@ -30,6 +30,13 @@ that batch is redone alone (a note says so); if a worker dies, each batch that w
 rerun alone, and one that kills its worker again is rerun run by run, so that only a run that
 kills its worker alone is recorded as lost.
 
+Ctrl-C (``KeyboardInterrupt``; SIGTERM too under ``auv-drake``, see ``campaigns.stopping``)
+stops a campaign at once: pool workers ignore SIGINT and SIGTERM themselves (a terminal's Ctrl-C
+reaches the whole process group) and are killed by the campaign process, so the runs in flight
+are dropped, not waited for; every delivered row is appended whole, and the tables are rewritten
+from ``results.jsonl`` before :class:`CampaignInterrupted` is raised, whose message counts what
+was recorded and what was in flight.
+
 Interrupted, the same call resumes: runs whose ``run_id`` is recorded with this code's
 ``code_version`` are skipped; a run recorded by other code is run again (its old row stays in
 ``results.jsonl``), and so is a run whose worker was lost. One campaign at a time holds a folder
@@ -41,6 +48,7 @@ SIGKILL before running it (how the tests stand in for a worker killed by the OOM
 """
 
 import collections
+import contextlib
 import dataclasses
 import json
 import multiprocessing
@@ -52,6 +60,7 @@ import time
 import traceback
 from typing import Callable, List, Optional, Sequence
 
+from auv_drake.campaigns import stopping
 from auv_drake.campaigns.batching import parse_batch_size, plan_batches
 from auv_drake.campaigns.spec import RunSpec, code_version, with_seed
 from auv_drake.campaigns.store import (
@@ -70,6 +79,8 @@ KILL_WORKER_HOOK = "AUV_DRAKE_TEST_KILL_WORKER_RUN_IDS"
 DEFAULT_WORKER_TIMEOUT_S = 300.0
 #: How long connecting to a Dask scheduler may take before the address is refused, s.
 SCHEDULER_CONNECT_TIMEOUT_S = 5.0
+#: The address schemes of Dask's comms (``distributed.comm``).
+SCHEDULER_SCHEMES = ("tcp", "tls", "inproc", "ucx", "ws", "wss")
 
 
 def _test_hook_kill(run_id: str) -> None:
@@ -236,9 +247,38 @@ def _clock(seconds: float) -> str:
     return f"{seconds // 60}:{seconds % 60:02d}"
 
 
+def check_scheduler_address(address) -> str:
+    """``address`` if it has the form of a Dask scheduler address, ``SCHEME://HOST:PORT`` (a
+    scheme of ``SCHEDULER_SCHEMES``; ``inproc://`` takes any rest) or ``HOST:PORT``; ValueError
+    naming it otherwise (checked before any connection is tried)."""
+    expected = "expected SCHEME://HOST:PORT or HOST:PORT, e.g. tcp://127.0.0.1:8786"
+    if not isinstance(address, str) or not address:
+        raise ValueError(f"--scheduler {address!r}: empty ({expected})")
+    if any(character.isspace() for character in address):
+        raise ValueError(f"--scheduler {address!r}: holds white space ({expected})")
+    scheme, separator, rest = address.partition("://")
+    if not separator:
+        scheme, rest = None, address
+    elif scheme not in SCHEDULER_SCHEMES:
+        raise ValueError(f"--scheduler {address!r}: unknown scheme {scheme!r} (one of "
+                         f"{', '.join(SCHEDULER_SCHEMES)}; {expected})")
+    if scheme == "inproc":
+        if not rest:
+            raise ValueError(f"--scheduler {address!r}: no address after inproc://")
+        return address
+    host, colon, port = rest.rpartition(":")
+    if not colon or not host or "/" in rest or (":" in host and not (
+            host.startswith("[") and host.endswith("]"))):
+        raise ValueError(f"--scheduler {address!r}: no HOST:PORT ({expected})")
+    if not (port.isdigit() and 1 <= int(port) <= 65535):
+        raise ValueError(f"--scheduler {address!r}: port {port!r} is not a number in 1..65535")
+    return address
+
+
 def connect_scheduler(address: str, timeout_s: float = SCHEDULER_CONNECT_TIMEOUT_S):
-    """A ``distributed.Client`` on ``address``; ValueError naming the address if it cannot be
-    reached within ``timeout_s``."""
+    """A ``distributed.Client`` on ``address``; ValueError naming the address if it is not one
+    (:func:`check_scheduler_address`) or cannot be reached within ``timeout_s``."""
+    check_scheduler_address(address)
     try:
         from distributed import Client
     except ImportError:
@@ -247,9 +287,27 @@ def connect_scheduler(address: str, timeout_s: float = SCHEDULER_CONNECT_TIMEOUT
     try:
         return Client(address, timeout=timeout_s, set_as_default=False)
     except Exception as error:  # OSError / TimeoutError (refused, unreachable), bad address.
+        _drop_unborn_client(error, Client)
         reason = str(error).splitlines()[0] if str(error) else type(error).__name__
         raise ValueError(f"--scheduler {address}: cannot connect within {timeout_s:g} s "
                          f"({reason})") from None
+
+
+def _drop_unborn_client(error: BaseException, client_type) -> None:
+    """Close the half-made Client a failed constructor leaves (found in ``error``'s traceback)
+    without talking to any scheduler: its ``__del__`` would otherwise wait on its event loop
+    and print a traceback at exit."""
+    frame_tb = error.__traceback__
+    while frame_tb is not None:
+        client = frame_tb.tb_frame.f_locals.get("self")
+        if isinstance(client, client_type):
+            try:  # Client's own attributes: what its close() ends with, minus the talk.
+                client.status = "closed"
+                client._loop_runner.stop()
+            except Exception:  # Nothing more to let go of.
+                pass
+            return
+        frame_tb = frame_tb.tb_next
 
 
 def run_campaign(specs: Sequence[RunSpec], out_dir: str, workers: int = 2,
@@ -273,23 +331,83 @@ def run_campaign(specs: Sequence[RunSpec], out_dir: str, workers: int = 2,
     """
     batch_size = parse_batch_size(batch_size, "batch_size")
     prepare_campaign_folder(out_dir)
-    client = connect_scheduler(scheduler) if isinstance(scheduler, str) else scheduler
-    try:
+    if not isinstance(scheduler, str):
         with CampaignLock(out_dir):
-            return _run_locked(specs, out_dir, workers, client, retry_failed, stream, on_row,
-                               worker_timeout_s,
-                               scheduler if isinstance(scheduler, str) else None, batch_size)
-    finally:
-        if client is not None and client is not scheduler:
+            return _run_locked(specs, out_dir, workers, scheduler, retry_failed, stream, on_row,
+                               worker_timeout_s, None, batch_size)
+    with _quiet_distributed():
+        client = connect_scheduler(scheduler)
+        try:
+            with CampaignLock(out_dir):
+                return _run_locked(specs, out_dir, workers, client, retry_failed, stream,
+                                   on_row, worker_timeout_s, scheduler, batch_size)
+        finally:
             try:
                 client.close(timeout=2)
             except Exception:  # The scheduler may be gone; nothing to close cleanly.
                 pass
 
 
+@contextlib.contextmanager
+def _quiet_distributed():
+    """Dask distributed's own log lines (a lost scheduler's reconnection errors and
+    tracebacks) silenced for a campaign on a scheduler given by address: what went wrong is
+    said once, in WorkersLost or the connection's ValueError."""
+    import logging
+
+    try:
+        import distributed  # noqa: F401  (its logging configuration comes with it)
+    except ImportError:  # connect_scheduler says so.
+        pass
+    names = ["distributed"] + [name for name in logging.root.manager.loggerDict
+                               if name.startswith("distributed.")]
+    # Each one: dask's configuration gives some (distributed.client) levels of their own.
+    loggers = {name: logging.getLogger(name) for name in names}
+    levels = {name: logger.level for name, logger in loggers.items()}
+    for logger in loggers.values():
+        logger.setLevel(logging.CRITICAL + 1)
+    try:
+        yield
+    finally:
+        for name, logger in loggers.items():
+            logger.setLevel(levels[name])
+
+
 def _run_locked(specs, out_dir, workers, client, retry_failed, stream, on_row,
                 worker_timeout_s, address, batch_size):
     store = ResultStore(out_dir, stream=stream)
+    order = [spec.run_id for spec in specs]
+
+    def recorded():
+        return len(store.table(order))
+
+    flight = _Flight()
+    try:
+        _execute(specs, store, order, flight, workers, client, retry_failed, stream, on_row,
+                 worker_timeout_s, address, batch_size)
+    except KeyboardInterrupt:
+        # The tables are rebuilt from results.jsonl whole: a further Ctrl-C waits for them.
+        with stopping.held(reraise=False):
+            store.write_tables(order)
+        lost = (f" (the {flight.runs()} runs in flight were stopped and not recorded)"
+                if flight.runs() else "")
+        raise CampaignInterrupted(
+            f"{stopping.stopped_by()}: {recorded()} of {len(specs)} runs recorded in "
+            f"{store.jsonl_path} and its tables{lost}; run the same command again to resume"
+        ) from None
+    except WorkersLost as error:
+        with stopping.held(reraise=False):
+            store.write_tables(order)
+        raise WorkersLost(f"{error}; {recorded()} of {len(specs)} runs recorded in "
+                          f"{store.jsonl_path}; run the same command again to resume") from None
+    with stopping.held():
+        store.write_tables(order)
+    return store.table(order)
+
+
+def _execute(specs, store, order, flight, workers, client, retry_failed, stream, on_row,
+             worker_timeout_s, address, batch_size):
+    """The body of :func:`_run_locked`: the runs not recorded in ``store``, delivered to it."""
     version = code_version()
     todo = [spec for spec in specs if not store.done(spec.run_id, retry_failed, version)]
     stale = [spec for spec in todo if store.done(spec.run_id, retry_failed)]
@@ -299,12 +417,12 @@ def _run_locked(specs, out_dir, workers, client, retry_failed, stream, on_row,
               file=stream, flush=True)
     progress = _Progress(len(todo), len(specs) - len(todo), stream)
 
-    order = [spec.run_id for spec in specs]
-
     def deliver(output):
         # Every row of a task is on disk before anything else happens (a Ctrl-C in a progress
-        # line or in on_row must not lose the rest of a batch).
-        store.add_many(output["rows"], order)
+        # line or in on_row must not lose the rest of a batch), and whole: a Ctrl-C while the
+        # rows are appended or the tables rewritten waits for the end of it.
+        with stopping.held():
+            store.add_many(output["rows"], order)
         for note in output["notes"]:
             if stream is not None:
                 print(note, file=stream, flush=True)
@@ -320,31 +438,28 @@ def _run_locked(specs, out_dir, workers, client, retry_failed, stream, on_row,
             print(line, file=stream, flush=True)
     # Each item's payloads are built as it is submitted (a payload holds its scenario's text).
     items = ([todo[index].to_dict() for index in item] for item in plan.items)
+    if not todo:
+        return
+    if client is not None:
+        _run_dask(items, client, deliver, worker_timeout_s, address, stream, flight)
+    elif workers <= 0:
+        for item in items:
+            flight.items = {None: item}
+            deliver(execute_item(item))
+        flight.items = {}
+    else:
+        _run_processes(items, workers, deliver, stream, flight)
 
-    def recorded():
-        return len(store.table(order))
 
-    try:
-        if not todo:
-            pass
-        elif client is not None:
-            _run_dask(items, client, deliver, worker_timeout_s, address, stream)
-        elif workers <= 0:
-            for item in items:
-                deliver(execute_item(item))
-        else:
-            _run_processes(items, workers, deliver, stream)
-    except KeyboardInterrupt:
-        store.write_tables(order)
-        raise CampaignInterrupted(
-            f"interrupted: {recorded()} of {len(specs)} runs recorded in {store.jsonl_path}; "
-            "run the same command again to resume") from None
-    except WorkersLost as error:
-        store.write_tables(order)
-        raise WorkersLost(f"{error}; {recorded()} of {len(specs)} runs recorded in "
-                          f"{store.jsonl_path}; run the same command again to resume") from None
-    store.write_tables(order)
-    return store.table(order)
+class _Flight:
+    """The items (lists of payloads) submitted and not yet delivered, by future (for the
+    interruption's message)."""
+
+    def __init__(self):
+        self.items = {}
+
+    def runs(self) -> int:
+        return sum(len(item) for item in self.items.values())
 
 
 def _worker_lost_row(payload: dict, error: BaseException) -> dict:
@@ -386,6 +501,8 @@ def _initialize_worker(parent_pid: int, started) -> None:
     """Pool worker start-up: a daemon thread ends the worker when its parent dies (a SIGKILLed
     campaign leaves no orphan simulating on), and runs are announced on ``started``."""
     global _STARTED
+    stopping.ignore_in_worker()  # The campaign process handles Ctrl-C and ends its workers.
+    stopping.guard_broken_pipes()
     _STARTED = started
     threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True,
                      name="auv-drake-parent-watch").start()
@@ -408,7 +525,21 @@ def make_worker_pool(workers: int, started=None):
         initargs=(os.getpid(), started))
 
 
-def _run_pool(queue, workers, deliver):
+def _kill_workers(executor) -> None:
+    """End a pool's worker processes at once (SIGKILL: they ignore SIGINT and SIGTERM), so that
+    an interrupted campaign does not wait for the runs in flight (``kill_workers`` from Python
+    3.14 on; before it, the executor's own table of processes)."""
+    if hasattr(executor, "kill_workers"):
+        executor.kill_workers()
+        return
+    for process in list((getattr(executor, "_processes", None) or {}).values()):
+        try:
+            process.kill()
+        except (OSError, ValueError, AttributeError):
+            pass
+
+
+def _run_pool(queue, workers, deliver, flight):
     """Run the items of ``queue`` (a deque of lists of payloads, consumed) on a fresh pool,
     passing each item's output to ``deliver``. Returns None when all finished, or, if a worker
     died, (items in flight that had started, items not started).
@@ -418,13 +549,14 @@ def _run_pool(queue, workers, deliver):
 
     started_queue = multiprocessing.get_context("spawn").SimpleQueue()
     executor = make_worker_pool(workers, started_queue)
-    in_flight = {}
+    in_flight = flight.items = {}
     broken = None
     try:
         while queue or in_flight:
             while queue and len(in_flight) < workers + 2 and broken is None:
                 item = queue.popleft()
-                in_flight[executor.submit(_pool_execute_item, item)] = item
+                with stopping.blocked():  # A worker started here starts with them blocked.
+                    in_flight[executor.submit(_pool_execute_item, item)] = item
             if not in_flight:
                 break
             done, _ = concurrent.futures.wait(list(in_flight),
@@ -443,6 +575,7 @@ def _run_pool(queue, workers, deliver):
             if broken is not None:
                 break
     except BaseException:
+        _kill_workers(executor)
         executor.shutdown(wait=False, cancel_futures=True)
         raise
     if broken is None:
@@ -461,27 +594,27 @@ def _run_pool(queue, workers, deliver):
             [item for item in unfinished if item[0]["run_id"] not in started])
 
 
-def _rerun_alone(item, deliver) -> None:
+def _rerun_alone(item, deliver, flight) -> None:
     """Rerun an item that was in flight when a worker died on a pool of one; a batch that kills
     its worker again is rerun run by run, and a run that does is recorded as lost."""
     from concurrent.futures.process import BrokenProcessPool
 
-    if _run_pool(collections.deque([item]), 1, deliver) is None:
+    if _run_pool(collections.deque([item]), 1, deliver, flight) is None:
         return
     if len(item) > 1:
         for payload in item:
-            _rerun_alone([payload], deliver)
+            _rerun_alone([payload], deliver, flight)
         return
     deliver(_rows_output(item, _worker_lost_row, BrokenProcessPool(
         "its worker process died (killed, or out of memory) while running it")))
 
 
-def _run_processes(items, workers, deliver, stream):
+def _run_processes(items, workers, deliver, stream, flight):
     """Run on a pool of ``workers`` processes; when a worker dies, rerun the items (runs or
     batches) that were in flight alone (:func:`_rerun_alone`), then go on with a new pool."""
     queue = collections.deque(items)
     while queue:
-        outcome = _run_pool(queue, workers, deliver)
+        outcome = _run_pool(queue, workers, deliver, flight)
         if outcome is None:
             return
         suspects, not_started = outcome
@@ -492,7 +625,7 @@ def _run_processes(items, workers, deliver, stream):
                   f"({len(suspects)} tasks) one task at a time, then a new pool goes on",
                   file=stream, flush=True)
         for item in suspects:
-            _rerun_alone(item, deliver)
+            _rerun_alone(item, deliver, flight)
 
 
 # -- Dask ----------------------------------------------------------------------------------------
@@ -509,7 +642,7 @@ def _item_id(item) -> tuple:
     return tuple(payload["run_id"] for payload in item)
 
 
-def _run_dask(items, client, deliver, worker_timeout_s, address, stream):
+def _run_dask(items, client, deliver, worker_timeout_s, address, stream, flight):
     from distributed.client import FutureCancelledError
 
     try:
@@ -523,7 +656,7 @@ def _run_dask(items, client, deliver, worker_timeout_s, address, stream):
     # processing): rerun at the end one at a time, a batch that dies again run by run, so that
     # only a run that kills its worker alone is recorded as lost.
     suspects, isolated = collections.deque(), set()
-    in_flight = {}
+    in_flight = flight.items = {}
     last_progress = time.monotonic()
     no_workers_since = None
     last_check = -float("inf")
