@@ -8,7 +8,7 @@ import os
 import numpy as np
 import pytest
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource
 
 from auv_drake.blocks.allocation import ThrusterAllocation, ThrusterAllocationConfig
@@ -292,3 +292,57 @@ def test_replaced_estimator_without_the_pose_the_controller_reads_is_named():
     scenario.estimator_force_feedforward = "none"
     for missing in ("pose_estimate", "disturbance_force_estimate"):
         build_closed_loop(scenario, block_replacements={"observer": without(missing)})
+
+
+class _FeedthroughPD(LeafSystem):
+    """The first PD one writes: the force computed from the inputs in the output's callback."""
+
+    def __init__(self):
+        super().__init__()
+        self.DeclareVectorInputPort("measured_pose", 3)
+        self.DeclareVectorInputPort("world_velocity_estimate", 3)
+        self.DeclareVectorInputPort("reference", 9)
+        self.DeclareVectorOutputPort("generalized_force", 3, self._force)
+        for name in ("unknown_dynamics_estimate", "sliding_variable"):
+            self.DeclareVectorOutputPort(name, 3, lambda context, output: output.SetZero())
+
+    def force(self, context):
+        pose = self.GetInputPort("measured_pose").Eval(context)
+        velocity = self.GetInputPort("world_velocity_estimate").Eval(context)
+        reference = self.GetInputPort("reference").Eval(context)
+        return 100.0 * (reference[:3] - pose) + 20.0 * (reference[3:6] - velocity)
+
+    def _force(self, context, output):
+        output.SetFromVector(self.force(context))
+
+
+class _HeldPD(_FeedthroughPD):
+    """The same PD as the slot wants it: sampled every 0.01 s into discrete state, the outputs
+    that state."""
+
+    def __init__(self):
+        LeafSystem.__init__(self)
+        self.DeclareVectorInputPort("measured_pose", 3)
+        self.DeclareVectorInputPort("world_velocity_estimate", 3)
+        self.DeclareVectorInputPort("reference", 9)
+        force = self.DeclareDiscreteState(3)
+        self.DeclareStateOutputPort("generalized_force", force)
+        for name in ("unknown_dynamics_estimate", "sliding_variable"):
+            self.DeclareStateOutputPort(name, self.DeclareDiscreteState(3))
+        self.DeclarePeriodicDiscreteUpdateEvent(0.01, 0.0, self._sample)
+
+    def _sample(self, context, discrete_state):
+        discrete_state.get_mutable_vector(0).SetFromVector(self.force(context))
+
+
+def test_a_feedthrough_controller_is_refused_with_the_rule():
+    scenario = dataclasses.replace(paper_scenario(), duration=0.5)
+    with pytest.raises(ValueError, match=(
+            r"block_replacements\['controller'\] returned a system whose output "
+            r"'generalized_force' depends directly on its input 'measured_pose' \(direct "
+            r"feedthrough\).*algebraic loop.*must come from its sampled \(discrete\) state.*"
+            r"periodic discrete update.*DeclareStateOutputPort.*AdaptiveRnnController")):
+        build_closed_loop(scenario, block_replacements={"controller": lambda _: _FeedthroughPD()})
+    # The same law held in discrete state is accepted and runs.
+    result = run_scenario(scenario, block_replacements={"controller": lambda _: _HeldPD()})
+    assert result.metrics["status"] == "ok"

@@ -191,7 +191,38 @@ def _replace_block(name: str, default, block_replacements, ports=None):
                 present = [get_port(i).get_name() for i in range(count())]
                 raise ValueError(f"block_replacements[{name!r}] returned a system without the "
                                  f"{kind} port {port_name!r} (it has {present})")
+    if name == "controller":
+        check_controller_feedthrough(block)
     return block
+
+
+#: The controller outputs the loop feeds back (the force to the allocation, F_hat to the observer).
+CONTROLLER_LOOP_OUTPUTS = ("generalized_force", "unknown_dynamics_estimate")
+
+
+def check_controller_feedthrough(block) -> None:
+    """Raises ValueError if an output of ``CONTROLLER_LOOP_OUTPUTS`` depends directly on an input
+    the loop feeds (``CLOSED_LOOP_BLOCK_PORTS["controller"]``'s, and ``unknown_dynamics``): the
+    force returns to the ``reference`` input through the allocation, hedge and reference model,
+    all direct feedthrough, so the slot's outputs must be held state (as Drake would otherwise
+    report a bare algebraic loop at Build)."""
+    inputs = list(CLOSED_LOOP_BLOCK_PORTS["controller"][0])
+    if block.HasInputPort("unknown_dynamics"):
+        inputs.append("unknown_dynamics")
+    for output_name in CONTROLLER_LOOP_OUTPUTS:
+        output = block.GetOutputPort(output_name).get_index()
+        for input_name in inputs:
+            if block.HasDirectFeedthrough(block.GetInputPort(input_name).get_index(), output):
+                raise ValueError(
+                    f"block_replacements['controller'] returned a system whose output "
+                    f"{output_name!r} depends directly on its input {input_name!r} (direct "
+                    f"feedthrough); the loop returns the force to the controller's inputs through "
+                    f"blocks without state in between (allocation, hedge, reference model), an "
+                    f"algebraic loop, so a controller's outputs must come from its sampled "
+                    f"(discrete) state. Declare a periodic discrete update that computes the "
+                    f"command from the inputs and stores it in discrete state, and output that "
+                    f"state (DeclareStateOutputPort), as AdaptiveRnnController does "
+                    f"(ControllerSlotPorts.declare_held_outputs, auv_drake/blocks/controller.py)")
 
 
 def symbolic_block_replacements(plant_unknown_dynamics: bool = False,
