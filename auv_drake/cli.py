@@ -129,10 +129,13 @@ def _cmd_run(args) -> int:
     from auv_drake.simulation.health import format_health
     from auv_drake.simulation.run import RunInterrupted, check_run_folder, run_scenario, \
         write_run
-    from auv_drake.simulation.scenario import load_scenario
+    from auv_drake.simulation.scenario import load_scenario, replaced_blocks_refusal
 
     notes = []
     scenario = load_scenario(args.scenario, notes=notes)
+    refusal = replaced_blocks_refusal(scenario, args.scenario)
+    if refusal:
+        raise ValueError(refusal)
     for note in notes:
         print(f"auv-drake: note: {note}", file=sys.stderr)
     if args.seed is not None:

@@ -3,6 +3,7 @@ verdict, an earlier run's files replaced or a foreign folder refused, a bad --ou
 building, a Ctrl-C that keeps what was computed, and the system diagram."""
 
 import json
+import re
 import os
 import shutil
 import signal
@@ -190,3 +191,70 @@ def test_the_diagram_is_drawn_or_kept_as_dot_text(tmp_path, monkeypatch, capsys)
     assert (tmp_path / "diagram.dot").read_text() == graphviz
     assert "wrote diagram.dot instead of diagram.svg" in capsys.readouterr().err
     assert write_diagram("", str(tmp_path)) is None
+
+
+def test_a_run_with_a_replaced_block_records_it_and_is_not_rerun_as_the_default(tmp_path,
+                                                                                 capsys):
+    from auv_drake.simulation.batch import batch_refusal
+    from auv_drake.simulation.run import write_run
+    from auv_drake.simulation.scenario import load_scenario, paper_scenario
+    from tests.test_symbolic_blocks import _HeldPD
+
+    scenario = paper_scenario()
+    scenario.duration = 0.3
+    held = "tests.test_symbolic_blocks._HeldPD"
+    result = run_scenario(scenario, block_replacements={"controller": lambda _: _HeldPD()})
+    assert scenario.replaced_blocks == {}  # the caller's scenario is left as it was
+    out = tmp_path / "pd"
+    write_run(result, str(out), figures=False, playback=False)
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["replaced_blocks"] == {"controller": held}
+    saved = str(out / "scenario.yaml")
+    assert f"replaced_blocks:\n  controller: {held}\n" in (out / "scenario.yaml").read_text()
+    loaded = load_scenario(saved)
+    assert loaded.replaced_blocks == {"controller": held}
+
+    # auv-drake run refuses it (exit 2) before building anything, naming the block and the way.
+    assert main(["run", saved, "--out", str(tmp_path / "again"), "--quiet"]) == EXIT_BAD_INPUT
+    error = capsys.readouterr().err
+    assert f"the run it records replaced the 'controller' by {held}" in error
+    assert "Re-run it from Python with the same replacement" in error
+    assert "block_replacements={'controller': ...}" in error
+    assert "running scenario" not in error and not (tmp_path / "again").exists()
+    assert main(["sweep", saved, "--out", str(tmp_path / "sweep"), "--workers", "0"]) == \
+        EXIT_BAD_INPUT
+    assert f"replaced the 'controller' by {held}" in capsys.readouterr().err
+    # From Python: refused without the replacement, run with it; never batched.
+    with pytest.raises(ValueError, match=r"replaced the 'controller' by tests\.test_symbolic"):
+        run_scenario(loaded)
+    assert run_scenario(loaded, block_replacements={"controller": lambda _: _HeldPD()}
+                        ).metrics["replaced_blocks"] == {"controller": held}
+    assert "replaced_blocks controller" in batch_refusal(loaded)
+
+
+def test_a_run_without_replacements_records_none():
+    from auv_drake.simulation.scenario import load_scenario, paper_scenario
+
+    text = paper_scenario().to_yaml()
+    assert "replaced_blocks" not in text
+    assert load_scenario_text(text).to_yaml() == text
+    scenario = load_scenario_text("name: short\nduration: 0.2\n")
+    assert "replaced_blocks" not in run_scenario(scenario).metrics
+    assert load_scenario("paper").replaced_blocks == {}
+
+
+@pytest.mark.parametrize("text, message", [
+    ("replaced_blocks: [controller]", "key 'replaced_blocks': expected a mapping, got"),
+    ("replaced_blocks: {controller: 3}", "key 'replaced_blocks.controller': expected a string"),
+    ("replaced_blocks: {controller: {a: b}}",
+     "key 'replaced_blocks.controller': expected a string"),
+    ("replaced_blocks: {ctrl: my.Pd}",
+     "scenario.replaced_blocks: 'ctrl' is not a block of the closed loop (one of plant, "),
+    ("replaced_blocks: {controller: Pd}",
+     "scenario.replaced_blocks.controller must be a 'module.ClassName', got 'Pd'"),
+    ("replaced_blocks: {controller: 'my pd.Pd'}",
+     "scenario.replaced_blocks.controller must be a 'module.ClassName'"),
+])
+def test_bad_replaced_blocks_name_the_key(text, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        load_scenario_text(text, source="s.yaml")

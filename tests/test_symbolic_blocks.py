@@ -346,3 +346,10 @@ def test_a_feedthrough_controller_is_refused_with_the_rule():
     # The same law held in discrete state is accepted and runs.
     result = run_scenario(scenario, block_replacements={"controller": lambda _: _HeldPD()})
     assert result.metrics["status"] == "ok"
+
+
+def test_the_replaceable_blocks_are_the_closed_loops():
+    from auv_drake.simulation.diagram import CLOSED_LOOP_BLOCK_PORTS
+    from auv_drake.simulation.scenario import REPLACEABLE_BLOCKS
+
+    assert sorted(REPLACEABLE_BLOCKS) == sorted(CLOSED_LOOP_BLOCK_PORTS)

@@ -263,7 +263,7 @@ def expand_campaign(scenarios: Sequence[str], seeds: Optional[Sequence[int]] = N
     Each grid point is validated and rendered to YAML once; its seeds only rewrite the
     scenario's top-level ``seed:`` line (the text is the same as rendering each run alone).
     """
-    from auv_drake.simulation.scenario import load_scenario
+    from auv_drake.simulation.scenario import load_scenario, replaced_blocks_refusal
 
     grid = dict(grid or {})
     if seeds is not None and "seed" in grid:
@@ -294,6 +294,9 @@ def expand_campaign(scenarios: Sequence[str], seeds: Optional[Sequence[int]] = N
     built, last_report, start = 0, time.perf_counter(), time.perf_counter()
     for source in scenarios:
         base = load_scenario(source)
+        refusal = replaced_blocks_refusal(base, source)
+        if refusal:
+            raise ValueError(refusal)
         for values in itertools.product(*(grid[key] for key in keys)):
             overrides = dict(zip(keys, values))
             scenario = copy.deepcopy(base)

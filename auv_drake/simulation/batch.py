@@ -105,6 +105,9 @@ _REFUSALS = (
     (lambda s: s.observer_kind not in ("sliding_mode", "ekf"),
      lambda s: f"observer_kind {s.observer_kind!r}: its block "
                f"({_OBSERVER_BLOCKS.get(s.observer_kind, s.observer_kind)}) has no batch form"),
+    (lambda s: bool(s.replaced_blocks),
+     lambda s: f"replaced_blocks {', '.join(s.replaced_blocks)}: a replaced block has no batch "
+               f"form (a batch builds only its own blocks)"),
 )
 _CONTROLLER_BLOCKS = {"pid": "PidController", "computed_torque": "ComputedTorqueController",
                       "lqr": "LqrController", "rnn_measured_velocity": "VelocitySensor"}

@@ -77,7 +77,8 @@ from auv_drake.blocks.paths import make_path
 from auv_drake.blocks.plant import OdinPlant
 from auv_drake.blocks.hedge import HedgeAcceleration
 from auv_drake.blocks.reference import make_reference_model_linear_system
-from auv_drake.simulation.scenario import CurrentScenarioConfig, Scenario
+from auv_drake.simulation.scenario import CurrentScenarioConfig, Scenario, \
+    replaced_blocks_refusal
 from auv_drake.blocks.pose_sensor import (
     MEASUREMENT_INPUTS,
     HeadingSensor,
@@ -223,6 +224,20 @@ def check_controller_feedthrough(block) -> None:
                     f"command from the inputs and stores it in discrete state, and output that "
                     f"state (DeclareStateOutputPort), as AdaptiveRnnController does "
                     f"(ControllerSlotPorts.declare_held_outputs, auv_drake/blocks/controller.py)")
+
+
+def class_name(system) -> str:
+    """"module.ClassName" of ``system``'s class (what ``Scenario.replaced_blocks`` records)."""
+    return f"{type(system).__module__}.{type(system).__qualname__}"
+
+
+def _recording(name: str, replace: Callable, replaced: dict) -> Callable:
+    """``replace``, also recording the class of what it returns as ``replaced[name]``."""
+    def call(default):
+        block = replace(default)
+        replaced[name] = class_name(block)
+        return block
+    return call
 
 
 def symbolic_block_replacements(plant_unknown_dynamics: bool = False,
@@ -390,6 +405,15 @@ def build_closed_loop(scenario: Scenario, meshcat=None,
     """
     scenario.validate()
     check_block_replacements(block_replacements)
+    missing = [name for name in scenario.replaced_blocks if name not in (block_replacements or {})]
+    if missing:
+        raise ValueError(replaced_blocks_refusal(
+            dataclasses.replace(scenario, replaced_blocks={
+                name: scenario.replaced_blocks[name] for name in missing}),
+            f"scenario {scenario.name!r}"))
+    replaced = {}  # what the caller's replacements returned, for scenario.replaced_blocks
+    block_replacements = {name: _recording(name, replace, replaced)
+                          for name, replace in (block_replacements or {}).items()}
     vehicle = scenario.vehicle
     sampled_observer = scenario.observer_kind != "sliding_mode"
     # The controller first: whether it reads the plant's unknown_dynamics decides what a traced
@@ -603,6 +627,8 @@ def build_closed_loop(scenario: Scenario, meshcat=None,
 
     diagram = builder.Build()
     diagram.set_name(f"closed_loop_{scenario.name}")
+    if replaced:
+        scenario = dataclasses.replace(scenario, replaced_blocks=replaced)
     return ClosedLoop(diagram=diagram, scenario=scenario, loggers=loggers, meshcat=meshcat,
                       position_sensor=position_sensor, heading_sensor=heading_sensor,
                       velocity_sensor=velocity_sensor, thruster_dynamics=thruster_dynamics,

@@ -10,7 +10,10 @@ that need the built diagram (a profiler charging time to blocks, say). :func:`wr
   and ``thrust_limits``), so any figure can be redrawn without re-simulating;
 - ``metrics.json``: the metrics of ``auv_drake.simulation.metrics`` plus seed, status, wall time, real-time
   factor and integrator statistics;
-- ``scenario.yaml``: the exact scenario, loadable with ``auv-drake run DIR/scenario.yaml``;
+- ``scenario.yaml``: the exact scenario, loadable with ``auv-drake run DIR/scenario.yaml``; a run
+  with swapped blocks (``block_replacements``) records them in its ``replaced_blocks`` (and in
+  ``metrics.json``), and such a file is refused by ``auv-drake run`` (re-run it from Python with
+  the same replacement);
 - the paper's figures 2-5 and ``playback.html``;
 - ``diagram.svg``: the Drake system diagram (``GetGraphvizString``) rendered by Graphviz's
   ``dot``, or ``diagram.dot`` (its Graphviz text) when ``dot`` is not installed.
@@ -292,6 +295,8 @@ def simulate_run(built: BuiltRun) -> RunResult:
         **run_settings(scenario, integrator),
         "samples": int(len(log["t"])),
     })
+    if scenario.replaced_blocks:
+        metrics["replaced_blocks"] = dict(scenario.replaced_blocks)
     health, reasons = run_health(metrics, scenario.health)
     metrics["health"], metrics["health_reasons"] = health, reasons
     result = RunResult(scenario=scenario, log=log, metrics=metrics, status=status,

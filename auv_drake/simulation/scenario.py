@@ -31,7 +31,7 @@ import math
 import os
 import re
 import typing
-from typing import Dict, List
+from typing import Dict, List, Optional
 
 import numpy as np
 import yaml
@@ -181,6 +181,12 @@ def default_simulator_config() -> SimulatorConfig:
     )
 
 
+#: The blocks ``block_replacements`` may swap (``diagram.CLOSED_LOOP_BLOCK_PORTS``' names).
+REPLACEABLE_BLOCKS = ("plant", "current", "faults", "allocation", "path", "reference", "hedge",
+                      "observer", "thruster_dynamics", "controller")
+#: What ``Scenario.replaced_blocks`` records of a replacement: its class, "module.ClassName".
+CLASS_NAME_PATTERN = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_<>][A-Za-z0-9_<>]*)+")
+
 #: What a scenario name may be: a plain label (it names the run's folder, runs/NAME).
 NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
 MAX_NAME_LENGTH = 100
@@ -300,6 +306,11 @@ class Scenario:
     # The bounds of a healthy run (auv_drake.simulation.health): a run beyond any one is
     # reported "degraded" in metrics.json, with the reasons.
     health: HealthConfig = dataclasses.field(default_factory=HealthConfig)
+    # Blocks a run swapped from Python (``block_replacements``): block name -> "module.ClassName"
+    # of the system used instead, as a run's scenario.yaml records it (empty: none, the key is
+    # not written). A scenario recording any is refused by ``auv-drake run`` and by a closed loop
+    # built without the same replacement: it does not say how to rebuild the block.
+    replaced_blocks: Dict[str, str] = dataclasses.field(default_factory=dict)
 
     def validate(self):
         """Raise ValueError naming the first impossible value."""
@@ -434,6 +445,21 @@ class Scenario:
                 fault.validate()
             except ValueError as error:
                 raise ValueError(_with_yaml_keys(str(error), f"faults[{index}]")) from None
+        self._check_replaced_blocks()
+
+    def _check_replaced_blocks(self):
+        """Raise unless ``replaced_blocks`` maps names of ``REPLACEABLE_BLOCKS`` to dotted
+        class names."""
+        if not isinstance(self.replaced_blocks, dict):
+            raise ValueError("scenario.replaced_blocks must be a mapping of block name to "
+                             f"'module.ClassName', got {excerpt(self.replaced_blocks)}")
+        for name, class_name in self.replaced_blocks.items():
+            if name not in REPLACEABLE_BLOCKS:
+                raise ValueError(f"scenario.replaced_blocks: {excerpt(name)} is not a block of "
+                                 f"the closed loop (one of {', '.join(REPLACEABLE_BLOCKS)})")
+            if not (isinstance(class_name, str) and CLASS_NAME_PATTERN.fullmatch(class_name)):
+                raise ValueError(f"scenario.replaced_blocks.{name} must be a 'module.ClassName', "
+                                 f"got {excerpt(class_name)}")
 
     def _check_periods_within_duration(self):
         """Raise unless every sampled block of the run updates again after t = 0: a period of
@@ -505,8 +531,26 @@ class Scenario:
         return dataclasses.replace(self.controller, seed=self.seed)
 
     def to_yaml(self) -> str:
-        """The scenario as YAML that :func:`load_scenario` reads back to an equal scenario."""
-        return yaml_dump_typed(self)
+        """The scenario as YAML that :func:`load_scenario` reads back to an equal scenario
+        (without ``replaced_blocks`` when it is empty)."""
+        text = yaml_dump_typed(self)
+        if not self.replaced_blocks:
+            text = text.replace("\nreplaced_blocks: {}\n", "\n")
+        return text
+
+
+def replaced_blocks_refusal(scenario: Scenario, source: str) -> Optional[str]:
+    """Why ``scenario`` (read from ``source``) cannot be run without Python, or None: it records
+    blocks a run replaced (``Scenario.replaced_blocks``), which its YAML cannot rebuild."""
+    if not scenario.replaced_blocks:
+        return None
+    names = ", ".join(f"{name!r} by {class_name}"
+                      for name, class_name in scenario.replaced_blocks.items())
+    keys = ", ".join(f"{name!r}: ..." for name in scenario.replaced_blocks)
+    return (f"{source}: the run it records replaced the {names} (scenario.replaced_blocks); "
+            f"running it as written would run the default block instead. Re-run it from Python "
+            f"with the same replacement: run_scenario(load_scenario(path), "
+            f"block_replacements={{{keys}}})")
 
 
 #: The observer design request behind :func:`lmi_observer_parameters` (Eq. 25 with the paper's
@@ -623,6 +667,17 @@ def check_yaml_data(data, schema, key: str = "") -> None:
             raise ValueError(f"{where}: expected {_type_name(schema)}, got {excerpt(data)}")
         for index, item in enumerate(data):
             check_yaml_data(item, item_schema, f"{key}[{index}]")
+        return
+    if origin in (dict, Dict):
+        key_schema, value_schema = typing.get_args(schema)
+        if not isinstance(data, dict):
+            raise ValueError(f"{where}: expected a mapping, got {excerpt(data)}")
+        for name, value in data.items():
+            child = f"{key}.{name}"
+            if value_schema is str and not isinstance(value, str):  # Drake's loader: no number
+                raise ValueError(f"key {child!r}: expected a string, got {excerpt(value)}")
+            check_yaml_data(name, key_schema, key)
+            check_yaml_data(value, value_schema, child)
         return
     if schema in (float, int, bool, str):
         if data is None:
