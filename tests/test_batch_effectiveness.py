@@ -291,3 +291,59 @@ def test_enumerated_box_qp_equals_the_active_set():
     b[4, 0] = np.nan
     _, found = solve_box_qp_enumerated(Q, b, -upper, upper)
     assert not found[3] and not found[4] and found[5:].all()
+
+
+#: Thruster 2 lost under the estimator, with the thrusters' lag and 10 ms of pose latency (both
+#: outside the estimator's model, which differentiates the pose): 10 s, the loss at 7 s.
+LAG_LATENCY_LOSS = """
+name: lag_latency_loss
+duration: 10.0
+faults:
+  - {thruster: 2, kind: total, start_time: 7.0}
+effectiveness_estimator: {enabled: true}
+observer_uses_estimated_effectiveness: true
+allocation_kind: fault_aware
+thruster_dynamics: {enabled: true}
+pose_sensors:
+  position: {enabled: true, sample_period: 0.01, latency: 0.01, noise_std: [0.0, 0.0]}
+  heading: {enabled: true, sample_period: 0.01, latency: 0.01, noise_std: [0.0]}
+"""
+#: The batch's tolerance on this scenario's estimates before its first decision (README, "batch
+#: agreement"), absolute: the loss's time, s, and the tolerance.
+LAG_LATENCY_LOSS_TIME = 7.0
+LAG_LATENCY_ESTIMATE_ATOL = 0.01
+
+
+@pytest.mark.slow
+def test_batch_with_thruster_lag_and_pose_latency_matches_to_the_estimators_resolution():
+    """A batch of one, or of identical vehicles, is the single run; vehicles that differ share
+    one step sequence, which the estimator (its model lacks the lag and the latency) carries
+    into its estimates: before the loss they agree to 0.01, the isolation (thruster and time)
+    exactly; what the estimator decides after it is not compared (README)."""
+    from auv_drake.simulation.scenario import load_scenario_text
+
+    def scenario(seed):
+        loaded = load_scenario_text(LAG_LATENCY_LOSS)
+        loaded.seed = seed
+        return loaded
+
+    singles = {seed: run_scenario(scenario(seed)) for seed in (0, 3)}
+    [alone] = simulate_batch([scenario(0)])
+    assert alone.metrics["status"] == singles[0].metrics["status"] == "ok"
+    for label, results in (("N=1", [alone]), ("twins", simulate_batch([scenario(0)] * 2))):
+        for result in results:  # the single run's steps: the same run, to rounding
+            assert result.metrics["integrator"] == singles[0].metrics["integrator"], label
+            assert_metrics_close(result.metrics, singles[0].metrics, label, rtol=1e-6,
+                                 atol=1e-9)
+            assert_effectiveness_metrics_close(result.metrics, singles[0].metrics, label,
+                                               rtol=1e-6, atol=1e-9)
+    for result, seed in zip(simulate_batch([scenario(0), scenario(3)], keep_logs=True), (0, 3)):
+        single = singles[seed]
+        assert result.metrics["status"] == "ok"
+        assert single.metrics["fault_flags"][0] == {"thruster": 2, "time": pytest.approx(7.27)}
+        assert result.metrics["fault_flags"][0] == single.metrics["fault_flags"][0], seed
+        before = single.log["t"] < LAG_LATENCY_LOSS_TIME
+        np.testing.assert_array_equal(result.log["t"][before], single.log["t"][before])
+        np.testing.assert_allclose(result.log["effectiveness_estimate"][before],
+                                   single.log["effectiveness_estimate"][before], rtol=0,
+                                   atol=LAG_LATENCY_ESTIMATE_ATOL, err_msg=f"seed {seed}")
