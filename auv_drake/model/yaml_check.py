@@ -9,10 +9,16 @@ alias: an alias is the same node again) and refuses, naming the source, the line
 - text that is not YAML (the parser's line and column and problem), or not UTF-8 text;
 - an explicit tag outside YAML's core schema (``!!python/object``, ``!Variant``, ``!!binary``);
 - a key that is not a plain name (``1: 2``), or a key repeated in one mapping;
+- a plain number in a form only YAML 1.1 has, which PyYAML reads as a number but YAML 1.2 (and
+  any other reader of the file) as a string or another number: digits grouped with ``_``
+  (``1_0``), base 60 (``1:30``), binary (``0b11``), or a leading zero (``017``, octal 15 to PyYAML,
+  17 to YAML 1.2);
 - more than :data:`MAX_YAML_NODES` nodes once every alias is expanded (counted on the graph,
   without expanding: an alias bomb is refused in microseconds), nesting deeper than
   :data:`MAX_YAML_DEPTH`, a recursive alias, or more than :data:`MAX_YAML_CHARACTERS` of text.
 """
+
+import re
 
 import yaml
 
@@ -29,6 +35,29 @@ _CORE = "tag:yaml.org,2002:"
 #: The tags a plain-data config may carry (explicitly or as the resolver's implicit ones).
 _ALLOWED_TAGS = {_CORE + name for name in (
     "null", "bool", "int", "float", "str", "seq", "map", "merge", "timestamp")}
+
+
+#: YAML 1.2's core-schema numbers (its int and float tags' patterns): what a plain number may be.
+_YAML12_NUMBER = re.compile(
+    r"[-+]?[0-9]+|0o[0-7]+|0x[0-9a-fA-F]+"
+    r"|[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)([eE][-+]?[0-9]+)?"
+    r"|[-+]?\.(inf|Inf|INF)|\.(nan|NaN|NAN)")
+#: A PyYAML integer with a leading zero: octal to PyYAML (YAML 1.1), decimal to YAML 1.2.
+_LEADING_ZERO = re.compile(r"[-+]?0[0-9]+")
+
+
+def yaml11_number_problem(text: str):
+    """Why the plain scalar ``text``, which PyYAML resolves to a number, is not a number YAML 1.2
+    reads the same (a phrase), or None when it is."""
+    if "_" in text:
+        return "digits grouped with '_'"
+    if ":" in text:
+        return "base-60 notation"
+    if _LEADING_ZERO.fullmatch(text):
+        return "a leading zero (octal to YAML 1.1, decimal to YAML 1.2)"
+    if not _YAML12_NUMBER.fullmatch(text):
+        return "a notation only YAML 1.1 has"
+    return None
 
 
 def _tag_text(tag: str) -> str:
@@ -56,6 +85,15 @@ def _check_graph(root, source: str) -> None:
             raise ValueError(
                 f"{where}: the tag {_tag_text(node.tag)!r} is not allowed (a config holds "
                 "plain numbers, strings, lists and mappings)")
+        if isinstance(node, yaml.ScalarNode) and node.style is None and \
+                node.tag in (_CORE + "int", _CORE + "float"):
+            problem = yaml11_number_problem(node.value)
+            if problem:
+                value = yaml.safe_load(node.value)
+                raise ValueError(
+                    f"{where}: the number {excerpt(node.value)} is written with {problem}, "
+                    "which YAML 1.2 does not read as the number PyYAML does: write "
+                    f"{value!r} for that number, or quote it for a string")
         in_progress.add(id(node))
         total = 1
         if isinstance(node, yaml.SequenceNode):
