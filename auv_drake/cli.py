@@ -414,9 +414,9 @@ def _cmd_sweep(args) -> int:
     from auv_drake.campaigns.store import RESULTS_CSV
 
     out_dir = args.out or os.path.join("runs", "sweep")
-    _check_campaign_arguments(args, out_dir)
     grid = parse_grid(args.set or [])
     seeds = parse_seeds(args.seeds) if args.seeds is not None else None
+    _check_campaign_arguments(args, out_dir)
     specs = expand_campaign(args.scenarios, seeds=seeds, grid=grid, duration=args.duration,
                             stream=sys.stderr)
     try:

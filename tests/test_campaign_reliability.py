@@ -316,6 +316,44 @@ def test_a_repeated_set_key_is_refused_naming_both():
                                                              "seed": [3]}
 
 
+#: (case, --set flag, fragments of the message). Each is refused (exit 2) before any folder or run.
+BAD_SET_VALUES = [
+    ("unclosed list", "controller.Lambda=[1,2",
+     ["--set controller.Lambda='[1,2'", "not valid YAML", "expected ',' or ']'"]),
+    ("reversed brackets", "controller.Lambda=]1,2[", ["--set controller.Lambda=']1,2['",
+                                                      "not valid YAML"]),
+    ("python tag", 'controller.k=!!python/object/apply:os.system ["true"]',
+     ["--set controller.k=", "'!!python/object/apply:os.system' is not allowed"]),
+    ("undefined alias", "description=*a", ["--set description='*a'", "undefined alias 'a'"]),
+    ("text after a block scalar", "description=|\n  x\nseed: 7",
+     ["--set description=", "more than one YAML value", "line 3", "'seed'"]),
+    ("a mapping", "description=a: b", ["--set description='a: b'", "not one YAML value"]),
+    ("YAML 1.1 number", "controller.k=1_0", ["--set controller.k='1_0'", "write 10"]),
+]
+
+
+@pytest.mark.parametrize("case,flag,fragments", BAD_SET_VALUES,
+                         ids=[case for case, _, _ in BAD_SET_VALUES])
+def test_a_bad_set_value_exits_2_naming_it_before_any_work(tmp_path, capsys, monkeypatch, case,
+                                                           flag, fragments):
+    forbid_runs(monkeypatch)
+    out = tmp_path / "sweep"
+    assert cli_main(["sweep", "paper", "--seeds", "0", "--duration", "1", "--workers", "0",
+                     "--set", flag, "--out", str(out)]) == EXIT_BAD_INPUT
+    error = capsys.readouterr().err
+    assert "Traceback" not in error and error.count("\n") == 1, error
+    for fragment in fragments:
+        assert fragment in error, error
+    assert not out.exists()
+
+
+def test_set_values_still_read_as_yaml():
+    assert parse_grid(["controller.Lambda=[5, 5, 5],[4,4,4]", "description='a: b',\"1_0\"",
+                       "controller.k=&x 30"]) == {
+        "controller.Lambda": [[5, 5, 5], [4, 4, 4]], "description": ["a: b", "1_0"],
+        "controller.k": [30]}
+
+
 def test_a_seed_grid_alone_labels_and_runs_each_seed():
     specs = expand_campaign(["paper"], grid={"seed": [1, 2]}, duration=1.0)
     assert [(spec.seed, spec.overrides) for spec in specs] == [(1, {"seed": 1}),

@@ -96,13 +96,38 @@ def split_top_level(text: str, separator: str = ",") -> List[str]:
     return [part.strip() for part in parts]
 
 
-def parse_value(text: str):
-    """A YAML scalar or flow list: "40" -> 40, "[5, 5, 5]" -> [5, 5, 5], "pid" -> "pid"."""
+def parse_value(text: str, key: str = ""):
+    """A YAML scalar or flow list: "40" -> 40, "[5, 5, 5]" -> [5, 5, 5], "pid" -> "pid".
+
+    The value passes the checks a scenario file does (``auv_drake.model.yaml_check``: YAML syntax,
+    no tag outside the core schema, no undefined alias, no YAML-1.1-only number) and must be one
+    value: text after it (a block scalar's next line ``seed: 7``) is refused, not dropped.
+    ValueError names ``--set KEY`` and the value.
+    """
+    import yaml
     from pydrake.common.yaml import yaml_load_data
+
+    from auv_drake.model.validation import excerpt
+    from auv_drake.model.yaml_check import check_yaml_text
+    source = f"--set {key}={excerpt(text)}" if key else f"--set value {excerpt(text)}"
+    wrapped = f"value: {text}"
     try:
-        return yaml_load_data(data=f"value: {text}")["value"]
-    except RuntimeError as error:
-        raise ValueError(f"cannot read the value {text!r}: {error}") from None
+        root = yaml.compose(wrapped, Loader=yaml.SafeLoader)
+    except yaml.YAMLError:
+        root = None   # check_yaml_text below says what is wrong with the value
+    if isinstance(root, yaml.MappingNode) and len(root.value) > 1:
+        extra = root.value[1][0]
+        raise ValueError(
+            f"{source}: holds more than one YAML value (line {extra.start_mark.line + 1} "
+            f"starts another, {excerpt(extra.value)}); a --set value is one number, string or "
+            "[list]")
+    check_yaml_text(text, source)
+    try:
+        return yaml_load_data(data=wrapped)["value"]
+    except (RuntimeError, yaml.YAMLError) as error:
+        problem = getattr(error, "problem", None) or str(error).splitlines()[0]
+        raise ValueError(f"{source}: not one YAML value ({problem}); quote a string that "
+                         "holds ': ' or starts with a special character") from None
 
 
 def parse_assignment(text: str):
@@ -113,7 +138,7 @@ def parse_assignment(text: str):
     key = key.strip()
     if not key:
         raise ValueError(f"--set {text!r}: empty key")
-    parsed = [parse_value(value) for value in split_top_level(values)]
+    parsed = [parse_value(value, key) for value in split_top_level(values)]
     if not parsed or any(value is None for value in parsed):
         raise ValueError(f"--set {text!r}: every value must be given")
     return key, parsed
