@@ -151,6 +151,13 @@ BAD_SCENARIO_TEXTS = [
      ["scenario.baselines.pid.kp[0] must be >= 0"]),
     ("nested config named by its key", "ekf: {prediction_period: 0}\n",
      ["scenario.ekf.prediction_period must be > 0"]),
+    ("name a number", "name: 123\n", ["key 'name': expected a string, got 123"]),
+    ("integration scheme a number", "simulator: {integration_scheme: 3}\n",
+     ["key 'simulator.integration_scheme': expected a string, got 3"]),
+    ("number text with '_'", 'duration: "1_0"\n', ["key 'duration': expected a number, got '1_0'"]),
+    ("number text with spaces", "duration: ' 10 '\n", ["key 'duration': expected a number"]),
+    ("number text in a list", 'controller: {Lambda: ["5_0", 5, 5]}\n',
+     ["key 'controller.Lambda[0]': expected a number, got '5_0'"]),
     ("huge value excerpted", "description: [" + ", ".join(["x" * 50] * 2000) + "]\n",
      ["'description'", "expected a string", "..."]),
 ]
@@ -229,13 +236,15 @@ def test_plain_yaml_features_still_load(tmp_path):
                     "description: !!str 'a: quoted, string'\n"
                     "controller: {Lambda: *gains, k: !!float 30}\n"
                     "_base: &base {enabled: true, sample_period: 0.1}\n"
-                    "pose_sensors: {position: {<<: *base, latency: 0.0}}\n")
+                    "pose_sensors: {position: {<<: *base, latency: 0.0}}\n"
+                    "log_period: '0.02'\nduration: 1e1\n")
     scenario = load_scenario(str(path))
     assert scenario.name == "fine-name_1.0"
     assert scenario.controller.Lambda == [6.0, 6.0, 6.0] and scenario.controller.k == 30.0
     assert scenario.pose_sensors.position.enabled
     assert scenario.pose_sensors.position.sample_period == 0.1
     assert scenario.description == "a: quoted, string"
+    assert scenario.log_period == 0.02 and scenario.duration == 10.0
 
 
 def test_the_pre_check_counts_expanded_nodes_without_expanding():

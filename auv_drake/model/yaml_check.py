@@ -60,6 +60,19 @@ def yaml11_number_problem(text: str):
     return None
 
 
+#: A number written as a string where a number is expected (``1e3``, which PyYAML's YAML 1.1
+#: resolver leaves a string, or a quoted ``"0.5"``): decimal digits, a point and an exponent, or
+#: an infinity or NaN (which the range checks then name). Python's ``float`` also takes ``"1_0"``
+#: and surrounding spaces; a config does not.
+_NUMBER_TEXT = re.compile(r"[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)([eE][-+]?[0-9]+)?"
+                          r"|[-+]?(inf|infinity|nan)", re.IGNORECASE)
+
+
+def is_number_text(text) -> bool:
+    """Whether the string ``text`` is a plain decimal number (see ``_NUMBER_TEXT``)."""
+    return isinstance(text, str) and _NUMBER_TEXT.fullmatch(text) is not None
+
+
 def _tag_text(tag: str) -> str:
     return "!!" + tag[len(_CORE):] if tag.startswith(_CORE) else tag
 

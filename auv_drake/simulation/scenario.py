@@ -52,7 +52,7 @@ from auv_drake.model.validation import MAX_PERIOD, MAX_SEED, MAX_SPEED, MIN_PERI
     check_choice, check_integer, check_number, check_vector
 from auv_drake.model.vehicle import VehicleConfig
 from auv_drake.model.yaml_check import MAX_YAML_CHARACTERS, check_yaml_text, excerpt, \
-    is_empty_yaml
+    is_empty_yaml, is_number_text
 from auv_drake.blocks.reference import ReferenceModelConfig
 from auv_drake.blocks.ekf import ExtendedKalmanFilterConfig
 from auv_drake.blocks.multirate_observer import MultiRateObserverConfig
@@ -600,14 +600,6 @@ def schema_fields(schema) -> Dict[str, object]:
     return {field.name: field.type for field in schema.__fields__}
 
 
-def _is_number_text(value) -> bool:
-    try:
-        float(value)
-        return True
-    except ValueError:
-        return False
-
-
 def check_yaml_data(data, schema, key: str = "") -> None:
     """Check parsed YAML ``data`` against ``schema`` (a dataclass, Drake config or field type).
 
@@ -629,13 +621,13 @@ def check_yaml_data(data, schema, key: str = "") -> None:
             raise ValueError(f"{where}: has no value (expected {_type_name(schema)})")
         if schema is float:
             good = (isinstance(data, (int, float)) and not isinstance(data, bool)) or (
-                isinstance(data, str) and _is_number_text(data))
+                is_number_text(data))
         elif schema is int:
             good = isinstance(data, int) and not isinstance(data, bool)
         elif schema is bool:
             good = isinstance(data, bool)
         else:
-            good = isinstance(data, (str, int, float)) and not isinstance(data, bool)
+            good = isinstance(data, str)
         if not good:
             raise ValueError(f"{where}: expected {_type_name(schema)}, got {excerpt(data)}")
         return
