@@ -100,6 +100,8 @@ def _vehicle_option(path):
     from auv_drake.model.yaml_check import MAX_YAML_CHARACTERS, is_empty_yaml
     if path is None:
         return VehicleConfig()
+    from auv_drake.model.validation import check_not_special_file
+    check_not_special_file(f"--parameters {path}", path)
     if os.path.isdir(path):
         raise ValueError(f"--parameters {path}: is a folder, not a VehicleConfig YAML file")
     if not os.path.isfile(path):

@@ -3,6 +3,8 @@ exit 2 with a message naming the file, key or option and the reason, a bounded e
 value, no traceback, no hang. Every case here fails before any simulation."""
 
 import os
+import re
+import threading
 import time
 
 import numpy as np
@@ -453,6 +455,63 @@ def test_a_bad_option_value_returns_2_before_any_work(tmp_path, capsys, case, ar
         assert fragment in captured.err, captured.err
     # Nothing written into the run folder, no open-loop output.
     assert sorted(os.listdir(run)) == ["log.npz"]
+
+
+@pytest.fixture
+def special_file(tmp_path, request):
+    """A FIFO or /dev/zero. For the FIFO a thread opens it for writing, so that a reader that
+    opened it anyway would read an empty file (and the test fail) rather than wait forever."""
+    if request.param == "/dev/zero":
+        yield "/dev/zero", "a character device"
+        return
+    path = str(tmp_path / "pipe.yaml")
+    os.mkfifo(path)
+
+    def writer():
+        with open(path, "wb"):
+            pass
+    thread = threading.Thread(target=writer, daemon=True)
+    thread.start()
+    yield path, "a FIFO (named pipe)"
+    os.close(os.open(path, os.O_RDONLY | os.O_NONBLOCK))   # releases a writer nobody read
+    thread.join(5.0)
+
+
+#: Each command reading a user's file, SPECIAL standing for it.
+SPECIAL_FILE_COMMANDS = [
+    ("run", ["run", "SPECIAL", "--out", "OUT"], "SPECIAL:"),
+    ("sweep", ["sweep", "SPECIAL", "--workers", "0", "--out", "OUT"], "SPECIAL:"),
+    ("open-loop parameters", ["open-loop", "--parameters", "SPECIAL", "--out", "OUT"],
+     "--parameters SPECIAL:"),
+    ("linearize parameters", ["linearize", "--parameters", "SPECIAL"], "--parameters SPECIAL:"),
+    ("plot", ["plot", "SPECIAL", "--out", "OUT"], "SPECIAL:"),
+    ("playback", ["playback", "SPECIAL", "--out", "OUT/p.html"], "SPECIAL:"),
+]
+
+
+@pytest.mark.parametrize("special_file", ["fifo", "/dev/zero"], indirect=True)
+@pytest.mark.parametrize("case,argv,label", SPECIAL_FILE_COMMANDS,
+                         ids=[case for case, _, _ in SPECIAL_FILE_COMMANDS])
+def test_a_fifo_or_a_device_is_refused_before_it_is_opened(tmp_path, capsys, special_file, case,
+                                                           argv, label):
+    path, kind = special_file
+    out = str(tmp_path / "out")
+    argv = [arg.replace("SPECIAL", path).replace("OUT", out) for arg in argv]
+    assert main(argv) == EXIT_BAD_INPUT
+    error = capsys.readouterr().err
+    assert f"{label.replace('SPECIAL', path)} is {kind}, not a regular file" in error, error
+    assert "Traceback" not in error
+    assert not os.path.exists(out) or os.listdir(out) == []   # sweep checks --out first
+
+
+@pytest.mark.parametrize("special_file", ["fifo", "/dev/zero"], indirect=True)
+def test_the_loaders_refuse_a_fifo_or_a_device(special_file):
+    from auv_drake.model.vehicle import VehicleConfig
+    path, kind = special_file
+    with pytest.raises(ValueError, match=re.escape(f"is {kind}, not a regular file")):
+        VehicleConfig.from_yaml(path)
+    with pytest.raises(ValueError, match=re.escape(f"is {kind}, not a regular file")):
+        load_log(path)
 
 
 def test_plot_of_a_log_file_writes_the_figures_beside_it(tmp_path, capsys):

@@ -9,6 +9,7 @@ import math
 import numbers
 import os
 import reprlib
+import stat
 import tempfile
 
 import numpy as np
@@ -190,6 +191,28 @@ def check_history_rows(name: str, history_length: float, prediction_period: floa
             f"{name}.history_length / prediction_period must be <= {limit} rows of history "
             f"({row_size} floats each), got {history_length:g} s / {prediction_period:g} s = "
             f"{rows:.3g}")
+
+
+_SPECIAL_FILE_KINDS = (
+    (stat.S_ISFIFO, "a FIFO (named pipe)", " (reading it would wait for a writer)"),
+    (stat.S_ISCHR, "a character device", " (a device such as /dev/zero never ends)"),
+    (stat.S_ISBLK, "a block device", ""), (stat.S_ISSOCK, "a socket", ""))
+
+
+def check_not_special_file(label: str, path) -> None:
+    """Raise ValueError starting with ``label`` when ``path`` exists (after links) and is neither
+    a regular file nor a folder: a FIFO, a device (``/dev/zero`` never ends) or a socket, which a
+    config or log cannot be. Checked with ``os.stat`` before anything opens it; a missing path or
+    a folder is left to the caller's own message."""
+    try:
+        mode = os.stat(path).st_mode
+    except (OSError, ValueError):
+        return
+    for is_kind, kind, why in _SPECIAL_FILE_KINDS:
+        if is_kind(mode):
+            raise ValueError(f"{label}: is {kind}, not a regular file{why}")
+    if not (stat.S_ISREG(mode) or stat.S_ISDIR(mode)):
+        raise ValueError(f"{label}: is not a regular file")
 
 
 def check_writable_folder(label: str, folder: str) -> str:

@@ -33,7 +33,7 @@ from pydrake.common.yaml import yaml_load_typed
 from pydrake.math import abs as drake_abs
 from pydrake.math import cos, sin
 
-from auv_drake.model.validation import check_number
+from auv_drake.model.validation import check_not_special_file, check_number
 from auv_drake.model.yaml_check import MAX_YAML_CHARACTERS, check_yaml_text
 
 #: Largest |value| of a vehicle parameter (mass, inertia, drag, added mass, lever arm) in SI
@@ -188,6 +188,10 @@ class VehicleConfig:
         Keys that are absent keep their defaults; an unknown key raises
         ValueError naming the key and the file (or "<text>").
         """
+        if isinstance(filename_or_text, os.PathLike) or (
+                isinstance(filename_or_text, str) and "\n" not in filename_or_text):
+            check_not_special_file(f"VehicleConfig YAML file {os.fspath(filename_or_text)!r}",
+                                   filename_or_text)
         is_file = isinstance(filename_or_text, os.PathLike) or (
             isinstance(filename_or_text, str)
             and "\n" not in filename_or_text

@@ -8,6 +8,8 @@ from typing import Dict
 
 import numpy as np
 
+from auv_drake.model.validation import check_not_special_file
+
 
 def logged_samples(loggers: Dict[str, object], root_context) -> Dict[str, np.ndarray]:
     """Every logger's samples as an array (rows are samples) and their times as ``t``."""
@@ -47,6 +49,7 @@ def load_log(run_dir_or_file: str, required=(), finite: bool = False) -> Dict[st
     path = run_dir_or_file
     if os.path.isdir(path):
         path = os.path.join(path, "log.npz")
+    check_not_special_file(path, path)
     if not os.path.isfile(path):
         raise ValueError(f"no run log at {path!r} (expected a run folder holding log.npz)")
     try:

@@ -49,7 +49,7 @@ from auv_drake.model.observer_lmi import per_axis_P
 from auv_drake.model.sampled_observer_lmi import closed_loop_matrices
 from auv_drake.blocks.paths import PathConfig
 from auv_drake.model.validation import MAX_PERIOD, MAX_SEED, MAX_SPEED, MIN_PERIOD, \
-    check_choice, check_integer, check_number, check_vector
+    check_choice, check_integer, check_not_special_file, check_number, check_vector
 from auv_drake.model.vehicle import VehicleConfig
 from auv_drake.model.yaml_check import MAX_YAML_CHARACTERS, check_yaml_text, excerpt, \
     is_empty_yaml, is_number_text
@@ -690,6 +690,7 @@ def load_scenario(name_or_path: str, notes=None) -> Scenario:
         scenario = BUILTIN_SCENARIOS[name_or_path]()
         scenario.validate()
         return scenario
+    check_not_special_file(name_or_path, name_or_path)
     if not os.path.exists(name_or_path):
         raise ValueError(
             f"{name_or_path!r} is neither a built-in scenario ({', '.join(BUILTIN_SCENARIOS)}) "

@@ -27,6 +27,7 @@ from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from auv_drake.simulation.logs import load_log
+from auv_drake.model.validation import check_not_special_file
 from auv_drake.model.vehicle import VehicleConfig
 from auv_drake.viewer.geometry import add_odin_geometry
 from auv_drake.viewer.live import add_meshcat_visualization
@@ -255,6 +256,7 @@ def replay_run(run_dir, *, live: bool = False, out_html_path: Optional[str] = No
     log_path = os.fspath(run_dir)
     if os.path.isdir(log_path):
         log_path = os.path.join(log_path, "log.npz")
+    check_not_special_file(log_path, log_path)
     if not os.path.isfile(log_path):
         raise ValueError(f"no log found at {log_path}")
     if not live:
