@@ -160,6 +160,11 @@ BAD_SCENARIO_TEXTS = [
     ("number text with spaces", "duration: ' 10 '\n", ["key 'duration': expected a number"]),
     ("number text in a list", 'controller: {Lambda: ["5_0", 5, 5]}\n',
      ["key 'controller.Lambda[0]': expected a number, got '5_0'"]),
+    ("initial position beyond the divergence bound", "initial_pose: [2000, 0, 0]\n",
+     ["scenario.initial_pose [2000.0, 0.0, 0.0] is 2000 m from the origin", "within 1000 m",
+      "declared diverged (DivergenceLimits.max_position)"]),
+    ("initial position beyond the bound diagonally", "initial_pose: [800, -800, 0]\n",
+     ["is 1131.37 m from the origin"]),
     ("huge value excerpted", "description: [" + ", ".join(["x" * 50] * 2000) + "]\n",
      ["'description'", "expected a string", "..."]),
 ]

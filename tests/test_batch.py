@@ -192,6 +192,15 @@ def test_batch_key_separates_structures_and_keeps_per_vehicle_numbers_out():
         simulate_batch([paper, other_gains])
 
 
+def test_a_batch_refuses_a_vehicle_starting_beyond_the_divergence_bound():
+    paper = load_scenario("paper")
+    far = dataclasses.replace(paper, initial_pose=[0.0, 1500.0, 0.0])
+    with pytest.raises(ValueError, match=r"scenario 1 .*is invalid: scenario.initial_pose "
+                                         r".* is 1500 m from the origin: it must be within "
+                                         r"1000 m"):
+        simulate_batch([paper, far])
+
+
 # -- a batch against single runs ---------------------------------------------------------------
 
 def shortened(scenario, duration, seed=None, fault_shift=None):

@@ -2,6 +2,7 @@
 verdict, an earlier run's files replaced or a foreign folder refused, a bad --out found before
 building, a Ctrl-C that keeps what was computed, and the system diagram."""
 
+import functools
 import json
 import os
 import shutil
@@ -19,12 +20,21 @@ from auv_drake.simulation.scenario import load_scenario_text
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
-#: Starts 2 km out: past DivergenceLimits.max_position, so the run diverges at its first step.
-DIVERGES_AT_ONCE = "name: far\nduration: 2.0\ninitial_pose: [2000.0, 0.0, 0.0]\n"
+#: Starts 5 m out: past the 1 m divergence bound of ``divergence_bound_1m``, so the run diverges
+#: at its first step.
+DIVERGES_AT_ONCE = "name: far\nduration: 2.0\ninitial_pose: [5.0, 0.0, 0.0]\n"
 #: The issue's case: pose sampled at 1 Hz with 5 cm (and 0.05 rad) of noise.
 POSE_1HZ_5CM = ("pose_sensors:\n"
                 "  position: {enabled: true, sample_period: 1.0, noise_std: [0.05, 0.05]}\n"
                 "  heading: {enabled: true, sample_period: 1.0, noise_std: [0.05]}\n")
+
+
+@pytest.fixture
+def divergence_bound_1m(monkeypatch):
+    """Runs declare divergence 1 m from the origin (scenarios may not start beyond the real
+    bound)."""
+    monkeypatch.setattr(run_module, "DivergenceLimits",
+                        functools.partial(run_module.DivergenceLimits, max_position=1.0))
 
 
 def _scenario_file(tmp_path, text, name="scenario.yaml"):
@@ -37,7 +47,8 @@ def _stderr_lines(capsys):
     return capsys.readouterr().err.strip().splitlines()
 
 
-def test_a_run_into_an_earlier_runs_folder_replaces_its_files(tmp_path, capsys):
+def test_a_run_into_an_earlier_runs_folder_replaces_its_files(tmp_path, capsys,
+                                                              divergence_bound_1m):
     out = tmp_path / "run"
     out.mkdir()
     for name in ("fig2_path.png", "fig4_errors.png", "playback.html", "diagram.svg", "log.npz"):

@@ -85,12 +85,12 @@ from auv_drake.blocks.batch.reference import BatchReferenceModel
 from auv_drake.blocks.batch.thruster_dynamics import BatchThrusterDynamics
 from auv_drake.blocks.batch.thruster_effectiveness import BatchThrusterEffectivenessEstimator
 from auv_drake.blocks.current import ConstantCurrentConfig
-from auv_drake.model.validation import MAX_SEED, check_integer, check_vector
+from auv_drake.model.validation import MAX_SEED, check_integer
 from auv_drake.simulation.batch_monitor import BatchRunMonitor
 from auv_drake.simulation.diagram import FEEDFORWARD_PORTS
 from auv_drake.simulation.health import run_health
 from auv_drake.simulation.run import MAX_STEP_SLACK, DivergenceLimits, run_settings
-from auv_drake.simulation.scenario import MAX_POSITION, NAME_PATTERN, Scenario
+from auv_drake.simulation.scenario import NAME_PATTERN, Scenario, check_initial_pose
 
 #: What each closed-loop variation would need that has no batch form: (test, reason).
 _REFUSALS = (
@@ -243,8 +243,7 @@ def _validate_per_vehicle(scenario: Scenario, first: Scenario) -> None:
     if not (isinstance(scenario.name, str) and NAME_PATTERN.fullmatch(scenario.name)):
         raise ValueError(f"scenario.name must be a plain label, got {scenario.name!r}")
     check_integer("scenario.seed", scenario.seed, 0, MAX_SEED)
-    check_vector("scenario.initial_pose", scenario.initial_pose, 3, "x, y, psi",
-                 minimum=-MAX_POSITION, maximum=MAX_POSITION)
+    check_initial_pose(scenario.initial_pose)
     for label in ("current", "path", "health"):
         part = getattr(scenario, label)
         if part == getattr(first, label):

@@ -53,15 +53,15 @@ from auv_drake.simulation.diagram import ClosedLoop, build_closed_loop
 from auv_drake.simulation.health import run_health
 from auv_drake.simulation.logs import logged_samples
 from auv_drake.simulation.metrics import tracking_metrics
-from auv_drake.simulation.scenario import Scenario
+from auv_drake.simulation.scenario import MAX_DISTANCE, Scenario
 
 
 @dataclasses.dataclass
 class DivergenceLimits:
     """Bounds beyond which a run is declared diverged (far outside any sane ODIN motion)."""
 
-    # Distance from the origin, m.
-    max_position: float = 1.0e3
+    # Distance from the origin, m (scenario.MAX_DISTANCE, which bounds the initial pose too).
+    max_position: float = MAX_DISTANCE
     # Body-frame speed |u|, |v|, m/s (ODIN's top speed is of order 1 m/s).
     max_speed: float = 20.0
     # Yaw rate |r|, rad/s.

@@ -188,10 +188,27 @@ MAX_NAME_LENGTH = 100
 MAX_DURATION = 1e5
 #: Largest |initial position| and |heading|, m and rad.
 MAX_POSITION = 1e4
+#: Farthest from the origin the vehicle may be, m: a run beyond it is declared diverged
+#: (``auv_drake.simulation.run.DivergenceLimits.max_position``), so an initial position beyond
+#: it is refused.
+MAX_DISTANCE = 1.0e3
 #: Most logged samples of one run (duration / log_period: 10 million rows of ~60 floats).
 MAX_LOG_SAMPLES = 10_000_000
 #: Smallest integrator max_step_size, s.
 MIN_STEP_SIZE = 1e-6
+
+def check_initial_pose(pose) -> None:
+    """Raise ValueError unless ``pose`` is [x, y, psi] within MAX_POSITION and its position
+    within MAX_DISTANCE of the origin (where a run would be declared diverged at once)."""
+    x, y, _ = check_vector("scenario.initial_pose", pose, 3, "x, y, psi",
+                           minimum=-MAX_POSITION, maximum=MAX_POSITION)
+    distance = math.hypot(x, y)
+    if distance > MAX_DISTANCE:
+        raise ValueError(
+            f"scenario.initial_pose {excerpt(list(pose))} is {distance:g} m from the origin: it "
+            f"must be within {MAX_DISTANCE:g} m, the distance beyond which a run is declared "
+            "diverged (DivergenceLimits.max_position)")
+
 
 INTEGRATION_SCHEMES = (
     "bogacki_shampine3", "explicit_euler", "implicit_euler", "radau1", "radau3",
@@ -311,8 +328,7 @@ class Scenario:
         check_number("scenario.duration", self.duration, 0, strict=True, ceiling=MAX_DURATION,
                      reason="seconds")
         check_integer("scenario.seed", self.seed, 0, MAX_SEED)
-        check_vector("scenario.initial_pose", self.initial_pose, 3, "x, y, psi",
-                     minimum=-MAX_POSITION, maximum=MAX_POSITION)
+        check_initial_pose(self.initial_pose)
         check_number("scenario.log_period", self.log_period, 0, strict=True,
                      floor=MIN_PERIOD, ceiling=MAX_PERIOD, reason="seconds")
         if not self.log_period < self.duration:
