@@ -165,6 +165,11 @@ BAD_SCENARIO_TEXTS = [
       "declared diverged (DivergenceLimits.max_position)"]),
     ("initial position beyond the bound diagonally", "initial_pose: [800, -800, 0]\n",
      ["is 1131.37 m from the origin"]),
+    ("stuck value 1e308", "faults: [{thruster: 2, kind: stuck, stuck_value: 1.0e308}]\n",
+     ["scenario.faults[0].stuck_value must be in [-1000000.0, 1000000.0]",
+      "declared diverged", "1e+308"]),
+    ("stuck value -inf", "faults: [{thruster: 2, kind: stuck, stuck_value: -.inf}]\n",
+     ["scenario.faults[0].stuck_value must be a finite number"]),
     ("huge value excerpted", "description: [" + ", ".join(["x" * 50] * 2000) + "]\n",
      ["'description'", "expected a string", "..."]),
 ]

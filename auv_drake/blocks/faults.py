@@ -18,7 +18,7 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from auv_drake.blocks.scalars import numeric_time
-from auv_drake.model.validation import MAX_TIME, MIN_PERIOD, check_choice, \
+from auv_drake.model.validation import MAX_FORCE, MAX_TIME, MIN_PERIOD, check_choice, \
     check_integer, check_number
 
 #: The fault kinds ``FaultConfig.kind`` accepts.
@@ -57,7 +57,8 @@ class FaultConfig:
     loss: float = 0.5
     # Time constant of the ramp, s (>= 0; 0 gives a step). Eq. 41: 4 s.
     time_constant: float = 4.0
-    # Thrust delivered by a stuck thruster, N.
+    # Thrust delivered by a stuck thruster, N, within +-MAX_FORCE (1e6 N, the force at which a
+    # run is declared diverged).
     stuck_value: float = 0.0
     # Period of an intermittent fault, s (> 0).
     period: float = 2.0
@@ -76,7 +77,8 @@ class FaultConfig:
                 f"{name}.end_time must be > start_time ({self.start_time}), got {self.end_time}")
         check_number(f"{name}.loss", self.loss, 0, maximum=1)
         check_number(f"{name}.time_constant", self.time_constant, 0, ceiling=MAX_TIME)
-        check_number(f"{name}.stuck_value", self.stuck_value)
+        check_number(f"{name}.stuck_value", self.stuck_value, -MAX_FORCE, maximum=MAX_FORCE,
+                     reason="N; a run is declared diverged beyond it")
         check_number(f"{name}.period", self.period, 0, strict=True,
                      floor=MIN_PERIOD, ceiling=MAX_TIME)
         check_number(f"{name}.duty", self.duty, 0, maximum=1)

@@ -27,6 +27,9 @@ MAX_FREQUENCY = 1e3
 #: A sliding-mode switching gain rho (m/s^2 or rad/s^2): the paper's is 1.5; far above, the
 #: integrator's step collapses and a run makes no progress (1e9: none in minutes).
 MAX_SWITCHING_GAIN = 1e4
+#: A force or moment, N or N m (a stuck thruster's thrust): the generalized force beyond which a
+#: run is declared diverged (``auv_drake.simulation.run.DivergenceLimits.max_force``).
+MAX_FORCE = 1e6
 #: A speed (current, sensor bias and noise), m/s; an angle (a direction), rad.
 MAX_SPEED = 1e2
 MAX_ANGLE = 1e4

@@ -48,7 +48,7 @@ import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import EventStatus
 
-from auv_drake.model.validation import check_writable_folder
+from auv_drake.model.validation import MAX_FORCE, check_writable_folder
 from auv_drake.simulation.diagram import ClosedLoop, build_closed_loop
 from auv_drake.simulation.health import run_health
 from auv_drake.simulation.logs import logged_samples
@@ -67,7 +67,7 @@ class DivergenceLimits:
     # Yaw rate |r|, rad/s.
     max_yaw_rate: float = 20.0
     # Generalised force command, N or N m (finite check and runaway bound).
-    max_force: float = 1.0e6
+    max_force: float = MAX_FORCE
 
 
 #: Relative slack on the integrator's maximum step, so that a full step can end on an event
