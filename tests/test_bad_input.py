@@ -143,6 +143,10 @@ BAD_SCENARIO_TEXTS = [
     ("estimator period beyond the run", "duration: 1.0\neffectiveness_estimator: "
      "{enabled: true, period: 2.0}\n",
      ["scenario.effectiveness_estimator.period (2 s)"]),
+    ("estimator start beyond the run", "duration: 2.0\neffectiveness_estimator: "
+     "{enabled: true, start_time: 100, detection_start_time: 100}\n",
+     ["scenario.effectiveness_estimator.start_time (100 s)", "below scenario.duration (2 s)",
+      "never start"]),
     ("sensor period beyond the run",
      "duration: 1.0\npose_sensors: {position: {enabled: true, sample_period: 100.0}}\n",
      ["scenario.pose_sensors.position.sample_period (100 s)"]),

@@ -377,6 +377,12 @@ class Scenario:
                 raise ValueError(_with_yaml_keys(str(error), label)) from None
         self.pose_sensors.validate("scenario.pose_sensors")
         self._check_periods_within_duration()
+        estimator = self.effectiveness_estimator
+        if estimator.enabled and not estimator.start_time < self.duration:
+            raise ValueError(
+                f"scenario.effectiveness_estimator.start_time ({estimator.start_time:g} s) must "
+                f"be below scenario.duration ({self.duration:g} s): the estimator would never "
+                "start")
         for channel in ("position", "heading"):
             sensor = getattr(self.pose_sensors, channel)
             if sensor.enabled and not sensor.latency < self.duration:
