@@ -494,3 +494,32 @@ history_length: 1.0
     assert params.initialize_from_first_measurement is False
     assert params.history_capacity() == 51
     assert ExtendedKalmanFilterConfig().history_capacity() == 51
+
+
+#: The EKF on a USBL-like position fix 0.5 s old on delivery.
+_HALF_SECOND_FIX = ("observer_kind: ekf\n"
+                    "pose_sensors: {position: {enabled: true, sample_period: 1.0, latency: 0.5}, "
+                    "heading: {enabled: true, sample_period: 0.02}}\n")
+
+
+def test_the_default_history_covers_the_sensors_latency():
+    from auv_drake.simulation.scenario import load_scenario, load_scenario_text
+    scenario = load_scenario_text(_HALF_SECOND_FIX)
+    assert scenario.ekf.history_length is None
+    # max(0.5 s, 0.5 s latency + 0.01 s prediction period + 0.1 s margin).
+    assert scenario.ekf_config().history_length == pytest.approx(0.61)
+    block = ExtendedKalmanFilter(scenario.vehicle, scenario.ekf_config())
+    assert block.params.history_length == pytest.approx(0.61)
+    assert block.params.history_capacity() == 62
+    # A history given explicitly is kept, and refused when too short.
+    with pytest.raises(ValueError, match=r"latency \(0.5 s\) must be below "
+                                         r"scenario.ekf.history_length \(0.5 s\).*leave "
+                                         r"ekf.history_length unset"):
+        load_scenario_text(_HALF_SECOND_FIX + "ekf: {history_length: 0.5}\n")
+    assert load_scenario_text(_HALF_SECOND_FIX + "ekf: {history_length: 2.0}\n"
+                              ).ekf_config().history_length == 2.0
+    # The shipped EKF scenarios' latencies (0.1 s, 0.01 s) keep the 0.5 s history.
+    for name in ("acoustic_10hz", "tank_mocap"):
+        assert load_scenario(f"diagrams/scenarios/{name}.yaml").ekf_config().history_length == 0.5
+    # Without a latency known (a bare config), 0.5 s.
+    assert ExtendedKalmanFilter(params=ExtendedKalmanFilterConfig()).params.history_length == 0.5

@@ -18,7 +18,7 @@ linear model (:class:`ExtendedKalmanFilter` takes an optional ``model``).
 # No `from __future__ import annotations`: yaml_load_typed needs real type hints on the configs.
 import dataclasses
 import math
-from typing import List
+from typing import List, Optional
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
@@ -72,6 +72,12 @@ from auv_drake.model.vehicle import VehicleConfig
 #: The axes ExtendedKalmanFilterConfig.current_noise_density may be given in.
 CURRENT_NOISE_AXES = ("world", "mean")
 
+#: The shortest history ``history_length: null`` (the default) keeps, s: it covers the acoustic
+#: preset's 0.1 s latency plus a 0.1 s sample period with margin.
+DEFAULT_HISTORY_LENGTH = 0.5
+#: What the default history keeps beyond the largest latency and one prediction period, s.
+HISTORY_LATENCY_MARGIN = 0.1
+
 
 @dataclasses.dataclass
 class ExtendedKalmanFilterConfig:
@@ -120,9 +126,10 @@ class ExtendedKalmanFilterConfig:
     initialize_from_first_measurement: bool = True
     # How far back (s) the filter keeps its history for latency: a measurement taken more than
     # this before the current update is dropped (and counted). >= prediction_period, because a
-    # consumer sees a measurement one update after its delivery. 0.5 s covers the acoustic
-    # preset's 0.1 s latency plus a 0.1 s sample period with margin.
-    history_length: float = 0.5
+    # consumer sees a measurement one update after its delivery. null (the default): long enough
+    # for the pose sensors' latencies, max(DEFAULT_HISTORY_LENGTH (0.5 s), the largest latency
+    # + prediction_period + HISTORY_LATENCY_MARGIN (0.1 s)) (``for_latency``; 0.5 s without it).
+    history_length: Optional[float] = None
     # Augmented states (default off: the 6-state filter above). True: two more states, the world
     # current [V_cx, V_cy] (m/s), entering the model's drag through nu_r = nu - J(psi)^T V_c as in
     # the plant (Eq. 1), a random walk of density ``current_noise_density``. With it the
@@ -199,12 +206,14 @@ class ExtendedKalmanFilterConfig:
                      maximum=MAX_NOISE)
         check_bool(f"{name}.initialize_from_first_measurement",
                    self.initialize_from_first_measurement)
-        check_number(f"{name}.history_length", self.history_length, 0.0, ceiling=MAX_TIME)
-        if not self.history_length >= self.prediction_period:
+        if self.history_length is not None:
+            check_number(f"{name}.history_length", self.history_length, 0.0, ceiling=MAX_TIME)
+        if not self.history_seconds() >= self.prediction_period:
             raise ValueError(
                 f"{name}.history_length must be >= prediction_period ({self.prediction_period} s): "
-                f"a measurement is seen one update after its delivery, got {self.history_length}")
-        check_history_rows(name, self.history_length, self.prediction_period,
+                f"a measurement is seen one update after its delivery, got "
+                f"{self.history_seconds()}")
+        check_history_rows(name, self.history_seconds(), self.prediction_period,
                            history_row_layout(self.state_size())[0])
         check_bool(f"{name}.estimate_current", self.estimate_current)
         check_vector(f"{name}.current_noise_density", self.current_noise_density, 2, minimum=0.0,
@@ -276,9 +285,23 @@ class ExtendedKalmanFilterConfig:
             density_matrix[6:8, 6:8] = along ** 2 * np.outer(d, d) + across ** 2 * np.outer(e, e)
         return density_matrix
 
+    def history_seconds(self) -> float:
+        """``history_length``, or DEFAULT_HISTORY_LENGTH for the default (null) with no latency
+        known (see :meth:`for_latency`)."""
+        return DEFAULT_HISTORY_LENGTH if self.history_length is None else self.history_length
+
+    def for_latency(self, latency: float) -> "ExtendedKalmanFilterConfig":
+        """This config with the default (null) ``history_length`` resolved for measurements up to
+        ``latency`` s old on delivery: max(DEFAULT_HISTORY_LENGTH, latency + prediction_period
+        + HISTORY_LATENCY_MARGIN). A given history_length is kept."""
+        if self.history_length is not None:
+            return self
+        return dataclasses.replace(self, history_length=max(
+            DEFAULT_HISTORY_LENGTH, latency + self.prediction_period + HISTORY_LATENCY_MARGIN))
+
     def history_capacity(self) -> int:
         """Number of history entries: every update over history_length, plus the current one."""
-        return int(math.ceil(self.history_length / self.prediction_period - 1e-9)) + 1
+        return int(math.ceil(self.history_seconds() / self.prediction_period - 1e-9)) + 1
 
 
 class ExtendedKalmanFilter(LeafSystem):
@@ -361,7 +384,7 @@ class ExtendedKalmanFilter(LeafSystem):
         vehicle = VehicleConfig() if vehicle is None else vehicle
         params = ExtendedKalmanFilterConfig() if params is None else params
         params.validate()
-        self.params = dataclasses.replace(params)
+        self.params = dataclasses.replace(params, history_length=params.history_seconds())
         self.model = (NominalOdinModel(vehicle, params.estimate_current,
                                        params.estimate_disturbance,
                                        params.current_reversion_rate, params.current_mean,

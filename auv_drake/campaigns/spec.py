@@ -237,6 +237,10 @@ def apply_override(scenario, key: str, value) -> None:
 
 def _coerce(value, schema):
     import typing
+
+    from auv_drake.simulation.scenario import optional_item
+    if optional_item(schema) is not None:
+        return None if value is None else _coerce(value, optional_item(schema))
     origin = typing.get_origin(schema)
     if origin is list:
         (item,) = typing.get_args(schema)

@@ -266,8 +266,8 @@ def batch_size_limit(scenario: Scenario) -> Optional[int]:
     observer_kind ekf, the EKF histories' cap (``blocks.batch.ekf.max_batch_size``: 1342
     acoustic_10hz vehicles). ValueError if the EKF's config is invalid."""
     if scenario.observer_kind == "ekf":
-        scenario.ekf.validate()
-        return max_batch_size(scenario.ekf)
+        scenario.ekf_config().validate()
+        return max_batch_size(scenario.ekf_config())
     return None
 
 
@@ -295,7 +295,7 @@ def check_batch(scenarios: List[Scenario]) -> None:
             raise ValueError(f"{label} is invalid: {error}") from None
         limit = batch_size_limit(scenario) if index == 0 else None
         if limit is not None and len(scenarios) > limit:
-            ekf = scenario.ekf
+            ekf = scenario.ekf_config()
             raise ValueError(
                 f"{label}: a batch of {len(scenarios)} vehicles is more than the {limit} its "
                 f"EKF histories allow (each {ekf.history_capacity()} rows, ekf.history_length "
@@ -374,7 +374,7 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
     lag_shortfall = first.thruster_dynamics.enabled and first.thruster_dynamics.hedge_lag_shortfall
     hedge = add("hedge", BatchHedgeAcceleration(vehicle, N, thrust_shortfall=lag_shortfall))
     uses_ekf = first.observer_kind == "ekf"
-    observer = add("observer", BatchExtendedKalmanFilter(vehicle, first.ekf, N) if uses_ekf
+    observer = add("observer", BatchExtendedKalmanFilter(vehicle, first.ekf_config(), N) if uses_ekf
                    else BatchSlidingModeObserver(vehicle, first.observer, N))
     controller = add("controller", BatchAdaptiveRnnController(
         vehicle, [s.seeded_controller() for s in scenarios]))

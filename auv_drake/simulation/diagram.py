@@ -342,7 +342,7 @@ def make_observer(scenario: Scenario):
     if kind == "multirate_sliding_mode":
         return MultiRateSlidingModeObserver(scenario.vehicle, scenario.multirate_observer)
     if kind == "ekf":
-        return ExtendedKalmanFilter(scenario.vehicle, scenario.ekf)
+        return ExtendedKalmanFilter(scenario.vehicle, scenario.ekf_config())
     raise ValueError(f"scenario.observer_kind {kind!r} is not a known estimator")
 
 

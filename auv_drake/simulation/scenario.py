@@ -366,7 +366,8 @@ class Scenario:
                             ("reference", self.reference), ("observer", self.observer),
                             ("controller", self.controller), ("baselines", self.baselines),
                             ("multirate_observer", self.multirate_observer),
-                            ("ekf", self.ekf), ("thruster_dynamics", self.thruster_dynamics),
+                            ("ekf", self.ekf_config()),
+                            ("thruster_dynamics", self.thruster_dynamics),
                             ("health", self.health),
                             ("velocity_sensor", self.velocity_sensor),
                             ("effectiveness_estimator", self.effectiveness_estimator),
@@ -441,16 +442,18 @@ class Scenario:
                 self._check_multirate_gains()
             history = (self.multirate_observer.history_length
                        if self.observer_kind == "multirate_sliding_mode"
-                       else self.ekf.history_length)
+                       else self.ekf_config().history_length)
             for channel in ("position", "heading"):
                 latency = getattr(self.pose_sensors, channel).latency
                 if latency >= history:
                     key = ("multirate_observer" if self.observer_kind == "multirate_sliding_mode"
                            else "ekf")
+                    hint = ("; leave ekf.history_length unset for a history that covers the "
+                            "latencies" if key == "ekf" else "")
                     raise ValueError(
                         f"scenario.pose_sensors.{channel}.latency ({latency} s) must be below "
                         f"scenario.{key}.history_length ({history} s): older measurements "
-                        "cannot be placed at their timestamps")
+                        f"cannot be placed at their timestamps{hint}")
         for index, fault in enumerate(self.faults):
             try:
                 fault.validate()
@@ -505,6 +508,14 @@ class Scenario:
         if self.controller_pose_source == "auto":
             return "estimate" if self.observer_kind in SAMPLED_OBSERVER_KINDS else "measurement"
         return self.controller_pose_source
+
+    def ekf_config(self) -> ExtendedKalmanFilterConfig:
+        """The EKF's config with its default (null) history_length resolved for the enabled
+        pose-sensor channels' largest latency (``ExtendedKalmanFilterConfig.for_latency``)."""
+        latencies = [channel.latency for channel in (self.pose_sensors.position,
+                                                     self.pose_sensors.heading)
+                     if channel.enabled]
+        return self.ekf.for_latency(max(latencies, default=0.0))
 
     def ekf_estimates_thruster_loss(self) -> bool:
         """Whether the observer slot holds the EKF with its thruster-loss states."""
@@ -595,7 +606,18 @@ BUILTIN_SCENARIOS = {
 }
 
 
+def optional_item(schema):
+    """``T`` for a schema ``Optional[T]`` (a field that may be null), else None."""
+    if typing.get_origin(schema) is typing.Union:
+        items = [item for item in typing.get_args(schema) if item is not type(None)]
+        if len(items) == 1 and len(typing.get_args(schema)) == 2:
+            return items[0]
+    return None
+
+
 def _type_name(schema) -> str:
+    if optional_item(schema) is not None:
+        return f"{_type_name(optional_item(schema))} or null"
     origin = typing.get_origin(schema)
     if origin in (list, List):
         (item,) = typing.get_args(schema)
@@ -630,6 +652,10 @@ def check_yaml_data(data, schema, key: str = "") -> None:
     afterwards by ``Scenario.validate``.
     """
     where = f"key {key!r}" if key else "the top level"
+    if optional_item(schema) is not None:
+        if data is not None:
+            check_yaml_data(data, optional_item(schema), key)
+        return
     origin = typing.get_origin(schema)
     if origin in (list, List):
         (item_schema,) = typing.get_args(schema)
