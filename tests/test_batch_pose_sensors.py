@@ -182,7 +182,8 @@ def noisy(duration, seed, **position_fields):
     return scenario
 
 
-BATCH_METRICS = COMPARED_METRICS + ("pose_estimate_mean_abs_error",)
+BATCH_METRICS = COMPARED_METRICS + ("pose_estimate_mean_abs_error", "position_fixes",
+                                     "position_fix_gap_s", "heading_fixes", "heading_fix_gap_s")
 
 
 def test_noisy_sensors_is_batched_and_a_batch_of_one_equals_the_single_run():
@@ -197,6 +198,8 @@ def test_noisy_sensors_is_batched_and_a_batch_of_one_equals_the_single_run():
     np.testing.assert_allclose(result.metrics["pose_estimate_mean_abs_error"],
                                single.metrics["pose_estimate_mean_abs_error"], rtol=1e-6,
                                atol=1e-9)
+    for name in ("position_fixes", "position_fix_gap_s", "heading_fixes", "heading_fix_gap_s"):
+        assert result.metrics[name] == single.metrics[name], name
     # The batch's log has the single run's sensor signals, and its metrics follow from it.
     for name in ("pose_estimate", "position_measurement", "position_time", "position_count",
                  "heading_measurement", "heading_time", "heading_count"):
@@ -230,6 +233,20 @@ def test_batch_of_noisy_sensor_vehicles_matches_their_single_runs():
         np.testing.assert_allclose(result.metrics["pose_estimate_mean_abs_error"],
                                    single.metrics["pose_estimate_mean_abs_error"], rtol=0.01,
                                    atol=1e-6, err_msg=f"seed {scenario.seed}")
+
+
+def test_a_position_channel_that_delivers_nothing_is_a_health_reason_single_and_batch():
+    """Every position fix dropped: the EKF runs on its prediction and the heading alone."""
+    scenario = noisy(1.0, seed=2, sample_period=0.1, dropout_probability=0.9999999)
+    scenario.observer_kind = "ekf"
+    single = run_scenario(scenario)
+    [result] = simulate_batch([scenario])
+    for metrics in (single.metrics, result.metrics):
+        assert metrics["position_fixes"] == 0 and metrics["heading_fixes"] > 90
+        assert metrics["position_fix_gap_s"] == pytest.approx(1.0)
+        assert metrics["health"] == "degraded"
+        assert "no position fix received in the whole run (1 s)" in metrics["health_reasons"]
+        assert not any("heading fix" in reason for reason in metrics["health_reasons"])
 
 
 def test_controller_pose_source_estimate_is_wired_as_the_single_run():

@@ -101,3 +101,18 @@ def test_scenarios_carry_the_default_bounds_and_yaml_sets_them():
 def test_validate_names_the_field(changes, message):
     with pytest.raises(ValueError, match=message):
         HealthConfig(**changes).validate()
+
+
+def test_a_lost_pose_sensor_channel_is_a_reason():
+    lost = _metrics(position_fixes=0, position_fix_gap_s=60.0, heading_fixes=3000,
+                    heading_fix_gap_s=0.02)
+    assert run_health(lost) == ("degraded", ["no position fix received in the whole run (60 s)"])
+    # Fixes, then none for 12 s: beyond the 5 s bound; at the bound, or a larger one, it holds.
+    gap = _metrics(heading_fixes=40, heading_fix_gap_s=12.0)
+    assert run_health(gap) == ("degraded", ["no heading fix received for 12 s (bound 5 s)"])
+    assert run_health(_metrics(heading_fixes=40, heading_fix_gap_s=5.0)) == ("ok", [])
+    assert run_health(gap, HealthConfig(max_fix_gap_s=math.inf)) == ("ok", [])
+    # A channel delivering nothing is a reason whatever the bound.
+    assert run_health(lost, HealthConfig(max_fix_gap_s=math.inf))[0] == "degraded"
+    with pytest.raises(ValueError, match="health.max_fix_gap_s must be > 0"):
+        HealthConfig(max_fix_gap_s=0.0).validate()

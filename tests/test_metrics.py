@@ -8,6 +8,7 @@ from auv_drake.simulation.metrics import (
     PAPER_MEAN_ABS_ERROR,
     TIMING_METRICS,
     VELOCITY_RELATIVE_RMS_BAR,
+    fix_metrics,
     meets_acceptance_bar,
     tracking_metrics,
 )
@@ -131,3 +132,17 @@ def test_pose_estimate_error_by_hand_with_the_heading_wrapped():
     np.testing.assert_allclose(metrics["pose_estimate_mean_abs_error"], [
         (0.002 * evens + 0.004 * (T.size - evens)) / T.size, 0.003, 0.02], rtol=1e-9)
     assert metrics["mean_abs_error"] == [0.0, 0.0, 0.0]  # the tracking error is the true pose's
+
+
+def test_fix_metrics_by_hand():
+    t = np.arange(11) * 0.1
+    # Deliveries seen at 0.2 s and 0.3 s, then none until 0.9 s: the longest gap is 0.6 s.
+    counts = [0, 0, 1, 2, 2, 2, 2, 2, 2, 3, 3]
+    assert fix_metrics("position", t, counts) == {"position_fixes": 3,
+                                                  "position_fix_gap_s": pytest.approx(0.6)}
+    # None at all: the whole run; the gap to the end counts too.
+    assert fix_metrics("heading", t, [0] * 11) == {"heading_fixes": 0,
+                                                   "heading_fix_gap_s": pytest.approx(1.0)}
+    # A delivery at the first sample is no rise; the rise seen at 0.2 s is: 0.8 s to the end.
+    assert fix_metrics("heading", t, [1] * 2 + [2] * 9)["heading_fix_gap_s"] == \
+        pytest.approx(0.8)

@@ -393,7 +393,9 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
           else "effectiveness_estimate"),) if ekf_losses else ())
     monitor = add("monitor", BatchRunMonitor(
         N, first.log_period, first.allocation.thrust_limits, limits, pose_estimate=has_sensors,
-        effectiveness_estimates=estimates, fault_flags=effectiveness_estimator is not None))
+        effectiveness_estimates=estimates, fault_flags=effectiveness_estimator is not None,
+        fix_channels=[channel for channel in ("position", "heading")
+                      if getattr(sensors, channel).enabled]))
     current_turn = thruster_dynamics = None
     if any(s.current.turning.enabled for s in scenarios):
         current_turn = add("current_turn", BatchCurrentDirectionTurn(
@@ -426,10 +428,11 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
             sensors.heading, seeds))
         connect(port(heading_sensor, "heading_measurement"),
                 into(measured_pose, "heading_measurement"))
-    for sensor in (position_sensor, heading_sensor):
+    for channel, sensor in (("position", position_sensor), ("heading", heading_sensor)):
         if sensor is not None:
             connect(port(plant, "pose"), into(sensor, "pose"))
             connect(port(monitor, "active"), into(sensor, "active"))
+            connect(port(sensor, f"{channel}_count"), into(monitor, f"{channel}_count"))
     connect(port(path, "desired"), into(reference, "desired"))
     connect(port(reference, "reference"), into(controller, "reference"))
     # The controller's (and hedge's) pose: the measured pose or the observer's estimate.

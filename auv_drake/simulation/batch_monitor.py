@@ -16,7 +16,8 @@ metrics of ``tracking_metrics`` (``effectiveness_estimate_final``, ``effectivene
 ``effectiveness_mean_abs_error``, and the same with a prefix, e.g. ``observer_``, for another
 estimate of the losses) and the ``fault_flags`` events (every rise of a flag, kept in a
 fixed-capacity event table per vehicle: ``FAULT_FLAG_CAPACITY`` events; past it the later ones
-are dropped and the metrics say how many, ``fault_flags_dropped``).
+are dropped and the metrics say how many, ``fault_flags_dropped``); the pose-sensor fix metrics
+(``position_fixes``, ``position_fix_gap_s`` and the heading's) of the channels on.
 """
 
 import numpy as np
@@ -28,6 +29,7 @@ from auv_drake.simulation.metrics import (
     EFFECTIVENESS_METRIC_START_TIME,
     SATURATION_TOLERANCE,
     VELOCITY_METRIC_START_TIME,
+    FIX_CHANNELS,
     pose_estimate_error,
     relative_rms_error,
 )
@@ -101,12 +103,15 @@ class BatchRunMonitor(LeafSystem):
     Optional inputs (module doc): ``effectiveness_estimates``, names "<prefix>effectiveness_
     estimate" (each 4 N, k_hat per vehicle; the metrics take the prefix), with them
     effectiveness_loss (4 N, the true k of the faults block); ``fault_flags`` (4 N, 0/1) when
-    ``fault_flags`` is true. Their columns are appended to the accumulators.
+    ``fault_flags`` is true; "<channel>_count" (N, a pose sensor's deliveries so far) for each
+    channel of ``fix_channels`` ("position", "heading"). Their columns are appended to the
+    accumulators.
     """
 
     def __init__(self, batch_size: int, log_period: float, thrust_limits, limits,
                  pose_estimate: bool = False, effectiveness_estimates=(),
-                 fault_flags: bool = False, fault_flag_capacity: int = FAULT_FLAG_CAPACITY):
+                 fault_flags: bool = False, fault_flag_capacity: int = FAULT_FLAG_CAPACITY,
+                 fix_channels=()):
         super().__init__()
         self.batch_size = N = check_batch_size(batch_size)
         self.limits = limits
@@ -115,9 +120,12 @@ class BatchRunMonitor(LeafSystem):
         self._fault_flags = bool(fault_flags)
         self._flag_capacity = check_integer("fault_flag_capacity", fault_flag_capacity, 1)
         self.pose_estimate = bool(pose_estimate)
+        self._fix_channels = tuple(channel for channel in FIX_CHANNELS if channel in fix_channels)
         self.columns, self.width = _layout({
             **(POSE_ESTIMATE_COLUMNS if self.pose_estimate else {}),
-            **self._effectiveness_columns()})
+            **self._effectiveness_columns(),
+            **{f"{channel}_{column}": 1 for channel in self._fix_channels
+               for column in ("fix_count", "fix_mark", "fix_gap")}})
         self._sum_width = self.columns["count"].stop
         self._inputs = {}
         for name, size in (("state", 6), ("reference", 9), ("desired", 9), ("world_velocity", 3),
@@ -128,6 +136,7 @@ class BatchRunMonitor(LeafSystem):
         optional += [(f"{prefix}{EFFECTIVENESS_ESTIMATE}", 4) for prefix in self._estimates]
         optional += [("effectiveness_loss", 4)] if self._estimates else []
         optional += [("fault_flags", 4)] if self._fault_flags else []
+        optional += [(f"{channel}_count", 1) for channel in self._fix_channels]
         for name, size in optional:
             self._inputs[name] = (self.DeclareVectorInputPort(name, size * N), size)
         self.active_index = self.DeclareDiscreteState(np.ones(N))
@@ -209,6 +218,7 @@ class BatchRunMonitor(LeafSystem):
         a[:, c["previous_power"]] = power
         if self.pose_estimate:
             self._accumulate_pose_estimate(context, pose, a)
+        self._accumulate_fixes(t, context, a, first)
         a[:, c["first_time"]] = np.where(first[:, None], t, a[:, c["first_time"]])
         a[:, c["last_time"]] = t
         self._accumulate_effectiveness(t, context, a)
@@ -294,7 +304,26 @@ class BatchRunMonitor(LeafSystem):
         if self.pose_estimate:
             metrics.update(self._pose_estimate_metrics(row, count))
         metrics.update(self._effectiveness_metrics(row))
+        for channel in self._fix_channels:
+            gap = max(row[f"{channel}_fix_gap"][0],
+                      row["last_time"][0] - row[f"{channel}_fix_mark"][0])
+            metrics[f"{channel}_fixes"] = int(row[f"{channel}_fix_count"][0])
+            metrics[f"{channel}_fix_gap_s"] = float(gap)
         return metrics
+
+    def _accumulate_fixes(self, t, context, a, first):
+        """Each fix channel's count, the time of its last rise (the first sample at first) and
+        the longest time between rises (``tracking_metrics``' ``<channel>_fix_gap_s`` before
+        the stretch to the last sample, which :meth:`metrics` adds)."""
+        c = self.columns
+        for channel in self._fix_channels:
+            count = self._input(context, f"{channel}_count")[:, :1]
+            count_column, mark, gap = (c[f"{channel}_{column}"]
+                                       for column in ("fix_count", "fix_mark", "fix_gap"))
+            rose = ~first[:, None] & (count > a[:, count_column])
+            a[:, gap] = np.where(rose, np.maximum(a[:, gap], t - a[:, mark]), a[:, gap])
+            a[:, mark] = np.where(first[:, None] | rose, t, a[:, mark])
+            a[:, count_column] = count
 
     # -- the optional effectiveness and fault-flag accumulators --------------------------------
 

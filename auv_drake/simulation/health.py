@@ -8,7 +8,7 @@ dict of ``auv_drake.simulation.metrics.tracking_metrics`` plus ``status`` and ``
 - "diverged": the run's ``status`` is "diverged" (the reason is its message);
 - "degraded": it ran, but at least one bound of :class:`HealthConfig` is exceeded; each exceeded
   bound gives one reason, e.g. ``"sustained saturation: thruster 2 at its limit 97 % of the time
-  (bound 50 %)"``;
+  (bound 50 %)"``, or ``"no position fix received for 12 s (bound 5 s)"``;
 - "ok": every bound holds.
 
 An interrupted run (``status`` "interrupted") is judged on the samples it has. Every metric is
@@ -59,6 +59,11 @@ class HealthConfig:
     # (metrics ``thrust_total_variation_per_s``). A 25 N command swinging +-A at f reversals a
     # second scores about 2 A f: 2000 N/s is 40 full-range reversals a second.
     max_thrust_total_variation_per_s: float = 2000.0
+    # Lost sensor: the longest time without a new position or heading fix, s (metrics
+    # ``position_fix_gap_s``, ``heading_fix_gap_s``; runs with that pose-sensor channel on). The
+    # shipped channels deliver every 1 s at most. A channel that delivered nothing in the whole
+    # run is a reason whatever the bound.
+    max_fix_gap_s: float = 5.0
 
     def validate(self, name: str = "health"):
         """Raises ValueError naming the field (``<name>.<field>``)."""
@@ -72,6 +77,8 @@ class HealthConfig:
                      allow_infinity=True)
         check_number(f"{name}.max_thrust_total_variation_per_s",
                      self.max_thrust_total_variation_per_s, 0, allow_infinity=True)
+        check_number(f"{name}.max_fix_gap_s", self.max_fix_gap_s, 0, strict=True,
+                     allow_infinity=True)
 
 
 def _exceeds(value, bound) -> bool:
@@ -114,6 +121,15 @@ def run_health(metrics: dict, config: HealthConfig = None) -> Tuple[str, List[st
         if _exceeds(variation, variation_bound):
             reasons.append(f"thrust chattering: thruster {index + 1} total variation "
                            f"{variation:,.0f} N/s > {variation_bound:,.0f} N/s")
+    for channel in ("position", "heading"):
+        gap = metrics.get(f"{channel}_fix_gap_s")
+        if gap is None:
+            continue
+        if metrics.get(f"{channel}_fixes") == 0:
+            reasons.append(f"no {channel} fix received in the whole run ({gap:.3g} s)")
+        elif _exceeds(gap, config.max_fix_gap_s):
+            reasons.append(f"no {channel} fix received for {gap:.3g} s "
+                           f"(bound {config.max_fix_gap_s:g} s)")
     return ("degraded" if reasons else "ok"), reasons
 
 

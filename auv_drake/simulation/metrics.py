@@ -23,6 +23,10 @@ Definitions (all per axis [x, y, psi], over every logged sample of the whole run
   ``EFFECTIVENESS_METRIC_START_TIME`` (a fixed 5 s, the estimator's default detection start,
   whatever the run's ``detection_start_time``). With both, the EKF's are
   ``observer_effectiveness_estimate_final`` and ``observer_effectiveness_mean_abs_error``.
+- ``position_fixes`` and ``position_fix_gap_s`` (runs with the position sensor on; likewise
+  ``heading_``): the channel's deliveries by the last sample, and the longest time with no new
+  delivery, over the marks of the first sample, each sample at which the delivery count rose,
+  and the last sample (the whole run when nothing arrived).
 - ``saturation_fraction``: fraction of samples at which at least one thruster command is at its
   limit (|u_i| >= (1 - 1e-9) limit_i); ``saturation_fraction_per_thruster`` the same for each
   thruster.
@@ -102,6 +106,9 @@ def tracking_metrics(log: Dict[str, np.ndarray]) -> dict:
     if "pose_estimate" in log and ("position_measurement" in log or "heading_measurement" in log):
         estimate_error = pose_estimate_error(log["pose_estimate"], pose)
         metrics["pose_estimate_mean_abs_error"] = _list(np.mean(np.abs(estimate_error), axis=0))
+    for channel in FIX_CHANNELS:
+        if f"{channel}_count" in log:
+            metrics.update(fix_metrics(channel, t, log[f"{channel}_count"]))
     window = t >= VELOCITY_METRIC_START_TIME
     if np.any(window):
         velocity = log["world_velocity"][window]
@@ -133,6 +140,19 @@ def tracking_metrics(log: Dict[str, np.ndarray]) -> dict:
                 _list(np.mean(np.abs(estimate[late] - truth[late]), axis=0)) if np.any(late)
                 else None)
     return metrics
+
+
+#: The pose-sensor channels whose deliveries the metrics count.
+FIX_CHANNELS = ("position", "heading")
+
+
+def fix_metrics(channel: str, t, counts) -> dict:
+    """``<channel>_fixes`` and ``<channel>_fix_gap_s`` (module doc) from the logged delivery
+    counts at the sample times ``t``."""
+    counts = np.asarray(counts, dtype=float).ravel()
+    marks = np.concatenate([t[:1], t[1:][np.diff(counts) > 0], t[-1:]])
+    return {f"{channel}_fixes": int(counts[-1]),
+            f"{channel}_fix_gap_s": float(np.max(np.diff(marks)))}
 
 
 def fault_flag_events(t, fault_flags) -> list:
