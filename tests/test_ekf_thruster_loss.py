@@ -145,7 +145,8 @@ def test_the_closed_loop_logs_the_filter_loss_estimate():
                                       (False, False, set())):
         scenario = _sensed_scenario(**{"ekf.estimate_thruster_loss": loss,
                                        "effectiveness_estimator.enabled": estimator,
-                                       "effectiveness_estimator.velocity_source": "observer"})
+                                       "effectiveness_estimator.velocity_source": "observer",
+                                       "effectiveness_estimator.start_time": 0.2})
         scenario.validate()
         loop = build_closed_loop(scenario)
         logged = {"effectiveness_estimate", "observer_effectiveness_estimate"} & set(loop.loggers)
@@ -180,6 +181,7 @@ def test_a_fault_aware_allocation_reads_the_filter_loss_estimate():
 def test_the_estimator_and_the_filter_loss_states_are_not_both_told_to_the_filter():
     scenario = _sensed_scenario(**{"effectiveness_estimator.enabled": True,
                                    "effectiveness_estimator.velocity_source": "observer",
+                                   "effectiveness_estimator.start_time": 0.2,
                                    "observer_uses_estimated_effectiveness": True})
     with pytest.raises(ValueError, match="choose one"):
         scenario.validate()

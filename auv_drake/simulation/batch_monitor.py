@@ -27,9 +27,9 @@ from auv_drake.blocks.batch import batch_rows, check_batch_size
 from auv_drake.model.validation import check_integer
 from auv_drake.simulation.metrics import (
     EFFECTIVENESS_METRIC_START_TIME,
+    FIX_CHANNELS,
     SATURATION_TOLERANCE,
     VELOCITY_METRIC_START_TIME,
-    FIX_CHANNELS,
     pose_estimate_error,
     relative_rms_error,
 )
