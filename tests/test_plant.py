@@ -435,3 +435,12 @@ def test_kinetic_energy_never_increases_along_simulation():
     energies = np.array(energies)
     assert np.all(np.diff(energies) <= 1e-12 * energies[0])
     assert energies[-1] < 0.5 * energies[0]  # and it really decays
+
+
+def test_from_yaml_checks_each_value_type_naming_the_key():
+    with pytest.raises(ValueError, match=r"key 'mass': expected a number, got '1_0'"):
+        VehicleConfig.from_yaml('mass: "1_0"\n')
+    with pytest.raises(ValueError, match=r"key 'thruster_matrix\[1\]\[2\]': expected a number"):
+        VehicleConfig.from_yaml("thruster_matrix: [[1, -1, -1, 1], [1, 1, x, -1], "
+                                "[0.3, -0.3, 0.3, -0.3]]\n")
+    assert VehicleConfig.from_yaml("mass: '100.5'\n").mass == 100.5

@@ -198,7 +198,7 @@ def apply_override(scenario, key: str, value) -> None:
     The value is checked against the field's type like a YAML file is (ValueError naming the
     key); the ranges are checked later by ``Scenario.validate``.
     """
-    from auv_drake.simulation.scenario import schema_fields, check_yaml_data
+    from auv_drake.model.yaml_check import check_yaml_data, schema_fields
 
     target = scenario
     parts = key.split(".")
@@ -238,7 +238,7 @@ def apply_override(scenario, key: str, value) -> None:
 def _coerce(value, schema):
     import typing
 
-    from auv_drake.simulation.scenario import optional_item
+    from auv_drake.model.yaml_check import optional_item
     if optional_item(schema) is not None:
         return None if value is None else _coerce(value, optional_item(schema))
     origin = typing.get_origin(schema)

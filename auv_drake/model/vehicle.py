@@ -25,6 +25,7 @@ import dataclasses
 import os
 
 import numpy as np
+import yaml
 
 from pydrake.common.containers import namedview
 # Note: no `from __future__ import annotations` here: yaml_load_typed reads
@@ -34,7 +35,7 @@ from pydrake.math import abs as drake_abs
 from pydrake.math import cos, sin
 
 from auv_drake.model.validation import check_not_special_file, check_number
-from auv_drake.model.yaml_check import MAX_YAML_CHARACTERS, check_yaml_text
+from auv_drake.model.yaml_check import MAX_YAML_CHARACTERS, check_yaml_data, check_yaml_text
 
 #: Largest |value| of a vehicle parameter (mass, inertia, drag, added mass, lever arm) in SI
 #: units; ODIN's largest is its mass, 255 kg.
@@ -214,6 +215,12 @@ class VehicleConfig:
                 text = check_yaml_text(handle.read(MAX_YAML_CHARACTERS + 1), source)
         else:
             text = check_yaml_text(filename_or_text, source)
+        data = yaml.safe_load(text)
+        if data is not None:
+            try:
+                check_yaml_data(data, cls, what="a VehicleConfig")
+            except ValueError as e:
+                raise ValueError(f"VehicleConfig YAML ({source}): {e}") from None
         try:
             vehicle = yaml_load_typed(schema=cls, data=text) if text.strip() else cls()
         except (RuntimeError, ValueError, TypeError) as e:

@@ -16,9 +16,16 @@ alias: an alias is the same node again) and refuses, naming the source, the line
 - more than :data:`MAX_YAML_NODES` nodes once every alias is expanded (counted on the graph,
   without expanding: an alias bomb is refused in microseconds), nesting deeper than
   :data:`MAX_YAML_DEPTH`, a recursive alias, or more than :data:`MAX_YAML_CHARACTERS` of text.
+
+:func:`check_yaml_data` then checks the parsed data against a config's dataclass (an unknown key,
+a value of the wrong type, a number written as text that is not a plain number) before Drake's
+typed load, whose own errors do not always name the key.
 """
 
+import dataclasses
 import re
+import typing
+from typing import Dict, List
 
 import yaml
 
@@ -183,3 +190,88 @@ def check_yaml_text(text, source: str = "<text>"):
 def is_empty_yaml(text: str) -> bool:
     """Whether YAML ``text`` holds no document (empty, blank or only comments)."""
     return yaml.compose(text, Loader=yaml.SafeLoader) is None
+
+
+def optional_item(schema):
+    """``T`` for a schema ``Optional[T]`` (a field that may be null), else None."""
+    if typing.get_origin(schema) is typing.Union:
+        items = [item for item in typing.get_args(schema) if item is not type(None)]
+        if len(items) == 1 and len(typing.get_args(schema)) == 2:
+            return items[0]
+    return None
+
+
+def _type_name(schema) -> str:
+    if optional_item(schema) is not None:
+        return f"{_type_name(optional_item(schema))} or null"
+    origin = typing.get_origin(schema)
+    if origin in (list, List):
+        (item,) = typing.get_args(schema)
+        plural = {float: "numbers", int: "integers", bool: "booleans", str: "strings"}
+        if item in plural:
+            return f"a list of {plural[item]}"
+        return f"a list (of {_type_name(item)})"
+    if schema is float:
+        return "a number"
+    if schema is int:
+        return "an integer"
+    if schema is bool:
+        return "true or false"
+    if schema is str:
+        return "a string"
+    return f"a mapping ({schema.__name__})"
+
+
+def schema_fields(schema) -> Dict[str, object]:
+    """{field name: type} of a dataclass or of a Drake config binding (``__fields__``)."""
+    if dataclasses.is_dataclass(schema):
+        hints = typing.get_type_hints(schema)
+        return {field.name: hints[field.name] for field in dataclasses.fields(schema)}
+    return {field.name: field.type for field in schema.__fields__}
+
+
+def check_yaml_data(data, schema, key: str = "", what: str = "a scenario") -> None:
+    """Check parsed YAML ``data`` against ``schema`` (a dataclass, Drake config or field type).
+
+    Raises ValueError ``"key 'a.b[2].c': reason"`` for the first unknown key or value of the wrong
+    type (yaml_load_typed's own errors do not always say which key); ``what`` names the top level
+    in the unknown-key message. Values are range-checked afterwards by the configs' ``validate``.
+    """
+    where = f"key {key!r}" if key else "the top level"
+    if optional_item(schema) is not None:
+        if data is not None:
+            check_yaml_data(data, optional_item(schema), key, what)
+        return
+    origin = typing.get_origin(schema)
+    if origin in (list, List):
+        (item_schema,) = typing.get_args(schema)
+        if not isinstance(data, list):
+            raise ValueError(f"{where}: expected {_type_name(schema)}, got {excerpt(data)}")
+        for index, item in enumerate(data):
+            check_yaml_data(item, item_schema, f"{key}[{index}]", what)
+        return
+    if schema in (float, int, bool, str):
+        if data is None:
+            raise ValueError(f"{where}: has no value (expected {_type_name(schema)})")
+        if schema is float:
+            good = (isinstance(data, (int, float)) and not isinstance(data, bool)) or (
+                is_number_text(data))
+        elif schema is int:
+            good = isinstance(data, int) and not isinstance(data, bool)
+        elif schema is bool:
+            good = isinstance(data, bool)
+        else:
+            good = isinstance(data, str)
+        if not good:
+            raise ValueError(f"{where}: expected {_type_name(schema)}, got {excerpt(data)}")
+        return
+    # A nested config.
+    if not isinstance(data, dict):
+        raise ValueError(f"{where}: expected {_type_name(schema)}, got {excerpt(data)}")
+    fields = schema_fields(schema)
+    for name, value in data.items():
+        child = f"{key}.{name}" if key else str(name)
+        if name not in fields:
+            raise ValueError(f"key {child!r}: unknown key (the keys of "
+                             f"{key or what} are {', '.join(fields)})")
+        check_yaml_data(value, fields[name], child, what)
