@@ -46,10 +46,10 @@ def _number_option(minimum=None, strict=False, maximum=None, strict_maximum=Fals
     "argument --NAME: value must be ...")."""
     def parse(text):
         from auv_drake.model.validation import check_number
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+        from auv_drake.model.yaml_check import is_number_text
+        if not is_number_text(text):
+            raise argparse.ArgumentTypeError(f"not a number: {text!r}")
+        value = float(text)
         try:
             return check_number("value", value, minimum, strict, maximum, strict_maximum)
         except ValueError as error:
@@ -60,16 +60,19 @@ def _number_option(minimum=None, strict=False, maximum=None, strict_maximum=Fals
 def _integer_option(minimum=None, maximum=None):
     """An argparse ``type``: an integer within the bounds."""
     def parse(text):
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+        from auv_drake.model.yaml_check import is_integer_text
+        if not is_integer_text(text):
+            raise argparse.ArgumentTypeError(f"not an integer: {text!r}")
+        value = int(text)
         if (minimum is not None and value < minimum) or (maximum is not None and value > maximum):
             raise argparse.ArgumentTypeError(f"value must be in {minimum}..{maximum}, got {value}")
         return value
     return parse
 
 
+#: Plain numbers without bounds (the commands check them, naming the option).
+_FLOAT = _number_option()
+_INTEGER = _integer_option()
 _SEED = _integer_option(0, 2**32 - 1)
 _PORT = _integer_option(1, 65535)
 _DURATION = _number_option(0, strict=True, maximum=MAX_DURATION_S)
@@ -484,13 +487,13 @@ def _cmd_compare(args) -> int:
 
 def _add_campaign_execution_arguments(parser):
     parser.add_argument("--out", help="campaign folder (results are kept there; rerun to resume)")
-    parser.add_argument("--duration", type=float, help="override every scenario's duration, s")
-    parser.add_argument("--workers", type=int, default=2,
+    parser.add_argument("--duration", type=_FLOAT, help="override every scenario's duration, s")
+    parser.add_argument("--workers", type=_INTEGER, default=2,
                         help="local worker processes (default 2; 0 runs in this process)")
     parser.add_argument("--scheduler", metavar="ADDRESS",
                         help="run on this Dask distributed scheduler (e.g. tcp://host:8786; "
                              "refused after 5 s if unreachable)")
-    parser.add_argument("--worker-timeout", type=float, default=300.0, metavar="SECONDS",
+    parser.add_argument("--worker-timeout", type=_FLOAT, default=300.0, metavar="SECONDS",
                         help="with --scheduler: stop (exit 4) after this long with no Dask "
                              "worker and no run finishing (default 300)")
     parser.add_argument("--batch-size", metavar="N|auto", default=None,
@@ -589,7 +592,7 @@ def make_parser() -> argparse.ArgumentParser:
     comparison.add_argument("--controllers",
                             help="comma-separated controller kinds (default: all: adaptive_rnn, "
                                  "rnn_measured_velocity, pid, computed_torque, lqr)")
-    comparison.add_argument("--seed", type=int, help="override every scenario's seed")
+    comparison.add_argument("--seed", type=_INTEGER, help="override every scenario's seed")
     _add_campaign_execution_arguments(comparison)
     comparison.set_defaults(func=_cmd_compare)
 

@@ -347,6 +347,25 @@ def test_a_bad_set_value_exits_2_naming_it_before_any_work(tmp_path, capsys, mon
     assert not out.exists()
 
 
+@pytest.mark.parametrize("flags, fragment", [
+    (["--seeds", "1_0"], "--seeds '1_0': expected integers"),
+    (["--duration", "1_0"], "--duration: not a number: '1_0'"),
+    (["--workers", "1_0"], "--workers: not an integer: '1_0'"),
+    (["--worker-timeout", " 5"], "--worker-timeout: not a number: ' 5'"),
+])
+def test_a_number_option_takes_only_a_plain_number(tmp_path, capsys, monkeypatch, flags,
+                                                  fragment):
+    forbid_runs(monkeypatch)
+    out = tmp_path / "sweep"
+    try:
+        code = cli_main(["sweep", "paper", *flags, "--out", str(out)])
+    except SystemExit as exit_info:   # argparse's own exit
+        code = exit_info.code
+    assert code == EXIT_BAD_INPUT
+    assert fragment in capsys.readouterr().err
+    assert not out.exists()
+
+
 def test_set_values_still_read_as_yaml():
     assert parse_grid(["controller.Lambda=[5, 5, 5],[4,4,4]", "description='a: b',\"1_0\"",
                        "controller.k=&x 30"]) == {

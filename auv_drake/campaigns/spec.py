@@ -153,15 +153,16 @@ def parse_seeds(text: str, max_count: int = MAX_CAMPAIGN_RUNS) -> List[int]:
     if not text or not text.strip():
         raise ValueError(f"--seeds {text!r}: no seeds given (leave --seeds out to run each "
                          "scenario at its own seed)")
+    from auv_drake.model.yaml_check import is_integer_text
     ranges: List[Tuple[int, int]] = []
     for part in split_top_level(text):
         try:
-            if "-" in part[1:]:
-                low, high = (int(value) for value in part.split("-", 1))
-                if high < low:
-                    raise ValueError
-            else:
-                low = high = int(part)
+            bounds = part.split("-", 1) if "-" in part[1:] else [part]
+            if not all(is_integer_text(value.strip()) for value in bounds):
+                raise ValueError
+            low, high = int(bounds[0]), int(bounds[-1])
+            if high < low:
+                raise ValueError
         except ValueError:
             raise ValueError(f"--seeds {text!r}: expected integers and ranges like 0-99,"
                              f"120") from None

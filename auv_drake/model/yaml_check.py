@@ -80,6 +80,12 @@ def is_number_text(text) -> bool:
     return isinstance(text, str) and _NUMBER_TEXT.fullmatch(text) is not None
 
 
+def is_integer_text(text) -> bool:
+    """Whether the string ``text`` is a plain decimal integer (digits, an optional sign; Python's
+    ``int`` also takes ``"1_0"`` and surrounding spaces)."""
+    return isinstance(text, str) and re.fullmatch(r"[-+]?[0-9]+", text) is not None
+
+
 def _tag_text(tag: str) -> str:
     return "!!" + tag[len(_CORE):] if tag.startswith(_CORE) else tag
 
