@@ -352,6 +352,8 @@ def test_a_bad_set_value_exits_2_naming_it_before_any_work(tmp_path, capsys, mon
     (["--duration", "1_0"], "--duration: not a number: '1_0'"),
     (["--workers", "1_0"], "--workers: not an integer: '1_0'"),
     (["--worker-timeout", " 5"], "--worker-timeout: not a number: ' 5'"),
+    (["--batch-size", "1_0"], "--batch-size must be an integer >= 1 (1: no batching) or 'auto', "
+                              "got '1_0'"),
 ])
 def test_a_number_option_takes_only_a_plain_number(tmp_path, capsys, monkeypatch, flags,
                                                   fragment):

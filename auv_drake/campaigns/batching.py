@@ -12,6 +12,7 @@ from typing import Dict, Hashable, List, Optional, Sequence
 
 from auv_drake.campaigns.spec import RunSpec, without_seed
 from auv_drake.model.validation import check_integer
+from auv_drake.model.yaml_check import is_integer_text
 
 #: The largest batch the automatic rule forms: a batch's memory, and the work that a Ctrl-C or a
 #: lost worker throws away (a batch's rows come when the whole batch ends), grow with it.
@@ -35,11 +36,10 @@ def parse_batch_size(value, name: str = "--batch-size") -> Optional[int]:
         text = value.strip()
         if text.lower() == "auto":
             return None
-        try:
-            value = int(text)
-        except ValueError:
+        if not is_integer_text(text):
             raise ValueError(f"{name} must be an integer >= 1 (1: no batching) or 'auto', got "
-                             f"{value!r}") from None
+                             f"{value!r}")
+        value = int(text)
     return check_integer(name, value, 1, MAX_BATCH_SIZE)
 
 
