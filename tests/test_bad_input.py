@@ -3,6 +3,8 @@ exit 2 with a message naming the file, key or option and the reason, a bounded e
 value, no traceback, no hang. Every case here fails before any simulation."""
 
 import os
+import re
+import threading
 import time
 
 import numpy as np
@@ -47,6 +49,13 @@ BAD_SCENARIO_TEXTS = [
      ["line 1", "'name'", "!!python/object/apply:os.system", "not allowed"]),
     ("variant tag", "controller: !Foo {k: 1}\n", ["'controller'", "'!Foo'", "not allowed"]),
     ("integer top-level key", "1: 2\n", ["line 1", "key '1'", "not a name"]),
+    ("YAML 1.1 grouped digits", "duration: 1_0\n",
+     ["line 1", "'duration'", "'1_0'", "digits grouped with '_'", "write 10"]),
+    ("YAML 1.1 base 60", "duration: 1:30\n", ["'duration'", "base-60", "write 90"]),
+    ("YAML 1.1 binary", "seed: 0b11\n", ["'seed'", "'0b11'", "write 3"]),
+    ("YAML 1.1 octal", "seed: 017\n", ["'seed'", "leading zero", "write 15"]),
+    ("YAML 1.1 number in a list", "initial_pose: [0, 1_000.5, 0]\n",
+     ["'initial_pose[1]'", "write 1000.5"]),
     ("list as a key", "? [a, b]\n: 1\n", ["line 1", "not a name"]),
     ("repeated key", "name: a\nduration: 5\nname: b\n",
      ["line 3", "'name' is repeated", "first at line 1"]),
@@ -134,6 +143,10 @@ BAD_SCENARIO_TEXTS = [
     ("estimator period beyond the run", "duration: 1.0\neffectiveness_estimator: "
      "{enabled: true, period: 2.0}\n",
      ["scenario.effectiveness_estimator.period (2 s)"]),
+    ("estimator start beyond the run", "duration: 2.0\neffectiveness_estimator: "
+     "{enabled: true, start_time: 100, detection_start_time: 100}\n",
+     ["scenario.effectiveness_estimator.start_time (100 s)", "below scenario.duration (2 s)",
+      "never start"]),
     ("sensor period beyond the run",
      "duration: 1.0\npose_sensors: {position: {enabled: true, sample_period: 100.0}}\n",
      ["scenario.pose_sensors.position.sample_period (100 s)"]),
@@ -144,6 +157,23 @@ BAD_SCENARIO_TEXTS = [
      ["scenario.baselines.pid.kp[0] must be >= 0"]),
     ("nested config named by its key", "ekf: {prediction_period: 0}\n",
      ["scenario.ekf.prediction_period must be > 0"]),
+    ("name a number", "name: 123\n", ["key 'name': expected a string, got 123"]),
+    ("integration scheme a number", "simulator: {integration_scheme: 3}\n",
+     ["key 'simulator.integration_scheme': expected a string, got 3"]),
+    ("number text with '_'", 'duration: "1_0"\n', ["key 'duration': expected a number, got '1_0'"]),
+    ("number text with spaces", "duration: ' 10 '\n", ["key 'duration': expected a number"]),
+    ("number text in a list", 'controller: {Lambda: ["5_0", 5, 5]}\n',
+     ["key 'controller.Lambda[0]': expected a number, got '5_0'"]),
+    ("initial position beyond the divergence bound", "initial_pose: [2000, 0, 0]\n",
+     ["scenario.initial_pose [2000.0, 0.0, 0.0] is 2000 m from the origin", "within 1000 m",
+      "declared diverged (DivergenceLimits.max_position)"]),
+    ("initial position beyond the bound diagonally", "initial_pose: [800, -800, 0]\n",
+     ["is 1131.37 m from the origin"]),
+    ("stuck value 1e308", "faults: [{thruster: 2, kind: stuck, stuck_value: 1.0e308}]\n",
+     ["scenario.faults[0].stuck_value must be in [-1000000.0, 1000000.0]",
+      "declared diverged", "1e+308"]),
+    ("stuck value -inf", "faults: [{thruster: 2, kind: stuck, stuck_value: -.inf}]\n",
+     ["scenario.faults[0].stuck_value must be a finite number"]),
     ("huge value excerpted", "description: [" + ", ".join(["x" * 50] * 2000) + "]\n",
      ["'description'", "expected a string", "..."]),
 ]
@@ -222,13 +252,15 @@ def test_plain_yaml_features_still_load(tmp_path):
                     "description: !!str 'a: quoted, string'\n"
                     "controller: {Lambda: *gains, k: !!float 30}\n"
                     "_base: &base {enabled: true, sample_period: 0.1}\n"
-                    "pose_sensors: {position: {<<: *base, latency: 0.0}}\n")
+                    "pose_sensors: {position: {<<: *base, latency: 0.0}}\n"
+                    "log_period: '0.02'\nduration: 1e1\n")
     scenario = load_scenario(str(path))
     assert scenario.name == "fine-name_1.0"
     assert scenario.controller.Lambda == [6.0, 6.0, 6.0] and scenario.controller.k == 30.0
     assert scenario.pose_sensors.position.enabled
     assert scenario.pose_sensors.position.sample_period == 0.1
     assert scenario.description == "a: quoted, string"
+    assert scenario.log_period == 0.02 and scenario.duration == 10.0
 
 
 def test_the_pre_check_counts_expanded_nodes_without_expanding():
@@ -274,6 +306,11 @@ BAD_OPTIONS = [
     ("playback port 0", ["playback", "DIR", "--port", "0"], ["--port"]),
     ("run seed 2**64", ["run", "paper", "--seed", str(2**64)], ["--seed", "4294967295"]),
     ("run duration inf", ["run", "paper", "--duration", "inf"], ["--duration"]),
+    ("run duration 1_0", ["run", "paper", "--duration", "1_0"],
+     ["--duration", "not a number: '1_0'"]),
+    ("run seed 1_0", ["run", "paper", "--seed", "1_0"], ["--seed", "not an integer: '1_0'"]),
+    ("open-loop force with spaces", ["open-loop", "--force", " 40 ", "0", "0"],
+     ["--force", "not a number: ' 40 '"]),
     ("run rate nan", ["run", "paper", "--rate", "nan"], ["--rate"]),
     ("observer-design sigma nan", ["observer-design", "--sigma", "nan"], ["--sigma"]),
     ("observer-design eps0 0", ["observer-design", "--eps0", "0"], ["--eps0"]),
@@ -437,6 +474,63 @@ def test_a_bad_option_value_returns_2_before_any_work(tmp_path, capsys, case, ar
         assert fragment in captured.err, captured.err
     # Nothing written into the run folder, no open-loop output.
     assert sorted(os.listdir(run)) == ["log.npz"]
+
+
+@pytest.fixture
+def special_file(tmp_path, request):
+    """A FIFO or /dev/zero. For the FIFO a thread opens it for writing, so that a reader that
+    opened it anyway would read an empty file (and the test fail) rather than wait forever."""
+    if request.param == "/dev/zero":
+        yield "/dev/zero", "a character device"
+        return
+    path = str(tmp_path / "pipe.yaml")
+    os.mkfifo(path)
+
+    def writer():
+        with open(path, "wb"):
+            pass
+    thread = threading.Thread(target=writer, daemon=True)
+    thread.start()
+    yield path, "a FIFO (named pipe)"
+    os.close(os.open(path, os.O_RDONLY | os.O_NONBLOCK))   # releases a writer nobody read
+    thread.join(5.0)
+
+
+#: Each command reading a user's file, SPECIAL standing for it.
+SPECIAL_FILE_COMMANDS = [
+    ("run", ["run", "SPECIAL", "--out", "OUT"], "SPECIAL:"),
+    ("sweep", ["sweep", "SPECIAL", "--workers", "0", "--out", "OUT"], "SPECIAL:"),
+    ("open-loop parameters", ["open-loop", "--parameters", "SPECIAL", "--out", "OUT"],
+     "--parameters SPECIAL:"),
+    ("linearize parameters", ["linearize", "--parameters", "SPECIAL"], "--parameters SPECIAL:"),
+    ("plot", ["plot", "SPECIAL", "--out", "OUT"], "SPECIAL:"),
+    ("playback", ["playback", "SPECIAL", "--out", "OUT/p.html"], "SPECIAL:"),
+]
+
+
+@pytest.mark.parametrize("special_file", ["fifo", "/dev/zero"], indirect=True)
+@pytest.mark.parametrize("case,argv,label", SPECIAL_FILE_COMMANDS,
+                         ids=[case for case, _, _ in SPECIAL_FILE_COMMANDS])
+def test_a_fifo_or_a_device_is_refused_before_it_is_opened(tmp_path, capsys, special_file, case,
+                                                           argv, label):
+    path, kind = special_file
+    out = str(tmp_path / "out")
+    argv = [arg.replace("SPECIAL", path).replace("OUT", out) for arg in argv]
+    assert main(argv) == EXIT_BAD_INPUT
+    error = capsys.readouterr().err
+    assert f"{label.replace('SPECIAL', path)} is {kind}, not a regular file" in error, error
+    assert "Traceback" not in error
+    assert not os.path.exists(out) or os.listdir(out) == []   # sweep checks --out first
+
+
+@pytest.mark.parametrize("special_file", ["fifo", "/dev/zero"], indirect=True)
+def test_the_loaders_refuse_a_fifo_or_a_device(special_file):
+    from auv_drake.model.vehicle import VehicleConfig
+    path, kind = special_file
+    with pytest.raises(ValueError, match=re.escape(f"is {kind}, not a regular file")):
+        VehicleConfig.from_yaml(path)
+    with pytest.raises(ValueError, match=re.escape(f"is {kind}, not a regular file")):
+        load_log(path)
 
 
 def test_plot_of_a_log_file_writes_the_figures_beside_it(tmp_path, capsys):

@@ -9,10 +9,23 @@ alias: an alias is the same node again) and refuses, naming the source, the line
 - text that is not YAML (the parser's line and column and problem), or not UTF-8 text;
 - an explicit tag outside YAML's core schema (``!!python/object``, ``!Variant``, ``!!binary``);
 - a key that is not a plain name (``1: 2``), or a key repeated in one mapping;
+- a plain number in a form only YAML 1.1 has, which PyYAML reads as a number but YAML 1.2 (and
+  any other reader of the file) as a string or another number: digits grouped with ``_``
+  (``1_0``), base 60 (``1:30``), binary (``0b11``), or a leading zero (``017``, octal 15 to PyYAML,
+  17 to YAML 1.2);
 - more than :data:`MAX_YAML_NODES` nodes once every alias is expanded (counted on the graph,
   without expanding: an alias bomb is refused in microseconds), nesting deeper than
   :data:`MAX_YAML_DEPTH`, a recursive alias, or more than :data:`MAX_YAML_CHARACTERS` of text.
+
+:func:`check_yaml_data` then checks the parsed data against a config's dataclass (an unknown key,
+a value of the wrong type, a number written as text that is not a plain number) before Drake's
+typed load, whose own errors do not always name the key.
 """
+
+import dataclasses
+import re
+import typing
+from typing import Dict, List
 
 import yaml
 
@@ -29,6 +42,48 @@ _CORE = "tag:yaml.org,2002:"
 #: The tags a plain-data config may carry (explicitly or as the resolver's implicit ones).
 _ALLOWED_TAGS = {_CORE + name for name in (
     "null", "bool", "int", "float", "str", "seq", "map", "merge", "timestamp")}
+
+
+#: YAML 1.2's core-schema numbers (its int and float tags' patterns): what a plain number may be.
+_YAML12_NUMBER = re.compile(
+    r"[-+]?[0-9]+|0o[0-7]+|0x[0-9a-fA-F]+"
+    r"|[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)([eE][-+]?[0-9]+)?"
+    r"|[-+]?\.(inf|Inf|INF)|\.(nan|NaN|NAN)")
+#: A PyYAML integer with a leading zero: octal to PyYAML (YAML 1.1), decimal to YAML 1.2.
+_LEADING_ZERO = re.compile(r"[-+]?0[0-9]+")
+
+
+def yaml11_number_problem(text: str):
+    """Why the plain scalar ``text``, which PyYAML resolves to a number, is not a number YAML 1.2
+    reads the same (a phrase), or None when it is."""
+    if "_" in text:
+        return "digits grouped with '_'"
+    if ":" in text:
+        return "base-60 notation"
+    if _LEADING_ZERO.fullmatch(text):
+        return "a leading zero (octal to YAML 1.1, decimal to YAML 1.2)"
+    if not _YAML12_NUMBER.fullmatch(text):
+        return "a notation only YAML 1.1 has"
+    return None
+
+
+#: A number written as a string where a number is expected (``1e3``, which PyYAML's YAML 1.1
+#: resolver leaves a string, or a quoted ``"0.5"``): decimal digits, a point and an exponent, or
+#: an infinity or NaN (which the range checks then name). Python's ``float`` also takes ``"1_0"``
+#: and surrounding spaces; a config does not.
+_NUMBER_TEXT = re.compile(r"[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)([eE][-+]?[0-9]+)?"
+                          r"|[-+]?(inf|infinity|nan)", re.IGNORECASE)
+
+
+def is_number_text(text) -> bool:
+    """Whether the string ``text`` is a plain decimal number (see ``_NUMBER_TEXT``)."""
+    return isinstance(text, str) and _NUMBER_TEXT.fullmatch(text) is not None
+
+
+def is_integer_text(text) -> bool:
+    """Whether the string ``text`` is a plain decimal integer (digits, an optional sign; Python's
+    ``int`` also takes ``"1_0"`` and surrounding spaces)."""
+    return isinstance(text, str) and re.fullmatch(r"[-+]?[0-9]+", text) is not None
 
 
 def _tag_text(tag: str) -> str:
@@ -56,6 +111,15 @@ def _check_graph(root, source: str) -> None:
             raise ValueError(
                 f"{where}: the tag {_tag_text(node.tag)!r} is not allowed (a config holds "
                 "plain numbers, strings, lists and mappings)")
+        if isinstance(node, yaml.ScalarNode) and node.style is None and \
+                node.tag in (_CORE + "int", _CORE + "float"):
+            problem = yaml11_number_problem(node.value)
+            if problem:
+                value = yaml.safe_load(node.value)
+                raise ValueError(
+                    f"{where}: the number {excerpt(node.value)} is written with {problem}, "
+                    "which YAML 1.2 does not read as the number PyYAML does: write "
+                    f"{value!r} for that number, or quote it for a string")
         in_progress.add(id(node))
         total = 1
         if isinstance(node, yaml.SequenceNode):
@@ -132,3 +196,96 @@ def check_yaml_text(text, source: str = "<text>"):
 def is_empty_yaml(text: str) -> bool:
     """Whether YAML ``text`` holds no document (empty, blank or only comments)."""
     return yaml.compose(text, Loader=yaml.SafeLoader) is None
+
+
+def optional_item(schema):
+    """``T`` for a schema ``Optional[T]`` (a field that may be null), else None."""
+    if typing.get_origin(schema) is typing.Union:
+        items = [item for item in typing.get_args(schema) if item is not type(None)]
+        if len(items) == 1 and len(typing.get_args(schema)) == 2:
+            return items[0]
+    return None
+
+
+def _type_name(schema) -> str:
+    if optional_item(schema) is not None:
+        return f"{_type_name(optional_item(schema))} or null"
+    origin = typing.get_origin(schema)
+    if origin in (list, List):
+        (item,) = typing.get_args(schema)
+        plural = {float: "numbers", int: "integers", bool: "booleans", str: "strings"}
+        if item in plural:
+            return f"a list of {plural[item]}"
+        return f"a list (of {_type_name(item)})"
+    if schema is float:
+        return "a number"
+    if schema is int:
+        return "an integer"
+    if schema is bool:
+        return "true or false"
+    if schema is str:
+        return "a string"
+    return f"a mapping ({schema.__name__})"
+
+
+def schema_fields(schema) -> Dict[str, object]:
+    """{field name: type} of a dataclass or of a Drake config binding (``__fields__``)."""
+    if dataclasses.is_dataclass(schema):
+        hints = typing.get_type_hints(schema)
+        return {field.name: hints[field.name] for field in dataclasses.fields(schema)}
+    return {field.name: field.type for field in schema.__fields__}
+
+
+def check_yaml_data(data, schema, key: str = "", what: str = "a scenario") -> None:
+    """Check parsed YAML ``data`` against ``schema`` (a dataclass, Drake config or field type).
+
+    Raises ValueError ``"key 'a.b[2].c': reason"`` for the first unknown key or value of the wrong
+    type (yaml_load_typed's own errors do not always say which key); ``what`` names the top level
+    in the unknown-key message. Values are range-checked afterwards by the configs' ``validate``.
+    """
+    where = f"key {key!r}" if key else "the top level"
+    if optional_item(schema) is not None:
+        if data is not None:
+            check_yaml_data(data, optional_item(schema), key, what)
+        return
+    origin = typing.get_origin(schema)
+    if origin in (list, List):
+        (item_schema,) = typing.get_args(schema)
+        if not isinstance(data, list):
+            raise ValueError(f"{where}: expected {_type_name(schema)}, got {excerpt(data)}")
+        for index, item in enumerate(data):
+            check_yaml_data(item, item_schema, f"{key}[{index}]", what)
+        return
+    if origin in (dict, Dict):
+        key_schema, value_schema = typing.get_args(schema)
+        if not isinstance(data, dict):
+            raise ValueError(f"{where}: expected a mapping, got {excerpt(data)}")
+        for name, value in data.items():
+            check_yaml_data(name, key_schema, key, what)
+            check_yaml_data(value, value_schema, f"{key}.{name}", what)
+        return
+    if schema in (float, int, bool, str):
+        if data is None:
+            raise ValueError(f"{where}: has no value (expected {_type_name(schema)})")
+        if schema is float:
+            good = (isinstance(data, (int, float)) and not isinstance(data, bool)) or (
+                is_number_text(data))
+        elif schema is int:
+            good = isinstance(data, int) and not isinstance(data, bool)
+        elif schema is bool:
+            good = isinstance(data, bool)
+        else:
+            good = isinstance(data, str)
+        if not good:
+            raise ValueError(f"{where}: expected {_type_name(schema)}, got {excerpt(data)}")
+        return
+    # A nested config.
+    if not isinstance(data, dict):
+        raise ValueError(f"{where}: expected {_type_name(schema)}, got {excerpt(data)}")
+    fields = schema_fields(schema)
+    for name, value in data.items():
+        child = f"{key}.{name}" if key else str(name)
+        if name not in fields:
+            raise ValueError(f"key {child!r}: unknown key (the keys of "
+                             f"{key or what} are {', '.join(fields)})")
+        check_yaml_data(value, fields[name], child, what)

@@ -85,12 +85,12 @@ from auv_drake.blocks.batch.reference import BatchReferenceModel
 from auv_drake.blocks.batch.thruster_dynamics import BatchThrusterDynamics
 from auv_drake.blocks.batch.thruster_effectiveness import BatchThrusterEffectivenessEstimator
 from auv_drake.blocks.current import ConstantCurrentConfig
-from auv_drake.model.validation import MAX_SEED, check_integer, check_vector
+from auv_drake.model.validation import MAX_SEED, check_integer
 from auv_drake.simulation.batch_monitor import BatchRunMonitor
 from auv_drake.simulation.diagram import FEEDFORWARD_PORTS
 from auv_drake.simulation.health import run_health
 from auv_drake.simulation.run import MAX_STEP_SLACK, DivergenceLimits, run_settings
-from auv_drake.simulation.scenario import MAX_POSITION, NAME_PATTERN, Scenario
+from auv_drake.simulation.scenario import NAME_PATTERN, Scenario, check_initial_pose
 
 #: What each closed-loop variation would need that has no batch form: (test, reason).
 _REFUSALS = (
@@ -246,8 +246,7 @@ def _validate_per_vehicle(scenario: Scenario, first: Scenario) -> None:
     if not (isinstance(scenario.name, str) and NAME_PATTERN.fullmatch(scenario.name)):
         raise ValueError(f"scenario.name must be a plain label, got {scenario.name!r}")
     check_integer("scenario.seed", scenario.seed, 0, MAX_SEED)
-    check_vector("scenario.initial_pose", scenario.initial_pose, 3, "x, y, psi",
-                 minimum=-MAX_POSITION, maximum=MAX_POSITION)
+    check_initial_pose(scenario.initial_pose)
     for label in ("current", "path", "health"):
         part = getattr(scenario, label)
         if part == getattr(first, label):
@@ -270,8 +269,8 @@ def batch_size_limit(scenario: Scenario) -> Optional[int]:
     observer_kind ekf, the EKF histories' cap (``blocks.batch.ekf.max_batch_size``: 1342
     acoustic_10hz vehicles). ValueError if the EKF's config is invalid."""
     if scenario.observer_kind == "ekf":
-        scenario.ekf.validate()
-        return max_batch_size(scenario.ekf)
+        scenario.ekf_config().validate()
+        return max_batch_size(scenario.ekf_config())
     return None
 
 
@@ -299,7 +298,7 @@ def check_batch(scenarios: List[Scenario]) -> None:
             raise ValueError(f"{label} is invalid: {error}") from None
         limit = batch_size_limit(scenario) if index == 0 else None
         if limit is not None and len(scenarios) > limit:
-            ekf = scenario.ekf
+            ekf = scenario.ekf_config()
             raise ValueError(
                 f"{label}: a batch of {len(scenarios)} vehicles is more than the {limit} its "
                 f"EKF histories allow (each {ekf.history_capacity()} rows, ekf.history_length "
@@ -378,7 +377,7 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
     lag_shortfall = first.thruster_dynamics.enabled and first.thruster_dynamics.hedge_lag_shortfall
     hedge = add("hedge", BatchHedgeAcceleration(vehicle, N, thrust_shortfall=lag_shortfall))
     uses_ekf = first.observer_kind == "ekf"
-    observer = add("observer", BatchExtendedKalmanFilter(vehicle, first.ekf, N) if uses_ekf
+    observer = add("observer", BatchExtendedKalmanFilter(vehicle, first.ekf_config(), N) if uses_ekf
                    else BatchSlidingModeObserver(vehicle, first.observer, N))
     controller = add("controller", BatchAdaptiveRnnController(
         vehicle, [s.seeded_controller() for s in scenarios]))
@@ -397,7 +396,9 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
           else "effectiveness_estimate"),) if ekf_losses else ())
     monitor = add("monitor", BatchRunMonitor(
         N, first.log_period, first.allocation.thrust_limits, limits, pose_estimate=has_sensors,
-        effectiveness_estimates=estimates, fault_flags=effectiveness_estimator is not None))
+        effectiveness_estimates=estimates, fault_flags=effectiveness_estimator is not None,
+        fix_channels=[channel for channel in ("position", "heading")
+                      if getattr(sensors, channel).enabled]))
     current_turn = thruster_dynamics = None
     if any(s.current.turning.enabled for s in scenarios):
         current_turn = add("current_turn", BatchCurrentDirectionTurn(
@@ -430,10 +431,11 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
             sensors.heading, seeds))
         connect(port(heading_sensor, "heading_measurement"),
                 into(measured_pose, "heading_measurement"))
-    for sensor in (position_sensor, heading_sensor):
+    for channel, sensor in (("position", position_sensor), ("heading", heading_sensor)):
         if sensor is not None:
             connect(port(plant, "pose"), into(sensor, "pose"))
             connect(port(monitor, "active"), into(sensor, "active"))
+            connect(port(sensor, f"{channel}_count"), into(monitor, f"{channel}_count"))
     connect(port(path, "desired"), into(reference, "desired"))
     connect(port(reference, "reference"), into(controller, "reference"))
     # The controller's (and hedge's) pose: the measured pose or the observer's estimate.

@@ -30,7 +30,6 @@ import dataclasses
 import math
 import os
 import re
-import typing
 from typing import Dict, List, Optional
 
 import numpy as np
@@ -49,10 +48,10 @@ from auv_drake.model.observer_lmi import per_axis_P
 from auv_drake.model.sampled_observer_lmi import closed_loop_matrices
 from auv_drake.blocks.paths import PathConfig
 from auv_drake.model.validation import MAX_PERIOD, MAX_SEED, MAX_SPEED, MIN_PERIOD, \
-    check_choice, check_integer, check_number, check_vector
+    check_choice, check_integer, check_not_special_file, check_number, check_vector
 from auv_drake.model.vehicle import VehicleConfig
-from auv_drake.model.yaml_check import MAX_YAML_CHARACTERS, check_yaml_text, excerpt, \
-    is_empty_yaml
+from auv_drake.model.yaml_check import MAX_YAML_CHARACTERS, check_yaml_data, check_yaml_text, \
+    excerpt, is_empty_yaml, optional_item, schema_fields
 from auv_drake.blocks.reference import ReferenceModelConfig
 from auv_drake.blocks.ekf import ExtendedKalmanFilterConfig
 from auv_drake.blocks.multirate_observer import MultiRateObserverConfig
@@ -194,10 +193,27 @@ MAX_NAME_LENGTH = 100
 MAX_DURATION = 1e5
 #: Largest |initial position| and |heading|, m and rad.
 MAX_POSITION = 1e4
+#: Farthest from the origin the vehicle may be, m: a run beyond it is declared diverged
+#: (``auv_drake.simulation.run.DivergenceLimits.max_position``), so an initial position beyond
+#: it is refused.
+MAX_DISTANCE = 1.0e3
 #: Most logged samples of one run (duration / log_period: 10 million rows of ~60 floats).
 MAX_LOG_SAMPLES = 10_000_000
 #: Smallest integrator max_step_size, s.
 MIN_STEP_SIZE = 1e-6
+
+def check_initial_pose(pose) -> None:
+    """Raise ValueError unless ``pose`` is [x, y, psi] within MAX_POSITION and its position
+    within MAX_DISTANCE of the origin (where a run would be declared diverged at once)."""
+    x, y, _ = check_vector("scenario.initial_pose", pose, 3, "x, y, psi",
+                           minimum=-MAX_POSITION, maximum=MAX_POSITION)
+    distance = math.hypot(x, y)
+    if distance > MAX_DISTANCE:
+        raise ValueError(
+            f"scenario.initial_pose {excerpt(list(pose))} is {distance:g} m from the origin: it "
+            f"must be within {MAX_DISTANCE:g} m, the distance beyond which a run is declared "
+            "diverged (DivergenceLimits.max_position)")
+
 
 INTEGRATION_SCHEMES = (
     "bogacki_shampine3", "explicit_euler", "implicit_euler", "radau1", "radau3",
@@ -322,8 +338,7 @@ class Scenario:
         check_number("scenario.duration", self.duration, 0, strict=True, ceiling=MAX_DURATION,
                      reason="seconds")
         check_integer("scenario.seed", self.seed, 0, MAX_SEED)
-        check_vector("scenario.initial_pose", self.initial_pose, 3, "x, y, psi",
-                     minimum=-MAX_POSITION, maximum=MAX_POSITION)
+        check_initial_pose(self.initial_pose)
         check_number("scenario.log_period", self.log_period, 0, strict=True,
                      floor=MIN_PERIOD, ceiling=MAX_PERIOD, reason="seconds")
         if not self.log_period < self.duration:
@@ -361,7 +376,8 @@ class Scenario:
                             ("reference", self.reference), ("observer", self.observer),
                             ("controller", self.controller), ("baselines", self.baselines),
                             ("multirate_observer", self.multirate_observer),
-                            ("ekf", self.ekf), ("thruster_dynamics", self.thruster_dynamics),
+                            ("ekf", self.ekf_config()),
+                            ("thruster_dynamics", self.thruster_dynamics),
                             ("health", self.health),
                             ("velocity_sensor", self.velocity_sensor),
                             ("effectiveness_estimator", self.effectiveness_estimator),
@@ -372,6 +388,12 @@ class Scenario:
                 raise ValueError(_with_yaml_keys(str(error), label)) from None
         self.pose_sensors.validate("scenario.pose_sensors")
         self._check_periods_within_duration()
+        estimator = self.effectiveness_estimator
+        if estimator.enabled and not estimator.start_time < self.duration:
+            raise ValueError(
+                f"scenario.effectiveness_estimator.start_time ({estimator.start_time:g} s) must "
+                f"be below scenario.duration ({self.duration:g} s): the estimator would never "
+                "start")
         for channel in ("position", "heading"):
             sensor = getattr(self.pose_sensors, channel)
             if sensor.enabled and not sensor.latency < self.duration:
@@ -430,16 +452,18 @@ class Scenario:
                 self._check_multirate_gains()
             history = (self.multirate_observer.history_length
                        if self.observer_kind == "multirate_sliding_mode"
-                       else self.ekf.history_length)
+                       else self.ekf_config().history_length)
             for channel in ("position", "heading"):
                 latency = getattr(self.pose_sensors, channel).latency
                 if latency >= history:
                     key = ("multirate_observer" if self.observer_kind == "multirate_sliding_mode"
                            else "ekf")
+                    hint = ("; leave ekf.history_length unset for a history that covers the "
+                            "latencies" if key == "ekf" else "")
                     raise ValueError(
                         f"scenario.pose_sensors.{channel}.latency ({latency} s) must be below "
                         f"scenario.{key}.history_length ({history} s): older measurements "
-                        "cannot be placed at their timestamps")
+                        f"cannot be placed at their timestamps{hint}")
         for index, fault in enumerate(self.faults):
             try:
                 fault.validate()
@@ -509,6 +533,14 @@ class Scenario:
         if self.controller_pose_source == "auto":
             return "estimate" if self.observer_kind in SAMPLED_OBSERVER_KINDS else "measurement"
         return self.controller_pose_source
+
+    def ekf_config(self) -> ExtendedKalmanFilterConfig:
+        """The EKF's config with its default (null) history_length resolved for the enabled
+        pose-sensor channels' largest latency (``ExtendedKalmanFilterConfig.for_latency``)."""
+        latencies = [channel.latency for channel in (self.pose_sensors.position,
+                                                     self.pose_sensors.heading)
+                     if channel.enabled]
+        return self.ekf.for_latency(max(latencies, default=0.0))
 
     def ekf_estimates_thruster_loss(self) -> bool:
         """Whether the observer slot holds the EKF with its thruster-loss states."""
@@ -622,95 +654,6 @@ BUILTIN_SCENARIOS = {
 }
 
 
-def _type_name(schema) -> str:
-    origin = typing.get_origin(schema)
-    if origin in (list, List):
-        (item,) = typing.get_args(schema)
-        plural = {float: "numbers", int: "integers", bool: "booleans", str: "strings"}
-        if item in plural:
-            return f"a list of {plural[item]}"
-        return f"a list (of {_type_name(item)})"
-    if schema is float:
-        return "a number"
-    if schema is int:
-        return "an integer"
-    if schema is bool:
-        return "true or false"
-    if schema is str:
-        return "a string"
-    return f"a mapping ({schema.__name__})"
-
-
-def schema_fields(schema) -> Dict[str, object]:
-    """{field name: type} of a dataclass or of a Drake config binding (``__fields__``)."""
-    if dataclasses.is_dataclass(schema):
-        hints = typing.get_type_hints(schema)
-        return {field.name: hints[field.name] for field in dataclasses.fields(schema)}
-    return {field.name: field.type for field in schema.__fields__}
-
-
-def _is_number_text(value) -> bool:
-    try:
-        float(value)
-        return True
-    except ValueError:
-        return False
-
-
-def check_yaml_data(data, schema, key: str = "") -> None:
-    """Check parsed YAML ``data`` against ``schema`` (a dataclass, Drake config or field type).
-
-    Raises ValueError ``"key 'a.b[2].c': reason"`` for the first unknown key or value of the wrong
-    type (yaml_load_typed's own errors do not always say which key). Values are range-checked
-    afterwards by ``Scenario.validate``.
-    """
-    where = f"key {key!r}" if key else "the top level"
-    origin = typing.get_origin(schema)
-    if origin in (list, List):
-        (item_schema,) = typing.get_args(schema)
-        if not isinstance(data, list):
-            raise ValueError(f"{where}: expected {_type_name(schema)}, got {excerpt(data)}")
-        for index, item in enumerate(data):
-            check_yaml_data(item, item_schema, f"{key}[{index}]")
-        return
-    if origin in (dict, Dict):
-        key_schema, value_schema = typing.get_args(schema)
-        if not isinstance(data, dict):
-            raise ValueError(f"{where}: expected a mapping, got {excerpt(data)}")
-        for name, value in data.items():
-            child = f"{key}.{name}"
-            if value_schema is str and not isinstance(value, str):  # Drake's loader: no number
-                raise ValueError(f"key {child!r}: expected a string, got {excerpt(value)}")
-            check_yaml_data(name, key_schema, key)
-            check_yaml_data(value, value_schema, child)
-        return
-    if schema in (float, int, bool, str):
-        if data is None:
-            raise ValueError(f"{where}: has no value (expected {_type_name(schema)})")
-        if schema is float:
-            good = (isinstance(data, (int, float)) and not isinstance(data, bool)) or (
-                isinstance(data, str) and _is_number_text(data))
-        elif schema is int:
-            good = isinstance(data, int) and not isinstance(data, bool)
-        elif schema is bool:
-            good = isinstance(data, bool)
-        else:
-            good = isinstance(data, (str, int, float)) and not isinstance(data, bool)
-        if not good:
-            raise ValueError(f"{where}: expected {_type_name(schema)}, got {excerpt(data)}")
-        return
-    # A nested config.
-    if not isinstance(data, dict):
-        raise ValueError(f"{where}: expected {_type_name(schema)}, got {excerpt(data)}")
-    fields = schema_fields(schema)
-    for name, value in data.items():
-        child = f"{key}.{name}" if key else str(name)
-        if name not in fields:
-            raise ValueError(f"key {child!r}: unknown key (the keys of "
-                             f"{key or 'a scenario'} are {', '.join(fields)})")
-        check_yaml_data(value, fields[name], child)
-
-
 def load_scenario_text(text: str, source: str = "<scenario text>", notes=None) -> Scenario:
     """A scenario from YAML text, loaded over the paper's defaults (see :func:`load_scenario`).
 
@@ -758,6 +701,7 @@ def load_scenario(name_or_path: str, notes=None) -> Scenario:
         scenario = BUILTIN_SCENARIOS[name_or_path]()
         scenario.validate()
         return scenario
+    check_not_special_file(name_or_path, name_or_path)
     if not os.path.exists(name_or_path):
         raise ValueError(
             f"{name_or_path!r} is neither a built-in scenario ({', '.join(BUILTIN_SCENARIOS)}) "
