@@ -136,8 +136,8 @@ def _cmd_run(args) -> int:
     from auv_drake.campaigns import stopping
     from auv_drake.model.validation import excerpt
     from auv_drake.simulation.health import format_health
-    from auv_drake.simulation.run import RunInterrupted, check_run_folder, run_scenario, \
-        write_run
+    from auv_drake.reporting.run_folder import check_run_folder, write_run
+    from auv_drake.simulation.run import RunInterrupted, run_scenario
     from auv_drake.simulation.scenario import load_scenario, replaced_blocks_refusal
 
     notes = []
@@ -161,17 +161,20 @@ def _cmd_run(args) -> int:
     if earlier:
         print(f"auv-drake: {out_dir} holds an earlier run; its files ({', '.join(earlier)}) "
               "will be replaced", file=sys.stderr)
-    meshcat = None
+    meshcat = visualization = None
     if args.meshcat:
+        from auv_drake.viewer.live import closed_loop_visualization
         from auv_drake.viewer.server import start_meshcat
         meshcat = start_meshcat(port=args.meshcat_port)
+        visualization = closed_loop_visualization(meshcat)
     print(f"auv-drake: running scenario {scenario.name!r} for {scenario.duration:g} s "
           f"(seed {scenario.seed}, {scenario.simulator.integration_scheme} "
           f"accuracy {scenario.simulator.accuracy:g}, {scenario.block_implementation} blocks) "
           f"-> {out_dir}", file=sys.stderr)
     try:
         result = run_scenario(scenario, progress_every=None if args.quiet else 5.0,
-                              meshcat=meshcat, real_time_rate=args.rate if args.meshcat else 0.0)
+                              visualization=visualization,
+                              real_time_rate=args.rate if args.meshcat else 0.0)
     except RunInterrupted as interrupted:
         result = interrupted.result
     except (OverflowError, MemoryError) as error:

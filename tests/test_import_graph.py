@@ -144,9 +144,10 @@ def test_the_package_import_graph_is_acyclic():
 FLOOR_IMPORTS = {
     "auv_drake.model": (),
     "auv_drake.blocks": ("auv_drake.model",),
+    "auv_drake.simulation": ("auv_drake.model", "auv_drake.blocks"),
     "auv_drake.viewer": ("auv_drake.model", "auv_drake.simulation.logs"),
-    "auv_drake.simulation": ("auv_drake.model", "auv_drake.blocks", "auv_drake.viewer"),
     "auv_drake.campaigns": ("auv_drake.model", "auv_drake.blocks", "auv_drake.simulation"),
+    "auv_drake.reporting": ("auv_drake.model", "auv_drake.simulation", "auv_drake.viewer"),
 }
 
 

@@ -285,7 +285,7 @@ def test_a_second_ctrl_c_while_a_run_is_written_loses_nothing(tmp_path):
 
 def test_ctrl_c_while_a_finished_run_is_written_waits_for_its_files(tmp_path, monkeypatch,
                                                                     capsys):
-    from auv_drake.simulation import run as run_module
+    from auv_drake.reporting import run_folder as run_module
 
     write_run = run_module.write_run
 

@@ -20,7 +20,8 @@ from auv_drake.simulation.metrics import (
     meets_acceptance_bar,
 )
 from auv_drake.simulation.scenario import load_scenario
-from auv_drake.simulation.run import run_scenario, write_run
+from auv_drake.reporting.run_folder import write_run
+from auv_drake.simulation.run import run_scenario
 
 pytestmark = pytest.mark.slow
 

@@ -16,7 +16,9 @@ import pytest
 
 from auv_drake.cli import EXIT_BAD_INPUT, EXIT_DIVERGED, EXIT_INTERRUPTED, main
 from auv_drake.simulation import run as run_module
-from auv_drake.simulation.run import RunInterrupted, run_scenario, write_diagram
+from auv_drake.reporting import run_folder
+from auv_drake.reporting.run_folder import write_diagram
+from auv_drake.simulation.run import RunInterrupted, run_scenario
 from auv_drake.simulation.scenario import load_scenario_text
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -196,7 +198,7 @@ def test_the_diagram_is_drawn_or_kept_as_dot_text(tmp_path, monkeypatch, capsys)
         path = write_diagram(graphviz, str(tmp_path))
         assert path == str(tmp_path / "diagram.svg")
         assert "<svg" in (tmp_path / "diagram.svg").read_text()
-    monkeypatch.setattr(run_module.shutil, "which", lambda name: None)
+    monkeypatch.setattr(run_folder.shutil, "which", lambda name: None)
     path = write_diagram(graphviz, str(tmp_path / "."))
     assert os.path.basename(path) == "diagram.dot"
     assert (tmp_path / "diagram.dot").read_text() == graphviz
@@ -207,7 +209,7 @@ def test_the_diagram_is_drawn_or_kept_as_dot_text(tmp_path, monkeypatch, capsys)
 def test_a_run_with_a_replaced_block_records_it_and_is_not_rerun_as_the_default(tmp_path,
                                                                                  capsys):
     from auv_drake.simulation.batch import batch_refusal
-    from auv_drake.simulation.run import write_run
+    from auv_drake.reporting.run_folder import write_run
     from auv_drake.simulation.scenario import load_scenario, paper_scenario
     from tests.test_symbolic_blocks import _HeldPD
 

@@ -383,7 +383,10 @@ def test_closed_loop_visualization_is_fed_by_the_closed_loops_blocks():
     # The closed loop with a turning current: "current" is then the turn, not the source.
     scenario = paper_scenario()
     scenario.current.turning.rate = 0.5
-    loop = build_closed_loop(scenario, meshcat=Meshcat(MeshcatParams(host="localhost", port=0)))
+    from auv_drake.viewer.live import closed_loop_visualization
+
+    loop = build_closed_loop(scenario, visualization=closed_loop_visualization(
+        Meshcat(MeshcatParams(host="localhost", port=0))))
     context = loop.diagram.CreateDefaultContext()
     context.SetTime(2.0)  # the turn has turned the current by 1 rad
     loop.diagram.ForcedPublish(context)  # draws the overlay once, reading every input

@@ -295,7 +295,6 @@ class ClosedLoop:
     observer: System
     controller: System
     loggers: Dict[str, VectorLogSink]
-    meshcat: Optional[object] = None
     # The sensors and the thruster dynamics, when the scenario has them (None: the plant's
     # signals, or the allocation's command, are wired directly).
     position_sensor: Optional[PositionSensor] = None
@@ -392,12 +391,14 @@ def make_observer(scenario: Scenario):
     raise ValueError(f"scenario.observer_kind {kind!r} is not a known estimator")
 
 
-def build_closed_loop(scenario: Scenario, meshcat=None,
+def build_closed_loop(scenario: Scenario, visualization: Optional[Callable] = None,
                       block_replacements: Optional[Mapping[str, Callable]] = None) -> ClosedLoop:
     """Build the paper's closed loop for ``scenario``; loggers on every signal of the log format.
 
-    ``meshcat``: a ``pydrake.geometry.Meshcat`` to draw the vehicle live, or None (no SceneGraph,
-    no server: analysis and campaigns pay nothing for visualisation).
+    ``visualization``: ``f(builder, blocks, scenario)``, called before the diagram is built to
+    add systems that draw the loop (``blocks``: the blocks by name, each with its named ports),
+    such as ``auv_drake.viewer.live.closed_loop_visualization(meshcat)``; None adds nothing (no
+    SceneGraph, no server: analysis and campaigns pay nothing for visualisation).
     ``block_replacements``: block name -> callable taking the default block (built from the
     scenario) and returning the Drake system to use instead, with the ports of
     ``CLOSED_LOOP_BLOCK_PORTS`` (e.g. a wrapped, traced or rewritten block). Checked before
@@ -621,15 +622,14 @@ def build_closed_loop(scenario: Scenario, meshcat=None,
         loggers[log_name] = LogVectorOutput(port, builder, scenario.log_period)
         loggers[log_name].set_name(f"log_{log_name}")
 
-    if meshcat is not None:
-        from auv_drake.viewer.live import add_closed_loop_visualization
-        add_closed_loop_visualization(builder, blocks, scenario, meshcat)
+    if visualization is not None:
+        visualization(builder, blocks, scenario)
 
     diagram = builder.Build()
     diagram.set_name(f"closed_loop_{scenario.name}")
     if replaced:
         scenario = dataclasses.replace(scenario, replaced_blocks=replaced)
-    return ClosedLoop(diagram=diagram, scenario=scenario, loggers=loggers, meshcat=meshcat,
+    return ClosedLoop(diagram=diagram, scenario=scenario, loggers=loggers,
                       position_sensor=position_sensor, heading_sensor=heading_sensor,
                       velocity_sensor=velocity_sensor, thruster_dynamics=thruster_dynamics,
                       effectiveness_estimator=effectiveness_estimator,

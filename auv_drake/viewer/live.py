@@ -78,7 +78,8 @@ def sample_path_xy(path_system, duration: float, step: float = 0.05) -> np.ndarr
 def add_closed_loop_visualization(builder: DiagramBuilder, blocks: Dict[str, object], scenario,
                                   meshcat: Meshcat,
                                   options: OverlayOptions = None) -> MeshcatVisualization:
-    """Live drawing of ``auv_drake.simulation.diagram``'s closed loop (called by ``build_closed_loop``).
+    """Live drawing of ``auv_drake.simulation.diagram``'s closed loop (what
+    :func:`closed_loop_visualization` has ``build_closed_loop`` call).
 
     ``blocks``: the diagram's blocks by name (plant, current, faults, allocation, path,
     reference, ...), each with its named ports ("current" is the current's world velocity);
@@ -95,3 +96,11 @@ def add_closed_loop_visualization(builder: DiagramBuilder, blocks: Dict[str, obj
         reference_port=blocks["reference"].GetOutputPort("reference"),
         desired_path_xy=sample_path_xy(blocks["path"], scenario.duration),
         duration=scenario.duration, options=options)
+
+
+def closed_loop_visualization(meshcat: Meshcat, options: OverlayOptions = None):
+    """The ``visualization`` argument of ``build_closed_loop`` (and ``run_scenario``) that draws
+    the loop live in ``meshcat``: :func:`add_closed_loop_visualization` with these arguments."""
+    def visualize(builder: DiagramBuilder, blocks: Dict[str, object], scenario):
+        add_closed_loop_visualization(builder, blocks, scenario, meshcat, options)
+    return visualize
