@@ -23,7 +23,7 @@ are dropped and the metrics say how many, ``fault_flags_dropped``); the pose-sen
 import numpy as np
 from pydrake.systems.framework import EventStatus, LeafSystem
 
-from auv_drake.blocks.batch import batch_rows, check_batch_size
+from auv_drake.blocks.stacked import batch_rows, check_batch_size
 from auv_drake.model.validation import check_integer
 from auv_drake.simulation.metrics import (
     EFFECTIVENESS_METRIC_START_TIME,

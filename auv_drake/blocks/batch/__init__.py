@@ -16,25 +16,4 @@ Batch blocks are float only (no scalar conversion): the single run keeps the sca
 blocks, traced to C++; a batch is the campaign's path.
 """
 
-import numpy as np
-
-from auv_drake.model.validation import check_integer
-
-
-def batch_rows(vector, batch_size: int) -> np.ndarray:
-    """A stacked port value (N k,) as an (N, k) array (a view when possible)."""
-    return np.asarray(vector).reshape(batch_size, -1)
-
-
-def check_batch_size(batch_size) -> int:
-    """``batch_size`` as an int >= 1 (ValueError otherwise)."""
-    return check_integer("batch_size", batch_size, 1)
-
-
-def frozen(derivatives: np.ndarray, active: np.ndarray) -> np.ndarray:
-    """(N, k) state derivatives with the rows of frozen vehicles (``active`` 0) and any
-    non-finite entry set to zero."""
-    if active.min() > 0.5 and np.isfinite(derivatives).all():
-        return derivatives
-    keep = (active > 0.5)[:, None] & np.isfinite(derivatives)
-    return np.where(keep, derivatives, 0.0)
+from auv_drake.blocks.stacked import batch_rows, check_batch_size, frozen  # noqa: F401
