@@ -329,6 +329,10 @@ BAD_SET_VALUES = [
      ["--set description=", "more than one YAML value", "line 3", "'seed'"]),
     ("a mapping", "description=a: b", ["--set description='a: b'", "not one YAML value"]),
     ("YAML 1.1 number", "controller.k=1_0", ["--set controller.k='1_0'", "write 10"]),
+    ("a 400-digit integer", "controller.k=1" + "0" * 400, ["--set controller.k=",
+                                                           "401 characters"]),
+    ("a 4400-digit integer", "vehicle.mass=" + "1" * 4400, ["--set vehicle.mass=",
+                                                            "4400 characters"]),
 ]
 
 

@@ -444,3 +444,5 @@ def test_from_yaml_checks_each_value_type_naming_the_key():
         VehicleConfig.from_yaml("thruster_matrix: [[1, -1, -1, 1], [1, 1, x, -1], "
                                 "[0.3, -0.3, 0.3, -0.3]]\n")
     assert VehicleConfig.from_yaml("mass: '100.5'\n").mass == 100.5
+    with pytest.raises(ValueError, match=r"key 'mass'\): the number .* has 401 characters"):
+        VehicleConfig.from_yaml("mass: 1" + "0" * 400 + "\n")

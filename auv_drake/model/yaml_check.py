@@ -13,6 +13,7 @@ alias: an alias is the same node again) and refuses, naming the source, the line
   any other reader of the file) as a string or another number: digits grouped with ``_``
   (``1_0``), base 60 (``1:30``), binary (``0b11``), or a leading zero (``017``, octal 15 to PyYAML,
   17 to YAML 1.2);
+- a plain number of more than :data:`MAX_NUMBER_CHARACTERS` characters;
 - more than :data:`MAX_YAML_NODES` nodes once every alias is expanded (counted on the graph,
   without expanding: an alias bomb is refused in microseconds), nesting deeper than
   :data:`MAX_YAML_DEPTH`, a recursive alias, or more than :data:`MAX_YAML_CHARACTERS` of text.
@@ -39,6 +40,9 @@ MAX_YAML_DEPTH = 50
 #: Longest config text, characters (the shipped scenarios are under 2 kB).
 MAX_YAML_CHARACTERS = 1_000_000
 _CORE = "tag:yaml.org,2002:"
+#: The most characters a plain number may have (a longer integer would not convert to a float,
+#: and Python refuses to read integers of more than 4300 digits).
+MAX_NUMBER_CHARACTERS = 100
 #: The tags a plain-data config may carry (explicitly or as the resolver's implicit ones).
 _ALLOWED_TAGS = {_CORE + name for name in (
     "null", "bool", "int", "float", "str", "seq", "map", "merge", "timestamp")}
@@ -113,6 +117,11 @@ def _check_graph(root, source: str) -> None:
                 "plain numbers, strings, lists and mappings)")
         if isinstance(node, yaml.ScalarNode) and node.style is None and \
                 node.tag in (_CORE + "int", _CORE + "float"):
+            if len(node.value) > MAX_NUMBER_CHARACTERS:
+                raise ValueError(
+                    f"{where}: the number {excerpt(node.value)} has {len(node.value)} "
+                    f"characters (at most {MAX_NUMBER_CHARACTERS}; write a large number with an "
+                    "exponent, e.g. 1e20)")
             problem = yaml11_number_problem(node.value)
             if problem:
                 value = yaml.safe_load(node.value)
