@@ -690,6 +690,15 @@ def main(argv=None) -> int:
             # Where no command stops cleanly by itself (before any work, between its steps).
             print(f"auv-drake: {stopping.stopped_by()}", file=sys.stderr)
             return stopping.exit_status()
+        except Exception as error:
+            if stopping.received() is None:
+                raise
+            # The signal's KeyboardInterrupt landed in a library being set up (pydrake's
+            # initialisation turns it into an error of its own): still a stop, not a failure.
+            reason = str(error).splitlines()[0] if str(error) else ""
+            print(f"auv-drake: {stopping.stopped_by()} ({type(error).__name__}: {reason}, "
+                  "raised where the signal landed)", file=sys.stderr)
+            return stopping.exit_status()
         return stopping.exit_status() if status == EXIT_INTERRUPTED else status
 
 

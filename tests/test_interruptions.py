@@ -307,3 +307,62 @@ def test_ctrl_c_while_a_finished_run_is_written_waits_for_its_files(tmp_path, mo
         f"auv-drake: interrupted while the results were written; every one is in {out}")
     assert json.loads((out / "metrics.json").read_text())["status"] == "ok"
     assert (out / "fig4_errors.png").stat().st_size > 0
+
+
+@pytest.fixture
+def signal_handlers():
+    """The process's SIGINT and SIGTERM handlers, restored after the test (an interrupted
+    command leaves both ignored, as a process that is stopping)."""
+    saved = {number: signal.getsignal(number) for number in (signal.SIGINT, signal.SIGTERM)}
+    for number in saved:
+        signal.signal(number, signal.default_int_handler if number == signal.SIGINT
+                      else signal.SIG_DFL)
+    yield
+    for number, handler in saved.items():
+        signal.signal(number, handler)
+
+
+def _swallow_a_ctrl_c():
+    """A Ctrl-C whose KeyboardInterrupt is lost, as when it lands in an import's callback."""
+    try:
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.5)  # The handler runs at the next bytecode boundary.
+    except KeyboardInterrupt:
+        pass
+
+
+def test_a_ctrl_c_lost_at_start_up_stops_the_campaign_at_its_next_row(tmp_path, monkeypatch,
+                                                                      capsys, signal_handlers):
+    from auv_drake import cli
+
+    real_sweep = cli._cmd_sweep
+
+    def sweep_after_a_lost_ctrl_c(args):
+        _swallow_a_ctrl_c()
+        return real_sweep(args)
+
+    monkeypatch.setattr(cli, "_cmd_sweep", sweep_after_a_lost_ctrl_c)
+    out = tmp_path / "campaign"
+    status = cli_main(["sweep", "paper", "--seeds", "0-2", "--duration", "0.2", "--workers", "0",
+                       "--batch-size", "1", "--out", str(out)])
+    assert status == EXIT_INTERRUPTED
+    rows = (out / "results.jsonl").read_text().splitlines()
+    assert len(rows) == 1
+    assert len(pandas.read_parquet(out / "results.parquet")) == 1
+    message = capsys.readouterr().err
+    assert "interrupted: 1 of 3 runs recorded" in message and "in flight" not in message
+
+
+def test_a_ctrl_c_turned_into_a_library_error_at_start_up_is_a_stop(monkeypatch, capsys,
+                                                                   signal_handlers):
+    from auv_drake import cli
+
+    def scenarios_failing_after_a_ctrl_c(args):
+        _swallow_a_ctrl_c()
+        raise RuntimeError("Could not initialize pydrake: KeyboardInterrupt")
+
+    monkeypatch.setattr(cli, "_cmd_scenarios", scenarios_failing_after_a_ctrl_c)
+    assert cli_main(["scenarios"]) == EXIT_INTERRUPTED
+    error = capsys.readouterr().err.strip().splitlines()
+    assert error == ["auv-drake: interrupted (RuntimeError: Could not initialize pydrake: "
+                     "KeyboardInterrupt, raised where the signal landed)"]

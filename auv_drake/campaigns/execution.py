@@ -423,6 +423,7 @@ def _execute(specs, store, order, flight, workers, client, retry_failed, stream,
         # rows are appended or the tables rewritten waits for the end of it.
         with stopping.held():
             store.add_many(output["rows"], order)
+        stopping.raise_if_received()
         for note in output["notes"]:
             if stream is not None:
                 print(note, file=stream, flush=True)
@@ -445,8 +446,9 @@ def _execute(specs, store, order, flight, workers, client, retry_failed, stream,
     elif workers <= 0:
         for item in items:
             flight.items = {None: item}
-            deliver(execute_item(item))
-        flight.items = {}
+            output = execute_item(item)
+            flight.items = {}
+            deliver(output)
     else:
         _run_processes(items, workers, deliver, stream, flight)
 

@@ -66,6 +66,15 @@ def received():
     return None if _state["signal"] is None else signal.Signals(_state["signal"])
 
 
+def raise_if_received() -> None:
+    """Raise ``KeyboardInterrupt`` if a stopping signal came whose ``KeyboardInterrupt`` was lost:
+    one raised while a module was imported can be swallowed (Python reports it as "Exception
+    ignored" and goes on), and a further signal is ignored, so the command looks here at its
+    next step instead."""
+    if _state["signal"] is not None and not _state["holding"]:
+        raise KeyboardInterrupt
+
+
 def stopped_by() -> str:
     """"interrupted", or "terminated (SIGTERM)" when SIGTERM came first: how a stopped command's
     last line begins."""
