@@ -29,6 +29,7 @@ ignored (``auv_drake.campaigns.stopping``).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import os
@@ -439,13 +440,15 @@ def _cmd_sweep(args) -> int:
     out_dir = args.out or os.path.join("runs", "sweep")
     grid = parse_grid(args.set or [])
     seeds = parse_seeds(args.seeds) if args.seeds is not None else None
-    _check_campaign_arguments(args, out_dir)
-    specs = expand_campaign(args.scenarios, seeds=seeds, grid=grid, duration=args.duration,
-                            stream=sys.stderr)
     try:
-        rows = run_campaign(specs, out_dir, workers=args.workers, scheduler=args.scheduler,
-                            retry_failed=args.retry_failed,
-                            worker_timeout_s=args.worker_timeout, batch_size=args.batch_size)
+        with _new_folder_removed_if_refused(out_dir):
+            _check_campaign_arguments(args, out_dir)
+            specs = expand_campaign(args.scenarios, seeds=seeds, grid=grid,
+                                    duration=args.duration, stream=sys.stderr)
+            rows = run_campaign(specs, out_dir, workers=args.workers, scheduler=args.scheduler,
+                                retry_failed=args.retry_failed,
+                                worker_timeout_s=args.worker_timeout,
+                                batch_size=args.batch_size)
     except CampaignInterrupted as error:
         print(f"auv-drake sweep: {error}", file=sys.stderr)
         return EXIT_INTERRUPTED
@@ -458,6 +461,19 @@ def _cmd_sweep(args) -> int:
     print(json.dumps({"runs": len(rows), "status": counts,
                       "results": os.path.join(out_dir, RESULTS_CSV)}, indent=2))
     return 0
+
+
+@contextlib.contextmanager
+def _new_folder_removed_if_refused(out_dir: str):
+    """A campaign folder that this command creates is removed again when the command is refused
+    (ValueError) while the folder is still empty: a refusal leaves nothing behind."""
+    existed = os.path.lexists(out_dir)
+    try:
+        yield
+    except ValueError:
+        if not existed and os.path.isdir(out_dir) and not os.listdir(out_dir):
+            os.rmdir(out_dir)
+        raise
 
 
 def _check_campaign_arguments(args, out_dir: str) -> None:
@@ -486,15 +502,18 @@ def _cmd_compare(args) -> int:
     from auv_drake.simulation.scenario import CONTROLLER_KINDS
 
     out_dir = args.out or os.path.join("runs", "compare")
-    _check_campaign_arguments(args, out_dir)
     if args.seed is not None:
         check_integer("--seed", args.seed, 0, MAX_SEED)
     controllers = (split_top_level(args.controllers) if args.controllers is not None
                    else list(CONTROLLER_KINDS))
     try:
-        rows, paths = compare(args.scenarios, controllers, out_dir, duration=args.duration,
-                              seed=args.seed, workers=args.workers, scheduler=args.scheduler,
-                              worker_timeout_s=args.worker_timeout, batch_size=args.batch_size)
+        with _new_folder_removed_if_refused(out_dir):
+            _check_campaign_arguments(args, out_dir)
+            rows, paths = compare(args.scenarios, controllers, out_dir, duration=args.duration,
+                                  seed=args.seed, workers=args.workers,
+                                  scheduler=args.scheduler,
+                                  worker_timeout_s=args.worker_timeout,
+                                  batch_size=args.batch_size)
     except CampaignInterrupted as error:
         print(f"auv-drake compare: {error}", file=sys.stderr)
         return EXIT_INTERRUPTED

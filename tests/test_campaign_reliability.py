@@ -452,3 +452,23 @@ def test_losing_the_dask_scheduler_stops_cleanly_keeping_the_finished_rows(tmp_p
     assert 1 <= len(recorded) < len(specs)
     assert all(row["status"] == "ok" for row in recorded)
     assert len(pandas.read_csv(os.path.join(out, "results.csv"))) == len(recorded)
+
+
+@pytest.mark.parametrize("command", [
+    ["sweep", "paper", "--seeds", "0", "--duration", "1", "--workers", "0",
+     "--set", "a.b.c.d=1"],
+    ["sweep", "paper", "--seeds", "0", "--duration", "1", "--workers", "0",
+     "--set", "controller.k=-1"],
+    ["sweep", "no-such-scenario", "--seeds", "0", "--workers", "0"],
+    ["compare", "no-such-scenario", "--duration", "1", "--workers", "0"],
+], ids=["unknown key", "bad value", "sweep unknown scenario", "compare unknown scenario"])
+def test_a_refused_campaign_leaves_no_folder_behind(tmp_path, capsys, command):
+    from auv_drake.cli import main
+
+    out = tmp_path / "campaign"
+    assert main(command + ["--out", str(out)]) == 2
+    assert "error" in capsys.readouterr().err
+    assert not out.exists()
+    out.mkdir()  # A folder that was there before stays, empty or not.
+    assert main(command + ["--out", str(out)]) == 2
+    assert out.is_dir()
