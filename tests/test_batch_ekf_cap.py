@@ -35,7 +35,7 @@ def test_check_batch_refuses_more_vehicles_than_the_cap_before_any_block_is_buil
     def no_block(*args, **kwargs):
         raise AssertionError("a block was built")
 
-    for name in ("BatchOdinPlant", "BatchExtendedKalmanFilter"):
+    for name in ("OdinPlant", "BatchExtendedKalmanFilter"):
         monkeypatch.setattr(batch_module, name, no_block)
     scenarios = [dataclasses.replace(scenario, seed=seed) for seed in range(limit + 1)]
     with pytest.raises(ValueError) as error:

@@ -444,3 +444,58 @@ def test_from_yaml_checks_each_value_type_naming_the_key():
         VehicleConfig.from_yaml("thruster_matrix: [[1, -1, -1, 1], [1, 1, x, -1], "
                                 "[0.3, -0.3, 0.3, -0.3]]\n")
     assert VehicleConfig.from_yaml("mass: '100.5'\n").mass == 100.5
+
+
+# -- N vehicles in one plant ------------------------------------------------
+
+def test_n_vehicle_plant_ports_and_single_plant_ports():
+    single = OdinPlant()
+    assert [single.get_input_port(i).get_name() for i in range(single.num_input_ports())] == \
+        ["thrust", "current"]
+    plant = OdinPlant(batch_size=3)
+    sizes = {plant.get_input_port(i).get_name(): plant.get_input_port(i).size()
+             for i in range(plant.num_input_ports())}
+    assert sizes == {"thrust": 12, "current": 9, "active": 3}
+    for name, size in [("state", 18), ("pose", 9), ("world_velocity", 9),
+                       ("unknown_dynamics", 9)]:
+        assert plant.GetOutputPort(name).size() == size
+    assert plant.num_continuous_states() == 18
+    assert OdinPlant(batch_size=1, active_input=True).GetInputPort("active").size() == 1
+    with pytest.raises(ValueError, match="batch_size"):
+        OdinPlant(batch_size=0)
+
+
+def test_n_vehicle_plant_equals_n_single_plants_and_freezes_inactive_ones():
+    generator = np.random.default_rng(4)
+    N = 4
+    states = generator.uniform(-1, 1, (N, 6)) * [5, 5, 3, 1, 1, 1]
+    thrusts = generator.uniform(-80, 80, (N, 4))
+    currents = np.hstack([generator.uniform(-0.7, 0.7, (N, 2)), np.zeros((N, 1))])
+    plant = OdinPlant(ASYMMETRIC, batch_size=N)
+    active = np.array([1.0, 0.0, 1.0, 1.0])
+    context = fixed_input_context(plant, {"thrust": thrusts.ravel(), "current": currents.ravel(),
+                                          "active": active}, state=states.ravel())
+    derivatives = plant.EvalTimeDerivatives(context).CopyToVector().reshape(N, 6)
+    outputs = {name: plant.GetOutputPort(name).Eval(context).reshape(N, -1)
+               for name in ("pose", "world_velocity", "unknown_dynamics")}
+    single = OdinPlant(ASYMMETRIC)
+    for i in range(N):
+        one = make_context(single, states[i], thrusts[i], currents[i])
+        expected = single.EvalTimeDerivatives(one).CopyToVector()
+        if active[i]:
+            np.testing.assert_allclose(derivatives[i], expected, rtol=1e-12, atol=1e-14)
+        else:
+            np.testing.assert_array_equal(derivatives[i], np.zeros(6))
+        for name, value in outputs.items():
+            np.testing.assert_allclose(value[i], single.GetOutputPort(name).Eval(one),
+                                       rtol=1e-12, atol=1e-14)
+
+
+def test_n_vehicle_set_initial_state():
+    plant = OdinPlant(batch_size=2)
+    context = plant.CreateDefaultContext()
+    plant.set_initial_state(context, [[1.0, 2.0, 0.5], [3.0, 4.0, -0.5]])
+    np.testing.assert_array_equal(plant.get_state_output_port().Eval(context),
+                                  [1, 2, 0.5, 0, 0, 0, 3, 4, -0.5, 0, 0, 0])
+    with pytest.raises(ValueError, match="set_initial_state"):
+        plant.set_initial_state(context, [1.0, 2.0])

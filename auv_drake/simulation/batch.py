@@ -79,12 +79,12 @@ from auv_drake.blocks.batch.hedge import BatchHedgeAcceleration
 from auv_drake.blocks.batch.measured_pose import BatchMeasuredPose
 from auv_drake.blocks.batch.observer import BatchSlidingModeObserver
 from auv_drake.blocks.batch.path import BatchDesiredPath
-from auv_drake.blocks.batch.plant import BatchOdinPlant
 from auv_drake.blocks.batch.pose_sensor import BatchHeadingSensor, BatchPositionSensor
 from auv_drake.blocks.batch.reference import BatchReferenceModel
 from auv_drake.blocks.batch.thruster_dynamics import BatchThrusterDynamics
 from auv_drake.blocks.batch.thruster_effectiveness import BatchThrusterEffectivenessEstimator
 from auv_drake.blocks.current import ConstantCurrentConfig
+from auv_drake.blocks.plant import OdinPlant
 from auv_drake.model.validation import MAX_SEED, check_integer
 from auv_drake.simulation.batch_monitor import BatchRunMonitor
 from auv_drake.simulation.diagram import FEEDFORWARD_PORTS
@@ -178,7 +178,7 @@ class BatchLoop:
 
     diagram: object
     scenarios: List[Scenario]
-    plant: BatchOdinPlant
+    plant: OdinPlant
     current: BatchOceanCurrent
     faults: BatchThrusterFaultInjector
     allocation: Union[BatchThrusterAllocation, BatchFaultAwareAllocation]
@@ -362,7 +362,7 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
     vehicle, N = first.vehicle, len(scenarios)
     builder = DiagramBuilder()
     add = builder.AddNamedSystem
-    plant = add("plant", BatchOdinPlant(vehicle, N))
+    plant = add("plant", OdinPlant(vehicle, batch_size=N, active_input=True))
     current = add("current", BatchOceanCurrent([_current_config(s) for s in scenarios],
                                                duration=first.duration))
     faults = add("faults", BatchThrusterFaultInjector([list(s.faults) for s in scenarios]))
