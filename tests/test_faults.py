@@ -217,3 +217,40 @@ def test_yaml_loading():
     assert math.isinf(yaml_load_typed(schema=FaultConfig, data="end_time: .inf\n").end_time)
     with pytest.raises(RuntimeError, match="start"):
         yaml_load_typed(schema=FaultConfig, data="start: 3.0\n")
+
+
+# -- N vehicles in one injector ------------------------------------------------
+
+N_VEHICLE_FAULTS = [
+    [paper_fault()],
+    [],
+    [FaultConfig(thruster=3, kind="stuck", start_time=1.0, stuck_value=-7.0),
+     FaultConfig(thruster=2, kind="intermittent", start_time=0.5, loss=0.4)],
+    [paper_fault()],
+]
+
+
+@pytest.mark.parametrize("t", [0.0, 1.3, 22.5, 40.0])
+def test_n_vehicle_injector_equals_one_injector_per_vehicle(t):
+    N = len(N_VEHICLE_FAULTS)
+    commands = np.arange(4.0 * N).reshape(N, 4) * 3.0 - 20.0
+    injector = ThrusterFaultInjector(N_VEHICLE_FAULTS)
+    assert injector.batch_size == N
+    assert injector.GetInputPort("commanded_thrust").size() == 4 * N
+    delivered, loss = eval_injector(injector, t, commands.ravel())
+    for i, faults in enumerate(N_VEHICLE_FAULTS):
+        one_delivered, one_loss = eval_injector(ThrusterFaultInjector(faults), t, commands[i])
+        np.testing.assert_array_equal(delivered.reshape(N, 4)[i], one_delivered)
+        np.testing.assert_array_equal(loss.reshape(N, 4)[i], one_loss)
+
+
+def test_n_vehicle_injector_ends_steps_on_every_vehicles_switching_times():
+    injector = ThrusterFaultInjector([[], [FaultConfig(kind="step", start_time=2.5)],
+                                      [FaultConfig(kind="step", start_time=1.5, end_time=3.0)]])
+    assert [offset for offset, _ in injector.switching_times()] == [1.5, 2.5, 3.0]
+    assert injector.faults[1][0].start_time == 2.5
+    # A list of one list is one vehicle, as the plain list.
+    assert ThrusterFaultInjector([[paper_fault()]]).batch_size == 1
+    assert ThrusterFaultInjector([]).batch_size == 1
+    with pytest.raises(TypeError, match=r"faults \(vehicle 1\) must be FaultConfig"):
+        ThrusterFaultInjector([[], ["ramp"]])

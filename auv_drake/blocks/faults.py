@@ -3,7 +3,8 @@ the thrust command and the plant.
 
 The paper's fault model is ``tau = B (I - K(t)) sat(u)`` with ``K = diag(k11, .., k44)`` and
 ``k_ii`` in [0, 1] (paper-notes §1, §3). ``effectiveness_loss`` and ``delivered_thrust`` are pure
-functions of the fault list and time; ``ThrusterFaultInjector`` wraps them as a Drake system.
+functions of the fault list and time; ``ThrusterFaultInjector`` wraps them as a Drake system (one
+vehicle, or N vehicles with a fault list each).
 The controller and observer are never told about the faults.
 """
 
@@ -226,11 +227,29 @@ def _is_free_time(t) -> bool:
     return isinstance(t, Expression) and not t.GetVariables().empty()
 
 
+def _fault_key(faults):
+    """A hashable form of a fault list (equal lists share one evaluation)."""
+    return tuple(tuple(getattr(fault, field.name) for field in dataclasses.fields(fault))
+                 for fault in faults)
+
+
+def _fault_lists(faults):
+    """The per-vehicle fault lists of ``faults``: a list of ``FaultConfig`` (one vehicle) or a
+    list of such lists (one per vehicle)."""
+    faults = list(faults)
+    if faults and all(isinstance(item, (list, tuple)) for item in faults):
+        return [list(item) for item in faults]
+    return [faults]
+
+
 @TemplateSystem.define("ThrusterFaultInjector_")
 def ThrusterFaultInjector_(T):
 
     class Impl(LeafSystem_[T]):
         """Thruster faults: ``delivered = (I - K(t)) commanded``, stuck thrusters overriding.
+
+        One vehicle, or N vehicles each with its own fault list (ports stacked, sizes below per
+        vehicle, times N; ``auv_drake.blocks.stacked``).
 
         Input port:
           - ``"commanded_thrust"`` (4, N): the (saturated) thrust command per horizontal thruster.
@@ -240,8 +259,10 @@ def ThrusterFaultInjector_(T):
           - ``"effectiveness_loss"`` (4, dimensionless): ``k_ii(t)`` in [0, 1] (1 for a stuck
             thruster). Depends on time only (no feedthrough).
 
-        No state. Parameters: a list of ``FaultConfig`` (validated; an empty list means healthy
-        thrusters). Several faults on one thruster combine as ``k = 1 - prod(1 - k_i)``.
+        No state. Parameters: ``faults``, a list of ``FaultConfig`` (validated; an empty list
+        means healthy thrusters), or one such list per vehicle for N vehicles. Several faults on
+        one thruster combine as ``k = 1 - prod(1 - k_i)``. Vehicles with equal lists share one
+        evaluation per call; healthy ones pass the command through.
 
         Discontinuities in time (onsets, clearances, intermittent edges) are declared as no-op
         periodic publish events, so a simulator ends a step on each of them and an error-controlled
@@ -255,37 +276,50 @@ def ThrusterFaultInjector_(T):
         derivative with respect to time is not propagated (a Linearize differentiates with respect
         to state and input, and delivered thrust is linear in the input). For T = Expression with
         a free symbolic time (a traced block, ``auv_drake.simulation.symbolic_blocks``) both outputs are
-        Expressions in t (``symbolic_delivered_thrust``).
+        Expressions in t (``symbolic_delivered_thrust``; one vehicle only).
         """
 
         def _construct(self, faults=(), num_thrusters: int = 4,
                        isolate_switching_times: bool = True, converter=None):
             LeafSystem_[T].__init__(self, converter)
             check_integer("ThrusterFaultInjector num_thrusters", num_thrusters, 1)
-            faults = [copy.deepcopy(fault) for fault in faults]
-            for fault in faults:
-                if not isinstance(fault, FaultConfig):
-                    raise TypeError(f"ThrusterFaultInjector faults must be FaultConfig, got "
-                                    f"{type(fault).__name__}")
-                fault.validate(num_thrusters)
-            self._faults = faults
+            fault_lists = [[copy.deepcopy(fault) for fault in vehicle_faults]
+                           for vehicle_faults in _fault_lists(faults)]
+            self.batch_size = N = len(fault_lists)
+            for index, vehicle_faults in enumerate(fault_lists):
+                for fault in vehicle_faults:
+                    if not isinstance(fault, FaultConfig):
+                        vehicle = f" (vehicle {index})" if N > 1 else ""
+                        raise TypeError(f"ThrusterFaultInjector faults{vehicle} must be "
+                                        f"FaultConfig, got {type(fault).__name__}")
+                    fault.validate(num_thrusters)
+            self._fault_lists = fault_lists
+            self._faults = fault_lists[0]
             self._num_thrusters = int(num_thrusters)
             self._isolate_switching_times = bool(isolate_switching_times)
+            groups = {}
+            for index, vehicle_faults in enumerate(fault_lists):
+                groups.setdefault(_fault_key(vehicle_faults), (vehicle_faults, []))[1].append(
+                    index)
+            # N vehicles: the faulty groups (equal lists), each evaluated once per call.
+            self._groups = [(group_faults, np.array(indices))
+                            for group_faults, indices in groups.values() if group_faults]
 
+            size = num_thrusters * N
             self.commanded_thrust_input_port = self.DeclareVectorInputPort(
-                "commanded_thrust", num_thrusters)
+                "commanded_thrust", size)
             self.delivered_thrust_output_port = self.DeclareVectorOutputPort(
-                "delivered_thrust", num_thrusters, self._calc_delivered_thrust,
+                "delivered_thrust", size, self._calc_delivered_thrust,
                 prerequisites_of_calc={self.time_ticket(),
                                        self.commanded_thrust_input_port.ticket()})
             self.effectiveness_loss_output_port = self.DeclareVectorOutputPort(
-                "effectiveness_loss", num_thrusters, self._calc_effectiveness_loss,
+                "effectiveness_loss", size, self._calc_effectiveness_loss,
                 prerequisites_of_calc={self.time_ticket()})
 
             # No-op events at the switching times: a simulator ends a step on each, so an
             # error-controlled integrator never steps across a jump of K(t).
             self._switching_times = sorted(set(
-                schedule for fault in self._faults
+                schedule for vehicle_faults in fault_lists for fault in vehicle_faults
                 for schedule in switching_time_schedules(fault))) \
                 if self._isolate_switching_times else []
             for offset, period in self._switching_times:
@@ -293,13 +327,14 @@ def ThrusterFaultInjector_(T):
                     period_sec=period, offset_sec=offset, publish=self._mark_switching_time)
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other._faults, other._num_thrusters,
-                            other._isolate_switching_times, converter=converter)
+            Impl._construct(self, other._fault_lists if other.batch_size > 1 else other._faults,
+                            other._num_thrusters, other._isolate_switching_times,
+                            converter=converter)
 
         @property
-        def faults(self) -> list[FaultConfig]:
-            """A copy of the fault list."""
-            return copy.deepcopy(self._faults)
+        def faults(self) -> list:
+            """A copy of the fault list (N vehicles: one list per vehicle)."""
+            return copy.deepcopy(self._faults if self.batch_size == 1 else self._fault_lists)
 
         def switching_times(self) -> list[tuple[float, float]]:
             """The ``(offset, period)`` schedules of the switching-time events declared here."""
@@ -319,6 +354,14 @@ def ThrusterFaultInjector_(T):
 
         def _calc_delivered_thrust(self, context, output):
             commanded = self.commanded_thrust_input_port.Eval(context)
+            if self.batch_size > 1:
+                t = numeric_time(context)
+                commanded = commanded.reshape(self.batch_size, self._num_thrusters)
+                delivered = commanded.copy()
+                for faults, indices in self._groups:
+                    delivered[indices] = delivered_thrust(faults, t, commanded[indices])
+                output.SetFromVector(delivered.ravel())
+                return
             if _is_free_time(context.get_time()):  # traced (auv_drake.simulation.symbolic_blocks)
                 output.SetFromVector(symbolic_delivered_thrust(
                     self._faults, context.get_time(), commanded))
@@ -326,6 +369,13 @@ def ThrusterFaultInjector_(T):
             output.SetFromVector(delivered_thrust(self._faults, numeric_time(context), commanded))
 
         def _calc_effectiveness_loss(self, context, output):
+            if self.batch_size > 1:
+                t = numeric_time(context)
+                loss = np.zeros((self.batch_size, self._num_thrusters))
+                for faults, indices in self._groups:
+                    loss[indices] = effectiveness_loss(faults, t, self._num_thrusters)
+                output.SetFromVector(loss.ravel())
+                return
             if _is_free_time(context.get_time()):
                 output.SetFromVector(symbolic_effectiveness_loss(
                     self._faults, context.get_time(), self._num_thrusters))

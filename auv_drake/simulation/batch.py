@@ -74,7 +74,6 @@ from auv_drake.blocks.batch.ekf import (
     max_batch_size,
 )
 from auv_drake.blocks.batch.fault_aware_allocation import BatchFaultAwareAllocation
-from auv_drake.blocks.batch.faults import BatchThrusterFaultInjector
 from auv_drake.blocks.batch.hedge import BatchHedgeAcceleration
 from auv_drake.blocks.batch.measured_pose import BatchMeasuredPose
 from auv_drake.blocks.batch.observer import BatchSlidingModeObserver
@@ -84,6 +83,7 @@ from auv_drake.blocks.batch.reference import BatchReferenceModel
 from auv_drake.blocks.batch.thruster_dynamics import BatchThrusterDynamics
 from auv_drake.blocks.batch.thruster_effectiveness import BatchThrusterEffectivenessEstimator
 from auv_drake.blocks.current import ConstantCurrentConfig
+from auv_drake.blocks.faults import ThrusterFaultInjector
 from auv_drake.blocks.plant import OdinPlant
 from auv_drake.model.validation import MAX_SEED, check_integer
 from auv_drake.simulation.batch_monitor import BatchRunMonitor
@@ -180,7 +180,7 @@ class BatchLoop:
     scenarios: List[Scenario]
     plant: OdinPlant
     current: BatchOceanCurrent
-    faults: BatchThrusterFaultInjector
+    faults: ThrusterFaultInjector
     allocation: Union[BatchThrusterAllocation, BatchFaultAwareAllocation]
     path: BatchDesiredPath
     reference: BatchReferenceModel
@@ -365,7 +365,7 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
     plant = add("plant", OdinPlant(vehicle, batch_size=N, active_input=True))
     current = add("current", BatchOceanCurrent([_current_config(s) for s in scenarios],
                                                duration=first.duration))
-    faults = add("faults", BatchThrusterFaultInjector([list(s.faults) for s in scenarios]))
+    faults = add("faults", ThrusterFaultInjector([list(s.faults) for s in scenarios]))
     if first.allocation_kind == "fault_aware":
         allocation = add("allocation", BatchFaultAwareAllocation(
             vehicle, first.allocation, first.fault_aware_allocation, N))
