@@ -112,7 +112,7 @@ def undelivered_force(thruster_matrix, unallocated_force, shortfall) -> np.ndarr
     (3,) and (4,) for one vehicle, or (N, 3) and (N, 4) for a batch; ``thruster_matrix`` B
     (3x4, or a ``model.vehicle`` matrix form ``matvec`` takes). The single run wires the same
     sum from Drake's C++ ``MatrixGain(B)`` and ``Adder`` (``simulation.diagram``); a batch calls
-    this (``BatchHedgeAcceleration``).
+    this (``HedgeAcceleration`` with ``thrust_shortfall``).
     """
     return unallocated_force + matvec(thruster_matrix, shortfall)
 

@@ -74,7 +74,6 @@ from auv_drake.blocks.batch.ekf import (
     max_batch_size,
 )
 from auv_drake.blocks.batch.fault_aware_allocation import BatchFaultAwareAllocation
-from auv_drake.blocks.batch.hedge import BatchHedgeAcceleration
 from auv_drake.blocks.batch.measured_pose import BatchMeasuredPose
 from auv_drake.blocks.batch.observer import BatchSlidingModeObserver
 from auv_drake.blocks.batch.path import BatchDesiredPath
@@ -84,6 +83,7 @@ from auv_drake.blocks.batch.thruster_dynamics import BatchThrusterDynamics
 from auv_drake.blocks.batch.thruster_effectiveness import BatchThrusterEffectivenessEstimator
 from auv_drake.blocks.current import ConstantCurrentConfig
 from auv_drake.blocks.faults import ThrusterFaultInjector
+from auv_drake.blocks.hedge import HedgeAcceleration
 from auv_drake.blocks.plant import OdinPlant
 from auv_drake.model.validation import MAX_SEED, check_integer
 from auv_drake.simulation.batch_monitor import BatchRunMonitor
@@ -184,7 +184,7 @@ class BatchLoop:
     allocation: Union[BatchThrusterAllocation, BatchFaultAwareAllocation]
     path: BatchDesiredPath
     reference: BatchReferenceModel
-    hedge: BatchHedgeAcceleration
+    hedge: HedgeAcceleration
     observer: object  # BatchSlidingModeObserver, or BatchExtendedKalmanFilter (observer_kind ekf)
     controller: BatchAdaptiveRnnController
     monitor: BatchRunMonitor
@@ -375,7 +375,7 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
     reference = add("reference", BatchReferenceModel(first.reference,
                                                      [s.initial_pose for s in scenarios]))
     lag_shortfall = first.thruster_dynamics.enabled and first.thruster_dynamics.hedge_lag_shortfall
-    hedge = add("hedge", BatchHedgeAcceleration(vehicle, N, thrust_shortfall=lag_shortfall))
+    hedge = add("hedge", HedgeAcceleration(vehicle, batch_size=N, thrust_shortfall=lag_shortfall))
     uses_ekf = first.observer_kind == "ekf"
     observer = add("observer", BatchExtendedKalmanFilter(vehicle, first.ekf_config(), N) if uses_ekf
                    else BatchSlidingModeObserver(vehicle, first.observer, N))
