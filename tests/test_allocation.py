@@ -155,3 +155,22 @@ def test_yaml_loading():
     assert config.thrust_limits == [50.0, 60.0, 70.0, 80.0]
     with pytest.raises(RuntimeError, match="thrust_limit"):
         yaml_load_typed(schema=ThrusterAllocationConfig, data="thrust_limit: [1.0]\n")
+
+
+def test_n_vehicle_allocation_equals_one_allocation_per_vehicle():
+    generator = np.random.default_rng(5)
+    N = 5
+    forces = generator.uniform(-300, 300, (N, 3)) * [1, 1, 0.2]
+    forces[0] = [10.0, -5.0, 1.0]  # inside the limits
+    allocation = ThrusterAllocation(VehicleConfig(), ThrusterAllocationConfig(
+        thrust_limits=list(LIMITS)), batch_size=N)
+    assert allocation.GetInputPort("generalized_force").size() == 3 * N
+    thrust, unallocated = allocate(allocation, forces.ravel())
+    thrust, unallocated = thrust.reshape(N, 4), unallocated.reshape(N, 3)
+    single = make_allocation()
+    for i in range(N):
+        one_thrust, one_unallocated = allocate(single, forces[i])
+        np.testing.assert_allclose(thrust[i], one_thrust, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(unallocated[i], one_unallocated, rtol=1e-12, atol=1e-10)
+    assert np.any(np.abs(thrust) == LIMITS)  # some vehicles saturate
+    np.testing.assert_allclose(unallocated[0], 0.0, atol=1e-12)

@@ -4,6 +4,8 @@
 and ``B^+`` its Moore-Penrose pseudo-inverse; ``sat`` clips each thruster to its own limit (the
 paper's ``sat(u)`` of Eq. 1-5). The force the saturated command fails to deliver,
 ``tau - B thrust_command``, is the signal that hedges the reference model (paper-notes §4).
+``ThrusterAllocation`` does this for one vehicle or N vehicles sharing B and the limits (ports
+stacked, ``auv_drake.blocks.stacked``).
 """
 
 import copy
@@ -16,6 +18,7 @@ from pydrake.math import min as drake_min
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from auv_drake.blocks.stacked import check_batch_size
 from auv_drake.model.validation import check_number, scalar_arithmetic_guard
 from auv_drake.model.vehicle import VehicleConfig, matvec
 
@@ -72,6 +75,9 @@ def ThrusterAllocation_(T):
     class Impl(LeafSystem_[T]):
         """Pseudo-inverse thruster allocation with per-thruster saturation.
 
+        ``batch_size`` N vehicles (default 1): each port the vehicles' vectors stacked (sizes
+        below per vehicle, times N).
+
         Input port:
           - ``"generalized_force"`` (3, body frame): ``tau = [X (N), Y (N), N (N m)]``.
         Output ports:
@@ -89,8 +95,10 @@ def ThrusterAllocation_(T):
         """
 
         def _construct(self, vehicle: VehicleConfig | None = None,
-                       config: ThrusterAllocationConfig | None = None, converter=None):
+                       config: ThrusterAllocationConfig | None = None, batch_size: int = 1,
+                       converter=None):
             LeafSystem_[T].__init__(self, converter)
+            self.batch_size = N = check_batch_size(batch_size)
             vehicle = VehicleConfig() if vehicle is None else vehicle
             config = ThrusterAllocationConfig() if config is None else config
             vehicle.validate()
@@ -103,17 +111,19 @@ def ThrusterAllocation_(T):
             self._upper_limits = np.array(config.thrust_limits, dtype=float)
             self._lower_limits = -self._upper_limits
 
-            self.generalized_force_input_port = self.DeclareVectorInputPort("generalized_force", 3)
+            self.generalized_force_input_port = self.DeclareVectorInputPort(
+                "generalized_force", 3 * N)
             force_ticket = {self.generalized_force_input_port.ticket()}
             self.thrust_command_output_port = self.DeclareVectorOutputPort(
-                "thrust_command", num_thrusters, self._calc_thrust_command,
+                "thrust_command", num_thrusters * N, self._calc_thrust_command,
                 prerequisites_of_calc=force_ticket)
             self.unallocated_force_output_port = self.DeclareVectorOutputPort(
-                "unallocated_force", 3, self._calc_unallocated_force,
+                "unallocated_force", 3 * N, self._calc_unallocated_force,
                 prerequisites_of_calc=force_ticket)
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other._vehicle, other._config, converter=converter)
+            Impl._construct(self, other._vehicle, other._config, other.batch_size,
+                            converter=converter)
 
         @property
         def pseudo_inverse(self) -> np.ndarray:
@@ -134,11 +144,15 @@ def ThrusterAllocation_(T):
         def get_unallocated_force_output_port(self):
             return self.unallocated_force_output_port
 
+        def _rows(self, vector):
+            """A stacked port value as one vehicle's (k,) or N vehicles' (N, k)."""
+            return vector if self.batch_size == 1 else vector.reshape(self.batch_size, -1)
+
         def _calc_thrust_command(self, context, output):
-            force = self.generalized_force_input_port.Eval(context)
+            force = self._rows(self.generalized_force_input_port.Eval(context))
             with scalar_arithmetic_guard(T):
                 command = self.thrust_command(force)
-            output.SetFromVector(command)
+            output.SetFromVector(command.ravel())
 
         def thrust_command(self, force):
             """sat(B^+ tau) for a body force (3,), or a batch of them (N, 3) -> (N, 4)."""
@@ -150,11 +164,11 @@ def ThrusterAllocation_(T):
             return force - matvec(self._thruster_matrix, thrust)
 
         def _calc_unallocated_force(self, context, output):
-            force = self.generalized_force_input_port.Eval(context)
-            thrust = self.thrust_command_output_port.Eval(context)  # cached
+            force = self._rows(self.generalized_force_input_port.Eval(context))
+            thrust = self._rows(self.thrust_command_output_port.Eval(context))  # cached
             with scalar_arithmetic_guard(T):
                 unallocated = self.unallocated_force(force, thrust)  # tau - B sat(B^+ tau)
-            output.SetFromVector(unallocated)
+            output.SetFromVector(unallocated.ravel())
 
     return Impl
 

@@ -62,7 +62,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Adder, Gain, LogVectorOutput
 
-from auv_drake.blocks.batch.allocation import BatchThrusterAllocation
+from auv_drake.blocks.allocation import ThrusterAllocation
 from auv_drake.blocks.batch.controller import BatchAdaptiveRnnController
 from auv_drake.blocks.batch.current import BatchOceanCurrent
 from auv_drake.blocks.batch.current_turn import BatchCurrentDirectionTurn
@@ -181,7 +181,7 @@ class BatchLoop:
     plant: OdinPlant
     current: BatchOceanCurrent
     faults: ThrusterFaultInjector
-    allocation: Union[BatchThrusterAllocation, BatchFaultAwareAllocation]
+    allocation: Union[ThrusterAllocation, BatchFaultAwareAllocation]
     path: BatchDesiredPath
     reference: BatchReferenceModel
     hedge: HedgeAcceleration
@@ -370,7 +370,7 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
         allocation = add("allocation", BatchFaultAwareAllocation(
             vehicle, first.allocation, first.fault_aware_allocation, N))
     else:
-        allocation = add("allocation", BatchThrusterAllocation(vehicle, first.allocation, N))
+        allocation = add("allocation", ThrusterAllocation(vehicle, first.allocation, batch_size=N))
     path = add("path", BatchDesiredPath([s.path for s in scenarios]))
     reference = add("reference", BatchReferenceModel(first.reference,
                                                      [s.initial_pose for s in scenarios]))
