@@ -197,3 +197,29 @@ def test_bad_source_config_raises_in_constructor():
         DesiredPath(PathConfig(straight_line=StraightLinePathConfig(heading_mode="sideways")))
     with pytest.raises(ValueError, match="CirclePathConfig.radius must be >= 0, got -1.0"):
         CirclePathConfig(radius=-1.0).validate()
+
+
+def test_n_vehicle_path_equals_one_path_per_vehicle():
+    configs = [PathConfig(), PathConfig(kind="circle", circle=CirclePathConfig(radius=3.0)),
+               PathConfig(), PathConfig(kind="straight_line")]
+    source = DesiredPath(configs)
+    assert source.batch_size == 4
+    port = source.get_desired_output_port()
+    assert port.size() == 36
+    context = source.CreateDefaultContext()
+    singles = [DesiredPath(config) for config in configs]
+    for t in [0.0, 2.5, 17.0]:
+        context.SetTime(t)
+        rows = port.Eval(context).reshape(4, 9)
+        for row, single in zip(rows, singles):
+            one = single.CreateDefaultContext()
+            one.SetTime(t)
+            np.testing.assert_array_equal(row, single.get_desired_output_port().Eval(one))
+    source_ad = source.ToAutoDiffXd()
+    context = source_ad.CreateDefaultContext()
+    context.SetTime(AutoDiffXd(5.3, [1.0]))
+    rates = [entry.derivatives()[0] for entry in source_ad.get_desired_output_port().Eval(context)]
+    np.testing.assert_allclose(rates[:6], figure_eight(5.3)[3:9], atol=1e-14)
+    assert DesiredPath([PathConfig(kind="circle")]).batch_size == 1
+    with pytest.raises(ValueError, match="PathConfig.kind"):
+        DesiredPath([PathConfig(), PathConfig(kind="spiral")])

@@ -7,7 +7,8 @@ The derivatives are analytic, not numerical. The functions are scalar-generic: `
 float, an ``AutoDiffXd`` or a symbolic ``Expression``.
 
 The source system ``DesiredPath`` wraps the function that ``PathConfig.kind`` selects in a single
-output port "desired" that depends on time only; ``make_path`` builds it.
+output port "desired" that depends on time only, for one vehicle or N vehicles with a path each
+(the vehicles' 9-vectors stacked, ``auv_drake.blocks.stacked``); ``make_path`` builds it.
 
 Headings are continuous (never wrapped to [-pi, pi)): the reference model and the controller
 subtract angles directly, so a wrapped heading would make them spin the vehicle round.
@@ -22,6 +23,7 @@ from pydrake.math import cos, sin
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from auv_drake.blocks.stacked import check_batch_size
 from auv_drake.model.validation import MAX_ANGLE, MAX_FREQUENCY, MAX_SPEED, check_choice, \
     check_number, check_vector
 
@@ -203,6 +205,13 @@ def straight_line(t, start=(0.0, 0.0), direction=0.0, speed=0.5, heading_mode="t
 PATH_FUNCTIONS = {"figure_eight": figure_eight, "circle": circle, "straight_line": straight_line}
 
 
+def _path_key(config: PathConfig):
+    """A hashable form of the used section of ``config`` (equal paths share one evaluation)."""
+    section = dataclasses.asdict(getattr(config, config.kind))
+    return config.kind, tuple((name, tuple(value) if isinstance(value, list) else value)
+                              for name, value in sorted(section.items()))
+
+
 @TemplateSystem.define("DesiredPath_")
 def DesiredPath_(T):
 
@@ -211,32 +220,52 @@ def DesiredPath_(T):
         figure eight (Eq. 40), a circle or a straight line.
 
         Output port:
-            "desired" (9): [x_d, y_d, psi_d] (m, m, rad, world frame), their first and second
-            time derivatives (analytic). Depends on time only.
+            "desired" (9, times N for N vehicles): [x_d, y_d, psi_d] (m, m, rad, world frame),
+            their first and second time derivatives (analytic). Depends on time only.
 
         No state. Parameters: a ``PathConfig`` (validated; only the section named by ``kind`` is
-        used; the default is the paper's figure eight). Scalar-convertible (double, AutoDiffXd,
-        Expression).
+        used; the default is the paper's figure eight), or a list of them, one per vehicle
+        (vehicles with equal paths share one evaluation per call). Scalar-convertible (double,
+        AutoDiffXd, Expression).
         """
 
-        def _construct(self, config: PathConfig | None = None, converter=None):
+        def _construct(self, config: PathConfig | list | None = None, converter=None):
             LeafSystem_[T].__init__(self, converter=converter)
-            self.config = copy.deepcopy(config or PathConfig())
-            self.config.validate()
-            self._path_function = PATH_FUNCTIONS[self.config.kind]
-            self._parameters = dataclasses.asdict(getattr(self.config, self.config.kind))
+            configs = config if isinstance(config, (list, tuple)) else [config]
+            self.batch_size = N = check_batch_size(len(configs))
+            self.configs = [copy.deepcopy(item or PathConfig()) for item in configs]
+            groups = {}
+            for item in self.configs:
+                item.validate()
+                groups.setdefault(_path_key(item), (item, []))
+            for index, item in enumerate(self.configs):
+                groups[_path_key(item)][1].append(index)
+            self._groups = [(PATH_FUNCTIONS[item.kind],
+                             dataclasses.asdict(getattr(item, item.kind)), np.array(indices))
+                            for item, indices in groups.values()]
+            self.config = self.configs[0]
+            self._path_function, self._parameters, _ = self._groups[0]
             self.desired_output_port = self.DeclareVectorOutputPort(
-                "desired", DESIRED_SIZE, self._calc_desired,
+                "desired", DESIRED_SIZE * N, self._calc_desired,
                 prerequisites_of_calc={self.time_ticket()})
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.config, converter=converter)
+            Impl._construct(self, other.configs if other.batch_size > 1 else other.config,
+                            converter=converter)
 
         def get_desired_output_port(self):
             return self.desired_output_port
 
         def _calc_desired(self, context, output):
-            output.SetFromVector(self._path_function(context.get_time(), **self._parameters))
+            t = context.get_time()
+            if self.batch_size == 1:
+                output.SetFromVector(self._path_function(t, **self._parameters))
+                return
+            desired = np.empty((self.batch_size, DESIRED_SIZE),
+                               dtype=float if T == float else object)
+            for path_function, parameters, indices in self._groups:
+                desired[indices] = path_function(t, **parameters)
+            output.SetFromVector(desired.ravel())
 
     return Impl
 
@@ -246,5 +275,6 @@ DesiredPath = DesiredPath_[None]
 
 
 def make_path(config: PathConfig):
-    """Builds the (double) source system that ``config.kind`` names, after ``validate()``."""
+    """Builds the (double) source system that ``config.kind`` names, after ``validate()`` (a
+    list of configs: one path per vehicle)."""
     return DesiredPath(config)

@@ -76,7 +76,6 @@ from auv_drake.blocks.batch.ekf import (
 from auv_drake.blocks.batch.fault_aware_allocation import BatchFaultAwareAllocation
 from auv_drake.blocks.batch.measured_pose import BatchMeasuredPose
 from auv_drake.blocks.batch.observer import BatchSlidingModeObserver
-from auv_drake.blocks.batch.path import BatchDesiredPath
 from auv_drake.blocks.batch.pose_sensor import BatchHeadingSensor, BatchPositionSensor
 from auv_drake.blocks.batch.reference import BatchReferenceModel
 from auv_drake.blocks.batch.thruster_dynamics import BatchThrusterDynamics
@@ -84,6 +83,7 @@ from auv_drake.blocks.batch.thruster_effectiveness import BatchThrusterEffective
 from auv_drake.blocks.current import ConstantCurrentConfig
 from auv_drake.blocks.faults import ThrusterFaultInjector
 from auv_drake.blocks.hedge import HedgeAcceleration
+from auv_drake.blocks.paths import DesiredPath
 from auv_drake.blocks.plant import OdinPlant
 from auv_drake.model.validation import MAX_SEED, check_integer
 from auv_drake.simulation.batch_monitor import BatchRunMonitor
@@ -182,7 +182,7 @@ class BatchLoop:
     current: BatchOceanCurrent
     faults: ThrusterFaultInjector
     allocation: Union[ThrusterAllocation, BatchFaultAwareAllocation]
-    path: BatchDesiredPath
+    path: DesiredPath
     reference: BatchReferenceModel
     hedge: HedgeAcceleration
     observer: object  # BatchSlidingModeObserver, or BatchExtendedKalmanFilter (observer_kind ekf)
@@ -371,7 +371,7 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
             vehicle, first.allocation, first.fault_aware_allocation, N))
     else:
         allocation = add("allocation", ThrusterAllocation(vehicle, first.allocation, batch_size=N))
-    path = add("path", BatchDesiredPath([s.path for s in scenarios]))
+    path = add("path", DesiredPath([s.path for s in scenarios]))
     reference = add("reference", BatchReferenceModel(first.reference,
                                                      [s.initial_pose for s in scenarios]))
     lag_shortfall = first.thruster_dynamics.enabled and first.thruster_dynamics.hedge_lag_shortfall
