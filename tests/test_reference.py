@@ -17,8 +17,10 @@ from auv_drake.blocks.paths import DesiredPath, figure_eight
 from auv_drake.model.vehicle import VehicleConfig
 from auv_drake.blocks.hedge import HedgeAcceleration
 from auv_drake.blocks.reference import (
+    ReferenceModel,
     ReferenceModelConfig,
     ReferenceModelLinearSystem,
+    make_reference_model,
     make_reference_model_linear_system,
     reference_model_matrices,
 )
@@ -243,6 +245,43 @@ def test_derivatives_and_matrices_by_hand():
     np.testing.assert_allclose(linear.B(), np.r_[np.zeros((3, 12)), expected_D[6:]], atol=1e-15)
     output = model.get_reference_output_port().Eval(context)
     np.testing.assert_allclose(output, np.r_[state, acceleration], rtol=1e-15)
+
+
+@pytest.mark.parametrize("hedge_feedforward", [True, False])
+def test_n_vehicle_reference_model_equals_one_linear_system_per_vehicle(hedge_feedforward):
+    config = ReferenceModelConfig(hedging_gain=[1.0, 0.5, 0.2],
+                                  hedge_feedforward=hedge_feedforward)
+    generator = np.random.default_rng(11)
+    N = 3
+    poses = generator.uniform(-2, 2, (N, 3))
+    states = generator.uniform(-1, 1, (N, 6))
+    desired = generator.uniform(-3, 3, (N, 9))
+    hedge = generator.uniform(-1, 1, (N, 3))
+    model = make_reference_model(config, poses)
+    assert isinstance(model, ReferenceModel) and model.batch_size == N
+    np.testing.assert_array_equal(model.CreateDefaultContext().get_continuous_state_vector()
+                                  .CopyToVector().reshape(N, 6), np.c_[poses, np.zeros((N, 3))])
+    context = model.CreateDefaultContext()
+    context.SetContinuousState(states.ravel())
+    model.GetInputPort("desired").FixValue(context, desired.ravel())
+    model.GetInputPort("hedge_acceleration").FixValue(context, hedge.ravel())
+    model.GetInputPort("active").FixValue(context, [1.0, 0.0, 1.0])
+    derivatives = model.EvalTimeDerivatives(context).CopyToVector().reshape(N, 6)
+    reference = model.GetOutputPort("reference").Eval(context).reshape(N, 9)
+    single = make_reference_model(config, poses[0])
+    assert isinstance(single, ReferenceModelLinearSystem)
+    for i in range(N):
+        one = single.CreateDefaultContext()
+        single.set_initial_pose(one, poses[i])
+        single.GetMutableSubsystemContext(single.linear_system, one).SetContinuousState(
+            states[i])
+        single.get_desired_input_port().FixValue(one, desired[i])
+        single.get_hedge_acceleration_input_port().FixValue(one, hedge[i])
+        expected = single.EvalTimeDerivatives(one).CopyToVector()
+        np.testing.assert_allclose(derivatives[i], expected if i != 1 else np.zeros(6),
+                                   rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(reference[i], single.get_reference_output_port().Eval(one),
+                                   rtol=1e-12, atol=1e-14)
 
 
 def test_unconnected_hedge_reads_as_zero():

@@ -18,6 +18,12 @@ see the sweep in the README).
 ``auv_drake.blocks.hedge.HedgeAcceleration`` computes that hedge acceleration from the allocation's
 unallocated body force.
 
+The model's matrices come from one place, ``reference_model_matrices``. One vehicle runs them in
+Drake's C++ ``LinearSystem`` (``ReferenceModelLinearSystem``, what the single run builds); N
+vehicles (a batch, ``auv_drake.simulation.batch``) run them in ``ReferenceModel``, one system of
+N stacked models with an ``active`` input (``auv_drake.blocks.stacked``). ``make_reference_model``
+picks the form for the number of initial poses.
+
 Headings are not wrapped: ``eta_d - etaR`` is a plain difference, so ``psi_d`` must be continuous
 (the path sources in ``auv_drake.blocks.paths`` are).
 """
@@ -27,9 +33,10 @@ import dataclasses
 import math
 
 import numpy as np
-from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LinearSystem, Multiplexer, PassThrough
 
+from auv_drake.blocks.stacked import batch_rows, check_batch_size, frozen
 from auv_drake.model.validation import MAX_FREQUENCY, MAX_GAIN, check_bool, check_number
 
 
@@ -182,3 +189,69 @@ class ReferenceModelLinearSystem(Diagram):
 def make_reference_model_linear_system(config: ReferenceModelConfig = None, initial_pose=None):
     """The reference model ``ReferenceModelLinearSystem(config, initial_pose)``."""
     return ReferenceModelLinearSystem(config, initial_pose)
+
+
+class ReferenceModel(LeafSystem):
+    """N second-order reference models with hedging (Eq. 37) sharing one ``ReferenceModelConfig``,
+    in one system: ``reference_model_matrices`` (those of ``ReferenceModelLinearSystem``),
+    ``x_dot = A x + B w``, ``y = C x + D w`` with ``w = [desired, hedge_acceleration]``, applied
+    to the (N, 6) states at once.
+
+    Input ports (vehicles stacked):
+      desired (9 N): [eta_d, eta_d_dot, eta_d_ddot] per vehicle (only eta_d is read).
+      hedge_acceleration (3 N): the acceleration the thrusters could not deliver, world frame
+        (m/s^2, m/s^2, rad/s^2).
+      active (N): 1 to integrate, 0 to freeze.
+
+    Output port:
+      reference (9 N): [etaR, etaR_dot, etaR_ddot] per vehicle; feedthrough from both signal
+        inputs (etaR_ddot), as ``ReferenceModelLinearSystem``.
+
+    State (continuous, 6 N): [etaR, etaR_dot] per vehicle, from ``initial_poses`` (N, 3) at rest.
+    Float only (one vehicle's scalar-generic form is ``ReferenceModelLinearSystem``).
+    """
+
+    def __init__(self, config: ReferenceModelConfig, initial_poses):
+        super().__init__()
+        initial_poses = np.asarray(initial_poses, dtype=float).reshape(-1, 3)
+        self.batch_size = N = check_batch_size(len(initial_poses))
+        self.config = copy.deepcopy(config or ReferenceModelConfig())
+        A, B, C, D = reference_model_matrices(self.config)
+        self._A_T, self._B_T, self._C_T, self._D_T = A.T, B.T, C.T, D.T
+        self.desired_input_port = self.DeclareVectorInputPort("desired", DESIRED_SIZE * N)
+        self.hedge_acceleration_input_port = self.DeclareVectorInputPort(
+            "hedge_acceleration", 3 * N)
+        self.active_input_port = self.DeclareVectorInputPort("active", N)
+        initial = np.concatenate([_initial_state(pose) for pose in initial_poses])
+        self.DeclareContinuousState(BasicVector(initial))
+        self.reference_output_port = self.DeclareVectorOutputPort(
+            "reference", REFERENCE_SIZE * N, self._calc_reference,
+            prerequisites_of_calc={self.xc_ticket(), self.desired_input_port.ticket(),
+                                   self.hedge_acceleration_input_port.ticket()})
+
+    def _state_and_input(self, context):
+        N = self.batch_size
+        x = batch_rows(context.get_continuous_state_vector().get_value(), N)
+        w = np.hstack([batch_rows(self.desired_input_port.Eval(context), N),
+                       batch_rows(self.hedge_acceleration_input_port.Eval(context), N)])
+        return x, w
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        x, w = self._state_and_input(context)
+        xdot = x @ self._A_T + w @ self._B_T  # Eq. 37, each row x_dot = A x + B w
+        derivatives.get_mutable_vector().SetFromVector(
+            frozen(xdot, self.active_input_port.Eval(context)).ravel())
+
+    def _calc_reference(self, context, output):
+        x, w = self._state_and_input(context)
+        output.SetFromVector((x @ self._C_T + w @ self._D_T).ravel())  # y = C x + D w
+
+
+def make_reference_model(config: ReferenceModelConfig = None, initial_poses=None):
+    """The reference model of one vehicle (``initial_poses`` one pose [x, y, psi], or None):
+    ``ReferenceModelLinearSystem``; of N vehicles (an (N, 3) array of poses): ``ReferenceModel``.
+    """
+    poses = np.zeros(3) if initial_poses is None else np.asarray(initial_poses, dtype=float)
+    if poses.ndim <= 1:
+        return ReferenceModelLinearSystem(config, initial_poses)
+    return ReferenceModel(config, poses)

@@ -77,7 +77,6 @@ from auv_drake.blocks.batch.fault_aware_allocation import BatchFaultAwareAllocat
 from auv_drake.blocks.batch.measured_pose import BatchMeasuredPose
 from auv_drake.blocks.batch.observer import BatchSlidingModeObserver
 from auv_drake.blocks.batch.pose_sensor import BatchHeadingSensor, BatchPositionSensor
-from auv_drake.blocks.batch.reference import BatchReferenceModel
 from auv_drake.blocks.batch.thruster_dynamics import BatchThrusterDynamics
 from auv_drake.blocks.batch.thruster_effectiveness import BatchThrusterEffectivenessEstimator
 from auv_drake.blocks.current import ConstantCurrentConfig
@@ -85,6 +84,7 @@ from auv_drake.blocks.faults import ThrusterFaultInjector
 from auv_drake.blocks.hedge import HedgeAcceleration
 from auv_drake.blocks.paths import DesiredPath
 from auv_drake.blocks.plant import OdinPlant
+from auv_drake.blocks.reference import ReferenceModel
 from auv_drake.model.validation import MAX_SEED, check_integer
 from auv_drake.simulation.batch_monitor import BatchRunMonitor
 from auv_drake.simulation.diagram import FEEDFORWARD_PORTS
@@ -183,7 +183,7 @@ class BatchLoop:
     faults: ThrusterFaultInjector
     allocation: Union[ThrusterAllocation, BatchFaultAwareAllocation]
     path: DesiredPath
-    reference: BatchReferenceModel
+    reference: ReferenceModel
     hedge: HedgeAcceleration
     observer: object  # BatchSlidingModeObserver, or BatchExtendedKalmanFilter (observer_kind ekf)
     controller: BatchAdaptiveRnnController
@@ -372,8 +372,8 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
     else:
         allocation = add("allocation", ThrusterAllocation(vehicle, first.allocation, batch_size=N))
     path = add("path", DesiredPath([s.path for s in scenarios]))
-    reference = add("reference", BatchReferenceModel(first.reference,
-                                                     [s.initial_pose for s in scenarios]))
+    reference = add("reference", ReferenceModel(first.reference,
+                                                [s.initial_pose for s in scenarios]))
     lag_shortfall = first.thruster_dynamics.enabled and first.thruster_dynamics.hedge_lag_shortfall
     hedge = add("hedge", HedgeAcceleration(vehicle, batch_size=N, thrust_shortfall=lag_shortfall))
     uses_ekf = first.observer_kind == "ekf"
