@@ -201,7 +201,7 @@ class ReferenceModel(LeafSystem):
       desired (9 N): [eta_d, eta_d_dot, eta_d_ddot] per vehicle (only eta_d is read).
       hedge_acceleration (3 N): the acceleration the thrusters could not deliver, world frame
         (m/s^2, m/s^2, rad/s^2).
-      active (N): 1 to integrate, 0 to freeze.
+      active (N; only when N > 1 or ``active_input``): 1 to integrate, 0 to freeze.
 
     Output port:
       reference (9 N): [etaR, etaR_dot, etaR_ddot] per vehicle; feedthrough from both signal
@@ -211,17 +211,19 @@ class ReferenceModel(LeafSystem):
     Float only (one vehicle's scalar-generic form is ``ReferenceModelLinearSystem``).
     """
 
-    def __init__(self, config: ReferenceModelConfig, initial_poses):
+    def __init__(self, config: ReferenceModelConfig, initial_poses, active_input=None):
         super().__init__()
         initial_poses = np.asarray(initial_poses, dtype=float).reshape(-1, 3)
         self.batch_size = N = check_batch_size(len(initial_poses))
+        active_input = N > 1 if active_input is None else bool(active_input)
         self.config = copy.deepcopy(config or ReferenceModelConfig())
         A, B, C, D = reference_model_matrices(self.config)
         self._A_T, self._B_T, self._C_T, self._D_T = A.T, B.T, C.T, D.T
         self.desired_input_port = self.DeclareVectorInputPort("desired", DESIRED_SIZE * N)
         self.hedge_acceleration_input_port = self.DeclareVectorInputPort(
             "hedge_acceleration", 3 * N)
-        self.active_input_port = self.DeclareVectorInputPort("active", N)
+        self.active_input_port = (self.DeclareVectorInputPort("active", N) if active_input
+                                  else None)
         initial = np.concatenate([_initial_state(pose) for pose in initial_poses])
         self.DeclareContinuousState(BasicVector(initial))
         self.reference_output_port = self.DeclareVectorOutputPort(
@@ -239,8 +241,9 @@ class ReferenceModel(LeafSystem):
     def DoCalcTimeDerivatives(self, context, derivatives):
         x, w = self._state_and_input(context)
         xdot = x @ self._A_T + w @ self._B_T  # Eq. 37, each row x_dot = A x + B w
-        derivatives.get_mutable_vector().SetFromVector(
-            frozen(xdot, self.active_input_port.Eval(context)).ravel())
+        if self.active_input_port is not None:
+            xdot = frozen(xdot, self.active_input_port.Eval(context))
+        derivatives.get_mutable_vector().SetFromVector(xdot.ravel())
 
     def _calc_reference(self, context, output):
         x, w = self._state_and_input(context)

@@ -373,7 +373,8 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
         allocation = add("allocation", ThrusterAllocation(vehicle, first.allocation, batch_size=N))
     path = add("path", DesiredPath([s.path for s in scenarios]))
     reference = add("reference", ReferenceModel(first.reference,
-                                                [s.initial_pose for s in scenarios]))
+                                                [s.initial_pose for s in scenarios],
+                                                active_input=True))
     lag_shortfall = first.thruster_dynamics.enabled and first.thruster_dynamics.hedge_lag_shortfall
     hedge = add("hedge", HedgeAcceleration(vehicle, batch_size=N, thrust_shortfall=lag_shortfall))
     uses_ekf = first.observer_kind == "ekf"
