@@ -14,7 +14,6 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
-from auv_drake.blocks.batch.current_turn import BatchCurrentDirectionTurn
 from auv_drake.blocks.batch.thruster_dynamics import BatchThrusterDynamics
 from auv_drake.blocks.controller import AdaptiveRnnController, AdaptiveRnnControllerConfig
 from auv_drake.blocks.current import (
@@ -87,10 +86,10 @@ def test_the_shared_math_gives_the_same_rows_for_a_batch():
     assert not AdaptiveRnnController(VehicleConfig()).has_command_filter
 
 
-def test_the_batch_turn_passes_an_unturned_current_through_bit_for_bit():
+def test_an_n_vehicle_turn_passes_an_unturned_current_through_bit_for_bit():
     configs = [CurrentTurningConfig(rate=0.3, start_time=0.5), CurrentTurningConfig(),
                CurrentTurningConfig(rate=-1.0, start_time=0.0, end_time=1.0)]
-    block = BatchCurrentDirectionTurn(configs)
+    block = CurrentDirectionTurn(configs)
     context = block.CreateDefaultContext()
     current = np.array([0.1, -0.35355, 0.0, -0.3, 0.123456789, 1e-17, 0.2, 0.4, 0.0])
     block.get_input_port().FixValue(context, current)
@@ -106,7 +105,7 @@ def test_the_batch_turn_passes_an_unturned_current_through_bit_for_bit():
             np.testing.assert_allclose(out[i], single.get_output_port().Eval(single_context),
                                        rtol=1e-15, atol=1e-17)
     with pytest.raises(TypeError, match="vehicle 1's turn"):
-        BatchCurrentDirectionTurn([CurrentTurningConfig(), None])
+        CurrentDirectionTurn([CurrentTurningConfig(), None])
 
 
 def test_a_frozen_vehicles_thruster_lag_has_zero_derivatives():

@@ -17,6 +17,8 @@ from auv_drake.blocks.current import (
     ConstantCurrentConfig,
     GaussMarkovCurrentConfig,
     GaussMarkovCurrentLinearSystem,
+    OceanCurrent,
+    gauss_markov_matrices,
     make_current_source,
     noise_sample,
 )
@@ -220,3 +222,51 @@ def test_make_current_source():
                                   np.zeros(3))
     with pytest.raises(TypeError, match="make_current_source"):
         make_current_source(3.0)
+
+
+# -- N vehicles' currents in one system ---------------------------------------------------------
+
+def test_n_vehicle_current_equals_one_current_per_vehicle():
+    configs = [GaussMarkovCurrentConfig(seed=3), ConstantCurrentConfig([0.2, -0.1, 0.0]), None,
+               GaussMarkovCurrentConfig(seed=5, direction=1.0, mu=2.0, initial_speed=0.3)]
+    N = len(configs)
+    block = OceanCurrent(configs, duration=1.0)
+    assert block.GetInputPort("active").size() == N
+    assert block.get_current_output_port().size() == 3 * N
+    np.testing.assert_array_equal(block.CreateDefaultContext().get_continuous_state_vector()
+                                  .CopyToVector(), [-0.5, 0.0, 0.0, 0.3])
+    simulator = Simulator(block)
+    context = simulator.get_mutable_context()
+    block.GetInputPort("active").FixValue(context, [1.0, 1.0, 1.0, 0.0])
+    context.SetTime(0.73)
+    speeds = np.array([0.11, 0.0, 0.0, -0.27])
+    context.SetContinuousState(speeds)
+    simulator.Initialize()  # holds sample k = 7 (and k = 20 beyond the drawn table)
+    noise = context.get_discrete_state(0).CopyToVector()
+    derivatives = block.EvalTimeDerivatives(context).CopyToVector()
+    current = block.get_current_output_port().Eval(context).reshape(N, 3)
+    for i in (0, 3):
+        single = GaussMarkovCurrentLinearSystem(configs[i])
+        one = single.CreateDefaultContext()
+        single.GetMutableSubsystemContext(single.linear_system, one).SetContinuousState(
+            [speeds[i]])
+        assert noise[i] == noise_sample(configs[i], 7)
+        np.testing.assert_allclose(current[i], single.get_current_output_port().Eval(one),
+                                   rtol=1e-15, atol=1e-17)
+        A, B, _, _ = gauss_markov_matrices(configs[i])
+        expected = A[0, 0] * speeds[i] + B[0, 0] * noise[i]
+        assert derivatives[i] == (expected if i == 0 else 0.0)  # vehicle 3 is frozen
+    np.testing.assert_array_equal(current[1], [0.2, -0.1, 0.0])
+    np.testing.assert_array_equal(current[2], np.zeros(3))
+    assert noise[1] == noise[2] == 0.0
+    context.SetTime(2.05)  # beyond the samples drawn at construction
+    simulator.Initialize()
+    assert context.get_discrete_state(0).CopyToVector()[3] == noise_sample(configs[3], 20)
+
+
+def test_n_vehicle_current_refuses_mixed_periods_and_other_configs():
+    with pytest.raises(ValueError, match="share sampling_period"):
+        OceanCurrent([GaussMarkovCurrentConfig(), GaussMarkovCurrentConfig(sampling_period=0.2)])
+    with pytest.raises(TypeError, match="vehicle 1's current"):
+        OceanCurrent([None, "calm"])
+    assert not OceanCurrent([GaussMarkovCurrentConfig()]).HasInputPort("active")

@@ -2,6 +2,12 @@
 
 Both blocks output ``"current"``: the current velocity in the world frame, ``[Vx, Vy, 0]`` in m/s,
 which the plant subtracts from the body velocity (``nu_r = nu - J(psi)^T V_c``, paper-notes §1).
+
+The Gauss-Markov current's matrices come from one place, ``gauss_markov_matrices``. One vehicle
+runs them in Drake's C++ ``LinearSystem`` (``GaussMarkovCurrentLinearSystem``, what the single run
+builds; ``make_current_source``); N vehicles (a batch, ``auv_drake.simulation.batch``) in
+``OceanCurrent``, one system holding each vehicle's Gauss-Markov, constant or zero current (its
+ports stacked, ``auv_drake.blocks.stacked``). ``CurrentDirectionTurn`` turns one current or N.
 """
 
 import copy
@@ -23,6 +29,7 @@ from pydrake.systems.primitives import Demultiplexer, LinearSystem
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from auv_drake.blocks.scalars import numeric_time
+from auv_drake.blocks.stacked import batch_rows, check_batch_size, frozen
 from auv_drake.model.seeding import first_standard_normals, sample_index, seeded_generator
 from auv_drake.model.validation import MAX_FREQUENCY, MAX_PERIOD, MAX_SEED, MAX_SPEED, \
     MAX_ANGLE, MAX_TIME, MIN_PERIOD, check_bool, check_integer, check_number, check_vector
@@ -158,6 +165,16 @@ class HeldNoiseSamples(LeafSystem):
             0, noise_sample(self._config, k))
 
 
+def gauss_markov_matrices(config: GaussMarkovCurrentConfig):
+    """(A, B, C, D) of the Gauss-Markov current (Eq. 36) as a linear system: state V_c (1, m/s),
+    input the held noise w (1, m/s^2), output [current (3, world, m/s), speed V_c (1)]:
+    ``A = -mu``, ``B = 1``, ``C = [cos(beta); sin(beta); 0; 1]``, ``D = 0``."""
+    A = np.array([[-config.mu]])  # Eq. 36: V_c_dot = -mu V_c + w
+    B = np.array([[1.0]])
+    C = np.array([[math.cos(config.direction)], [math.sin(config.direction)], [0.0], [1.0]])
+    return A, B, C, np.zeros((4, 1))
+
+
 class GaussMarkovCurrentLinearSystem(Diagram):
     """First-order Gauss-Markov ocean current, Eq. 36: ``V_c_dot + mu V_c = w``, built from
     Drake's C++ ``LinearSystem``.
@@ -201,9 +218,9 @@ class GaussMarkovCurrentLinearSystem(Diagram):
     Double only (``HeldNoiseSamples`` is not scalar-convertible).
 
     Inside: ``HeldNoiseSamples`` (the Python part, one call per sample period) drives a
-    ``LinearSystem`` with ``A = -mu``, ``B = 1`` (Eq. 36: ``V_c_dot = -mu V_c + w``) and output
-    ``[cos(beta); sin(beta); 0; 1] V_c``, split by a ``Demultiplexer`` into "current" and
-    "speed". A simulator evaluates the current at every integrator stage; that costs no Python
+    ``LinearSystem`` with the matrices of ``gauss_markov_matrices``, ``A = -mu``, ``B = 1``
+    (Eq. 36: ``V_c_dot = -mu V_c + w``) and output ``[cos(beta); sin(beta); 0; 1] V_c``, split by
+    a ``Demultiplexer`` into "current" and "speed". A simulator evaluates the current at every integrator stage; that costs no Python
     call.
     """
 
@@ -211,11 +228,11 @@ class GaussMarkovCurrentLinearSystem(Diagram):
         super().__init__()
         config.validate()
         self._config = copy.deepcopy(config)
-        direction = [[math.cos(config.direction)], [math.sin(config.direction)], [0.0], [1.0]]
+        A, B, C, D = gauss_markov_matrices(config)
         builder = DiagramBuilder()
         self.noise_samples = builder.AddNamedSystem("noise_samples", HeldNoiseSamples(config))
         self.linear_system = builder.AddNamedSystem("linear_system", LinearSystem(
-            A=[[-config.mu]], B=[[1.0]], C=direction, D=np.zeros((4, 1))))  # Eq. 36
+            A=A, B=B, C=C, D=D))  # Eq. 36
         self.linear_system.configure_default_state([config.initial_speed])
         split = builder.AddNamedSystem("split", Demultiplexer([3, 1]))
         builder.Connect(self.noise_samples.get_output_port(), self.linear_system.get_input_port())
@@ -318,6 +335,102 @@ def make_current_source(config: GaussMarkovCurrentConfig | ConstantCurrentConfig
         f"got {type(config).__name__}")
 
 
+class OceanCurrent(LeafSystem):
+    """N vehicles' currents in one system: per vehicle a first-order Gauss-Markov current (Eq. 36,
+    the matrices of ``gauss_markov_matrices`` and the held samples ``noise_sample(config, k)``
+    of ``GaussMarkovCurrentLinearSystem``, drawn with ``noise_samples``), a constant current, or
+    none.
+
+    ``configs``: per vehicle a ``GaussMarkovCurrentConfig`` (seeded), a ``ConstantCurrentConfig``
+    or None (no current). The Gauss-Markov ones must share ``sampling_period`` (one periodic
+    event holds every vehicle's next sample). ``duration``: the samples of [0, duration] are drawn
+    at construction (a pure function of (seed, k); later ones are drawn when needed).
+
+    Input port: active (N; only when N > 1 or ``active_input``): 1 to integrate V_c, 0 to freeze.
+    Output port: current (3 N): [Vx, Vy, 0] per vehicle, world frame, m/s (state only).
+    State: continuous V_c (N, m/s; 0 for non-Gauss-Markov vehicles), discrete held noise w (N,
+    m/s^2). Float only (one vehicle's current is ``make_current_source``'s).
+    """
+
+    def __init__(self, configs, duration: float = 0.0, active_input=None):
+        super().__init__()
+        configs = list(configs)
+        self.batch_size = N = check_batch_size(len(configs))
+        active_input = N > 1 if active_input is None else bool(active_input)
+        self._gauss_markov = [(i, config) for i, config in enumerate(configs)
+                              if isinstance(config, GaussMarkovCurrentConfig)]
+        periods = {config.sampling_period for _, config in self._gauss_markov}
+        if len(periods) > 1:
+            raise ValueError(f"OceanCurrent: the Gauss-Markov currents of a batch must share "
+                             f"sampling_period, got {sorted(periods)}")
+        self._A = np.zeros(N)  # each vehicle's 1x1 A, B and the current rows of C (Eq. 36)
+        self._B = np.zeros(N)
+        self._C = np.zeros((N, 3))
+        self._constant = np.zeros((N, 3))
+        initial_speed = np.zeros(N)
+        for i, config in enumerate(configs):
+            if isinstance(config, GaussMarkovCurrentConfig):
+                config.validate()
+                A, B, C, _ = gauss_markov_matrices(config)
+                self._A[i], self._B[i], self._C[i] = A[0, 0], B[0, 0], C[:3, 0]
+                initial_speed[i] = config.initial_speed
+            elif isinstance(config, ConstantCurrentConfig):
+                config.validate()
+                self._constant[i] = config.velocity_world
+            elif config is not None:
+                raise TypeError(f"OceanCurrent: vehicle {i}'s current must be a "
+                                f"GaussMarkovCurrentConfig, ConstantCurrentConfig or None, got "
+                                f"{type(config).__name__}")
+        self._indices = np.array([i for i, _ in self._gauss_markov], dtype=int)
+        self._noise_table = np.zeros((len(self._indices), 0))
+        self.active_input_port = (self.DeclareVectorInputPort("active", N) if active_input
+                                  else None)
+        self.DeclareContinuousState(BasicVector(initial_speed))
+        self._noise_state_index = self.DeclareDiscreteState(N)
+        self.current_output_port = self.DeclareVectorOutputPort(
+            "current", 3 * N, self._calc_current, prerequisites_of_calc={self.xc_ticket()})
+        if self._gauss_markov:
+            self._period = periods.pop()
+            self._extend_noise_table(noise_sample_index(self._gauss_markov[0][1], duration) + 1)
+            self.DeclarePeriodicDiscreteUpdateEvent(
+                period_sec=self._period, offset_sec=0.0, update=self._hold_noise_samples)
+            self.DeclareInitializationDiscreteUpdateEvent(update=self._hold_noise_samples)
+
+    def get_current_output_port(self):
+        return self.current_output_port
+
+    def _extend_noise_table(self, count: int):
+        """Draw the samples k < count not drawn yet (a cache of the pure noise_sample)."""
+        start = self._noise_table.shape[1]
+        if count <= start:
+            return
+        new = np.array([noise_samples(config, np.arange(start, count))
+                        for _, config in self._gauss_markov]).reshape(len(self._indices), -1)
+        self._noise_table = np.hstack([self._noise_table, new])
+
+    def _hold_noise_samples(self, context, discrete_state):
+        k = noise_sample_index(self._gauss_markov[0][1], context.get_time())
+        noise = np.zeros(self.batch_size)
+        if k >= 0:
+            self._extend_noise_table(k + 1)
+            noise[self._indices] = self._noise_table[:, k]
+        else:
+            noise[self._indices] = [noise_sample(config, k) for _, config in self._gauss_markov]
+        discrete_state.get_mutable_vector(self._noise_state_index).SetFromVector(noise)
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        speed = context.get_continuous_state_vector().get_value()
+        noise = context.get_discrete_state(self._noise_state_index).get_value()
+        speed_dot = self._A * speed + self._B * noise  # Eq. 36: -mu V_c + w
+        if self.active_input_port is not None:
+            speed_dot = frozen(speed_dot[:, None], self.active_input_port.Eval(context))
+        derivatives.get_mutable_vector().SetFromVector(speed_dot.ravel())
+
+    def _calc_current(self, context, output):
+        speed = context.get_continuous_state_vector().get_value()
+        output.SetFromVector((speed[:, None] * self._C + self._constant).ravel())
+
+
 @dataclasses.dataclass
 class CurrentTurningConfig:
     """A current whose direction turns at a constant rate over a time window.
@@ -388,29 +501,51 @@ def CurrentDirectionTurn_(T):
         direction turns. With ``GaussMarkovCurrentLinearSystem`` (direction beta) the output direction is
         ``beta + delta(t)``.
 
+        ``config``: one ``CurrentTurningConfig``, or one per vehicle for N vehicles (ports
+        stacked, sizes below times N; a vehicle whose turn is disabled gets its source's current
+        through unchanged, bit for bit).
+
         Input port ``"current"`` (3, world frame, m/s): the source's current ``[Vx, Vy, Vz]``.
         Output port ``"current"`` (3, world frame, m/s): ``Rz(delta(t)) [Vx, Vy, Vz]``; depends on
         time and the input (direct feedthrough).
 
-        No state. Scalar-convertible; ``delta`` is evaluated at the numeric value of time.
+        No state (nothing to freeze: a frozen vehicle's plant ignores its current).
+        Scalar-convertible; ``delta`` is evaluated at the numeric value of time.
         """
 
-        def _construct(self, config: CurrentTurningConfig = None, converter=None):
+        def _construct(self, config=None, converter=None):
             LeafSystem_[T].__init__(self, converter)
-            config = CurrentTurningConfig() if config is None else config
-            config.validate()
-            self._config = copy.deepcopy(config)
-            self.current_input_port = self.DeclareVectorInputPort("current", 3)
+            configs = list(config) if isinstance(config, (list, tuple)) else [config]
+            configs = [CurrentTurningConfig() if item is None and len(configs) == 1 else item
+                       for item in configs]
+            self.batch_size = N = check_batch_size(len(configs))
+            for i, item in enumerate(configs):
+                if not isinstance(item, CurrentTurningConfig):
+                    raise TypeError(f"CurrentDirectionTurn: vehicle {i}'s turn must be a "
+                                    f"CurrentTurningConfig, got {type(item).__name__}")
+                item.validate()
+            self._configs = [copy.deepcopy(item) for item in configs]
+            self._config = self._configs[0]
+            # N vehicles: the turning ones' rows and their (N_turning,) parameters.
+            self._turning = np.array([i for i, item in enumerate(configs) if item.enabled],
+                                     dtype=int)
+            turning = [configs[i] for i in self._turning]
+            self._rate = np.array([item.rate for item in turning], dtype=float)
+            self._start_time = np.array([item.start_time for item in turning], dtype=float)
+            self._end_time = np.array([item.end_time for item in turning], dtype=float)
+            self.current_input_port = self.DeclareVectorInputPort("current", 3 * N)
             self.current_output_port = self.DeclareVectorOutputPort(
-                "current", 3, self._calc_current,
+                "current", 3 * N, self._calc_current,
                 prerequisites_of_calc={self.time_ticket(), self.current_input_port.ticket()})
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other._config, converter=converter)
+            Impl._construct(self, other._configs if other.batch_size > 1 else other._config,
+                            converter=converter)
 
         @property
-        def config(self) -> CurrentTurningConfig:
-            return copy.deepcopy(self._config)
+        def config(self):
+            """A copy of the turn (N vehicles: the list of turns)."""
+            return copy.deepcopy(self._config if self.batch_size == 1 else self._configs)
 
         def get_current_input_port(self):
             return self.current_input_port
@@ -420,8 +555,16 @@ def CurrentDirectionTurn_(T):
 
         def _calc_current(self, context, output):
             current = self.current_input_port.Eval(context)
-            delta = self._config.angle_at(numeric_time(context))
-            output.SetFromVector(turned_current(current, delta))
+            if self.batch_size == 1:
+                delta = self._config.angle_at(numeric_time(context))
+                output.SetFromVector(turned_current(current, delta))
+                return
+            current = batch_rows(current, self.batch_size).copy()
+            if self._turning.size:
+                delta = turn_angle(numeric_time(context), self._rate, self._start_time,
+                                   self._end_time)
+                current[self._turning] = turned_current(current[self._turning], delta)
+            output.SetFromVector(current.ravel())
 
     return Impl
 

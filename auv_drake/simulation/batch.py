@@ -64,8 +64,6 @@ from pydrake.systems.primitives import Adder, Gain, LogVectorOutput
 
 from auv_drake.blocks.allocation import ThrusterAllocation
 from auv_drake.blocks.batch.controller import BatchAdaptiveRnnController
-from auv_drake.blocks.batch.current import BatchOceanCurrent
-from auv_drake.blocks.batch.current_turn import BatchCurrentDirectionTurn
 from auv_drake.blocks.batch.ekf import (
     MAX_BATCH_HISTORY_FLOATS,
     BatchExtendedKalmanFilter,
@@ -79,7 +77,7 @@ from auv_drake.blocks.batch.observer import BatchSlidingModeObserver
 from auv_drake.blocks.batch.pose_sensor import BatchHeadingSensor, BatchPositionSensor
 from auv_drake.blocks.batch.thruster_dynamics import BatchThrusterDynamics
 from auv_drake.blocks.batch.thruster_effectiveness import BatchThrusterEffectivenessEstimator
-from auv_drake.blocks.current import ConstantCurrentConfig
+from auv_drake.blocks.current import ConstantCurrentConfig, CurrentDirectionTurn, OceanCurrent
 from auv_drake.blocks.faults import ThrusterFaultInjector
 from auv_drake.blocks.hedge import HedgeAcceleration
 from auv_drake.blocks.paths import DesiredPath
@@ -179,7 +177,7 @@ class BatchLoop:
     diagram: object
     scenarios: List[Scenario]
     plant: OdinPlant
-    current: BatchOceanCurrent
+    current: OceanCurrent
     faults: ThrusterFaultInjector
     allocation: Union[ThrusterAllocation, BatchFaultAwareAllocation]
     path: DesiredPath
@@ -191,7 +189,7 @@ class BatchLoop:
     loggers: dict
     # The turn of the currents when any vehicle's current turns (its output is the plant's and
     # the logged "current"); the thruster dynamics when the scenarios have them. None: absent.
-    current_turn: Optional[BatchCurrentDirectionTurn] = None
+    current_turn: Optional[CurrentDirectionTurn] = None
     thruster_dynamics: Optional[BatchThrusterDynamics] = None
     # The pose sensors' channels and the held measured pose (None: no such channel; the plant's
     # pose is wired directly).
@@ -363,8 +361,8 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
     builder = DiagramBuilder()
     add = builder.AddNamedSystem
     plant = add("plant", OdinPlant(vehicle, batch_size=N, active_input=True))
-    current = add("current", BatchOceanCurrent([_current_config(s) for s in scenarios],
-                                               duration=first.duration))
+    current = add("current", OceanCurrent([_current_config(s) for s in scenarios],
+                                          duration=first.duration, active_input=True))
     faults = add("faults", ThrusterFaultInjector([list(s.faults) for s in scenarios]))
     if first.allocation_kind == "fault_aware":
         allocation = add("allocation", BatchFaultAwareAllocation(
@@ -402,7 +400,7 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
                       if getattr(sensors, channel).enabled]))
     current_turn = thruster_dynamics = None
     if any(s.current.turning.enabled for s in scenarios):
-        current_turn = add("current_turn", BatchCurrentDirectionTurn(
+        current_turn = add("current_turn", CurrentDirectionTurn(
             [s.current.turning for s in scenarios]))
     if first.thruster_dynamics.enabled:
         thruster_dynamics = add("thruster_dynamics", BatchThrusterDynamics(
