@@ -167,8 +167,9 @@ def OdinPlant_(T):
             context.SetContinuousState(state)
 
         def _state(self, context):
-            state = context.get_continuous_state_vector().CopyToVector()
-            return state if self.batch_size == 1 else state.reshape(
+            if self.batch_size == 1:
+                return context.get_continuous_state_vector().CopyToVector()
+            return context.get_continuous_state_vector().get_value().reshape(
                 self.batch_size, 6)
 
         def _rows(self, vector):
