@@ -20,7 +20,6 @@ from auv_drake.blocks.reference import (
     ReferenceModel,
     ReferenceModelConfig,
     ReferenceModelLinearSystem,
-    make_reference_model,
     make_reference_model_linear_system,
     reference_model_matrices,
 )
@@ -257,7 +256,7 @@ def test_n_vehicle_reference_model_equals_one_linear_system_per_vehicle(hedge_fe
     states = generator.uniform(-1, 1, (N, 6))
     desired = generator.uniform(-3, 3, (N, 9))
     hedge = generator.uniform(-1, 1, (N, 3))
-    model = make_reference_model(config, poses)
+    model = ReferenceModel(config, poses)
     assert isinstance(model, ReferenceModel) and model.batch_size == N
     np.testing.assert_array_equal(model.CreateDefaultContext().get_continuous_state_vector()
                                   .CopyToVector().reshape(N, 6), np.c_[poses, np.zeros((N, 3))])
@@ -268,8 +267,7 @@ def test_n_vehicle_reference_model_equals_one_linear_system_per_vehicle(hedge_fe
     model.GetInputPort("active").FixValue(context, [1.0, 0.0, 1.0])
     derivatives = model.EvalTimeDerivatives(context).CopyToVector().reshape(N, 6)
     reference = model.GetOutputPort("reference").Eval(context).reshape(N, 9)
-    single = make_reference_model(config, poses[0])
-    assert isinstance(single, ReferenceModelLinearSystem)
+    single = make_reference_model_linear_system(config, poses[0])
     for i in range(N):
         one = single.CreateDefaultContext()
         single.set_initial_pose(one, poses[i])

@@ -21,8 +21,9 @@ unallocated body force.
 The model's matrices come from one place, ``reference_model_matrices``. One vehicle runs them in
 Drake's C++ ``LinearSystem`` (``ReferenceModelLinearSystem``, what the single run builds); N
 vehicles (a batch, ``auv_drake.simulation.batch``) run them in ``ReferenceModel``, one system of
-N stacked models with an ``active`` input (``auv_drake.blocks.stacked``). ``make_reference_model``
-picks the form for the number of initial poses.
+N stacked models with an ``active`` input (``auv_drake.blocks.stacked``). One vehicle keeps the C++
+form: ``ReferenceModel`` for N = 1 gives the same logs but puts a Python call in every derivative
+evaluation of the single run.
 
 Headings are not wrapped: ``eta_d - etaR`` is a plain difference, so ``psi_d`` must be continuous
 (the path sources in ``auv_drake.blocks.paths`` are).
@@ -249,12 +250,3 @@ class ReferenceModel(LeafSystem):
         x, w = self._state_and_input(context)
         output.SetFromVector((x @ self._C_T + w @ self._D_T).ravel())  # y = C x + D w
 
-
-def make_reference_model(config: ReferenceModelConfig = None, initial_poses=None):
-    """The reference model of one vehicle (``initial_poses`` one pose [x, y, psi], or None):
-    ``ReferenceModelLinearSystem``; of N vehicles (an (N, 3) array of poses): ``ReferenceModel``.
-    """
-    poses = np.zeros(3) if initial_poses is None else np.asarray(initial_poses, dtype=float)
-    if poses.ndim <= 1:
-        return ReferenceModelLinearSystem(config, initial_poses)
-    return ReferenceModel(config, poses)
