@@ -62,10 +62,8 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Adder, Gain, LogVectorOutput
 
-from auv_drake.blocks.batch.allocation import BatchThrusterAllocation
+from auv_drake.blocks.allocation import ThrusterAllocation
 from auv_drake.blocks.batch.controller import BatchAdaptiveRnnController
-from auv_drake.blocks.batch.current import BatchOceanCurrent
-from auv_drake.blocks.batch.current_turn import BatchCurrentDirectionTurn
 from auv_drake.blocks.batch.ekf import (
     MAX_BATCH_HISTORY_FLOATS,
     BatchExtendedKalmanFilter,
@@ -74,17 +72,17 @@ from auv_drake.blocks.batch.ekf import (
     max_batch_size,
 )
 from auv_drake.blocks.batch.fault_aware_allocation import BatchFaultAwareAllocation
-from auv_drake.blocks.batch.faults import BatchThrusterFaultInjector
-from auv_drake.blocks.batch.hedge import BatchHedgeAcceleration
 from auv_drake.blocks.batch.measured_pose import BatchMeasuredPose
 from auv_drake.blocks.batch.observer import BatchSlidingModeObserver
-from auv_drake.blocks.batch.path import BatchDesiredPath
-from auv_drake.blocks.batch.plant import BatchOdinPlant
 from auv_drake.blocks.batch.pose_sensor import BatchHeadingSensor, BatchPositionSensor
-from auv_drake.blocks.batch.reference import BatchReferenceModel
 from auv_drake.blocks.batch.thruster_dynamics import BatchThrusterDynamics
 from auv_drake.blocks.batch.thruster_effectiveness import BatchThrusterEffectivenessEstimator
-from auv_drake.blocks.current import ConstantCurrentConfig
+from auv_drake.blocks.current import ConstantCurrentConfig, CurrentDirectionTurn, OceanCurrent
+from auv_drake.blocks.faults import ThrusterFaultInjector
+from auv_drake.blocks.hedge import HedgeAcceleration
+from auv_drake.blocks.paths import DesiredPath
+from auv_drake.blocks.plant import OdinPlant
+from auv_drake.blocks.reference import ReferenceModel
 from auv_drake.model.validation import MAX_SEED, check_integer
 from auv_drake.simulation.batch_monitor import BatchRunMonitor
 from auv_drake.simulation.diagram import FEEDFORWARD_PORTS
@@ -178,20 +176,20 @@ class BatchLoop:
 
     diagram: object
     scenarios: List[Scenario]
-    plant: BatchOdinPlant
-    current: BatchOceanCurrent
-    faults: BatchThrusterFaultInjector
-    allocation: Union[BatchThrusterAllocation, BatchFaultAwareAllocation]
-    path: BatchDesiredPath
-    reference: BatchReferenceModel
-    hedge: BatchHedgeAcceleration
+    plant: OdinPlant
+    current: OceanCurrent
+    faults: ThrusterFaultInjector
+    allocation: Union[ThrusterAllocation, BatchFaultAwareAllocation]
+    path: DesiredPath
+    reference: ReferenceModel
+    hedge: HedgeAcceleration
     observer: object  # BatchSlidingModeObserver, or BatchExtendedKalmanFilter (observer_kind ekf)
     controller: BatchAdaptiveRnnController
     monitor: BatchRunMonitor
     loggers: dict
     # The turn of the currents when any vehicle's current turns (its output is the plant's and
     # the logged "current"); the thruster dynamics when the scenarios have them. None: absent.
-    current_turn: Optional[BatchCurrentDirectionTurn] = None
+    current_turn: Optional[CurrentDirectionTurn] = None
     thruster_dynamics: Optional[BatchThrusterDynamics] = None
     # The pose sensors' channels and the held measured pose (None: no such channel; the plant's
     # pose is wired directly).
@@ -362,20 +360,21 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
     vehicle, N = first.vehicle, len(scenarios)
     builder = DiagramBuilder()
     add = builder.AddNamedSystem
-    plant = add("plant", BatchOdinPlant(vehicle, N))
-    current = add("current", BatchOceanCurrent([_current_config(s) for s in scenarios],
-                                               duration=first.duration))
-    faults = add("faults", BatchThrusterFaultInjector([list(s.faults) for s in scenarios]))
+    plant = add("plant", OdinPlant(vehicle, batch_size=N, active_input=True))
+    current = add("current", OceanCurrent([_current_config(s) for s in scenarios],
+                                          duration=first.duration, active_input=True))
+    faults = add("faults", ThrusterFaultInjector([list(s.faults) for s in scenarios]))
     if first.allocation_kind == "fault_aware":
         allocation = add("allocation", BatchFaultAwareAllocation(
             vehicle, first.allocation, first.fault_aware_allocation, N))
     else:
-        allocation = add("allocation", BatchThrusterAllocation(vehicle, first.allocation, N))
-    path = add("path", BatchDesiredPath([s.path for s in scenarios]))
-    reference = add("reference", BatchReferenceModel(first.reference,
-                                                     [s.initial_pose for s in scenarios]))
+        allocation = add("allocation", ThrusterAllocation(vehicle, first.allocation, batch_size=N))
+    path = add("path", DesiredPath([s.path for s in scenarios]))
+    reference = add("reference", ReferenceModel(first.reference,
+                                                [s.initial_pose for s in scenarios],
+                                                active_input=True))
     lag_shortfall = first.thruster_dynamics.enabled and first.thruster_dynamics.hedge_lag_shortfall
-    hedge = add("hedge", BatchHedgeAcceleration(vehicle, N, thrust_shortfall=lag_shortfall))
+    hedge = add("hedge", HedgeAcceleration(vehicle, batch_size=N, thrust_shortfall=lag_shortfall))
     uses_ekf = first.observer_kind == "ekf"
     observer = add("observer", BatchExtendedKalmanFilter(vehicle, first.ekf_config(), N) if uses_ekf
                    else BatchSlidingModeObserver(vehicle, first.observer, N))
@@ -401,7 +400,7 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
                       if getattr(sensors, channel).enabled]))
     current_turn = thruster_dynamics = None
     if any(s.current.turning.enabled for s in scenarios):
-        current_turn = add("current_turn", BatchCurrentDirectionTurn(
+        current_turn = add("current_turn", CurrentDirectionTurn(
             [s.current.turning for s in scenarios]))
     if first.thruster_dynamics.enabled:
         thruster_dynamics = add("thruster_dynamics", BatchThrusterDynamics(
