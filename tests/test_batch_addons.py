@@ -15,7 +15,6 @@ import pytest
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
 from auv_drake.blocks.batch.current_turn import BatchCurrentDirectionTurn
-from auv_drake.blocks.batch.thruster_dynamics import BatchThrusterDynamics
 from auv_drake.blocks.controller import AdaptiveRnnController, AdaptiveRnnControllerConfig
 from auv_drake.blocks.current import (
     CurrentDirectionTurn,
@@ -110,7 +109,7 @@ def test_the_batch_turn_passes_an_unturned_current_through_bit_for_bit():
 
 
 def test_a_frozen_vehicles_thruster_lag_has_zero_derivatives():
-    block = BatchThrusterDynamics(ThrusterDynamicsConfig(enabled=True), 3)
+    block = ThrusterDynamics(ThrusterDynamicsConfig(enabled=True), batch_size=3)
     context = block.CreateDefaultContext()
     state = np.arange(12.0)
     context.SetContinuousState(state)

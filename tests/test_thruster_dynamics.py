@@ -139,3 +139,37 @@ def test_traced_block_matches_the_python_block():
         for name in ("thrust", "thrust_shortfall"):
             np.testing.assert_allclose(traced.GetOutputPort(name).Eval(traced_context),
                                        lag.GetOutputPort(name).Eval(context), rtol=1e-12)
+
+
+def test_n_vehicles_give_the_rows_of_n_single_blocks():
+    config = ThrusterDynamicsConfig(time_constant=[0.1, 0.15, 0.3, 0.05],
+                                    rate_limit=[400.0, 100.0, 1000.0, 50.0])
+    single = ThrusterDynamics(config)
+    assert single.num_input_ports() == 1  # N = 1: no active port
+    N = 3
+    lag = ThrusterDynamics(config, batch_size=N)
+    assert [lag.get_input_port(i).get_name() for i in range(lag.num_input_ports())] == [
+        "commanded_thrust", "active"]
+    assert lag.GetInputPort("active").size() == N
+    assert lag.GetOutputPort("thrust_shortfall").size() == 4 * N
+    rng = np.random.default_rng(5)
+    state, commanded = rng.normal(scale=60.0, size=4 * N), rng.normal(scale=60.0, size=4 * N)
+    context = lag.CreateDefaultContext()
+    np.testing.assert_array_equal(context.get_continuous_state_vector().CopyToVector(), 0.0)
+    context.SetContinuousState(state)
+    lag.GetInputPort("commanded_thrust").FixValue(context, commanded)
+    lag.GetInputPort("active").FixValue(context, np.ones(N))
+    derivatives = lag.EvalTimeDerivatives(context).CopyToVector()
+    shortfall = lag.GetOutputPort("thrust_shortfall").Eval(context)
+    single_context = single.CreateDefaultContext()
+    for i in range(N):
+        rows = slice(4 * i, 4 * i + 4)
+        single_context.SetContinuousState(state[rows])
+        single.GetInputPort("commanded_thrust").FixValue(single_context, commanded[rows])
+        np.testing.assert_array_equal(
+            derivatives[rows], single.EvalTimeDerivatives(single_context).CopyToVector())
+        np.testing.assert_array_equal(
+            shortfall[rows], single.GetOutputPort("thrust_shortfall").Eval(single_context))
+    for bad in (0, 1.5):
+        with pytest.raises(ValueError, match="batch_size"):
+            ThrusterDynamics(config, batch_size=bad)

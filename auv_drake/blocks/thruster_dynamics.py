@@ -31,6 +31,7 @@ from pydrake.math import min as drake_min
 from pydrake.systems.framework import BasicVector_, ContinuousStateIndex, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from auv_drake.blocks.stacked import batch_rows, check_batch_size, frozen
 from auv_drake.model.validation import MAX_TIME, MIN_PERIOD, check_bool, check_vector
 from auv_drake.model.vehicle import matvec
 
@@ -121,27 +122,33 @@ def undelivered_force(thruster_matrix, unallocated_force, shortfall) -> np.ndarr
 def ThrusterDynamics_(T):
 
     class Impl(LeafSystem_[T]):
-        """Rate-limited first-order lag of each thruster's thrust.
+        """Rate-limited first-order lag of each thruster's thrust, for N >= 1 vehicles
+        (``batch_size``; ``auv_drake.blocks.stacked`` for the stacking).
 
-        Input port:
-          - ``"commanded_thrust"`` (4, N): the allocation's (saturated) command u_c.
+        Input ports (vehicles stacked):
+          - ``"commanded_thrust"`` (4 N, N): the allocation's (saturated) command u_c.
+          - ``"active"`` (N; only when N > 1): 1 to integrate a vehicle's lag, 0 to freeze it
+            (zero derivatives).
         Continuous state:
-          - the thrust each thruster delivers to the fault injector, u (4, N); 0 at start.
+          - the thrust each thruster delivers to the fault injector, u (4 N, N); 0 at start.
         Output ports:
-          - ``"thrust"`` (4, N): the state u (no feedthrough).
-          - ``"thrust_shortfall"`` (4, N): ``u_c - u``, what the thrusters have not yet delivered
-            (direct feedthrough from the command). ``B * shortfall`` is the force the hedge must
-            remove so the reference model sees what the thrusters really deliver.
+          - ``"thrust"`` (4 N, N): the state u (no feedthrough).
+          - ``"thrust_shortfall"`` (4 N, N): ``u_c - u``, what the thrusters have not yet
+            delivered (direct feedthrough from the command). ``B * shortfall`` is the force the
+            hedge must remove so the reference model sees what the thrusters really deliver.
         Dynamics, per thruster i:
           ``u_dot_i = clamp((u_c,i - u_i) / time_constant_i, -rate_limit_i, rate_limit_i)``.
 
-        Parameters: a ``ThrusterDynamicsConfig`` (validated; ``enabled`` is not read here: the
-        diagram decides whether to add the block). Scalar-convertible; the clamp is
-        ``pydrake.math.min/max``, so the block traces to a ``SymbolicVectorSystem``.
+        Parameters: a ``ThrusterDynamicsConfig`` shared by the vehicles (validated; ``enabled``
+        is not read here: the diagram decides whether to add the block). Scalar-convertible; for
+        N = 1 the clamp is ``pydrake.math.min/max``, so the block traces to a
+        ``SymbolicVectorSystem``; for N > 1 it is numpy's on the (N, 4) rows.
         """
 
-        def _construct(self, config=None, num_thrusters: int = 4, converter=None):
+        def _construct(self, config=None, num_thrusters: int = 4, batch_size: int = 1,
+                       converter=None):
             LeafSystem_[T].__init__(self, converter)
+            self.batch_size = N = check_batch_size(batch_size)
             config = ThrusterDynamicsConfig() if config is None else config
             if not isinstance(config, ThrusterDynamicsConfig):
                 raise TypeError(f"ThrusterDynamics config must be a ThrusterDynamicsConfig, got "
@@ -155,19 +162,25 @@ def ThrusterDynamics_(T):
             self._num_thrusters = int(num_thrusters)
             self._inverse_time_constant = [1.0 / float(tau) for tau in config.time_constant]
             self._rate_limit = [float(limit) for limit in config.rate_limit]
+            if N > 1:  # the (N, 4) rows' parameters, as arrays once
+                self._inverse_time_constant_array = np.array(self._inverse_time_constant)
+                self._rate_limit_array = np.array(self._rate_limit)
 
             self.commanded_thrust_input_port = self.DeclareVectorInputPort(
-                "commanded_thrust", num_thrusters)
-            self.DeclareContinuousState(BasicVector_[T](np.zeros(num_thrusters)))
+                "commanded_thrust", num_thrusters * N)
+            self.active_input_port = (self.DeclareVectorInputPort("active", N) if N > 1
+                                      else None)
+            self.DeclareContinuousState(BasicVector_[T](np.zeros(num_thrusters * N)))
             self.thrust_output_port = self.DeclareStateOutputPort(
                 "thrust", ContinuousStateIndex(0))
             self.thrust_shortfall_output_port = self.DeclareVectorOutputPort(
-                "thrust_shortfall", num_thrusters, self._calc_thrust_shortfall,
+                "thrust_shortfall", num_thrusters * N, self._calc_thrust_shortfall,
                 prerequisites_of_calc={self.xc_ticket(),
                                        self.commanded_thrust_input_port.ticket()})
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.config, other._num_thrusters, converter=converter)
+            Impl._construct(self, other.config, other._num_thrusters, other.batch_size,
+                            converter=converter)
 
         def get_commanded_thrust_input_port(self):
             return self.commanded_thrust_input_port
@@ -185,9 +198,18 @@ def ThrusterDynamics_(T):
                                       self._rate_limit)
 
         def DoCalcTimeDerivatives(self, context, derivatives):
-            derivatives.get_mutable_vector().SetFromVector(self.thrust_derivatives(
-                context.get_continuous_state_vector().CopyToVector(),
-                self.commanded_thrust_input_port.Eval(context)))
+            N = self.batch_size
+            thrust = context.get_continuous_state_vector().CopyToVector()
+            commanded = self.commanded_thrust_input_port.Eval(context)
+            if N == 1:
+                derivatives.get_mutable_vector().SetFromVector(
+                    self.thrust_derivatives(thrust, commanded))
+                return
+            thrust_dot = thrust_derivatives(
+                batch_rows(thrust, N), batch_rows(commanded, N),
+                self._inverse_time_constant_array, self._rate_limit_array)
+            derivatives.get_mutable_vector().SetFromVector(
+                frozen(thrust_dot, self.active_input_port.Eval(context)).ravel())
 
         def _calc_thrust_shortfall(self, context, output):
             output.SetFromVector(thrust_shortfall(

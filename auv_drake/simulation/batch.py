@@ -82,9 +82,9 @@ from auv_drake.blocks.batch.path import BatchDesiredPath
 from auv_drake.blocks.batch.plant import BatchOdinPlant
 from auv_drake.blocks.batch.pose_sensor import BatchHeadingSensor, BatchPositionSensor
 from auv_drake.blocks.batch.reference import BatchReferenceModel
-from auv_drake.blocks.batch.thruster_dynamics import BatchThrusterDynamics
 from auv_drake.blocks.batch.thruster_effectiveness import BatchThrusterEffectivenessEstimator
 from auv_drake.blocks.current import ConstantCurrentConfig
+from auv_drake.blocks.thruster_dynamics import ThrusterDynamics
 from auv_drake.model.validation import MAX_SEED, check_integer
 from auv_drake.simulation.batch_monitor import BatchRunMonitor
 from auv_drake.simulation.diagram import FEEDFORWARD_PORTS
@@ -192,7 +192,7 @@ class BatchLoop:
     # The turn of the currents when any vehicle's current turns (its output is the plant's and
     # the logged "current"); the thruster dynamics when the scenarios have them. None: absent.
     current_turn: Optional[BatchCurrentDirectionTurn] = None
-    thruster_dynamics: Optional[BatchThrusterDynamics] = None
+    thruster_dynamics: Optional[ThrusterDynamics] = None
     # The pose sensors' channels and the held measured pose (None: no such channel; the plant's
     # pose is wired directly).
     position_sensor: Optional[BatchPositionSensor] = None
@@ -404,8 +404,9 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
         current_turn = add("current_turn", BatchCurrentDirectionTurn(
             [s.current.turning for s in scenarios]))
     if first.thruster_dynamics.enabled:
-        thruster_dynamics = add("thruster_dynamics", BatchThrusterDynamics(
-            first.thruster_dynamics, N, num_thrusters=len(first.allocation.thrust_limits)))
+        thruster_dynamics = add("thruster_dynamics", ThrusterDynamics(
+            first.thruster_dynamics, num_thrusters=len(first.allocation.thrust_limits),
+            batch_size=N))
     connect = builder.Connect
     port = lambda block, name: block.GetOutputPort(name)  # noqa: E731
     into = lambda block, name: block.GetInputPort(name)  # noqa: E731
@@ -508,7 +509,7 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
     connect(port(plant_current, "current"), into(plant, "current"))
     for block in (plant, current, reference, None if uses_ekf else observer, controller,
                   thruster_dynamics):
-        if block is not None:
+        if block is not None and block.HasInputPort("active"):  # N = 1: the single ports
             connect(port(monitor, "active"), into(block, "active"))
     for block, name in ((plant, "state"), (reference, "reference"), (path, "desired"),
                         (plant, "world_velocity"), (observer, "world_velocity_estimate"),
