@@ -140,6 +140,48 @@ def test_derivatives_match_a_hand_calculation(connect_F_hat):
         observer.get_estimated_state_output_port().Eval(context), estimate)
 
 
+@pytest.mark.parametrize("width", [0.01, 0.0])
+def test_n_vehicles_give_the_rows_of_n_single_observers(width):
+    initial = [0.1, 0.2, 0.3, -0.1, -0.2, -0.3]
+    single = make_observer(boundary_layer=width, initial_estimate=initial)
+    assert single.num_input_ports() == 3  # N = 1: no active port
+    N = 3
+    observer = SlidingModeObserver(single.vehicle, single.params, batch_size=N)
+    assert [observer.get_input_port(i).get_name() for i in range(4)] == [
+        "measured_pose", "thrust_command", "unknown_dynamics_estimate", "active"]
+    assert [observer.get_input_port(i).size() for i in range(4)] == [9, 12, 9, 3]
+    assert [observer.get_output_port(i).size() for i in range(3)] == [9, 18, 9]
+    context = observer.CreateDefaultContext()
+    np.testing.assert_array_equal(context.get_continuous_state_vector().CopyToVector(),
+                                  initial * N)
+    rng = np.random.default_rng(8)
+    estimate, pose = rng.normal(size=6 * N), rng.normal(size=3 * N)
+    pose[3:6] = estimate[6:9]  # vehicle 1: D1 = 0 (the exact law's 0)
+    thrust, F_hat = 30.0 * rng.normal(size=4 * N), rng.normal(size=3 * N)
+    context.SetContinuousState(estimate)
+    for name, value in (("measured_pose", pose), ("thrust_command", thrust),
+                        ("unknown_dynamics_estimate", F_hat), ("active", [1.0, 1.0, 0.0])):
+        observer.GetInputPort(name).FixValue(context, value)
+    derivatives = observer.EvalTimeDerivatives(context).CopyToVector().reshape(N, 6)
+    outputs = [observer.get_output_port(o).Eval(context).reshape(N, -1) for o in range(3)]
+    single_context = single.CreateDefaultContext()
+    for i in range(N):
+        single_context.SetContinuousState(estimate[6 * i:6 * i + 6])
+        for port, value, k in ((0, pose, 3), (1, thrust, 4), (2, F_hat, 3)):
+            single.get_input_port(port).FixValue(single_context, value[k * i:k * i + k])
+        expected = (single.EvalTimeDerivatives(single_context).CopyToVector() if i < 2
+                    else np.zeros(6))  # vehicle 2 is frozen
+        # Batched matrix products may round the last bit differently.
+        np.testing.assert_allclose(derivatives[i], expected, rtol=1e-12, atol=1e-14)
+        for o in range(3):
+            np.testing.assert_allclose(outputs[o][i],
+                                       single.get_output_port(o).Eval(single_context),
+                                       rtol=1e-12, atol=1e-14)
+    np.testing.assert_array_equal(derivatives[2], 0.0)
+    with pytest.raises(ValueError, match="batch_size"):
+        SlidingModeObserver(single.vehicle, single.params, batch_size=0)
+
+
 def test_initial_estimate_sets_the_default_state():
     initial = [0.1, 0.2, 0.3, -0.1, -0.2, -0.3]
     context = make_observer(initial_estimate=initial).CreateDefaultContext()

@@ -22,6 +22,7 @@ from pydrake.symbolic import Expression, if_then_else
 from pydrake.systems.framework import BasicVector_, ContinuousStateIndex, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from auv_drake.blocks.stacked import batch_rows, check_batch_size, frozen
 from auv_drake.model.observer_lmi import (
     PAPER_L1,
     PAPER_L2,
@@ -204,27 +205,34 @@ def SlidingModeObserver_(T):
         Heading: psi is used as measured, never wrapped (nothing in this project wraps psi), so
         D1 of the heading stays continuous through +-pi.
 
+        N >= 1 vehicles (``batch_size``) share the gains; their ports and states are stacked
+        (``auv_drake.blocks.stacked``), sizes below per vehicle times N.
+
         Input ports:
-          measured_pose (3): eta = [x, y, psi] (m, m, rad), world frame.
-          thrust_command (4): the saturated thrust command T1..T4 sent to the thrusters, N.
-          unknown_dynamics_estimate (3): F_hat of Eq. 3, world frame (m/s^2, m/s^2, rad/s^2);
-            treated as zero when unconnected.
+          measured_pose (3 N): eta = [x, y, psi] (m, m, rad), world frame.
+          thrust_command (4 N): the saturated thrust command T1..T4 sent to the thrusters, N.
+          unknown_dynamics_estimate (3 N): F_hat of Eq. 3, world frame (m/s^2, m/s^2,
+            rad/s^2); treated as zero when unconnected.
+          active (N; only when N > 1): 1 to integrate a vehicle's observer, 0 to freeze it.
 
-        Output ports (both depend on the state only: no direct feedthrough):
-          world_velocity_estimate (3): eta_dot_hat of Eq. 27 (m/s, m/s, rad/s), world frame.
-          estimated_state (6): [zeta1_hat; zeta2_hat] (m, m, rad; m/s, m/s, rad/s).
-          pose_estimate (3): zeta1_hat, the filtered pose [x, y, psi] (m, m, rad), world frame.
+        Output ports (all depend on the state only: no direct feedthrough):
+          world_velocity_estimate (3 N): eta_dot_hat of Eq. 27 (m/s, m/s, rad/s), world frame.
+          estimated_state (6 N): [zeta1_hat; zeta2_hat] (m, m, rad; m/s, m/s, rad/s).
+          pose_estimate (3 N): zeta1_hat, the filtered pose [x, y, psi] (m, m, rad), world frame.
 
-        State (continuous, 6): [zeta1_hat; zeta2_hat], initially ``params.initial_estimate``.
+        State (continuous, 6 N): [zeta1_hat; zeta2_hat] per vehicle, initially
+        ``params.initial_estimate``.
 
         Parameters: the vehicle's ``VehicleConfig`` (for G) and a
         ``SlidingModeObserverConfig`` (validated on construction; copies are kept).
-        Scalar-convertible (AutoDiffXd, Expression).
+        Scalar-convertible (AutoDiffXd, Expression); N = 1 traces to a ``SymbolicVectorSystem``.
         """
 
         def _construct(self, vehicle: VehicleConfig | None = None,
-                       params: SlidingModeObserverConfig | None = None, converter=None):
+                       params: SlidingModeObserverConfig | None = None, batch_size: int = 1,
+                       converter=None):
             LeafSystem_[T].__init__(self, converter=converter)
+            self.batch_size = N = check_batch_size(batch_size)
             vehicle = VehicleConfig() if vehicle is None else vehicle
             params = SlidingModeObserverConfig() if params is None else params
             vehicle.validate()
@@ -247,23 +255,26 @@ def SlidingModeObserver_(T):
             self._switching_gain = np.diag(self.params.rho) * np.linalg.norm(P, 2)
             self._boundary_layer = float(self.params.boundary_layer)
 
-            self.measured_pose_input_port = self.DeclareVectorInputPort("measured_pose", 3)
-            self.thrust_command_input_port = self.DeclareVectorInputPort("thrust_command", 4)
+            self.measured_pose_input_port = self.DeclareVectorInputPort("measured_pose", 3 * N)
+            self.thrust_command_input_port = self.DeclareVectorInputPort("thrust_command", 4 * N)
             self.unknown_dynamics_estimate_input_port = self.DeclareVectorInputPort(
-                "unknown_dynamics_estimate", 3)
-            self._state_index = self.DeclareContinuousState(
-                BasicVector_[T](np.array(self.params.initial_estimate, dtype=float)))
+                "unknown_dynamics_estimate", 3 * N)
+            self.active_input_port = (self.DeclareVectorInputPort("active", N) if N > 1
+                                      else None)
+            self._state_index = self.DeclareContinuousState(BasicVector_[T](
+                np.tile(np.array(self.params.initial_estimate, dtype=float), N)))
             self.world_velocity_estimate_output_port = self.DeclareVectorOutputPort(
-                "world_velocity_estimate", 3, self._calc_world_velocity_estimate,
+                "world_velocity_estimate", 3 * N, self._calc_world_velocity_estimate,
                 prerequisites_of_calc={self.xc_ticket()})
             self.estimated_state_output_port = self.DeclareStateOutputPort(
                 "estimated_state", ContinuousStateIndex(0))
             self.pose_estimate_output_port = self.DeclareVectorOutputPort(
-                "pose_estimate", 3, self._calc_pose_estimate,
+                "pose_estimate", 3 * N, self._calc_pose_estimate,
                 prerequisites_of_calc={self.xc_ticket()})
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.vehicle, other.params, converter=converter)
+            Impl._construct(self, other.vehicle, other.params, other.batch_size,
+                            converter=converter)
 
         # -- port getters ---------------------------------------------------------------------
         def get_measured_pose_input_port(self):
@@ -307,24 +318,35 @@ def SlidingModeObserver_(T):
                              - matvec(self._L2, D1) + matvec(self._Pbar3, vs))  # Eq. 17
             return np.concatenate([zeta1_hat_dot, zeta2_hat_dot], axis=-1)
 
-        def DoCalcTimeDerivatives(self, context, derivatives):
+        def _estimate(self, context):
+            """The state: (6,) for N = 1, the (N, 6) rows otherwise."""
             estimate = context.get_continuous_state_vector().CopyToVector()
+            return estimate if self.batch_size == 1 else batch_rows(estimate, self.batch_size)
+
+        def DoCalcTimeDerivatives(self, context, derivatives):
+            N = self.batch_size
+            estimate = self._estimate(context)
             if self.unknown_dynamics_estimate_input_port.HasValue(context):
                 unknown_dynamics_estimate = self.unknown_dynamics_estimate_input_port.Eval(context)
             else:
-                unknown_dynamics_estimate = np.zeros(3)
-            derivatives.get_mutable_vector().SetFromVector(self.estimate_derivatives(
-                estimate,
-                self.measured_pose_input_port.Eval(context),
-                self.thrust_command_input_port.Eval(context),
-                unknown_dynamics_estimate))
+                unknown_dynamics_estimate = np.zeros(3 * N)
+            measured_pose = self.measured_pose_input_port.Eval(context)
+            thrust_command = self.thrust_command_input_port.Eval(context)
+            if N == 1:
+                derivatives.get_mutable_vector().SetFromVector(self.estimate_derivatives(
+                    estimate, measured_pose, thrust_command, unknown_dynamics_estimate))
+                return
+            estimate_dot = self.estimate_derivatives(
+                estimate, batch_rows(measured_pose, N), batch_rows(thrust_command, N),
+                batch_rows(unknown_dynamics_estimate, N))
+            derivatives.get_mutable_vector().SetFromVector(
+                frozen(estimate_dot, self.active_input_port.Eval(context)).ravel())
 
         def _calc_pose_estimate(self, context, output):
-            output.SetFromVector(context.get_continuous_state_vector().CopyToVector()[:3])
+            output.SetFromVector(self._estimate(context)[..., :3].ravel())
 
         def _calc_world_velocity_estimate(self, context, output):
-            estimate = context.get_continuous_state_vector().CopyToVector()
-            output.SetFromVector(self.world_velocity_estimate(estimate))
+            output.SetFromVector(self.world_velocity_estimate(self._estimate(context)).ravel())
 
         def world_velocity_estimate(self, estimate):
             """eta_dot_hat = zeta2_hat + T2 zeta1_hat (Eq. 27), (3,) or (N, 3) for a batch."""

@@ -77,13 +77,13 @@ from auv_drake.blocks.batch.fault_aware_allocation import BatchFaultAwareAllocat
 from auv_drake.blocks.batch.faults import BatchThrusterFaultInjector
 from auv_drake.blocks.batch.hedge import BatchHedgeAcceleration
 from auv_drake.blocks.batch.measured_pose import BatchMeasuredPose
-from auv_drake.blocks.batch.observer import BatchSlidingModeObserver
 from auv_drake.blocks.batch.path import BatchDesiredPath
 from auv_drake.blocks.batch.plant import BatchOdinPlant
 from auv_drake.blocks.batch.pose_sensor import BatchHeadingSensor, BatchPositionSensor
 from auv_drake.blocks.batch.reference import BatchReferenceModel
 from auv_drake.blocks.batch.thruster_effectiveness import BatchThrusterEffectivenessEstimator
 from auv_drake.blocks.current import ConstantCurrentConfig
+from auv_drake.blocks.observer import SlidingModeObserver
 from auv_drake.blocks.thruster_dynamics import ThrusterDynamics
 from auv_drake.model.validation import MAX_SEED, check_integer
 from auv_drake.simulation.batch_monitor import BatchRunMonitor
@@ -185,7 +185,7 @@ class BatchLoop:
     path: BatchDesiredPath
     reference: BatchReferenceModel
     hedge: BatchHedgeAcceleration
-    observer: object  # BatchSlidingModeObserver, or BatchExtendedKalmanFilter (observer_kind ekf)
+    observer: object  # SlidingModeObserver, or BatchExtendedKalmanFilter (observer_kind ekf)
     controller: BatchAdaptiveRnnController
     monitor: BatchRunMonitor
     loggers: dict
@@ -378,7 +378,7 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
     hedge = add("hedge", BatchHedgeAcceleration(vehicle, N, thrust_shortfall=lag_shortfall))
     uses_ekf = first.observer_kind == "ekf"
     observer = add("observer", BatchExtendedKalmanFilter(vehicle, first.ekf_config(), N) if uses_ekf
-                   else BatchSlidingModeObserver(vehicle, first.observer, N))
+                   else SlidingModeObserver(vehicle, first.observer, batch_size=N))
     controller = add("controller", BatchAdaptiveRnnController(
         vehicle, [s.seeded_controller() for s in scenarios]))
     sensors = first.pose_sensors
