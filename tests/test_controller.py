@@ -390,3 +390,57 @@ def test_controller_sample_writes_the_control_step():
     pose = controller.GetInputPort("measured_pose").Eval(context)
     velocity = controller.GetInputPort("world_velocity_estimate").Eval(context)
     np.testing.assert_array_equal(step.network_input, np.concatenate([[pose[2]], velocity]))
+
+
+def test_n_vehicles_run_as_n_single_controllers_and_a_frozen_one_holds():
+    """Three vehicles (own seeds, own inputs) for 0.1 s: each vehicle's state and outputs are
+    those of its own single controller; vehicle 1, frozen from the start, keeps its defaults."""
+    params = [AdaptiveRnnControllerConfig(seed=seed, command_filter_time_constant=[0.05, 0, 0.1])
+              for seed in (4, 5, 6)]
+    N = len(params)
+    controller = AdaptiveRnnController(VEHICLE, params)
+    assert controller.batch_size == N and controller.seeds == [4, 5, 6]
+    assert controller.GetInputPort("active").size() == N
+    assert controller.GetOutputPort("generalized_force").size() == 3 * N
+    assert not AdaptiveRnnController(VEHICLE, params[:1]).HasInputPort("active")
+    rng = np.random.default_rng(9)
+    pose, velocity = 0.1 * rng.normal(size=3 * N), 0.1 * rng.normal(size=3 * N)
+    reference = 0.1 * rng.normal(size=9 * N)
+    context = controller.CreateDefaultContext()
+    default = context.Clone()
+    fix_inputs(controller, context, pose, velocity, reference)
+    controller.GetInputPort("active").FixValue(context, [1.0, 0.0, 1.0])
+    simulator = Simulator(controller, context)
+    simulator.Initialize()
+    simulator.AdvanceTo(0.1)
+    groups = [controller.weights_state_index, controller.hidden_memory_state_index,
+              controller.output_memory_state_index, controller.error_integral_state_index,
+              controller.generalized_force_state_index,
+              controller.unknown_dynamics_estimate_state_index,
+              controller.sliding_variable_state_index]
+    for i in (0, 2):
+        single = AdaptiveRnnController(VEHICLE, params[i])
+        single_context = single.CreateDefaultContext()
+        fix_inputs(single, single_context, pose[3 * i:3 * i + 3], velocity[3 * i:3 * i + 3],
+                   reference[9 * i:9 * i + 9])
+        single_simulator = Simulator(single, single_context)
+        single_simulator.Initialize()
+        single_simulator.AdvanceTo(0.1)
+        for index in groups:
+            mine = context.get_discrete_state(index).CopyToVector().reshape(N, -1)[i]
+            np.testing.assert_allclose(
+                mine, single_context.get_discrete_state(index).CopyToVector(),
+                rtol=1e-12, atol=1e-14)
+        np.testing.assert_array_equal(weights_to_vector(controller.get_weights(context, i)),
+                                      context.get_discrete_state(groups[0]).CopyToVector()
+                                      .reshape(N, -1)[i])
+    for index in groups:  # the frozen vehicle: its default state, never sampled
+        np.testing.assert_array_equal(
+            context.get_discrete_state(index).CopyToVector().reshape(N, -1)[1],
+            default.get_discrete_state(index).CopyToVector().reshape(N, -1)[1])
+    np.testing.assert_array_equal(weights_to_vector(controller.get_weights(default, 1)),
+                                  weights_to_vector(params[1].initial_weights()))
+    with pytest.raises(ValueError, match="vehicle 1's controller config differs"):
+        AdaptiveRnnController(VEHICLE, [params[0], dataclasses.replace(params[0], k=3.0)])
+    with pytest.raises(ValueError, match="vehicle"):
+        controller.get_weights(context, 3)

@@ -17,6 +17,8 @@ import numpy as np
 
 from pydrake.systems.framework import EventStatus, LeafSystem
 
+from auv_drake.blocks.stacked import batch_rows, check_batch_size
+
 from auv_drake.model.network import (
     PAPER_NUM_INPUTS,
     PAPER_NUM_OUTPUTS,
@@ -169,12 +171,12 @@ class ControllerSlotPorts:
     ``self.<name>_output_port``).
     """
 
-    def declare_held_outputs(self):
-        """Declare the slot's three outputs as held discrete state (3 each; no feedthrough):
-        ``generalized_force`` (body [N, N, N m]), ``unknown_dynamics_estimate`` (world, m/s^2) and
-        ``sliding_variable``."""
+    def declare_held_outputs(self, batch_size: int = 1):
+        """Declare the slot's three outputs as held discrete state (3 each, per vehicle of
+        ``batch_size``; no feedthrough): ``generalized_force`` (body [N, N, N m]),
+        ``unknown_dynamics_estimate`` (world, m/s^2) and ``sliding_variable``."""
         for name in ("generalized_force", "unknown_dynamics_estimate", "sliding_variable"):
-            index = self.DeclareDiscreteState(np.zeros(3))
+            index = self.DeclareDiscreteState(np.zeros(3 * batch_size))
             setattr(self, f"{name}_state_index", index)
             setattr(self, f"{name}_output_port", self.DeclareStateOutputPort(name, index))
 
@@ -232,10 +234,16 @@ class AdaptiveRnnController(ControllerSlotPorts, LeafSystem):
     there is exactly one Euler step per period. If another block's initialization event changes
     this block's inputs at t = 0, the periodic update at t = 0 sees the changed inputs.
 
+    Vehicles. One block carries B >= 1 vehicles sharing the gains and the sampling: ``params``
+    is one AdaptiveRnnControllerConfig (B = 1) or a list of one per vehicle, equal but for
+    ``seed`` (each vehicle's initial weights). Ports and state groups are the B vehicles'
+    vectors stacked (``auv_drake.blocks.stacked``); sizes below are per vehicle.
+
     Input ports:
       measured_pose (3): eta = [x, y, psi] (m, m, rad), world frame.
       world_velocity_estimate (3): eta_dot_hat (m/s, m/s, rad/s), world frame, from the observer.
       reference (9): [etaR, etaR_dot, etaR_ddot], world frame, from the reference model.
+      active (B; only when B > 1): 1 to run a vehicle, 0 to hold every state of it (frozen).
 
     Output ports (all read held discrete state: no direct feedthrough):
       generalized_force (3): tau, body frame [X (N), Y (N), N (N m)]; with a
@@ -253,20 +261,32 @@ class AdaptiveRnnController(ControllerSlotPorts, LeafSystem):
         the latest sample; default 0 (overwritten at initialization).
 
     Parameters: ``vehicle`` (VehicleConfig; only the mass matrix M is used, the rest of the
-    dynamics is what the network learns) and ``params`` (AdaptiveRnnControllerConfig). Both
-    are validated and copied on construction. Double only (no scalar conversion: the controller
-    is sampled and the analysis linearises the plant alone).
+    dynamics is what the network learns) and ``params`` (AdaptiveRnnControllerConfig, or a list
+    of them). Both are validated and copied on construction. Double only (no scalar
+    conversion: the controller is sampled and the analysis linearises the plant alone).
     """
 
     def __init__(self, vehicle: VehicleConfig | None = None,
-                 params: AdaptiveRnnControllerConfig | None = None):
+                 params: AdaptiveRnnControllerConfig | list | None = None):
         super().__init__()
         vehicle = VehicleConfig() if vehicle is None else vehicle
         params = AdaptiveRnnControllerConfig() if params is None else params
+        params_list = list(params) if isinstance(params, (list, tuple)) else [params]
+        self.batch_size = N = check_batch_size(len(params_list))
+        params = params_list[0]
         vehicle.validate()
         params.validate()
+        for index, other in enumerate(params_list[1:], 1):
+            if not isinstance(other, AdaptiveRnnControllerConfig) or dataclasses.replace(
+                    other, seed=params.seed) != params:
+                raise ValueError(f"AdaptiveRnnController: vehicle {index}'s controller config "
+                                 f"differs from vehicle 0's in more than its seed")
+            check_integer(f"AdaptiveRnnControllerConfig.seed (vehicle {index})", other.seed,
+                          0, MAX_SEED)
         self.vehicle = copy.deepcopy(vehicle)
         self.params = copy.deepcopy(params)
+        #: Each vehicle's seed of its initial weights.
+        self.seeds = [int(other.seed) for other in params_list]
 
         self._mass_matrix = mass_matrix(self.vehicle)
         self._Lambda = np.array(self.params.Lambda, dtype=float)
@@ -282,17 +302,21 @@ class AdaptiveRnnController(ControllerSlotPorts, LeafSystem):
         self._network = FlatRecurrentNetwork(PAPER_NUM_INPUTS, self._num_hidden,
                                              PAPER_NUM_OUTPUTS, self._gains)
 
-        self.measured_pose_input_port = self.DeclareVectorInputPort("measured_pose", 3)
+        self.measured_pose_input_port = self.DeclareVectorInputPort("measured_pose", 3 * N)
         self.world_velocity_estimate_input_port = self.DeclareVectorInputPort(
-            "world_velocity_estimate", 3)
-        self.reference_input_port = self.DeclareVectorInputPort("reference", 9)
+            "world_velocity_estimate", 3 * N)
+        self.reference_input_port = self.DeclareVectorInputPort("reference", 9 * N)
+        self.active_input_port = self.DeclareVectorInputPort("active", N) if N > 1 else None
 
-        self.weights_state_index = self.DeclareDiscreteState(
-            weights_to_vector(self.params.initial_weights()))
-        self.hidden_memory_state_index = self.DeclareDiscreteState(np.zeros(self._num_hidden))
-        self.output_memory_state_index = self.DeclareDiscreteState(np.zeros(PAPER_NUM_OUTPUTS))
-        self.error_integral_state_index = self.DeclareDiscreteState(np.zeros(3))
-        self.declare_held_outputs()
+        self.weights_state_index = self.DeclareDiscreteState(np.concatenate([
+            weights_to_vector(dataclasses.replace(self.params, seed=seed).initial_weights())
+            for seed in self.seeds]))
+        self.hidden_memory_state_index = self.DeclareDiscreteState(
+            np.zeros(self._num_hidden * N))
+        self.output_memory_state_index = self.DeclareDiscreteState(
+            np.zeros(PAPER_NUM_OUTPUTS * N))
+        self.error_integral_state_index = self.DeclareDiscreteState(np.zeros(3 * N))
+        self.declare_held_outputs(N)
 
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize_held_outputs)
         self.DeclarePeriodicDiscreteUpdateEvent(
@@ -300,41 +324,64 @@ class AdaptiveRnnController(ControllerSlotPorts, LeafSystem):
 
     # -- state access -------------------------------------------------------------------------
     def _group(self, context, index) -> np.ndarray:
-        return context.get_discrete_state(index).CopyToVector()
+        """State group ``index``, a copy: (k,) for one vehicle, (B, k) rows for B > 1."""
+        value = context.get_discrete_state(index).CopyToVector()
+        return value if self.batch_size == 1 else batch_rows(value, self.batch_size)
 
-    def get_weights(self, context) -> RecurrentNetworkWeights:
-        """The network weights held in ``context`` (a copy)."""
-        return weights_from_vector(self._group(context, self.weights_state_index),
-                                   PAPER_NUM_INPUTS, self._num_hidden, PAPER_NUM_OUTPUTS)
+    def _vehicle_rows(self, vehicle: int) -> slice:
+        """Vehicle ``vehicle``'s rows of a stacked weights group (ValueError out of range)."""
+        check_integer("vehicle", vehicle, 0, self.batch_size - 1)
+        size = weight_state_size(self.params)
+        return slice(vehicle * size, (vehicle + 1) * size)
 
-    def set_weights(self, context, weights: RecurrentNetworkWeights) -> None:
-        """Overwrite the network weights in ``context`` (shapes must match this controller)."""
+    def get_weights(self, context, vehicle: int = 0) -> RecurrentNetworkWeights:
+        """The network weights of vehicle ``vehicle`` held in ``context`` (a copy)."""
+        return weights_from_vector(
+            context.get_discrete_state(self.weights_state_index).CopyToVector()[
+                self._vehicle_rows(vehicle)],
+            PAPER_NUM_INPUTS, self._num_hidden, PAPER_NUM_OUTPUTS)
+
+    def set_weights(self, context, weights: RecurrentNetworkWeights, vehicle: int = 0) -> None:
+        """Overwrite vehicle ``vehicle``'s network weights in ``context`` (shapes must match
+        this controller)."""
         if (weights.num_inputs, weights.num_hidden, weights.num_outputs) != (
                 PAPER_NUM_INPUTS, self._num_hidden, PAPER_NUM_OUTPUTS):
             raise ValueError(
                 f"AdaptiveRnnController.set_weights: expected a {PAPER_NUM_INPUTS}-"
                 f"{self._num_hidden}-{PAPER_NUM_OUTPUTS} network, got {weights.num_inputs}-"
                 f"{weights.num_hidden}-{weights.num_outputs}")
-        context.SetDiscreteState(self.weights_state_index, weights_to_vector(weights))
+        value = context.get_discrete_state(self.weights_state_index).CopyToVector()
+        value[self._vehicle_rows(vehicle)] = weights_to_vector(weights)
+        context.SetDiscreteState(self.weights_state_index, value)
 
     def get_recurrent_memory(self, context) -> tuple[np.ndarray, np.ndarray]:
-        """(Q(N-1), f(N-1)) held in ``context``."""
+        """(Q(N-1), f(N-1)) held in ``context`` ((B, k) rows for B > 1 vehicles)."""
         return (self._group(context, self.hidden_memory_state_index),
                 self._group(context, self.output_memory_state_index))
 
     def get_error_integral(self, context) -> np.ndarray:
-        """The integral of e held in ``context`` (I_N for the next sample)."""
+        """The integral of e held in ``context`` (I_N for the next sample; (B, 3) for B > 1)."""
         return self._group(context, self.error_integral_state_index)
 
     # -- the control law ----------------------------------------------------------------------
     def calc_control_step(self, context) -> ControlStep:
         """Compute one sample from the inputs and state in ``context`` (changes nothing; see the
-        class docstring). The weights stay a flat vector."""
-        reference = self.reference_input_port.Eval(context)
+        class docstring). The weights stay a flat vector (per vehicle)."""
+        N = self.batch_size
+        if N == 1:
+            reference = self.reference_input_port.Eval(context)
+            return self.control_step(
+                self.measured_pose_input_port.Eval(context),
+                self.world_velocity_estimate_input_port.Eval(context),
+                reference,
+                self._group(context, self.weights_state_index),
+                self._group(context, self.hidden_memory_state_index),
+                self._group(context, self.output_memory_state_index),
+                self._group(context, self.error_integral_state_index))
         return self.control_step(
-            self.measured_pose_input_port.Eval(context),
-            self.world_velocity_estimate_input_port.Eval(context),
-            reference,
+            batch_rows(self.measured_pose_input_port.Eval(context), N),
+            batch_rows(self.world_velocity_estimate_input_port.Eval(context), N),
+            batch_rows(self.reference_input_port.Eval(context), N),
             self._group(context, self.weights_state_index),
             self._group(context, self.hidden_memory_state_index),
             self._group(context, self.output_memory_state_index),
@@ -344,7 +391,7 @@ class AdaptiveRnnController(ControllerSlotPorts, LeafSystem):
                      integral) -> ControlStep:
         """One sample of the control law (class docstring) from its inputs and state, as
         arrays: one vehicle's vectors, or a batch of them (a leading axis of the vehicles on
-        every argument and every field of the result; ``BatchAdaptiveRnnController``)."""
+        every argument and every field of the result)."""
         eta_R, eta_R_dot, eta_R_ddot = (reference[..., 0:3], reference[..., 3:6],
                                         reference[..., 6:9])
         period = self.params.period
@@ -383,14 +430,27 @@ class AdaptiveRnnController(ControllerSlotPorts, LeafSystem):
         (N, 3) for a batch. Only with ``has_command_filter``."""
         return previous + self._command_filter * (tau - previous)
 
-    def _hold_outputs(self, step: ControlStep, discrete_state):
-        discrete_state.set_value(self.generalized_force_state_index, step.generalized_force)
-        discrete_state.set_value(self.unknown_dynamics_estimate_state_index,
-                                 step.unknown_dynamics_estimate)
-        discrete_state.set_value(self.sliding_variable_state_index, step.sliding_variable)
+    def _held(self, step: ControlStep):
+        """(state index, value) of the three held outputs of ``step``."""
+        return [(self.generalized_force_state_index, step.generalized_force),
+                (self.unknown_dynamics_estimate_state_index, step.unknown_dynamics_estimate),
+                (self.sliding_variable_state_index, step.sliding_variable)]
+
+    def _store(self, context, discrete_state, values):
+        """Write (state index, value) pairs; for B > 1 the (B, k) rows, the frozen vehicles'
+        (``active`` 0) held at their old values."""
+        if self.batch_size == 1:
+            for index, value in values:
+                discrete_state.set_value(index, value)
+            return
+        active = self.active_input_port.Eval(context) > 0.5
+        for index, value in values:
+            if not active.all():
+                value = np.where(active[:, None], value, self._group(context, index))
+            discrete_state.set_value(index, value.ravel())
 
     def _initialize_held_outputs(self, context, discrete_state):
-        self._hold_outputs(self.calc_control_step(context), discrete_state)
+        self._store(context, discrete_state, self._held(self.calc_control_step(context)))
         return EventStatus.Succeeded()
 
     def _sample(self, context, discrete_state):
@@ -400,11 +460,11 @@ class AdaptiveRnnController(ControllerSlotPorts, LeafSystem):
             previous = self._group(context, self.generalized_force_state_index)
             step = dataclasses.replace(step, generalized_force=self.filtered_command(
                 previous, step.generalized_force))
-        self._hold_outputs(step, discrete_state)
-        discrete_state.set_value(self.weights_state_index, step.next_weight_vector)
-        discrete_state.set_value(self.hidden_memory_state_index, step.hidden_output)
-        discrete_state.set_value(self.output_memory_state_index, step.network_output)
-        discrete_state.set_value(self.error_integral_state_index, step.next_error_integral)
+        self._store(context, discrete_state, self._held(step) + [
+            (self.weights_state_index, step.next_weight_vector),
+            (self.hidden_memory_state_index, step.hidden_output),
+            (self.output_memory_state_index, step.network_output),
+            (self.error_integral_state_index, step.next_error_integral)])
         return EventStatus.Succeeded()
 
 

@@ -63,7 +63,6 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Adder, Gain, LogVectorOutput
 
 from auv_drake.blocks.batch.allocation import BatchThrusterAllocation
-from auv_drake.blocks.batch.controller import BatchAdaptiveRnnController
 from auv_drake.blocks.batch.current import BatchOceanCurrent
 from auv_drake.blocks.batch.current_turn import BatchCurrentDirectionTurn
 from auv_drake.blocks.batch.ekf import (
@@ -82,6 +81,7 @@ from auv_drake.blocks.batch.plant import BatchOdinPlant
 from auv_drake.blocks.batch.pose_sensor import BatchHeadingSensor, BatchPositionSensor
 from auv_drake.blocks.batch.reference import BatchReferenceModel
 from auv_drake.blocks.batch.thruster_effectiveness import BatchThrusterEffectivenessEstimator
+from auv_drake.blocks.controller import AdaptiveRnnController
 from auv_drake.blocks.current import ConstantCurrentConfig
 from auv_drake.blocks.observer import SlidingModeObserver
 from auv_drake.blocks.thruster_dynamics import ThrusterDynamics
@@ -186,7 +186,7 @@ class BatchLoop:
     reference: BatchReferenceModel
     hedge: BatchHedgeAcceleration
     observer: object  # SlidingModeObserver, or BatchExtendedKalmanFilter (observer_kind ekf)
-    controller: BatchAdaptiveRnnController
+    controller: AdaptiveRnnController
     monitor: BatchRunMonitor
     loggers: dict
     # The turn of the currents when any vehicle's current turns (its output is the plant's and
@@ -379,7 +379,7 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
     uses_ekf = first.observer_kind == "ekf"
     observer = add("observer", BatchExtendedKalmanFilter(vehicle, first.ekf_config(), N) if uses_ekf
                    else SlidingModeObserver(vehicle, first.observer, batch_size=N))
-    controller = add("controller", BatchAdaptiveRnnController(
+    controller = add("controller", AdaptiveRnnController(
         vehicle, [s.seeded_controller() for s in scenarios]))
     sensors = first.pose_sensors
     has_sensors = sensors.position.enabled or sensors.heading.enabled
