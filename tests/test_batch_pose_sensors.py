@@ -1,7 +1,7 @@
-"""The batch pose sensors (auv_drake.blocks.batch.pose_sensor, measured_pose) and a batch of
-noisy_sensors vehicles (auv_drake.simulation.batch).
+"""The pose sensors of N vehicles (auv_drake.blocks.pose_sensor: the channels, add_measured_pose)
+and a batch of noisy_sensors vehicles (auv_drake.simulation.batch).
 
-Each batch channel's outputs are checked equal, bit for bit, to N single channels' fed the same
+Each N-vehicle channel's outputs are checked equal, bit for bit, to N single channels' fed the same
 poses (latency zero, whole and fractional, with noise, bias, dropouts and outliers); a batch of
 noisy-sensor scenarios against their single runs (assert_metrics_close, with the pose-estimate
 metric); the monitor's pose-estimate accumulator against tracking_metrics."""
@@ -15,18 +15,14 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from auv_drake.blocks.batch.measured_pose import BatchMeasuredPose
-from auv_drake.blocks.batch.pose_sensor import (
-    DRAW_WINDOW_BLOCKS,
-    BatchHeadingSensor,
-    BatchPositionSensor,
-)
 from auv_drake.blocks.faults import FaultConfig
 from auv_drake.blocks.pose_sensor import (
+    DRAW_WINDOW_BLOCKS,
     SAMPLES_PER_DRAW,
     HeadingSensor,
     MeasurementChannelConfig,
     PositionSensor,
+    add_measured_pose,
 )
 from auv_drake.simulation.batch import batch_refusal, simulate_batch
 from auv_drake.simulation.metrics import tracking_metrics
@@ -46,13 +42,13 @@ def poses(N):
         [0.0, 10.0], np.stack([start, start + 10.0 * rate], axis=1))
 
 
-def channel_outputs(config, sensor_class, batch_class, seeds, active=None, duration=DURATION):
-    """The batch channel's and N single channels' outputs (count, time, measurement), each
+def channel_outputs(config, sensor_class, seeds, active=None, duration=DURATION):
+    """The N-vehicle channel's and N single channels' outputs (count, time, measurement), each
     (num_reads, N, size), read at the same times (on and between the events)."""
     N = len(seeds)
     builder = DiagramBuilder()
     source = builder.AddSystem(TrajectorySource(poses(N)))
-    batch = builder.AddSystem(batch_class(config, seeds))
+    batch = builder.AddSystem(sensor_class(config, seed=seeds))
     builder.Connect(source.get_output_port(), batch.GetInputPort("pose"))
     flags = builder.AddSystem(ConstantVectorSource(np.ones(N) if active is None else active))
     builder.Connect(flags.get_output_port(), batch.GetInputPort("active"))
@@ -90,14 +86,13 @@ def faulty(period, latency, num_components, **fields):
 
 
 @pytest.mark.parametrize("latency", [0.0, 0.02, 0.035, 0.3])
-@pytest.mark.parametrize("sensor_class, batch_class, m", [
-    (PositionSensor, BatchPositionSensor, 2), (HeadingSensor, BatchHeadingSensor, 1)])
-def test_batch_channel_outputs_equal_the_single_channels_bit_for_bit(
-        latency, sensor_class, batch_class, m):
+@pytest.mark.parametrize("sensor_class, m", [(PositionSensor, 2), (HeadingSensor, 1)])
+def test_n_vehicle_channel_outputs_equal_the_single_channels_bit_for_bit(
+        latency, sensor_class, m):
     # Period 0.01 s, 3 s: 300 samples cross a draw block (256); latency 0, 2 whole periods, 3.5
     # periods (fractional: deliveries between the sample times), 30 periods (a long buffer).
     seeds = [0, 7, 123456, 2**32 - 1]
-    batch, single = channel_outputs(faulty(0.01, latency, m), sensor_class, batch_class, seeds)
+    batch, single = channel_outputs(faulty(0.01, latency, m), sensor_class, seeds)
     for name, b, s in zip(("count", "time", "measurement"), batch, single):
         np.testing.assert_array_equal(b, s, err_msg=name)
     count = batch[0][-1, :, 0]
@@ -107,14 +102,14 @@ def test_batch_channel_outputs_equal_the_single_channels_bit_for_bit(
 def test_noise_free_channel_and_duration_beyond_the_drawn_table():
     config = MeasurementChannelConfig(enabled=True, sample_period=0.01, latency=0.015,
                                       bias=[0.1, -0.2])
-    batch, single = channel_outputs(config, PositionSensor, BatchPositionSensor, [1, 2])
+    batch, single = channel_outputs(config, PositionSensor, [1, 2])
     for b, s in zip(batch, single):
         np.testing.assert_array_equal(b, s)
     # Nothing is drawn at construction; a window of DRAW_WINDOW_BLOCKS blocks from the sample
     # needed, the next window past it, and an earlier sample again (drawn anew): all the single
     # channel's draws.
     builder_config = faulty(0.01, 0.015, 2)
-    sensor = BatchPositionSensor(builder_config, [3, 4])
+    sensor = PositionSensor(builder_config, seed=[3, 4])
     assert sensor._dropped.shape[1] == 0
     window = DRAW_WINDOW_BLOCKS * SAMPLES_PER_DRAW
     singles = [PositionSensor(builder_config, seed=seed) for seed in (3, 4)]
@@ -125,11 +120,14 @@ def test_noise_free_channel_and_duration_beyond_the_drawn_table():
             sample = single.sample(k)
             assert dropped[i] == sample.dropped
             np.testing.assert_array_equal(error[i], sample.error)
+            mine = sensor.sample(k, vehicle=i)
+            assert (mine.dropped, mine.outlier) == (sample.dropped, sample.outlier)
+            np.testing.assert_array_equal(mine.error, sample.error)
 
 
 def test_a_frozen_vehicle_holds_its_channel():
     config = faulty(0.01, 0.035, 1)
-    batch, single = channel_outputs(config, HeadingSensor, BatchHeadingSensor, [1, 2, 3],
+    batch, single = channel_outputs(config, HeadingSensor, [1, 2, 3],
                                     active=np.array([1.0, 0.0, 1.0]), duration=0.5)
     for b, s in zip(batch, single):
         np.testing.assert_array_equal(b[:, [0, 2]], s[:, [0, 2]])
@@ -139,38 +137,50 @@ def test_a_frozen_vehicle_holds_its_channel():
                                                                   batch[2][:, 1].shape))
 
 
-def test_batch_channels_reject_bad_seeds_and_configs():
+def test_n_vehicle_channels_reject_bad_seeds_and_configs():
     config = faulty(0.01, 0.0, 2)
     with pytest.raises(ValueError, match=r"position sensor seeds\[1\]"):
-        BatchPositionSensor(config, [0, -1])
+        PositionSensor(config, seed=[0, -1])
     with pytest.raises(ValueError, match="position.latency"):
-        BatchPositionSensor(dataclasses.replace(config, latency=-1.0), [0])
+        PositionSensor(dataclasses.replace(config, latency=-1.0), seed=[0])
     with pytest.raises(ValueError, match="batch_size"):
-        BatchHeadingSensor(faulty(0.01, 0.0, 1), [])
-    with pytest.raises(ValueError, match="no channel"):
-        BatchMeasuredPose(2, position=False, heading=False)
+        HeadingSensor(faulty(0.01, 0.0, 1), seed=[])
+    single, one = PositionSensor(config, seed=5), PositionSensor(config, seed=[5])
+    for sensor in (single, one):  # N = 1: the single channel's ports, no active flag
+        assert sensor.batch_size == 1 and sensor.num_input_ports() == 1
+    assert PositionSensor(config, seed=[5, 6]).GetInputPort("active").size() == 2
 
 
 @pytest.mark.parametrize("position, heading", [(True, True), (True, False), (False, True)])
-def test_batch_measured_pose_interleaves_the_channels(position, heading):
-    N = 3
-    block = BatchMeasuredPose(N, position=position, heading=heading)
-    context = block.CreateDefaultContext()
+@pytest.mark.parametrize("N", [1, 3])
+def test_measured_pose_interleaves_the_channels(position, heading, N):
+    """add_measured_pose for N vehicles: each vehicle's held [x, y] and psi (the exact pose's
+    for a disabled channel), from Drake's multiplexers."""
     pose = np.arange(3 * N, dtype=float)
     xy, psi = 100 + np.arange(2 * N, dtype=float), 200 + np.arange(N, dtype=float)
+    builder = DiagramBuilder()
+    pose_source = builder.AddSystem(ConstantVectorSource(pose))
+    sensors = []
+    for enabled, value, sensor_class in ((position, xy, PositionSensor),
+                                         (heading, psi, HeadingSensor)):
+        sensor = None
+        if enabled:  # a stand-in whose measurement output is the fixed value
+            source = builder.AddSystem(ConstantVectorSource(value))
+            source.get_measurement_output_port = source.get_output_port
+            sensor = source
+        sensors.append(sensor)
+    port = add_measured_pose(builder, pose_source.get_output_port(), *sensors, batch_size=N)
+    assert port.size() == 3 * N
+    builder.ExportOutput(port, "measured_pose")
+    diagram = builder.Build()
     expected = pose.reshape(N, 3).copy()
     if position:
-        block.GetInputPort("position_measurement").FixValue(context, xy)
         expected[:, :2] = xy.reshape(N, 2)
     if heading:
-        block.GetInputPort("heading_measurement").FixValue(context, psi)
         expected[:, 2] = psi
-    if not (position and heading):
-        block.GetInputPort("pose").FixValue(context, pose)
-    else:
-        assert not block.HasInputPort("pose")
-    np.testing.assert_array_equal(block.GetOutputPort("measured_pose").Eval(context),
-                                  expected.ravel())
+    np.testing.assert_array_equal(
+        diagram.GetOutputPort("measured_pose").Eval(diagram.CreateDefaultContext()),
+        expected.ravel())
 
 
 # -- a batch of noisy-sensor vehicles against single runs ---------------------------------------

@@ -22,9 +22,9 @@ per block rather than per sample: building a generator costs far more than a dra
 
 One copy of the math. ``ChannelModel`` holds a channel's timing, draws (``draw_block``,
 ``ChannelModel.sample_errors``) and buffer update (``ChannelModel.advance``), for one vehicle
-(``SampledPoseChannel``: per-vehicle values are scalars, the buffer (capacity, 1 + m), so its
-update stays scalar work) or for N on arrays with a leading axis of vehicles (the batch channels
-of ``auv_drake.blocks.batch.pose_sensor``); small helpers (``_where``, ``_any``, ...) give both the
+(``SampledPoseChannel`` of one vehicle: per-vehicle values are scalars, the buffer
+(capacity, 1 + m), so its update stays scalar work) or for N on arrays with a leading axis of
+vehicles (``SampledPoseChannel`` of N vehicles); small helpers (``_where``, ``_any``, ...) give both the
 same per-vehicle result.
 """
 
@@ -38,10 +38,11 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 from pydrake.systems.primitives import Demultiplexer, Multiplexer
 
+from auv_drake.blocks.stacked import batch_rows, check_batch_size
 from auv_drake.model.rows import any_vehicle, where_vehicle
-from auv_drake.model.seeding import seeded_generator
-from auv_drake.model.validation import MAX_PERIOD, MAX_TIME, MIN_PERIOD, check_bool, \
-    check_number
+from auv_drake.model.seeding import seeded_generator, seeded_generators
+from auv_drake.model.validation import MAX_PERIOD, MAX_SEED, MAX_TIME, MIN_PERIOD, check_bool, \
+    check_integer, check_number
 
 #: SeedSequence stream numbers (velocity_sensor.py uses 101-103).
 POSITION_CHANNEL_STREAM = 111
@@ -49,6 +50,11 @@ HEADING_CHANNEL_STREAM = 112
 
 #: Samples whose random numbers one generator draws (see "Random draws" above).
 SAMPLES_PER_DRAW = 256
+
+#: Blocks of ``SAMPLES_PER_DRAW`` samples N vehicles' channel draws at once for every vehicle
+#: (the window it keeps: 4,096 samples, 41 s at 100 Hz; N = 200 position channels hold about
+#: 20 MB of draws).
+DRAW_WINDOW_BLOCKS = 16
 
 #: The pose components each channel measures (indices into the plant's [x, y, psi]).
 POSITION_COMPONENTS = (0, 1)
@@ -196,8 +202,8 @@ class ChannelState(NamedTuple):
 
 class ChannelModel:
     """The timing, draws and buffer of one channel (``SampledPoseChannel``'s math), on arrays
-    with a leading axis of N vehicles sharing the configuration (the batch channel of
-    ``auv_drake.blocks.batch.pose_sensor`` calls the same methods with N > 1).
+    with a leading axis of N vehicles sharing the configuration (a ``SampledPoseChannel`` of N
+    vehicles calls the same methods with N > 1).
 
     ``config`` is validated and copied; ``channel`` names it in errors; ``components`` are the
     measured indices into [x, y, psi].
@@ -387,13 +393,21 @@ def _appended(pending: np.ndarray, num_pending, keep, k: int, value, copy: bool)
 
 
 class SampledPoseChannel(LeafSystem):
-    """One pose measurement channel: sampled, delayed, noisy, biased, with dropouts and outliers.
+    """One pose measurement channel: sampled, delayed, noisy, biased, with dropouts and outliers,
+    for N >= 1 vehicles sharing the configuration, each with its own seed.
 
     Sample k, taken at ``t_k = k * sample_period``, is
     ``pose[components](t_k) + bias + noise_k (+ outlier error)`` and is delivered at
     ``t_k + latency`` unless dropped.
 
-    Input port ``"pose"`` (3): ``[x, y, psi]`` (m, m, rad), world frame, from the plant.
+    Vehicles. ``seed`` is one seed (N = 1) or a list of one per vehicle (N = its length); ports
+    and state groups are the N vehicles' vectors stacked (``auv_drake.blocks.stacked``; sizes
+    below per vehicle). Vehicle i's outputs are bit for bit those of a channel of its own with
+    ``seeds[i]`` fed vehicle i's pose.
+
+    Input ports: ``"pose"`` (3): ``[x, y, psi]`` (m, m, rad), world frame, from the plant;
+    ``"active"`` (1 per vehicle, only when N > 1): 1 to run, 0 to hold every state of the vehicle
+    (frozen).
     Output ports (all from discrete state: no direct feedthrough):
       ``"<channel>_measurement"`` (m = len(components)): the latest delivered measurement (m for
           position, rad for heading; before the first delivery the exact pose at the start, noise
@@ -405,8 +419,8 @@ class SampledPoseChannel(LeafSystem):
 
     State (discrete): the three output groups above; ``pending`` (capacity x (1 + m), row-major:
     sample index k and value of each sample taken but not yet delivered, oldest first, capacity
-    ``max(1, ceil(latency / sample_period))``); ``bookkeeping`` (2: number of pending samples,
-    index of the next sample to take).
+    ``max(1, ceil(latency / sample_period))``; vehicle-major for N); ``bookkeeping`` (2: number of
+    pending samples, index of the next sample to take).
 
     Events: an initialization update (the sample at the start time, if it is on the sample grid),
     a periodic update every ``sample_period`` at offset 0 (take a sample; with a latency of zero
@@ -415,36 +429,60 @@ class SampledPoseChannel(LeafSystem):
     ``latency mod sample_period`` (deliver). A measurement delivered at t is read by other
     systems' updates at t from the pre-update state (Drake), i.e. at their next update.
 
+    Draws. One vehicle caches the block of the sample it needs. N vehicles draw a window of
+    ``DRAW_WINDOW_BLOCKS`` blocks per vehicle at once from the ``(seed, stream, block)``
+    generators (``seeding.seeded_generators``, seeded vectorised), from the block of the sample
+    needed (samples are taken in time order), and the next window when a sample falls past it:
+    memory does not grow with the duration.
+
     Parameters: a ``MeasurementChannelConfig`` (validated, copied; ``enabled`` is not read), the
-    channel name, the measured pose ``components``, the scenario ``seed`` and the SeedSequence
-    ``stream`` of this channel. The math is ``ChannelModel``'s (``model``), on one vehicle.
+    channel name, the measured pose ``components``, the scenario ``seed`` (or seeds) and the
+    SeedSequence ``stream`` of this channel. The math is ``ChannelModel``'s (``model``): on one
+    vehicle's scalars for N = 1, on (N, ...) arrays otherwise.
     """
 
     def __init__(self, config: MeasurementChannelConfig, channel: str,
-                 components: Sequence[int], seed: int = 0, stream: int = POSITION_CHANNEL_STREAM):
+                 components: Sequence[int], seed=0, stream: int = POSITION_CHANNEL_STREAM):
         super().__init__()
+        if isinstance(seed, (list, tuple, np.ndarray)):
+            seeds = [check_integer(f"{channel} sensor seeds[{i}]", value, 0, MAX_SEED)
+                     for i, value in enumerate(seed)]
+        else:
+            seeds = [int(seed)]
+        self.batch_size = N = check_batch_size(len(seeds))
         self.model = model = ChannelModel(config, channel, components)
         self.config = model.config
         self.channel = channel
         self.components = model.components
-        self.seed = int(seed)
+        self.seed = seeds[0]
+        self.seeds = np.array(seeds, dtype=np.int64)
         self.stream = int(stream)
         self.capacity = model.capacity
         self._cached_block = None
         num_components = model.num_components
 
-        self.pose_input_port = self.DeclareVectorInputPort("pose", 3)
-        self._measurement_index = self.DeclareDiscreteState(BasicVector(np.zeros(num_components)))
-        self._time_index = self.DeclareDiscreteState(BasicVector(np.zeros(1)))
-        self._count_index = self.DeclareDiscreteState(BasicVector(np.zeros(1)))
+        self.pose_input_port = self.DeclareVectorInputPort("pose", 3 * N)
+        self.active_input_port = self.DeclareVectorInputPort("active", N) if N > 1 else None
+        self._measurement_index = self.DeclareDiscreteState(
+            BasicVector(np.zeros(num_components * N)))
+        self._time_index = self.DeclareDiscreteState(BasicVector(np.zeros(N)))
+        self._count_index = self.DeclareDiscreteState(BasicVector(np.zeros(N)))
         self._pending_index = self.DeclareDiscreteState(
-            BasicVector(np.zeros(self.capacity * model.row_width)))
-        self._bookkeeping_index = self.DeclareDiscreteState(BasicVector(np.zeros(2)))
+            BasicVector(np.zeros(N * self.capacity * model.row_width)))
+        self._bookkeeping_index = self.DeclareDiscreteState(BasicVector(np.zeros(2 * N)))
         self.measurement_output_port = self.DeclareStateOutputPort(
             f"{channel}_measurement", self._measurement_index)
         self.time_output_port = self.DeclareStateOutputPort(f"{channel}_time", self._time_index)
         self.count_output_port = self.DeclareStateOutputPort(f"{channel}_count", self._count_index)
-        model.declare_events(self, self._initialize, self._update)
+        # N vehicles' drawn window: samples [first, first + width) (a cache of the pure draws).
+        self._first_sample = 0
+        self._dropped = np.zeros((N, 0), dtype=bool)
+        self._error = np.zeros((N, 0, num_components))
+        if N > 1:  # the (N, ...) forms of the state access and draws, chosen once
+            self._state, self._write = self._state_rows, self._write_rows
+            self._draw, self._read_pose = self._draw_rows, self._read_pose_rows
+        model.declare_events(self, self._initialize,
+                             self._update if N == 1 else self._update_rows)
 
     def get_pose_input_port(self):
         return self.pose_input_port
@@ -460,29 +498,62 @@ class SampledPoseChannel(LeafSystem):
 
     def _draw_block(self, block: int):
         """(dropped, outlier, error) of samples block * SAMPLES_PER_DRAW ...: ``sample_errors``
-        of the block's ``draw_block`` (cached: the last block)."""
+        of the block's ``draw_block`` (cached: the last block). One vehicle."""
         if self._cached_block is None or self._cached_block[0] != block:
             dropped, outlier, error = self.model.sample_errors(*draw_block(
                 seeded_generator(self.seed, self.stream, block), self.model.num_components))
             self._cached_block = (block, dropped.tolist(), outlier.tolist(), error)
         return self._cached_block[1:]
 
+    def _draw_window(self, first_block: int):
+        """Draw blocks [first_block, first_block + DRAW_WINDOW_BLOCKS) of every vehicle into the
+        window, replacing it (N vehicles)."""
+        N, m = self.batch_size, self.model.num_components
+        blocks = np.arange(first_block, first_block + DRAW_WINDOW_BLOCKS)
+        entropy = np.stack([np.repeat(self.seeds, len(blocks)), np.full(N * len(blocks),
+                            self.stream), np.tile(blocks, N)], axis=1)
+        draws = [draw_block(generator, m) for generator in seeded_generators(entropy)]
+        shape = (N, len(blocks) * SAMPLES_PER_DRAW)
+        self._dropped, _, self._error = self.model.sample_errors(
+            *(np.concatenate([draw[part] for draw in draws]).reshape(shape + (m,) * (part > 1))
+              for part in range(4)))
+        self._first_sample = first_block * SAMPLES_PER_DRAW
+
     def _draw(self, k: int):
         """(dropped, error (m,)) of sample k (``draw`` of ``ChannelModel.advance``; the error is
-        the cached block's, not to be written)."""
+        the cached block's, not to be written). One vehicle."""
         if not self.model.is_random:
             return False, self.model.bias
         dropped, _, error = self._draw_block(k // SAMPLES_PER_DRAW)
         i = k % SAMPLES_PER_DRAW
         return dropped[i], error[i]
 
-    def sample(self, k: int) -> ChannelSample:
-        """The random part of sample k: a pure function of (seed, stream, k)."""
+    def _draw_rows(self, k: int):
+        """(dropped (N,), error (N, m)) of sample k, N vehicles (from the window)."""
+        if not self.model.is_random:
+            return (np.zeros(self.batch_size, dtype=bool),
+                    np.tile(self.model.bias, (self.batch_size, 1)))
+        offset = k - self._first_sample
+        if not 0 <= offset < self._dropped.shape[1]:
+            self._draw_window(k // SAMPLES_PER_DRAW)
+            offset = k - self._first_sample
+        return self._dropped[:, offset], self._error[:, offset]
+
+    def sample(self, k: int, vehicle: int = 0) -> ChannelSample:
+        """The random part of vehicle ``vehicle``'s sample k: a pure function of (seed, stream,
+        k)."""
+        check_integer("vehicle", vehicle, 0, self.batch_size - 1)
         if not self.model.is_random:
             return ChannelSample(dropped=False, outlier=False, error=self.model.bias.copy())
-        dropped, outlier, error = self._draw_block(k // SAMPLES_PER_DRAW)
+        if vehicle == 0:
+            dropped, outlier, error = self._draw_block(k // SAMPLES_PER_DRAW)
+        else:
+            dropped, outlier, error = self.model.sample_errors(*draw_block(seeded_generator(
+                int(self.seeds[vehicle]), self.stream, k // SAMPLES_PER_DRAW),
+                self.model.num_components))
         i = k % SAMPLES_PER_DRAW
-        return ChannelSample(dropped=dropped[i], outlier=outlier[i], error=error[i].copy())
+        return ChannelSample(dropped=bool(dropped[i]), outlier=bool(outlier[i]),
+                             error=error[i].copy())
 
     def _state(self, context) -> ChannelState:
         """The discrete state, one vehicle (read-only views of the arrays, scalars)."""
@@ -494,8 +565,19 @@ class SampledPoseChannel(LeafSystem):
             values.value(self._pending_index).reshape(self.capacity, self.model.row_width),
             int(num_pending), int(next_sample))
 
-    def _write(self, old: ChannelState, new: ChannelState, discrete_state):
-        """Write the groups of ``new`` that are not ``old``'s own (unchanged)."""
+    def _state_rows(self, context) -> ChannelState:
+        """The discrete state of N vehicles (arrays with a leading axis of vehicles)."""
+        values = context.get_discrete_state()
+        N = self.batch_size
+        bookkeeping = batch_rows(values.value(self._bookkeeping_index), N).astype(int)
+        return ChannelState(
+            batch_rows(values.value(self._measurement_index), N),
+            values.value(self._time_index).copy(), values.value(self._count_index).copy(),
+            values.value(self._pending_index).reshape(N, self.capacity, self.model.row_width),
+            bookkeeping[:, 0], bookkeeping[:, 1])
+
+    def _write(self, context, old: ChannelState, new: ChannelState, discrete_state):
+        """Write the groups of ``new`` that are not ``old``'s own (unchanged). One vehicle."""
         if new.measurement is not old.measurement:
             discrete_state.set_value(self._measurement_index, new.measurement)
         if new.time is not old.time:
@@ -509,37 +591,67 @@ class SampledPoseChannel(LeafSystem):
                                      [float(new.num_pending), float(new.next_sample)])
         return EventStatus.Succeeded()
 
+    def _write_rows(self, context, old: ChannelState, new: ChannelState, discrete_state):
+        """Write every group of N vehicles, the frozen vehicles' (``active`` 0) rows held at
+        ``old``."""
+        active = self._running(context)
+        if not active.all():
+            new = ChannelState(*(np.where(active.reshape((-1,) + (1,) * (a.ndim - 1)), a, b)
+                                 for a, b in zip(new, old)))
+        for index, value in ((self._measurement_index, new.measurement),
+                             (self._time_index, new.time), (self._count_index, new.count),
+                             (self._pending_index, new.pending)):
+            discrete_state.set_value(index, value.reshape(-1))
+        discrete_state.set_value(self._bookkeeping_index, np.stack(
+            [new.num_pending, new.next_sample], axis=1).astype(float).reshape(-1))
+        return EventStatus.Succeeded()
+
     def _read_pose(self, context):
         return lambda: self.pose_input_port.Eval(context)
+
+    def _read_pose_rows(self, context):
+        return lambda: batch_rows(self.pose_input_port.Eval(context), self.batch_size)
+
+    def _running(self, context):
+        """The running vehicles (N,) bool (N > 1)."""
+        return self.active_input_port.Eval(context) > 0.5
 
     def _initialize(self, context, discrete_state):
         """Sample 0; until the first delivery the held measurement is the exact initial pose
         (where the vehicle was launched is known), with the count still 0."""
         old = self._state(context)
-        return self._write(old, self.model.initialize(
+        return self._write(context, old, self.model.initialize(
             context.get_time(), old, self._read_pose(context), self._draw), discrete_state)
 
     def _update(self, context, discrete_state):
         old = self._state(context)
-        return self._write(old, self.model.advance(
+        return self._write(context, old, self.model.advance(
             context.get_time(), old, self._read_pose(context), self._draw), discrete_state)
+
+    def _update_rows(self, context, discrete_state):
+        old = self._state(context)
+        return self._write(context, old, self.model.advance(
+            context.get_time(), old, self._read_pose(context), self._draw,
+            running=self._running(context)), discrete_state)
 
 
 class PositionSensor(SampledPoseChannel):
     """The position channel: measures ``[x, y]`` (m, world frame); ports ``"pose"`` (3) in,
-    ``"position_measurement"`` (2), ``"position_time"`` (1), ``"position_count"`` (1) out. See
-    ``SampledPoseChannel`` for state, timing and draws (stream ``POSITION_CHANNEL_STREAM``)."""
+    ``"position_measurement"`` (2), ``"position_time"`` (1), ``"position_count"`` (1) out, per
+    vehicle (``seed``: one, or a list of one per vehicle). See ``SampledPoseChannel`` for state,
+    timing and draws (stream ``POSITION_CHANNEL_STREAM``)."""
 
-    def __init__(self, config: MeasurementChannelConfig, seed: int = 0):
+    def __init__(self, config: MeasurementChannelConfig, seed=0):
         super().__init__(config, "position", POSITION_COMPONENTS, seed, POSITION_CHANNEL_STREAM)
 
 
 class HeadingSensor(SampledPoseChannel):
     """The heading channel: measures ``[psi]`` (rad, never wrapped); ports ``"pose"`` (3) in,
-    ``"heading_measurement"`` (1), ``"heading_time"`` (1), ``"heading_count"`` (1) out. See
-    ``SampledPoseChannel`` for state, timing and draws (stream ``HEADING_CHANNEL_STREAM``)."""
+    ``"heading_measurement"`` (1), ``"heading_time"`` (1), ``"heading_count"`` (1) out, per
+    vehicle (``seed``: one, or a list of one per vehicle). See ``SampledPoseChannel`` for state,
+    timing and draws (stream ``HEADING_CHANNEL_STREAM``)."""
 
-    def __init__(self, config: MeasurementChannelConfig, seed: int = 0):
+    def __init__(self, config: MeasurementChannelConfig, seed=0):
         super().__init__(config, "heading", HEADING_COMPONENTS, seed, HEADING_CHANNEL_STREAM)
 
 
@@ -588,27 +700,46 @@ def add_pose_sensors(builder, pose_port, config: PoseSensorsConfig, seed: int = 
 
 
 def add_measured_pose(builder, pose_port, position_sensor: Optional[PositionSensor],
-                      heading_sensor: Optional[HeadingSensor]):
+                      heading_sensor: Optional[HeadingSensor], batch_size: int = 1):
     """The held measured pose ``[x, y, psi]`` (m, m, rad): the latest delivered measurement of
     each channel, stacked by a ``Multiplexer([2, 1])`` (``"measured_pose_multiplexer"``); a
     disabled channel (``None``) takes the exact components from ``pose_port`` through a
     ``Demultiplexer([2, 1])`` (``"exact_pose_demultiplexer"``). With both channels disabled this
     is ``pose_port`` itself. Returns the output port (3).
 
+    For ``batch_size`` N > 1 vehicles (stacked ports: pose 3 N, position 2 N, heading N) the same
+    in Drake's C++ primitives: ``Multiplexer([2, 1] * N)`` interleaves each vehicle's [x, y] and
+    psi, the channels split per vehicle by ``Demultiplexer``s (``"position_demultiplexer"``,
+    ``"heading_demultiplexer"``; the exact pose by ``Demultiplexer([2, 1] * N)``). Returns the
+    output port (3 N).
+
     This is what the paper's continuous observer is fed when it runs on a real sensor. Before a
     channel's first delivery (count 0) its components read the exact initial pose.
     """
     if position_sensor is None and heading_sensor is None:
         return pose_port
-    multiplexer = builder.AddNamedSystem("measured_pose_multiplexer", Multiplexer([2, 1]))
-    demultiplexer = None
+    N = check_batch_size(batch_size)
+    add = builder.AddNamedSystem
+    multiplexer = add("measured_pose_multiplexer", Multiplexer([2, 1] * N))
+    exact = None
     if position_sensor is None or heading_sensor is None:
-        demultiplexer = builder.AddNamedSystem("exact_pose_demultiplexer", Demultiplexer([2, 1]))
-        builder.Connect(pose_port, demultiplexer.get_input_port())
-    position_port = (position_sensor.get_measurement_output_port() if position_sensor is not None
-                     else demultiplexer.get_output_port(0))
-    heading_port = (heading_sensor.get_measurement_output_port() if heading_sensor is not None
-                    else demultiplexer.get_output_port(1))
-    builder.Connect(position_port, multiplexer.get_input_port(0))
-    builder.Connect(heading_port, multiplexer.get_input_port(1))
+        exact = add("exact_pose_demultiplexer", Demultiplexer([2, 1] * N))
+        builder.Connect(pose_port, exact.get_input_port())
+
+    def per_vehicle(sensor, name, size, part):
+        """The N ports (size each) of a channel's measurement, or of the exact pose's part."""
+        if sensor is None:
+            return [exact.get_output_port(2 * i + part) for i in range(N)]
+        port = sensor.get_measurement_output_port()
+        if N == 1:
+            return [port]
+        split = add(name, Demultiplexer(size * N, size))
+        builder.Connect(port, split.get_input_port())
+        return [split.get_output_port(i) for i in range(N)]
+
+    for part, ports in enumerate((
+            per_vehicle(position_sensor, "position_demultiplexer", 2, 0),
+            per_vehicle(heading_sensor, "heading_demultiplexer", 1, 1))):
+        for i, port in enumerate(ports):
+            builder.Connect(port, multiplexer.get_input_port(2 * i + part))
     return multiplexer.get_output_port()

@@ -15,7 +15,7 @@ The initial network weights use ``numpy.random.default_rng(seed)`` (``auv_drake.
 ``first_standard_normals`` draws the first standard normal of many such generators at once, bit
 for bit (a batch of N vehicles needs N times the current's samples; ``auv_drake.blocks.current``);
 ``seeded_generators`` gives the seeded generators themselves, for blocks of draws (the batch pose
-sensors, ``auv_drake.blocks.batch.pose_sensor``).
+sensors of N vehicles, ``auv_drake.blocks.pose_sensor``).
 """
 
 import math

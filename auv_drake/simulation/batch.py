@@ -16,7 +16,7 @@ Wiring (the paper's closed loop, ``auv_drake.simulation.diagram``, N-wide)::
     monitor (active) -> plant, current, reference, observer, controller, pose sensors
 
 With pose sensors (``pose_sensors``): plant (pose) -> position_sensor, heading_sensor (the
-enabled ones, ``auv_drake.blocks.batch.pose_sensor``) -> measured_pose (``BatchMeasuredPose``:
+enabled ones, ``auv_drake.blocks.pose_sensor``) -> measured pose (``add_measured_pose``:
 the held [x, y, psi], the exact components of a disabled channel from the plant) -> observer,
 controller, hedge (as ``build_closed_loop`` wires the paper's observer with sensors); the
 observer's pose_estimate -> monitor (``pose_estimate_mean_abs_error``) and, with
@@ -75,15 +75,14 @@ from auv_drake.blocks.batch.ekf import (
 from auv_drake.blocks.batch.fault_aware_allocation import BatchFaultAwareAllocation
 from auv_drake.blocks.batch.faults import BatchThrusterFaultInjector
 from auv_drake.blocks.batch.hedge import BatchHedgeAcceleration
-from auv_drake.blocks.batch.measured_pose import BatchMeasuredPose
 from auv_drake.blocks.batch.path import BatchDesiredPath
 from auv_drake.blocks.batch.plant import BatchOdinPlant
-from auv_drake.blocks.batch.pose_sensor import BatchHeadingSensor, BatchPositionSensor
 from auv_drake.blocks.batch.reference import BatchReferenceModel
 from auv_drake.blocks.batch.thruster_effectiveness import BatchThrusterEffectivenessEstimator
 from auv_drake.blocks.controller import AdaptiveRnnController
 from auv_drake.blocks.current import ConstantCurrentConfig
 from auv_drake.blocks.observer import SlidingModeObserver
+from auv_drake.blocks.pose_sensor import HeadingSensor, PositionSensor, add_measured_pose
 from auv_drake.blocks.thruster_dynamics import ThrusterDynamics
 from auv_drake.model.validation import MAX_SEED, check_integer
 from auv_drake.simulation.batch_monitor import BatchRunMonitor
@@ -193,11 +192,11 @@ class BatchLoop:
     # the logged "current"); the thruster dynamics when the scenarios have them. None: absent.
     current_turn: Optional[BatchCurrentDirectionTurn] = None
     thruster_dynamics: Optional[ThrusterDynamics] = None
-    # The pose sensors' channels and the held measured pose (None: no such channel; the plant's
-    # pose is wired directly).
-    position_sensor: Optional[BatchPositionSensor] = None
-    heading_sensor: Optional[BatchHeadingSensor] = None
-    measured_pose: Optional[BatchMeasuredPose] = None
+    # The pose sensors' channels (None: no such channel) and the held measured pose's output
+    # port (add_measured_pose; the plant's pose without sensors).
+    position_sensor: Optional[PositionSensor] = None
+    heading_sensor: Optional[HeadingSensor] = None
+    measured_pose: Optional[object] = None
     # With effectiveness_estimator.enabled (None otherwise).
     effectiveness_estimator: Optional[BatchThrusterEffectivenessEstimator] = None
 
@@ -413,30 +412,21 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
     # The pose sensors (add_pose_sensors) and the held measured pose (add_measured_pose): the
     # observer's, controller's and hedge's pose (the plant's without sensors).
     seeds = [s.seed for s in scenarios]
-    position_sensor = heading_sensor = measured_pose = None
-    measured_pose_port = port(plant, "pose")
-    if has_sensors:
-        measured_pose = add("measured_pose", BatchMeasuredPose(
-            N, position=sensors.position.enabled, heading=sensors.heading.enabled))
-        if not (sensors.position.enabled and sensors.heading.enabled):
-            connect(port(plant, "pose"), into(measured_pose, "pose"))
-        measured_pose_port = port(measured_pose, "measured_pose")
-        connect(port(observer, "pose_estimate"), into(monitor, "pose_estimate"))
+    position_sensor = heading_sensor = None
     if sensors.position.enabled:
-        position_sensor = add("position_sensor", BatchPositionSensor(
-            sensors.position, seeds))
-        connect(port(position_sensor, "position_measurement"),
-                into(measured_pose, "position_measurement"))
+        position_sensor = add("position_sensor", PositionSensor(sensors.position, seed=seeds))
     if sensors.heading.enabled:
-        heading_sensor = add("heading_sensor", BatchHeadingSensor(
-            sensors.heading, seeds))
-        connect(port(heading_sensor, "heading_measurement"),
-                into(measured_pose, "heading_measurement"))
+        heading_sensor = add("heading_sensor", HeadingSensor(sensors.heading, seed=seeds))
     for channel, sensor in (("position", position_sensor), ("heading", heading_sensor)):
         if sensor is not None:
             connect(port(plant, "pose"), into(sensor, "pose"))
-            connect(port(monitor, "active"), into(sensor, "active"))
+            if sensor.HasInputPort("active"):  # N = 1: the single ports
+                connect(port(monitor, "active"), into(sensor, "active"))
             connect(port(sensor, f"{channel}_count"), into(monitor, f"{channel}_count"))
+    measured_pose_port = add_measured_pose(builder, port(plant, "pose"), position_sensor,
+                                           heading_sensor, batch_size=N)
+    if has_sensors:
+        connect(port(observer, "pose_estimate"), into(monitor, "pose_estimate"))
     connect(port(path, "desired"), into(reference, "desired"))
     connect(port(reference, "reference"), into(controller, "reference"))
     # The controller's (and hedge's) pose: the measured pose or the observer's estimate.
@@ -535,7 +525,8 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
     diagram = builder.Build()
     diagram.set_name(f"batch_of_{N}")
     return BatchLoop(diagram=diagram, scenarios=list(scenarios), monitor=monitor, loggers=loggers,
-                     measured_pose=measured_pose, current_turn=current_turn,
+                     measured_pose=measured_pose_port if has_sensors else None,
+                     current_turn=current_turn,
                      thruster_dynamics=thruster_dynamics, **blocks)
 
 
