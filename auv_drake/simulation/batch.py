@@ -193,7 +193,7 @@ class BatchLoop:
     current_turn: Optional[BatchCurrentDirectionTurn] = None
     thruster_dynamics: Optional[ThrusterDynamics] = None
     # The pose sensors' channels (None: no such channel) and the held measured pose's output
-    # port (add_measured_pose; the plant's pose without sensors).
+    # port (add_measured_pose; None without sensors: the plant's pose is wired directly).
     position_sensor: Optional[PositionSensor] = None
     heading_sensor: Optional[HeadingSensor] = None
     measured_pose: Optional[object] = None
