@@ -155,7 +155,7 @@ def test_n_vehicle_channels_reject_bad_seeds_and_configs():
 @pytest.mark.parametrize("N", [1, 3])
 def test_measured_pose_interleaves_the_channels(position, heading, N):
     """add_measured_pose for N vehicles: each vehicle's held [x, y] and psi (the exact pose's
-    for a disabled channel), from Drake's multiplexers."""
+    for a disabled channel), from Drake's multiplexers (N = 1) or Selector (N > 1)."""
     pose = np.arange(3 * N, dtype=float)
     xy, psi = 100 + np.arange(2 * N, dtype=float), 200 + np.arange(N, dtype=float)
     builder = DiagramBuilder()
@@ -171,6 +171,14 @@ def test_measured_pose_interleaves_the_channels(position, heading, N):
         sensors.append(sensor)
     port = add_measured_pose(builder, pose_source.get_output_port(), *sensors, batch_size=N)
     assert port.size() == 3 * N
+    if N > 1:  # one Selector with the channels' port names
+        selector = port.get_system()
+        assert selector.get_name() == "measured_pose"
+        assert [selector.get_input_port(i).get_name()
+                for i in range(selector.num_input_ports())] == (
+            ([] if position and heading else ["pose"])
+            + (["position_measurement"] if position else [])
+            + (["heading_measurement"] if heading else []))
     builder.ExportOutput(port, "measured_pose")
     diagram = builder.Build()
     expected = pose.reshape(N, 3).copy()

@@ -36,7 +36,7 @@ from typing import List, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
-from pydrake.systems.primitives import Demultiplexer, Multiplexer
+from pydrake.systems.primitives import Demultiplexer, Multiplexer, Selector, SelectorParams
 
 from auv_drake.blocks.stacked import batch_rows, check_batch_size
 from auv_drake.model.rows import any_vehicle, where_vehicle
@@ -707,11 +707,10 @@ def add_measured_pose(builder, pose_port, position_sensor: Optional[PositionSens
     ``Demultiplexer([2, 1])`` (``"exact_pose_demultiplexer"``). With both channels disabled this
     is ``pose_port`` itself. Returns the output port (3).
 
-    For ``batch_size`` N > 1 vehicles (stacked ports: pose 3 N, position 2 N, heading N) the same
-    in Drake's C++ primitives: ``Multiplexer([2, 1] * N)`` interleaves each vehicle's [x, y] and
-    psi, the channels split per vehicle by ``Demultiplexer``s (``"position_demultiplexer"``,
-    ``"heading_demultiplexer"``; the exact pose by ``Demultiplexer([2, 1] * N)``). Returns the
-    output port (3 N).
+    For ``batch_size`` N > 1 vehicles (stacked ports: pose 3 N, position 2 N, heading N) one of
+    Drake's C++ ``Selector``s (``"measured_pose"``; inputs ``"pose"`` when a channel is disabled,
+    ``"position_measurement"``, ``"heading_measurement"`` for the enabled channels) interleaves
+    each vehicle's [x, y] and psi. Returns its output port ``"measured_pose"`` (3 N).
 
     This is what the paper's continuous observer is fed when it runs on a real sensor. Before a
     channel's first delivery (count 0) its components read the exact initial pose.
@@ -719,27 +718,46 @@ def add_measured_pose(builder, pose_port, position_sensor: Optional[PositionSens
     if position_sensor is None and heading_sensor is None:
         return pose_port
     N = check_batch_size(batch_size)
-    add = builder.AddNamedSystem
-    multiplexer = add("measured_pose_multiplexer", Multiplexer([2, 1] * N))
-    exact = None
+    if N > 1:
+        return _add_measured_pose_selector(builder, pose_port, position_sensor, heading_sensor,
+                                           N)
+    multiplexer = builder.AddNamedSystem("measured_pose_multiplexer", Multiplexer([2, 1]))
+    demultiplexer = None
     if position_sensor is None or heading_sensor is None:
-        exact = add("exact_pose_demultiplexer", Demultiplexer([2, 1] * N))
-        builder.Connect(pose_port, exact.get_input_port())
-
-    def per_vehicle(sensor, name, size, part):
-        """The N ports (size each) of a channel's measurement, or of the exact pose's part."""
-        if sensor is None:
-            return [exact.get_output_port(2 * i + part) for i in range(N)]
-        port = sensor.get_measurement_output_port()
-        if N == 1:
-            return [port]
-        split = add(name, Demultiplexer(size * N, size))
-        builder.Connect(port, split.get_input_port())
-        return [split.get_output_port(i) for i in range(N)]
-
-    for part, ports in enumerate((
-            per_vehicle(position_sensor, "position_demultiplexer", 2, 0),
-            per_vehicle(heading_sensor, "heading_demultiplexer", 1, 1))):
-        for i, port in enumerate(ports):
-            builder.Connect(port, multiplexer.get_input_port(2 * i + part))
+        demultiplexer = builder.AddNamedSystem("exact_pose_demultiplexer", Demultiplexer([2, 1]))
+        builder.Connect(pose_port, demultiplexer.get_input_port())
+    position_port = (position_sensor.get_measurement_output_port() if position_sensor is not None
+                     else demultiplexer.get_output_port(0))
+    heading_port = (heading_sensor.get_measurement_output_port() if heading_sensor is not None
+                    else demultiplexer.get_output_port(1))
+    builder.Connect(position_port, multiplexer.get_input_port(0))
+    builder.Connect(heading_port, multiplexer.get_input_port(1))
     return multiplexer.get_output_port()
+
+
+def _add_measured_pose_selector(builder, pose_port, position_sensor, heading_sensor, N: int):
+    """``add_measured_pose`` for N > 1 vehicles: one ``Selector`` (a copy per entry, in C++)."""
+    inputs, sources = [], []  # the Selector's inputs, their upstream ports
+    where = {}  # pose component -> (input index, offset of vehicle 0, stride)
+    if position_sensor is None or heading_sensor is None:
+        inputs.append(SelectorParams.InputPortParams(name="pose", size=3 * N))
+        sources.append(pose_port)
+        where.update({component: (0, component, 3) for component in range(3)})
+    for sensor, channel, components in ((position_sensor, "position", POSITION_COMPONENTS),
+                                        (heading_sensor, "heading", HEADING_COMPONENTS)):
+        if sensor is not None:
+            port = sensor.get_measurement_output_port()
+            inputs.append(SelectorParams.InputPortParams(name=f"{channel}_measurement",
+                                                         size=len(components) * N))
+            sources.append(port)
+            where.update({component: (len(inputs) - 1, offset, len(components))
+                          for offset, component in enumerate(components)})
+    selections = [SelectorParams.OutputSelection(input_port_index=where[c][0],
+                                                 input_offset=where[c][1] + i * where[c][2])
+                  for i in range(N) for c in range(3)]
+    selector = builder.AddNamedSystem("measured_pose", Selector(SelectorParams(
+        inputs=inputs, outputs=[SelectorParams.OutputPortParams(
+            name="measured_pose", selections=selections)])))
+    for index, source in enumerate(sources):
+        builder.Connect(source, selector.get_input_port(index))
+    return selector.get_output_port()
