@@ -16,7 +16,7 @@ Wiring (the paper's closed loop, ``auv_drake.simulation.diagram``, N-wide)::
     monitor (active) -> plant, current, reference, observer, controller, pose sensors
 
 With pose sensors (``pose_sensors``): plant (pose) -> position_sensor, heading_sensor (the
-enabled ones, ``auv_drake.blocks.batch.pose_sensor``) -> measured_pose (``BatchMeasuredPose``:
+enabled ones, ``auv_drake.blocks.pose_sensor``) -> measured pose (``add_measured_pose``:
 the held [x, y, psi], the exact components of a disabled channel from the plant) -> observer,
 controller, hedge (as ``build_closed_loop`` wires the paper's observer with sensors); the
 observer's pose_estimate -> monitor (``pose_estimate_mean_abs_error``) and, with
@@ -63,7 +63,6 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Adder, Gain, LogVectorOutput
 
 from auv_drake.blocks.allocation import ThrusterAllocation
-from auv_drake.blocks.batch.controller import BatchAdaptiveRnnController
 from auv_drake.blocks.batch.ekf import (
     MAX_BATCH_HISTORY_FLOATS,
     BatchExtendedKalmanFilter,
@@ -72,17 +71,17 @@ from auv_drake.blocks.batch.ekf import (
     max_batch_size,
 )
 from auv_drake.blocks.batch.fault_aware_allocation import BatchFaultAwareAllocation
-from auv_drake.blocks.batch.measured_pose import BatchMeasuredPose
-from auv_drake.blocks.batch.observer import BatchSlidingModeObserver
-from auv_drake.blocks.batch.pose_sensor import BatchHeadingSensor, BatchPositionSensor
-from auv_drake.blocks.batch.thruster_dynamics import BatchThrusterDynamics
 from auv_drake.blocks.batch.thruster_effectiveness import BatchThrusterEffectivenessEstimator
+from auv_drake.blocks.controller import AdaptiveRnnController
 from auv_drake.blocks.current import ConstantCurrentConfig, CurrentDirectionTurn, OceanCurrent
 from auv_drake.blocks.faults import ThrusterFaultInjector
 from auv_drake.blocks.hedge import HedgeAcceleration
+from auv_drake.blocks.observer import SlidingModeObserver
 from auv_drake.blocks.paths import DesiredPath
 from auv_drake.blocks.plant import OdinPlant
+from auv_drake.blocks.pose_sensor import HeadingSensor, PositionSensor, add_measured_pose
 from auv_drake.blocks.reference import ReferenceModel
+from auv_drake.blocks.thruster_dynamics import ThrusterDynamics
 from auv_drake.model.validation import MAX_SEED, check_integer
 from auv_drake.simulation.batch_monitor import BatchRunMonitor
 from auv_drake.simulation.diagram import FEEDFORWARD_PORTS
@@ -183,19 +182,19 @@ class BatchLoop:
     path: DesiredPath
     reference: ReferenceModel
     hedge: HedgeAcceleration
-    observer: object  # BatchSlidingModeObserver, or BatchExtendedKalmanFilter (observer_kind ekf)
-    controller: BatchAdaptiveRnnController
+    observer: object  # SlidingModeObserver, or BatchExtendedKalmanFilter (observer_kind ekf)
+    controller: AdaptiveRnnController
     monitor: BatchRunMonitor
     loggers: dict
     # The turn of the currents when any vehicle's current turns (its output is the plant's and
     # the logged "current"); the thruster dynamics when the scenarios have them. None: absent.
     current_turn: Optional[CurrentDirectionTurn] = None
-    thruster_dynamics: Optional[BatchThrusterDynamics] = None
-    # The pose sensors' channels and the held measured pose (None: no such channel; the plant's
-    # pose is wired directly).
-    position_sensor: Optional[BatchPositionSensor] = None
-    heading_sensor: Optional[BatchHeadingSensor] = None
-    measured_pose: Optional[BatchMeasuredPose] = None
+    thruster_dynamics: Optional[ThrusterDynamics] = None
+    # The pose sensors' channels (None: no such channel) and the held measured pose's output
+    # port (add_measured_pose; None without sensors: the plant's pose is wired directly).
+    position_sensor: Optional[PositionSensor] = None
+    heading_sensor: Optional[HeadingSensor] = None
+    measured_pose: Optional[object] = None
     # With effectiveness_estimator.enabled (None otherwise).
     effectiveness_estimator: Optional[BatchThrusterEffectivenessEstimator] = None
 
@@ -377,8 +376,8 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
     hedge = add("hedge", HedgeAcceleration(vehicle, batch_size=N, thrust_shortfall=lag_shortfall))
     uses_ekf = first.observer_kind == "ekf"
     observer = add("observer", BatchExtendedKalmanFilter(vehicle, first.ekf_config(), N) if uses_ekf
-                   else BatchSlidingModeObserver(vehicle, first.observer, N))
-    controller = add("controller", BatchAdaptiveRnnController(
+                   else SlidingModeObserver(vehicle, first.observer, batch_size=N))
+    controller = add("controller", AdaptiveRnnController(
         vehicle, [s.seeded_controller() for s in scenarios]))
     sensors = first.pose_sensors
     has_sensors = sensors.position.enabled or sensors.heading.enabled
@@ -403,38 +402,30 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
         current_turn = add("current_turn", CurrentDirectionTurn(
             [s.current.turning for s in scenarios]))
     if first.thruster_dynamics.enabled:
-        thruster_dynamics = add("thruster_dynamics", BatchThrusterDynamics(
-            first.thruster_dynamics, N, num_thrusters=len(first.allocation.thrust_limits)))
+        thruster_dynamics = add("thruster_dynamics", ThrusterDynamics(
+            first.thruster_dynamics, num_thrusters=len(first.allocation.thrust_limits),
+            batch_size=N))
     connect = builder.Connect
     port = lambda block, name: block.GetOutputPort(name)  # noqa: E731
     into = lambda block, name: block.GetInputPort(name)  # noqa: E731
     # The pose sensors (add_pose_sensors) and the held measured pose (add_measured_pose): the
     # observer's, controller's and hedge's pose (the plant's without sensors).
     seeds = [s.seed for s in scenarios]
-    position_sensor = heading_sensor = measured_pose = None
-    measured_pose_port = port(plant, "pose")
-    if has_sensors:
-        measured_pose = add("measured_pose", BatchMeasuredPose(
-            N, position=sensors.position.enabled, heading=sensors.heading.enabled))
-        if not (sensors.position.enabled and sensors.heading.enabled):
-            connect(port(plant, "pose"), into(measured_pose, "pose"))
-        measured_pose_port = port(measured_pose, "measured_pose")
-        connect(port(observer, "pose_estimate"), into(monitor, "pose_estimate"))
+    position_sensor = heading_sensor = None
     if sensors.position.enabled:
-        position_sensor = add("position_sensor", BatchPositionSensor(
-            sensors.position, seeds))
-        connect(port(position_sensor, "position_measurement"),
-                into(measured_pose, "position_measurement"))
+        position_sensor = add("position_sensor", PositionSensor(sensors.position, seed=seeds))
     if sensors.heading.enabled:
-        heading_sensor = add("heading_sensor", BatchHeadingSensor(
-            sensors.heading, seeds))
-        connect(port(heading_sensor, "heading_measurement"),
-                into(measured_pose, "heading_measurement"))
+        heading_sensor = add("heading_sensor", HeadingSensor(sensors.heading, seed=seeds))
     for channel, sensor in (("position", position_sensor), ("heading", heading_sensor)):
         if sensor is not None:
             connect(port(plant, "pose"), into(sensor, "pose"))
-            connect(port(monitor, "active"), into(sensor, "active"))
+            if sensor.HasInputPort("active"):  # N = 1: the single ports
+                connect(port(monitor, "active"), into(sensor, "active"))
             connect(port(sensor, f"{channel}_count"), into(monitor, f"{channel}_count"))
+    measured_pose_port = add_measured_pose(builder, port(plant, "pose"), position_sensor,
+                                           heading_sensor, batch_size=N)
+    if has_sensors:
+        connect(port(observer, "pose_estimate"), into(monitor, "pose_estimate"))
     connect(port(path, "desired"), into(reference, "desired"))
     connect(port(reference, "reference"), into(controller, "reference"))
     # The controller's (and hedge's) pose: the measured pose or the observer's estimate.
@@ -507,7 +498,7 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
     connect(port(plant_current, "current"), into(plant, "current"))
     for block in (plant, current, reference, None if uses_ekf else observer, controller,
                   thruster_dynamics):
-        if block is not None:
+        if block is not None and block.HasInputPort("active"):  # N = 1: the single ports
             connect(port(monitor, "active"), into(block, "active"))
     for block, name in ((plant, "state"), (reference, "reference"), (path, "desired"),
                         (plant, "world_velocity"), (observer, "world_velocity_estimate"),
@@ -533,7 +524,8 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
     diagram = builder.Build()
     diagram.set_name(f"batch_of_{N}")
     return BatchLoop(diagram=diagram, scenarios=list(scenarios), monitor=monitor, loggers=loggers,
-                     measured_pose=measured_pose, current_turn=current_turn,
+                     measured_pose=measured_pose_port if has_sensors else None,
+                     current_turn=current_turn,
                      thruster_dynamics=thruster_dynamics, **blocks)
 
 
