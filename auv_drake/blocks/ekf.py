@@ -58,7 +58,6 @@ from auv_drake.model.ekf_model import (
     first_kept_row,
     history_row_layout,
     log_fixes,
-    log_measurements,
     predict,
     projection_of,
     prune_log,
@@ -506,8 +505,7 @@ class ExtendedKalmanFilter(LeafSystem):
             log, log_size = log_fixes(log, log_size, fixes, lambda channel: np.array(
                 self._measurement_ports[channel].Eval(context)))
             start = replay_starts(history[:, 0], fixes)
-            x, P = refilter(self.model, history, start,
-                            log_measurements(log[:log_size], history[start, 0]),
+            x, P = refilter(self.model, history, start, log, log_size,
                             self._process_noise_density, self._noise_covariances)
 
         # Write back.

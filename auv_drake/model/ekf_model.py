@@ -13,6 +13,7 @@ The model interface (``model.derivatives(x, thrust) -> (n,)``, ``model.jacobian(
 closed form; a test may drive the same code with a linear model.
 """
 
+import bisect
 import math
 from typing import NamedTuple
 
@@ -429,6 +430,13 @@ def _minimum(a, b):
     return min(a, b)
 
 
+def _maximum(a, b):
+    """Per vehicle the larger of a and b (np.maximum for N, max for one vehicle)."""
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return np.maximum(a, b)
+    return max(a, b)
+
+
 def _field(bookkeeping, column):
     """Each vehicle's bookkeeping value in ``column``: (N,) of an (N, 8) array, or one
     vehicle's (a sequence of 8)."""
@@ -602,123 +610,110 @@ def bookkeeping_rows(t, fixes: NewFixes, history_size, log_sizes):
     return rows
 
 
-def log_measurements(rows, t_start):
-    """Log rows [t_m, channel, z0, z1, initialises] (valid, in time order) taken at or after
-    ``t_start`` as :func:`refilter`'s measurements (t_m, channel, z, initializes)."""
-    return [(row[0], int(row[1]),
-             row[2:4].copy() if int(row[1]) == POSITION_CHANNEL else row[2:3].copy(),
-             bool(row[4])) for row in rows if row[0] >= t_start]
+def _rows_of(array, rows):
+    """The vehicles ``rows`` of a stack (``array`` itself for one vehicle, ``rows`` None)."""
+    return array if rows is None else array[rows]
 
 
-def refilter(model, history, start, measurements, process_noise_density, noise_covariances):
-    """Re-run the filter from history row ``start`` to the newest row; returns the posterior.
+def _set_rows(array, rows, value):
+    """``array`` with the vehicles ``rows`` set to ``value`` (``value`` for one vehicle)."""
+    if rows is None:
+        return value
+    array[rows] = value
+    return array
 
-    ``history`` is a (rows, 5 + n + n^2) array of rows [t, x (n), P (n^2, row-major), thrust (4)]
-    (n = ``model.state_size``, 6 without the attribute; 47 columns for n = 6) in time
-    order: the *prior* (predicted, before that time's corrections) at t, and the thrust held over
-    the interval that led to t. Rows start+1... are overwritten in place with the new priors.
-    ``measurements`` are (t_m, channel, z, initializes) with t_m >= history[start, 0], sorted by
-    time; each is applied at its own time t_m: predict to t_m with the thrust of the interval
-    containing it, correct, predict on. Returns (x, P) at the newest row's time, after every
-    correction up to it. A model with ``project(x, P)`` (NominalOdinModel: the losses onto
-    [0, 1]) has it applied after every prediction and correction, stored priors included.
+
+def refilter(model, history, starts, log, log_sizes, process_noise_density, noise_covariances):
+    """Re-run the filter of each vehicle from its history row ``starts`` to the newest row
+    through its logged measurements; returns the posteriors at the newest row's time.
+
+    One vehicle: ``history`` (rows, 5 + n + n^2) of rows [t, x (n), P (n^2, row-major), thrust
+    (4)] (n = ``model.state_size``, 6 without the attribute; 47 columns for n = 6) in time order:
+    the *prior* (predicted, before that time's corrections) at t, and the thrust held over the
+    interval that led to t; ``starts`` an int; ``log`` (L, 5) the measurement log, rows [t_m,
+    channel, z0, z1, initialises] in time order, the first ``log_sizes`` (an int) valid. Returns
+    (x (n,), P (n, n)). A stack of N vehicles whose rows have the same times: ``history`` (N,
+    rows, ...), ``starts`` (N,), ``log`` (N, L, 5), ``log_sizes`` (N,); returns (x (N, n), P (N,
+    n, n)). Rows start + 1... are overwritten in place with the new priors.
+
+    Each vehicle's measurements taken at or after its start row's time are applied at their own
+    time t_m: predict to t_m with the thrust of the interval containing it, correct (or
+    initialise), predict on; a vehicle's next measurement within a row's interval is applied by
+    every vehicle that has one in the same call (each channel's rows together), so the Python
+    loops run over history rows and measurements, never over vehicles. A model with
+    ``project(x, P)`` (NominalOdinModel: the losses onto [0, 1]) has it applied after every
+    prediction and correction, stored priors included.
     """
     n = getattr(model, "state_size", 6)
     project = projection_of(model)
     _, _X, _P, _THRUST = history_row_layout(n)
-    x = history[start, _X].copy()
-    P = history[start, _P].reshape(n, n).copy()
-    pending = list(measurements)
-    size = len(history)
-    for k in range(start, size):
-        if k + 1 < size:
-            t_next, thrust_next = history[k + 1, 0], history[k + 1, _THRUST]
-        else:
-            t_next, thrust_next = math.inf, None
-        t_current = history[k, 0]
-        while pending and pending[0][0] < t_next:
-            t_m, channel, z, initializes = pending.pop(0)
-            t_m = max(t_m, t_current)
-            if thrust_next is not None:
-                x, P = project(*predict(model, x, P, thrust_next, t_m - t_current,
-                                        process_noise_density))
-                t_current = t_m
-            x, P = project(*apply_measurement(x, P, channel, z, initializes,
-                                              noise_covariances))
-        if thrust_next is None:
-            break
-        x, P = project(*predict(model, x, P, thrust_next, t_next - t_current,
-                                process_noise_density))
-        history[k + 1, _X] = x
-        history[k + 1, _P] = P.reshape(-1)
-    return x, P
-
-
-def refilter_rows(model, history, starts, log, log_sizes, process_noise_density,
-                  noise_covariances):
-    """:func:`refilter` for a stack of vehicles whose histories share their times, each from its
-    own start row through its own measurements; returns the posteriors (x (N, n), P (N, n, n)).
-
-    ``history`` (N, rows, 5 + n + n^2): vehicle i's rows as ``refilter``'s, ``history[i, k, 0]``
-    equal for every i (the vehicles update together); rows start_i + 1... overwritten in place.
-    ``starts`` (N,) int: each vehicle's start row. ``log`` (N, L, 5): each vehicle's measurement
-    log rows [t_m, channel, z0, z1, initialises] in time order (the first ``log_sizes[i]`` valid);
-    those at or after its start row's time are applied, as ``refilter``'s ``measurements``.
-
-    The same schedule as ``refilter``, vectorised over the vehicles with masks: at history row k
-    (from the earliest start) the vehicles that have started apply, in turn, their next pending
-    measurement before row k + 1's time (predict to t_m, correct: each channel's rows in one
-    call), then predict to row k + 1 and store the prior there; a vehicle's arithmetic is the
-    single call's (the tests check it equal). The Python loops run over history rows and over
-    the measurements pending within one row's interval, never over vehicles.
-    """
-    n = getattr(model, "state_size", 6)
-    project = projection_of(model)
-    _, _X, _P, _THRUST = history_row_layout(n)
-    vehicles = np.arange(len(starts))
-    starts = np.asarray(starts, dtype=int)
-    x = history[vehicles, starts, _X].copy()
-    P = history[vehicles, starts, _P].reshape(-1, n, n).copy()
-    times = history[0, :, 0]
-    size = history.shape[1]
-    valid = np.arange(log.shape[1])[None, :] < np.asarray(log_sizes)[:, None]
-    log_times = np.where(valid, log[:, :, 0], math.inf)
-    # Each vehicle's first measurement at or after its start row's time (the log is sorted).
-    pointer = np.sum(log_times < times[starts][:, None], axis=1)
-    t_current = times[starts].copy()
-    padded = np.concatenate([log_times, np.full((len(starts), 1), math.inf)], axis=1)
-    for k in range(int(starts.min()), size):
+    if history.ndim == 2:  # one vehicle without the vehicle axis: its bookkeeping in scalars
+        all_rows = None
+        x = history[starts, _X].copy()
+        P = history[starts, _P].reshape(n, n).copy()
+        times = history[:, 0]
+        # The valid rows' times and an infinite one past them; the next measurement: the first
+        # at or after the start row's time (the log is sorted).
+        padded = log[:log_sizes, 0].tolist() + [math.inf]
+        pointer = bisect.bisect_left(padded, times[starts])
+    else:
+        starts = np.asarray(starts, dtype=int)
+        all_rows = np.arange(len(starts))
+        x = history[all_rows, starts, _X].copy()
+        P = history[all_rows, starts, _P].reshape(-1, n, n).copy()
+        times = history[0, :, 0]
+        valid = np.arange(log.shape[1])[None, :] < np.asarray(log_sizes)[:, None]
+        log_times = np.where(valid, log[:, :, 0], math.inf)
+        pointer = np.sum(log_times < times[starts][:, None], axis=1)
+        padded = np.concatenate([log_times, np.full((len(starts), 1), math.inf)], axis=1)
+    size = len(times)
+    t_current = times[starts].copy() if all_rows is not None else times[starts]
+    for k in range(starts if all_rows is None else int(starts.min()), size):
         started = starts <= k
-        t_current[started] = times[k]
+        t_current = where_vehicle(started, times[k], t_current)
         t_next = times[k + 1] if k + 1 < size else math.inf
-        while True:
-            due = started & (padded[vehicles, pointer] < t_next)
-            if not due.any():
+        while True:  # each vehicle's next measurement before row k + 1's time, in turn
+            if all_rows is None:
+                due = started and padded[pointer] < t_next
+            else:
+                due = started & (padded[all_rows, pointer] < t_next)
+            if not any_vehicle(due):
                 break
-            rows = np.flatnonzero(due)
-            entries = log[rows, pointer[rows]]
-            xs, Ps = x[rows], P[rows]
+            rows = None if all_rows is None else np.flatnonzero(due)
+            entries = log[pointer] if rows is None else log[rows, pointer[rows]]
+            xs, Ps = _rows_of(x, rows), _rows_of(P, rows)
             if k + 1 < size:
-                t_m = np.maximum(entries[:, 0], t_current[rows])
-                xs, Ps = project(*predict(model, xs, Ps, history[rows, k + 1, _THRUST],
-                                          t_m - t_current[rows], process_noise_density))
-                t_current[rows] = t_m
-            for channel, width in ((POSITION_CHANNEL, 2), (HEADING_CHANNEL, 1)):
-                for initializes in (False, True):
-                    which = ((entries[:, 1] == channel)
-                             & ((entries[:, 4] != 0.0) == initializes))
-                    if which.any():
-                        xs[which], Ps[which] = project(*apply_measurement(
-                            xs[which], Ps[which], channel, entries[which, 2:2 + width],
-                            initializes, noise_covariances))
-            x[rows], P[rows] = xs, Ps
-            pointer[rows] += 1
+                t_m = _maximum(entries[0] if rows is None else entries[:, 0],
+                               _rows_of(t_current, rows))
+                xs, Ps = project(*predict(
+                    model, xs, Ps, _rows_of(history[..., k + 1, _THRUST], rows),
+                    t_m - _rows_of(t_current, rows), process_noise_density))
+                t_current = _set_rows(t_current, rows, t_m)
+            if rows is None:
+                channel = int(entries[1])
+                xs, Ps = project(*apply_measurement(
+                    xs, Ps, channel, entries[2:2 + CHANNEL_WIDTHS[channel][1]],
+                    entries[4] != 0.0, noise_covariances))
+            else:  # each channel's rows in one call
+                for channel, width in CHANNEL_WIDTHS:
+                    for initializes in (False, True):
+                        which = ((entries[:, 1] == channel)
+                                 & ((entries[:, 4] != 0.0) == initializes))
+                        if which.any():
+                            xs[which], Ps[which] = project(*apply_measurement(
+                                xs[which], Ps[which], channel, entries[which, 2:2 + width],
+                                initializes, noise_covariances))
+            x, P = _set_rows(x, rows, xs), _set_rows(P, rows, Ps)
+            pointer = pointer + due
         if k + 1 >= size:
             break
-        rows = np.flatnonzero(started)
-        xs, Ps = project(*predict(model, x[rows], P[rows], history[rows, k + 1, _THRUST],
-                                  t_next - t_current[rows], process_noise_density))
-        x[rows], P[rows] = xs, Ps
-        history[rows, k + 1, _X] = xs
-        history[rows, k + 1, _P] = Ps.reshape(len(rows), -1)
+        rows = None if all_rows is None else np.flatnonzero(started)
+        xs, Ps = project(*predict(model, _rows_of(x, rows), _rows_of(P, rows),
+                                  _rows_of(history[..., k + 1, _THRUST], rows),
+                                  t_next - _rows_of(t_current, rows), process_noise_density))
+        x, P = _set_rows(x, rows, xs), _set_rows(P, rows, Ps)
+        if rows is None:
+            history[k + 1, _X], history[k + 1, _P] = xs, Ps.reshape(-1)
+        else:
+            history[rows, k + 1, _X], history[rows, k + 1, _P] = xs, Ps.reshape(len(rows), -1)
     return x, P

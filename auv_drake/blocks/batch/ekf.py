@@ -21,7 +21,7 @@ from auv_drake.model.ekf_model import (
     log_fixes,
     predict,
     prune_log,
-    refilter_rows,
+    refilter,
     replay_starts,
     take_new_fixes,
     world_velocity,
@@ -57,7 +57,7 @@ class BatchExtendedKalmanFilter(LeafSystem):
     ``predict``, ``update``, ``reset_components``, ``apply_measurement``, ``NominalOdinModel``)
     is called on (N, k) stacks, and so is the bookkeeping the single filter calls with one
     vehicle (``take_new_fixes``, ``prune_log``, ``log_fixes``, ``replay_starts``,
-    ``first_kept_row``, ``bookkeeping_rows``); the replay of delayed fixes is ``refilter_rows``
+    ``first_kept_row``, ``bookkeeping_rows``); the replay of delayed fixes is ``refilter``
     (``refilter``'s schedule with per-vehicle masks). Each vehicle has its own measurements
     (dropouts and outliers differ): on an update only the vehicles whose count changed correct,
     each replaying from its own start row. Vehicle i's outputs and discrete state equal a single filter's fed vehicle i's
@@ -226,7 +226,7 @@ class BatchExtendedKalmanFilter(LeafSystem):
             vehicles = running[correcting]
             replayed = history[vehicles, first:size]
             x, P = x.copy(), P.copy()
-            x[correcting], P[correcting] = refilter_rows(
+            x[correcting], P[correcting] = refilter(
                 self.model, replayed, starts - first, log[correcting], log_size[correcting],
                 filt._process_noise_density, filt._noise_covariances)
             history[vehicles, first:size] = replayed
