@@ -1,4 +1,4 @@
-"""Cost of one BatchExtendedKalmanFilter update (and of its pose/velocity outputs) against N.
+"""Cost of one N-vehicle ExtendedKalmanFilter update (and of its pose/velocity outputs) against N.
 
     python diagrams/batch_ekf_benchmark.py [--preset acoustic_10hz] [--batch-sizes 1,50,500]
         [--steps 100]
@@ -17,7 +17,6 @@ import time
 
 import numpy as np
 
-from auv_drake.blocks.batch.ekf import BatchExtendedKalmanFilter
 from auv_drake.blocks.ekf import ExtendedKalmanFilter
 from auv_drake.model.vehicle import VehicleConfig
 from auv_drake.simulation.scenario import load_scenario
@@ -76,7 +75,7 @@ def main():
     print(f"{args.preset}: {params.state_size()} states; single ExtendedKalmanFilter "
           f"{single * 1e3:.2f} ms per update (update + pose and velocity outputs)")
     for batch_size in (int(size) for size in args.batch_sizes.split(",")):
-        cost, copying = drive(BatchExtendedKalmanFilter(vehicle, params, batch_size),
+        cost, copying = drive(ExtendedKalmanFilter(vehicle, params, batch_size=batch_size),
                               batch_size, params, sensors, args.steps)
         print(f"N = {batch_size:5d}: {cost * 1e3:8.2f} ms per update, "
               f"{cost / batch_size * 1e6:8.1f} us per vehicle-update "

@@ -1,4 +1,4 @@
-"""The batch EKF (issue 14): N single ExtendedKalmanFilter blocks and one BatchExtendedKalmanFilter
+"""The EKF N wide: N one-vehicle ExtendedKalmanFilter blocks and one built for N vehicles
 fed identical inputs (per vehicle its own pose, thrust and measurements: dropouts and outliers on
 some vehicles only, a latency that forces replays, a fix older than the history) agree at every
 update, state and outputs; a frozen vehicle holds; bad configs raise."""
@@ -8,8 +8,11 @@ import os
 import numpy as np
 import pytest
 
-from auv_drake.blocks.batch.ekf import MAX_BATCH_HISTORY_FLOATS, BatchExtendedKalmanFilter
-from auv_drake.blocks.ekf import ExtendedKalmanFilter, ExtendedKalmanFilterConfig
+from auv_drake.blocks.ekf import (
+    MAX_BATCH_HISTORY_FLOATS,
+    ExtendedKalmanFilter,
+    ExtendedKalmanFilterConfig,
+)
 from auv_drake.model.vehicle import VehicleConfig
 from auv_drake.simulation.scenario import load_scenario
 
@@ -101,7 +104,7 @@ def run_both(params, sensors, num_vehicles=4, steps=80, active=None):
     vehicle = VehicleConfig()
     singles = [ExtendedKalmanFilter(vehicle, params) for _ in range(num_vehicles)]
     single_contexts = [single.CreateDefaultContext() for single in singles]
-    batch = BatchExtendedKalmanFilter(vehicle, params, num_vehicles)
+    batch = ExtendedKalmanFilter(vehicle, params, batch_size=num_vehicles)
     batch_context = batch.CreateDefaultContext()
     h = params.prediction_period
     sequences = input_sequences(sensors, num_vehicles, steps, h)
@@ -185,20 +188,20 @@ def test_a_frozen_vehicle_holds_its_state_and_outputs():
 def test_bad_configs_raise():
     vehicle = VehicleConfig()
     with pytest.raises(ValueError, match="history_length"):
-        BatchExtendedKalmanFilter(vehicle, ExtendedKalmanFilterConfig(history_length=0.001), 2)
+        ExtendedKalmanFilter(vehicle, ExtendedKalmanFilterConfig(history_length=0.001), batch_size=2)
     with pytest.raises(ValueError, match="batch_size"):
-        BatchExtendedKalmanFilter(vehicle, ExtendedKalmanFilterConfig(), 0)
+        ExtendedKalmanFilter(vehicle, ExtendedKalmanFilterConfig(), batch_size=0)
     big = ExtendedKalmanFilterConfig(history_length=20.0, estimate_current=True,
                                      estimate_disturbance=True, estimate_thruster_loss=True)
     rows = big.history_capacity() * (5 + 15 + 225)
     with pytest.raises(ValueError, match="smaller batch"):
-        BatchExtendedKalmanFilter(vehicle, big, MAX_BATCH_HISTORY_FLOATS // rows + 1)
+        ExtendedKalmanFilter(vehicle, big, batch_size=MAX_BATCH_HISTORY_FLOATS // rows + 1)
 
 
 def test_ports_are_the_single_filters_n_wide():
     params, _ = preset("acoustic_10hz")
     single = ExtendedKalmanFilter(VehicleConfig(), params)
-    batch = BatchExtendedKalmanFilter(VehicleConfig(), params, 7)
+    batch = ExtendedKalmanFilter(VehicleConfig(), params, batch_size=7)
     for kind in ("input", "output"):
         count = getattr(single, f"num_{kind}_ports")()
         sizes = {getattr(single, f"get_{kind}_port")(i).get_name():
@@ -216,12 +219,12 @@ def test_connect_batch_ekf_wires_a_diagram_that_simulates():
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource
 
-    from auv_drake.blocks.batch.ekf import connect_batch_ekf
+    from auv_drake.blocks.ekf import connect_batch_ekf
 
     params, _ = preset("tank_mocap")
     N = 3
     builder = DiagramBuilder()
-    ekf = builder.AddSystem(BatchExtendedKalmanFilter(VehicleConfig(), params, N))
+    ekf = builder.AddSystem(ExtendedKalmanFilter(VehicleConfig(), params, batch_size=N))
     sources = {}
     for name, size in (("position_measurement", 2), ("position_time", 1),
                        ("position_count", 1), ("heading_measurement", 1), ("heading_time", 1),
@@ -251,3 +254,30 @@ def test_connect_batch_ekf_wires_a_diagram_that_simulates():
     with pytest.raises(ValueError, match="position_measurement"):
         connect_batch_ekf(DiagramBuilder(), ekf, [], thrust.get_output_port(),
                           active.get_output_port())
+
+
+def test_one_vehicle_has_the_single_ports_and_no_active_input():
+    params, _ = preset("acoustic_10hz")
+    ekf = ExtendedKalmanFilter(VehicleConfig(), params)
+    assert ekf.batch_size == 1 and ekf.active_input_port is None
+    assert [ekf.get_input_port(i).get_name() for i in range(ekf.num_input_ports())] == list(
+        MEASUREMENTS) + ["thrust_command"]
+    assert [ekf.get_output_port(i).get_name() for i in range(ekf.num_output_ports())] == [
+        "pose_estimate", "world_velocity_estimate", "covariance_diagonal",
+        "dropped_measurement_count", "current_estimate", "disturbance_estimate",
+        "model_force_estimate", "disturbance_force_estimate", "effectiveness_estimate"]
+    x, P = ekf.estimate(ekf.CreateDefaultContext())
+    assert x.shape == (params.state_size(),) and P.shape == (params.state_size(),) * 2
+
+
+def test_a_batch_of_one_ekf_vehicle_runs_as_the_single_run():
+    """One vehicle's filter has no active input: the batch wiring builds without it."""
+    from auv_drake.simulation.batch import simulate_batch
+    from auv_drake.simulation.run import run_scenario
+
+    scenario = load_scenario(os.path.join(SCENARIOS, "tank_mocap.yaml"))
+    scenario.duration = 0.5
+    batch = simulate_batch([scenario], keep_logs=True)[0]
+    single = run_scenario(scenario)
+    for name in ("pose_estimate", "world_velocity_estimate", "current_estimate"):
+        np.testing.assert_allclose(batch.log[name], single.log[name], rtol=0, atol=1e-9)

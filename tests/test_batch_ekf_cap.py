@@ -8,7 +8,7 @@ import os
 
 import pytest
 
-from auv_drake.blocks.batch.ekf import MAX_BATCH_HISTORY_FLOATS, history_floats, max_batch_size
+from auv_drake.blocks.ekf import MAX_BATCH_HISTORY_FLOATS, history_floats, max_batch_size
 from auv_drake.campaigns import batching
 from auv_drake.campaigns.batching import MAX_AUTOMATIC_BATCH_SIZE, group_runs, plan_batches
 from auv_drake.campaigns.spec import expand_campaign
@@ -35,7 +35,7 @@ def test_check_batch_refuses_more_vehicles_than_the_cap_before_any_block_is_buil
     def no_block(*args, **kwargs):
         raise AssertionError("a block was built")
 
-    for name in ("BatchOdinPlant", "BatchExtendedKalmanFilter"):
+    for name in ("BatchOdinPlant", "ExtendedKalmanFilter"):
         monkeypatch.setattr(batch_module, name, no_block)
     scenarios = [dataclasses.replace(scenario, seed=seed) for seed in range(limit + 1)]
     with pytest.raises(ValueError) as error:

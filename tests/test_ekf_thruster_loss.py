@@ -231,7 +231,8 @@ def test_every_stored_prior_is_projected_and_outputs_read_their_slices():
         simulator.AdvanceTo(0.05 * k)
         context = observer.GetMyContextFromRoot(simulator.get_context())
         size = int(context.get_discrete_state(1).get_value()[6])
-        history = observer._read_history(context, size)
+        history = np.array(context.get_discrete_state(2).get_value()).reshape(
+            observer.params.history_capacity(), -1)[:size]
         losses = history[:, x_columns][:, LOSS]
         assert losses.min() >= 0.0 and losses.max() <= 1.0, (0.05 * k, losses.min())
         checked += len(losses)

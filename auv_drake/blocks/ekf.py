@@ -9,10 +9,11 @@ unmodelled current drag and the fault are left to the process noise (see
 (``estimate_current``, ``estimate_disturbance``, ``estimate_thruster_loss``).
 
 The filter's arithmetic (the model, :func:`predict`, :func:`update`, the replay of delayed fixes,
-the bookkeeping of the history and the log) lives in ``auv_drake.model.ekf_model``, shared with the
-batch filter (``auv_drake.blocks.batch.ekf``); this module is the filter's configuration and the
-LeafSystem that calls that math on its discrete state. A test can drive the very same code with a
-linear model (:class:`ExtendedKalmanFilter` takes an optional ``model``).
+the bookkeeping of the history and the log) lives in ``auv_drake.model.ekf_model``, for one
+vehicle or a stack; this module is the filter's configuration and the LeafSystem (one vehicle, or
+N in one block for ``auv_drake.simulation.batch``) that calls that math on its discrete state. A
+test can drive the very same code with a linear model (:class:`ExtendedKalmanFilter` takes an
+optional ``model``).
 """
 
 # No `from __future__ import annotations`: yaml_load_typed needs real type hints on the configs.
@@ -23,10 +24,8 @@ from typing import List, Optional
 import numpy as np
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
-from auv_drake.blocks.pose_sensor import (
-    declare_estimate_output_ports,
-    declare_measurement_input_ports,
-)
+from auv_drake.blocks.pose_sensor import MEASUREMENT_INPUTS
+from auv_drake.blocks.stacked import batch_rows, check_batch_size
 from auv_drake.model.validation import (
     MAX_FREQUENCY,
     MAX_NOISE,
@@ -66,6 +65,7 @@ from auv_drake.model.ekf_model import (
     take_new_fixes,
     world_velocity,
 )
+from auv_drake.model.rows import any_vehicle
 from auv_drake.model.vehicle import VehicleConfig
 
 #: The axes ExtendedKalmanFilterConfig.current_noise_density may be given in.
@@ -303,6 +303,23 @@ class ExtendedKalmanFilterConfig:
         return int(math.ceil(self.history_seconds() / self.prediction_period - 1e-9)) + 1
 
 
+#: Most floats the N vehicles' histories may hold together (2^24, 128 MiB): each update copies
+#: the whole history group (Drake's discrete state; the bare block at N = 1000 acoustic_10hz,
+#: 100 MB of history, added 402 MB), so the batch's total is what costs. 1342 acoustic_10hz
+#: vehicles, 2401 tank_mocap ones.
+MAX_BATCH_HISTORY_FLOATS = 2 ** 24
+
+
+def history_floats(params: ExtendedKalmanFilterConfig) -> int:
+    """Floats of one vehicle's history: ``history_capacity()`` rows of 5 + n + n^2."""
+    return params.history_capacity() * history_row_layout(params.state_size())[0]
+
+
+def max_batch_size(params: ExtendedKalmanFilterConfig) -> int:
+    """The most vehicles whose histories fit ``MAX_BATCH_HISTORY_FLOATS`` (validated params)."""
+    return MAX_BATCH_HISTORY_FLOATS // history_floats(params)
+
+
 class ExtendedKalmanFilter(LeafSystem):
     """Extended Kalman filter on the nominal ODIN model, for the observer slot.
 
@@ -367,6 +384,19 @@ class ExtendedKalmanFilter(LeafSystem):
       group 3, measurement log (2 capacity x 5): rows [t_m, channel, z0, z1, initialises], in
         time order, pruned with the history.
 
+    N vehicles (``batch_size``): N filters sharing the config and the sensors' timing, not the
+    measurements (each vehicle's dropouts and outliers are its own; on an update only the
+    vehicles with a new fix correct, each replaying from its own start row). Every port and state
+    group above is the N vehicles' stacked (vehicle i's k-vector at [i k, (i + 1) k)), and an
+    input ``active`` (N; 1 to run, 0 to hold the vehicle's state and outputs: no prediction, no
+    correction, no extrapolation) is read by the update and the extrapolated outputs. The
+    history's rows have the same times for every running vehicle (they update together); the
+    batch holds at most ``MAX_BATCH_HISTORY_FLOATS`` history floats (``max_batch_size``
+    vehicles). N = 1 has the ports above and no ``active``; its update runs on one vehicle's
+    arrays without the vehicle axis, N's on (N, k) stacks, the same functions of
+    ``auv_drake.model.ekf_model`` (vehicle i of N equals a one-vehicle filter fed its inputs:
+    tests/test_batch_ekf.py).
+
     ``model`` (optional) replaces the nominal ODIN model with any object with ``derivatives(x, u)``
     and ``jacobian(x, u)`` over a 6-state and a 4-input (the tests use a linear one).
     Not scalar-convertible: an estimator of covariances in float; nothing differentiates it.
@@ -378,8 +408,10 @@ class ExtendedKalmanFilter(LeafSystem):
     _LOG = 3
 
     def __init__(self, vehicle: VehicleConfig | None = None,
-                 params: ExtendedKalmanFilterConfig | None = None, model=None):
+                 params: ExtendedKalmanFilterConfig | None = None, model=None,
+                 batch_size: int = 1):
         LeafSystem.__init__(self)
+        self.batch_size = N = check_batch_size(batch_size)
         vehicle = VehicleConfig() if vehicle is None else vehicle
         params = ExtendedKalmanFilterConfig() if params is None else params
         params.validate()
@@ -401,160 +433,230 @@ class ExtendedKalmanFilter(LeafSystem):
         }
         self._capacity = params.history_capacity()
         self._project = projection_of(self.model)
+        if N > max_batch_size(params):
+            raise ValueError(
+                f"ExtendedKalmanFilter: {N} vehicles' histories of {self._capacity} rows "
+                f"(ekf.history_length {self.params.history_length:g} s / prediction_period "
+                f"{params.prediction_period:g} s) of {self._row_size} floats are "
+                f"{N * history_floats(params)} floats, more than {MAX_BATCH_HISTORY_FLOATS} "
+                f"(at most {max_batch_size(params)} vehicles): use a smaller batch or a shorter "
+                "history_length")
 
-        declare_measurement_input_ports(self)
+        for name, size in MEASUREMENT_INPUTS.items():
+            setattr(self, f"{name}_input_port", self.DeclareVectorInputPort(name, size * N))
         self._measurement_ports = {POSITION_CHANNEL: self.position_measurement_input_port,
                                    HEADING_CHANNEL: self.heading_measurement_input_port}
-        self.thrust_command_input_port = self.DeclareVectorInputPort("thrust_command", 4)
+        self.thrust_command_input_port = self.DeclareVectorInputPort("thrust_command", 4 * N)
+        self.active_input_port = (None if N == 1 else
+                                  self.DeclareVectorInputPort("active", N))
 
         initial_P = params.initial_covariance()
         initial_x = np.concatenate([np.array(params.initial_estimate, float), np.zeros(n - 6)])
-        self.DeclareDiscreteState(BasicVector(np.concatenate([initial_x, initial_P.reshape(-1)])))
-        self.DeclareDiscreteState(8)
-        self.DeclareDiscreteState(self._capacity * self._row_size)
-        self.DeclareDiscreteState(2 * self._capacity * LOG_ROW_SIZE)
+        self.DeclareDiscreteState(BasicVector(np.tile(
+            np.concatenate([initial_x, initial_P.reshape(-1)]), N)))
+        self.DeclareDiscreteState(8 * N)
+        self.DeclareDiscreteState(N * self._capacity * self._row_size)
+        self.DeclareDiscreteState(N * 2 * self._capacity * LOG_ROW_SIZE)
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=params.prediction_period, offset_sec=0.0, update=self._update)
 
-        extrapolation_prerequisites = {self.xd_ticket(), self.time_ticket(),
-                                       self.thrust_command_input_port.ticket()}
-        declare_estimate_output_ports(self, self._calc_pose_estimate,
-                                      self._calc_world_velocity_estimate,
-                                      extrapolation_prerequisites)
-        self.covariance_diagonal_output_port = self.DeclareVectorOutputPort(
-            "covariance_diagonal", 6, self._calc_covariance_diagonal,
-            prerequisites_of_calc={self.xd_ticket()})
-        self.dropped_measurement_count_output_port = self.DeclareVectorOutputPort(
-            "dropped_measurement_count", 1, self._calc_dropped_measurement_count,
-            prerequisites_of_calc={self.xd_ticket()})
-        # The augmented states' estimates, at the last update (from state: no feedthrough, so
-        # the force may be fed forward into the allocation without an algebraic loop).
-        self.current_estimate_output_port = None
-        self.disturbance_estimate_output_port = None
-        self.disturbance_force_estimate_output_port = None
-        if params.estimate_current:
-            self.current_estimate_output_port = self.DeclareVectorOutputPort(
-                "current_estimate", 2, self._calc_current_estimate,
-                prerequisites_of_calc={self.xd_ticket()})
-        if params.estimate_disturbance:
-            self.disturbance_estimate_output_port = self.DeclareVectorOutputPort(
-                "disturbance_estimate", 3, self._calc_disturbance_estimate,
-                prerequisites_of_calc={self.xd_ticket()})
-        self.model_force_estimate_output_port = None
-        if hasattr(self.model, "model_force"):
-            self.model_force_estimate_output_port = self.DeclareVectorOutputPort(
-                "model_force_estimate", 3, self._calc_model_force_estimate,
-                prerequisites_of_calc={self.xd_ticket()})
-        if params.estimate_current or params.estimate_disturbance:
-            self.disturbance_force_estimate_output_port = self.DeclareVectorOutputPort(
-                "disturbance_force_estimate", 3, self._calc_disturbance_force_estimate,
-                prerequisites_of_calc={self.xd_ticket()})
-        # The loss states (ThrusterEffectivenessEstimator's port name, for the same consumers).
+        extrapolation = {self.xd_ticket(), self.time_ticket(),
+                         self.thrust_command_input_port.ticket()}
+        if N > 1:
+            extrapolation.add(self.active_input_port.ticket())
+        from_state = {self.xd_ticket()}
+        # The augmented states' estimates are at the last update (from state: no feedthrough,
+        # so the force may be fed forward into the allocation without an algebraic loop); the
+        # loss states' port has ThrusterEffectivenessEstimator's name, for the same consumers.
         self._loss = slice(n - NUM_THRUSTERS, n) if params.estimate_thruster_loss else None
-        self.effectiveness_estimate_output_port = None
-        if params.estimate_thruster_loss:
-            self.effectiveness_estimate_output_port = self.DeclareVectorOutputPort(
-                "effectiveness_estimate", NUM_THRUSTERS, self._calc_effectiveness_estimate,
-                prerequisites_of_calc={self.xd_ticket()})
+        start = n - 3 - (0 if self._loss is None else NUM_THRUSTERS)
+        self._disturbance = slice(start, start + 3)
+        outputs = [
+            ("pose_estimate", 3, self._calc_pose_estimate, extrapolation, True),
+            ("world_velocity_estimate", 3, self._calc_world_velocity_estimate, extrapolation,
+             True),
+            ("covariance_diagonal", 6, self._calc_covariance_diagonal, from_state, True),
+            ("dropped_measurement_count", 1, self._calc_dropped_measurement_count, from_state,
+             True),
+            ("current_estimate", 2, self._calc_current_estimate, from_state,
+             params.estimate_current),
+            ("disturbance_estimate", 3, self._calc_disturbance_estimate, from_state,
+             params.estimate_disturbance),
+            ("model_force_estimate", 3, self._calc_model_force_estimate, from_state,
+             hasattr(self.model, "model_force")),
+            ("disturbance_force_estimate", 3, self._calc_disturbance_force_estimate,
+             from_state, params.estimate_current or params.estimate_disturbance),
+            ("effectiveness_estimate", NUM_THRUSTERS, self._calc_effectiveness_estimate,
+             from_state, params.estimate_thruster_loss)]
+        for name, size, calc, prerequisites, declared in outputs:
+            setattr(self, f"{name}_output_port", self.DeclareVectorOutputPort(
+                name, size * N, calc, prerequisites_of_calc=prerequisites) if declared else None)
 
     # -- state access -------------------------------------------------------
-    def estimate(self, context):
-        """(x, P) of the last update, from the context's state."""
-        value = context.get_discrete_state(self._ESTIMATE).get_value()
-        n = self._n
-        return np.array(value[:n]), np.array(value[n:]).reshape(n, n)
+    def _group(self, context, group) -> np.ndarray:
+        """Discrete state group ``group``: (k,) for one vehicle, (N, k) for N; read-only views."""
+        value = context.get_discrete_state(group).get_value()
+        return value if self.batch_size == 1 else batch_rows(value, self.batch_size)
 
-    def _read_history(self, context, size):
-        return np.array(context.get_discrete_state(self._HISTORY).get_value()).reshape(
-            self._capacity, self._row_size)[:size]
+    def estimate(self, context):
+        """(x, P) of the last update, copies: (n,), (n, n) for one vehicle; (N, n), (N, n, n)
+        for N."""
+        value = self._group(context, self._ESTIMATE)
+        n = self._n
+        return np.array(value[..., :n]), np.array(value[..., n:]).reshape(
+            value.shape[:-1] + (n, n))
 
     # -- the update -----------------------------------------------------------
     def _update(self, context, discrete_state):
-        t = context.get_time()
+        N, n, capacity, row_size = self.batch_size, self._n, self._capacity, self._row_size
         params = self.params
-        x, P = self.estimate(context)
-        # One vehicle without the vehicle axis for the bookkeeping shared with the batch filter
-        # (auv_drake.model.ekf_model): its values as Python floats, the log (L, 5).
-        bookkeeping = context.get_discrete_state(self._BOOKKEEPING).get_value().tolist()
-        history = self._read_history(context, int(bookkeeping[HISTORY_SIZE]))
-        thrust = np.array(self.thrust_command_input_port.Eval(context))
+        t = context.get_time()
+        # One vehicle without the vehicle axis (the bookkeeping as Python floats, per-vehicle
+        # values scalars: auv_drake.model.ekf_model's one-vehicle form), N with it (the running
+        # vehicles' rows). The history is shifted in place in discrete_state (Drake
+        # pre-initialises it with the current values): the largest group, copied least.
+        stored = context.get_discrete_state(self._HISTORY).get_value().reshape(
+            N, capacity, row_size)
+        history = discrete_state.get_mutable_vector(self._HISTORY).get_mutable_value().reshape(
+            N, capacity, row_size)
+        if N == 1:
+            running, rows, column = None, slice(None), 0
+            x, P = self.estimate(context)
+            bookkeeping = context.get_discrete_state(self._BOOKKEEPING).get_value().tolist()
+            t_last, history_size = bookkeeping[T_LAST], int(bookkeeping[HISTORY_SIZE])
+            log = np.array(self._group(context, self._LOG)).reshape(2 * capacity, LOG_ROW_SIZE)
+            log_size = int(bookkeeping[LOG_SIZE])
 
-        # 1-2. Predict to t (not before the first update: the initial estimate is valid then).
-        if len(history):
-            x, P = self._project(*predict(self.model, x, P, thrust, t - bookkeeping[T_LAST],
+            def inputs(name):
+                return np.array(getattr(self, f"{name}_input_port").Eval(context))
+        else:
+            running = np.flatnonzero(self.active_input_port.Eval(context) > 0.5)
+            if len(running) == 0:
+                return EventStatus.Succeeded()  # every vehicle holds (the state is pre-copied)
+            rows, column = (slice(None) if len(running) == N else running), (slice(None), 0)
+            x, P = (value[running] for value in self.estimate(context))
+            bookkeeping = self._group(context, self._BOOKKEEPING)[running]
+            # The running vehicles have updated together since the start: one time and size.
+            t_last, history_size = bookkeeping[0, T_LAST], int(bookkeeping[0, HISTORY_SIZE])
+            log = np.array(self._group(context, self._LOG)[running]).reshape(
+                len(running), 2 * capacity, LOG_ROW_SIZE)
+            log_size = bookkeeping[:, LOG_SIZE].astype(int)
+
+            def inputs(name):
+                return batch_rows(getattr(self, f"{name}_input_port").Eval(context), N)[running]
+        thrust = inputs("thrust_command")
+        lead = x.shape[:-1]  # () or (running,)
+
+        # 1-2. Predict to t (not before the first update: the initial estimate is valid then),
+        # store the prior at t, keep the history's window.
+        if history_size:
+            x, P = self._project(*predict(self.model, x, P, thrust, t - t_last,
                                           self._process_noise_density))
-        history = np.vstack([history, np.concatenate([[t], x, P.reshape(-1), thrust])])
-        history = history[first_kept_row(history[:, 0], t, params.history_length,
-                                         params.prediction_period, self._capacity):]
+        times = np.append(stored[0 if N == 1 else running[0], :history_size, 0], t)
+        first_kept = first_kept_row(times, t, params.history_length, params.prediction_period,
+                                    capacity)
+        size = len(times) - first_kept
+        if first_kept:
+            history[rows, :size - 1] = stored[rows, first_kept:history_size]
+        history[rows, size - 1] = np.concatenate(
+            [np.full(lead + (1,), t), x, P.reshape(lead + (-1,)), thrust], axis=-1)
+        history[rows, size:history_size] = 0.0
+        times = times[first_kept:]
+        t_oldest = times[0]
 
-        # 3. New measurements (the newest of each channel); those older than the history are
-        # dropped; the rest join the log in time order. A channel's first accepted measurement
-        # initialises its pose components (if so configured).
-        t_oldest = history[0, 0]
+        # 3. New measurements (the newest of each channel, per vehicle); those older than the
+        # history are dropped and counted; the log is pruned to the history's window and the
+        # accepted fixes join it in time order (a channel's first accepted one initialises its
+        # pose components if so configured); the vehicles with one replay from their start row.
         fixes = take_new_fixes(
-            bookkeeping, (self.position_count_input_port.Eval(context)[0],
-                          self.heading_count_input_port.Eval(context)[0]),
-            (self.position_time_input_port.Eval(context)[0],
-             self.heading_time_input_port.Eval(context)[0]),
+            bookkeeping, (inputs("position_count")[column], inputs("heading_count")[column]),
+            (inputs("position_time")[column], inputs("heading_time")[column]),
             t, t_oldest, params.initialize_from_first_measurement)
-        log, log_size = prune_log(
-            np.array(context.get_discrete_state(self._LOG).get_value()).reshape(
-                2 * self._capacity, LOG_ROW_SIZE),
-            int(bookkeeping[LOG_SIZE]), t_oldest)
-        if any_accepted(fixes):
-            log, log_size = log_fixes(log, log_size, fixes, lambda channel: np.array(
-                self._measurement_ports[channel].Eval(context)))
-            start = replay_starts(history[:, 0], fixes)
-            x, P = refilter(self.model, history, start, log, log_size,
-                            self._process_noise_density, self._noise_covariances)
+        log, log_size = prune_log(log, log_size, t_oldest)
+        accepted = any_accepted(fixes)
+        if any_vehicle(accepted):
+            log, log_size = log_fixes(log, log_size, fixes, lambda channel: inputs(
+                ("position_measurement", "heading_measurement")[channel]))
+            starts = replay_starts(times, fixes)
+            if N == 1:
+                x, P = refilter(self.model, history[0, :size], starts, log, log_size,
+                                self._process_noise_density, self._noise_covariances)
+            else:
+                correcting = np.flatnonzero(accepted)
+                starts = starts[correcting]
+                first = int(starts.min())  # only the rows a replay reads or rewrites
+                vehicles = running[correcting]
+                replayed = history[vehicles, first:size]
+                x, P = x.copy(), P.copy()
+                x[correcting], P[correcting] = refilter(
+                    self.model, replayed, starts - first, log[correcting],
+                    log_size[correcting], self._process_noise_density, self._noise_covariances)
+                history[vehicles, first:size] = replayed
 
-        # Write back.
-        discrete_state.set_value(self._ESTIMATE, np.concatenate([x, P.reshape(-1)]))
-        discrete_state.set_value(self._BOOKKEEPING,
-                                 bookkeeping_rows(t, fixes, len(history), log_size))
-        history_rows = np.zeros((self._capacity, self._row_size))
-        history_rows[:len(history)] = history
-        discrete_state.set_value(self._HISTORY, history_rows.reshape(-1))
-        discrete_state.set_value(self._LOG, cleared_log(log, log_size).reshape(-1))
+        # Write back (a frozen vehicle's rows as they were; the history is written above).
+        for group, value in (
+                (self._ESTIMATE, np.concatenate([x, P.reshape(lead + (-1,))], axis=-1)),
+                (self._BOOKKEEPING, bookkeeping_rows(t, fixes, size, log_size)),
+                (self._LOG, cleared_log(log, log_size).reshape(lead + (-1,)))):
+            if running is None or len(running) == N:
+                discrete_state.set_value(group, value.reshape(-1))
+            else:
+                full = np.array(self._group(context, group))
+                full[running] = value
+                discrete_state.set_value(group, full.reshape(-1))
         return EventStatus.Succeeded()
 
     # -- outputs --------------------------------------------------------------
     def extrapolated_state(self, context) -> np.ndarray:
-        """x_N + (t - t_N) f(x_N, T_cmd(t)): the estimate at the context's time."""
-        x, _ = self.estimate(context)
-        bookkeeping = context.get_discrete_state(self._BOOKKEEPING).get_value()
-        dt = context.get_time() - bookkeeping[T_LAST] if bookkeeping[HISTORY_SIZE] > 0 else 0.0
-        if dt > 0:
-            x = extrapolate(self.model, x, dt, self.thrust_command_input_port.Eval(context))
-        return x
+        """x_N + (t - t_N) f(x_N, T_cmd(t)): the estimate at the context's time, (n,) for one
+        vehicle; (N, n) for N (a frozen vehicle's x_N)."""
+        x = np.array(self._group(context, self._ESTIMATE)[..., :self._n])
+        bookkeeping = self._group(context, self._BOOKKEEPING)
+        thrust = self.thrust_command_input_port.Eval(context)
+        if self.batch_size == 1:
+            dt = (context.get_time() - bookkeeping[T_LAST] if bookkeeping[HISTORY_SIZE] > 0
+                  else 0.0)
+        else:
+            moving = (self.active_input_port.Eval(context) > 0.5) & (
+                bookkeeping[:, HISTORY_SIZE] > 0)
+            dt = np.where(moving, context.get_time() - bookkeeping[:, T_LAST], 0.0)
+            thrust = batch_rows(thrust, self.batch_size)
+        return extrapolate(self.model, x, dt, thrust)
+
+    def _state_estimate(self, context):
+        """x of the last update, (n,) or (N, n), a read-only view."""
+        return self._group(context, self._ESTIMATE)[..., :self._n]
 
     def _calc_pose_estimate(self, context, output):
-        output.SetFromVector(self.extrapolated_state(context)[:3])
+        output.SetFromVector(self.extrapolated_state(context)[..., :3].reshape(-1))
 
     def _calc_world_velocity_estimate(self, context, output):
-        output.SetFromVector(world_velocity(self.extrapolated_state(context)))
+        output.SetFromVector(world_velocity(self.extrapolated_state(context)).reshape(-1))
 
     def _calc_covariance_diagonal(self, context, output):
-        output.SetFromVector(np.diag(self.estimate(context)[1])[:6].copy())
+        value, n = self._group(context, self._ESTIMATE), self._n
+        P = value[..., n:].reshape(value.shape[:-1] + (n, n))
+        output.SetFromVector(np.diagonal(P, axis1=-2, axis2=-1)[..., :6].reshape(-1))
 
     def _calc_current_estimate(self, context, output):
-        output.SetFromVector(self.estimate(context)[0][6:8])
+        output.SetFromVector(self._state_estimate(context)[..., 6:8].reshape(-1))
 
     def _calc_disturbance_estimate(self, context, output):
-        start = self._n - 3 - (0 if self._loss is None else NUM_THRUSTERS)
-        output.SetFromVector(self.estimate(context)[0][start:start + 3])
+        output.SetFromVector(self._state_estimate(context)[..., self._disturbance].reshape(-1))
 
     def _calc_effectiveness_estimate(self, context, output):
-        output.SetFromVector(self.estimate(context)[0][self._loss])
+        output.SetFromVector(self._state_estimate(context)[..., self._loss].reshape(-1))
 
     def _calc_model_force_estimate(self, context, output):
-        output.SetFromVector(self.model.model_force(self.estimate(context)[0]))
+        output.SetFromVector(self.model.model_force(self._state_estimate(context)).reshape(-1))
 
     def _calc_disturbance_force_estimate(self, context, output):
-        output.SetFromVector(self.model.disturbance_force(self.estimate(context)[0]))
+        output.SetFromVector(
+            self.model.disturbance_force(self._state_estimate(context)).reshape(-1))
 
     def _calc_dropped_measurement_count(self, context, output):
-        output.SetFromVector([context.get_discrete_state(self._BOOKKEEPING).get_value()[DROPPED]])
+        output.SetFromVector(np.reshape(
+            self._group(context, self._BOOKKEEPING)[..., DROPPED], -1))
 
     # -- port getters ---------------------------------------------------------
     def get_thrust_command_input_port(self):
@@ -568,3 +670,22 @@ class ExtendedKalmanFilter(LeafSystem):
 
     def get_covariance_diagonal_output_port(self):
         return self.covariance_diagonal_output_port
+
+
+def connect_batch_ekf(builder, ekf: ExtendedKalmanFilter, sensors, thrust_port,
+                      active_port) -> None:
+    """Wire ``ekf``'s inputs as ``build_closed_loop`` wires the single filter's: each of the six
+    measurement inputs from the one of ``sensors`` (systems, e.g. the batch position and heading
+    sensors) that has an output port of that name, ``thrust_command`` from ``thrust_port`` (the
+    thrust the observer is told: the allocation's ``thrust_command``, or with thruster dynamics
+    their ``thrust``; 4 N), ``active`` from ``active_port`` (the monitor's, N). ValueError
+    naming a measurement port that no sensor has (the single filter needs all six)."""
+    for name in MEASUREMENT_INPUTS:
+        sources = [sensor for sensor in sensors if sensor.HasOutputPort(name)]
+        if len(sources) != 1:
+            raise ValueError(f"connect_batch_ekf: {len(sources)} of the sensors have an output "
+                             f"port {name!r}; the EKF needs exactly one")
+        builder.Connect(sources[0].GetOutputPort(name), ekf.GetInputPort(name))
+    builder.Connect(thrust_port, ekf.GetInputPort("thrust_command"))
+    if ekf.active_input_port is not None:  # N > 1 (one vehicle has no active input)
+        builder.Connect(active_port, ekf.active_input_port)

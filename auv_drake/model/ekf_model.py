@@ -2,11 +2,10 @@
 the correction, the replay of delayed fixes and the bookkeeping of the history and the measurement
 log, for one vehicle or a stack of them.
 
-The Drake blocks are ``auv_drake.blocks.ekf.ExtendedKalmanFilter`` (one vehicle; its docstring
-gives the filter's equations, update order and state layout) and
-``auv_drake.blocks.batch.ekf.BatchExtendedKalmanFilter`` (N vehicles): both call these functions,
-the single block with one vehicle (shapes (k,); the bookkeeping without a vehicle axis), the
-batch with N.
+The Drake block is ``auv_drake.blocks.ekf.ExtendedKalmanFilter`` (its docstring gives the
+filter's equations, update order and state layout): built for one vehicle it calls these
+functions with one vehicle (shapes (k,); the bookkeeping without a vehicle axis), built for N
+with N.
 
 The model interface (``model.derivatives(x, thrust) -> (n,)``, ``model.jacobian(x, thrust) ->
 (n, n)``) is met by :class:`NominalOdinModel`, Eq. 1 with the estimated current and losses, in
@@ -41,8 +40,8 @@ HEADING_MEASUREMENT_MATRIX = np.array([[0.0, 0.0, 1.0, 0.0, 0.0, 0.0]])
 
 # -- broadcasting over a leading axis of vehicles --------------------------------------------
 # The filter's math takes one vehicle (x (n,), P (n, n), thrust (4,)) or a stack (x (N, n),
-# P (N, n, n), thrust (N, 4); auv_drake.blocks.batch.ekf). These helpers keep a one-vehicle call
-# on exactly the operations it ran before (math.cos, M @ v, A.T) and give a stack the same
+# P (N, n, n), thrust (N, 4); the N-vehicle filter). These helpers keep a one-vehicle call on
+# exactly the operations it ran before (math.cos, M @ v, A.T) and give a stack the same
 # per-row arithmetic (np.cos, stacked matmul: the tests check row i against the single call).
 
 def _cos_sin(angle):

@@ -28,7 +28,7 @@ and, as the single run, when the scenarios have them::
     allocation (thrust_command) -> thruster dynamics (thrust) -> faults, observer
     thruster dynamics (thrust_shortfall) -> hedge    (hedge_lag_shortfall: B shortfall added)
     monitor (active) -> thruster dynamics
-    with observer_kind ekf (``BatchExtendedKalmanFilter`` in the observer slot): position_sensor,
+    with observer_kind ekf (``ExtendedKalmanFilter`` N wide in the observer slot): position_sensor,
     heading_sensor (measurements, times, counts), the told thrust -> EKF -> controller (velocity;
     pose with controller_pose_source estimate), monitor (pose_estimate; its loss states, as
     effectiveness_estimate or, beside the estimator, observer_effectiveness_estimate) and, with
@@ -66,13 +66,6 @@ from auv_drake.blocks.batch.allocation import BatchThrusterAllocation
 from auv_drake.blocks.batch.controller import BatchAdaptiveRnnController
 from auv_drake.blocks.batch.current import BatchOceanCurrent
 from auv_drake.blocks.batch.current_turn import BatchCurrentDirectionTurn
-from auv_drake.blocks.batch.ekf import (
-    MAX_BATCH_HISTORY_FLOATS,
-    BatchExtendedKalmanFilter,
-    connect_batch_ekf,
-    history_floats,
-    max_batch_size,
-)
 from auv_drake.blocks.batch.fault_aware_allocation import BatchFaultAwareAllocation
 from auv_drake.blocks.batch.faults import BatchThrusterFaultInjector
 from auv_drake.blocks.batch.hedge import BatchHedgeAcceleration
@@ -85,6 +78,13 @@ from auv_drake.blocks.batch.reference import BatchReferenceModel
 from auv_drake.blocks.batch.thruster_dynamics import BatchThrusterDynamics
 from auv_drake.blocks.batch.thruster_effectiveness import BatchThrusterEffectivenessEstimator
 from auv_drake.blocks.current import ConstantCurrentConfig
+from auv_drake.blocks.ekf import (
+    MAX_BATCH_HISTORY_FLOATS,
+    ExtendedKalmanFilter,
+    connect_batch_ekf,
+    history_floats,
+    max_batch_size,
+)
 from auv_drake.model.validation import MAX_SEED, check_integer
 from auv_drake.simulation.batch_monitor import BatchRunMonitor
 from auv_drake.simulation.diagram import FEEDFORWARD_PORTS
@@ -185,7 +185,7 @@ class BatchLoop:
     path: BatchDesiredPath
     reference: BatchReferenceModel
     hedge: BatchHedgeAcceleration
-    observer: object  # BatchSlidingModeObserver, or BatchExtendedKalmanFilter (observer_kind ekf)
+    observer: object  # BatchSlidingModeObserver, or ExtendedKalmanFilter (observer_kind ekf)
     controller: BatchAdaptiveRnnController
     monitor: BatchRunMonitor
     loggers: dict
@@ -266,7 +266,7 @@ def _validate_per_vehicle(scenario: Scenario, first: Scenario) -> None:
 
 def batch_size_limit(scenario: Scenario) -> Optional[int]:
     """The most vehicles of ``scenario``'s structure one batch may carry, None for no limit: with
-    observer_kind ekf, the EKF histories' cap (``blocks.batch.ekf.max_batch_size``: 1342
+    observer_kind ekf, the EKF histories' cap (``blocks.ekf.max_batch_size``: 1342
     acoustic_10hz vehicles). ValueError if the EKF's config is invalid."""
     if scenario.observer_kind == "ekf":
         scenario.ekf_config().validate()
@@ -377,8 +377,8 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
     lag_shortfall = first.thruster_dynamics.enabled and first.thruster_dynamics.hedge_lag_shortfall
     hedge = add("hedge", BatchHedgeAcceleration(vehicle, N, thrust_shortfall=lag_shortfall))
     uses_ekf = first.observer_kind == "ekf"
-    observer = add("observer", BatchExtendedKalmanFilter(vehicle, first.ekf_config(), N) if uses_ekf
-                   else BatchSlidingModeObserver(vehicle, first.observer, N))
+    observer = add("observer", ExtendedKalmanFilter(vehicle, first.ekf_config(), batch_size=N)
+                   if uses_ekf else BatchSlidingModeObserver(vehicle, first.observer, N))
     controller = add("controller", BatchAdaptiveRnnController(
         vehicle, [s.seeded_controller() for s in scenarios]))
     sensors = first.pose_sensors
