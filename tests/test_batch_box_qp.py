@@ -7,8 +7,7 @@ import numpy as np
 import pytest
 
 from auv_drake.blocks.allocation import ThrusterAllocationConfig
-from auv_drake.blocks.batch.fault_aware_allocation import BatchFaultAwareAllocation
-from auv_drake.blocks.fault_aware_allocation import FaultAwareAllocationConfig
+from auv_drake.blocks.fault_aware_allocation import FaultAwareAllocation, FaultAwareAllocationConfig
 from auv_drake.model.box_qp import (BoxQpError, solve_box_qp, solve_box_qp_batch,
                                     solve_box_qp_enumerated)
 from auv_drake.model.vehicle import VehicleConfig
@@ -122,7 +121,7 @@ def test_batch_allocation_saturated_dead_and_unsaturated_rows_are_the_single_all
     force[200:220] = 1e4 * np.sign(rng.normal(size=(20, 3)))  # far beyond: all saturated
     force[220:] = force[200]                                 # repeats
     k_hat[220:] = k_hat[200]
-    batch = BatchFaultAwareAllocation(vehicle, limits, FaultAwareAllocationConfig(), N)
+    batch = FaultAwareAllocation(vehicle, limits, FaultAwareAllocationConfig(), batch_size=N)
     context = batch.CreateDefaultContext()
     batch.generalized_force_input_port.FixValue(context, force.ravel())
     batch.effectiveness_estimate_input_port.FixValue(context, k_hat.ravel())

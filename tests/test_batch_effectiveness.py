@@ -7,9 +7,8 @@ import numpy as np
 import pytest
 
 from auv_drake.blocks.allocation import ThrusterAllocationConfig
-from auv_drake.blocks.batch.fault_aware_allocation import BatchFaultAwareAllocation
 from auv_drake.blocks.batch.thruster_effectiveness import BatchThrusterEffectivenessEstimator
-from auv_drake.blocks.fault_aware_allocation import FaultAwareAllocationConfig
+from auv_drake.blocks.fault_aware_allocation import FaultAwareAllocation, FaultAwareAllocationConfig
 from auv_drake.blocks.thruster_effectiveness import (
     ThrusterEffectivenessEstimator,
     ThrusterEffectivenessEstimatorConfig,
@@ -146,7 +145,7 @@ def test_batch_allocation_rows_are_the_single_allocations():
     rng = np.random.default_rng(3)
     N = 400
     vehicle, limits = VehicleConfig(), ThrusterAllocationConfig()
-    batch = BatchFaultAwareAllocation(vehicle, limits, FaultAwareAllocationConfig(), N)
+    batch = FaultAwareAllocation(vehicle, limits, FaultAwareAllocationConfig(), batch_size=N)
     problem = batch.problem
     force, k_hat = allocation_cases(rng, N)
     context = batch.CreateDefaultContext()
@@ -169,6 +168,27 @@ def test_batch_allocation_rows_are_the_single_allocations():
     assert np.all(np.isnan(u_nan[5]))
     np.testing.assert_array_equal(np.delete(u_nan, 5, axis=0), np.delete(u, 5, axis=0))
 
+
+
+def test_allocation_of_n_vehicles_equals_n_one_vehicle_blocks():
+    rng = np.random.default_rng(5)
+    N = 12
+    vehicle, limits = VehicleConfig(), ThrusterAllocationConfig()
+    force, k_hat = allocation_cases(rng, N)
+    wide = FaultAwareAllocation(vehicle, limits, FaultAwareAllocationConfig(), batch_size=N)
+    context = wide.CreateDefaultContext()
+    wide.GetInputPort("generalized_force").FixValue(context, force.ravel())
+    wide.GetInputPort("effectiveness_estimate").FixValue(context, k_hat.ravel())
+    for name, size in (("thrust_command", 4), ("unallocated_force", 3)):
+        got = wide.GetOutputPort(name).Eval(context).reshape(N, size)
+        for i in range(N):
+            one = FaultAwareAllocation(vehicle, limits, FaultAwareAllocationConfig())
+            one_context = one.CreateDefaultContext()
+            assert one.GetInputPort("generalized_force").size() == 3
+            one.GetInputPort("generalized_force").FixValue(one_context, force[i])
+            one.GetInputPort("effectiveness_estimate").FixValue(one_context, k_hat[i])
+            np.testing.assert_allclose(got[i], one.GetOutputPort(name).Eval(one_context),
+                                       rtol=1e-12, atol=1e-10, err_msg=f"{name}, row {i}")
 
 # -- the monitor's optional accumulators -------------------------------------------------------
 

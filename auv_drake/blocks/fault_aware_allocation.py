@@ -31,6 +31,7 @@ from pydrake.solvers import ClarabelSolver, MathematicalProgram
 from pydrake.systems.framework import LeafSystem
 
 from auv_drake.blocks.allocation import ThrusterAllocationConfig
+from auv_drake.blocks.stacked import batch_rows, check_batch_size
 from auv_drake.model.box_qp import BoxQpError, solve_box_qp, solve_box_qp_batch
 from auv_drake.model.rows import matvec_rows, transpose_rows
 from auv_drake.model.validation import check_choice, check_number, check_vector
@@ -216,24 +217,34 @@ class BoxConstrainedAllocationProblem:
 
 
 class FaultAwareAllocation(LeafSystem):
-    """Allocation on the estimated thruster effectiveness (box-constrained QP, module doc).
+    """Allocation on the estimated thruster effectiveness (box-constrained QP, module doc), for
+    one vehicle or N sharing B, the thrust limits and the QP's weights (``batch_size``).
 
-    Input ports:
-      - ``generalized_force`` (3, body frame): tau = [X (N), Y (N), N (N m)].
-      - ``effectiveness_estimate`` (4): k_hat_i in [0, 1] (the estimator's discrete state).
+    Input ports (N vehicles' vectors stacked: vehicle i's at [i k, (i + 1) k)):
+      - ``generalized_force`` (3 N, body frame): tau = [X (N), Y (N), N (N m)].
+      - ``effectiveness_estimate`` (4 N): k_hat_i in [0, 1] (the estimator's discrete state).
     Output ports (direct feedthrough from both inputs; both come from discrete state upstream,
     so no algebraic loop; the solve is cached until an input changes):
-      - ``thrust_command`` (4, N): the QP's u, |u_i| <= thrust_limits[i].
-      - ``unallocated_force`` (3, body, [N, N, N m]): tau - B diag(1 - k_hat) u, the force the
-        allocation expects not to deliver (with the dead thrusters' e at 0), for the hedge.
+      - ``thrust_command`` (4 N, N): the QP's u, |u_i| <= thrust_limits[i].
+      - ``unallocated_force`` (3 N, body, [N, N, N m]): tau - B diag(1 - k_hat) u, the force
+        the allocation expects not to deliver (with the dead thrusters' e at 0), for the hedge.
+
+    One vehicle is solved by :meth:`BoxConstrainedAllocationProblem.solve` on its (k,) vectors
+    (which raises naming the problem if the QP fails); N by its ``solve_batch`` on (N, k) rows:
+    the minimum-norm allocation vectorised (one stacked SVD per pattern of live thrusters), the
+    rows it does not serve (a saturated command, fewer than three live thrusters) solved
+    together by ``box_qp.solve_box_qp_batch``, only a row neither serves one by one; a vehicle
+    with a non-finite force gets NaN thrust (the batch's monitor then freezes it) rather than
+    stopping the batch.
 
     No state. Parameters: ``VehicleConfig`` (B), ``ThrusterAllocationConfig`` (limits),
     ``FaultAwareAllocationConfig`` (weights).
     """
 
     def __init__(self, vehicle: VehicleConfig = None, limits: ThrusterAllocationConfig = None,
-                 config: FaultAwareAllocationConfig = None):
+                 config: FaultAwareAllocationConfig = None, batch_size: int = 1):
         super().__init__()
+        self.batch_size = N = check_batch_size(batch_size)
         vehicle = VehicleConfig() if vehicle is None else vehicle
         limits = ThrusterAllocationConfig() if limits is None else limits
         config = FaultAwareAllocationConfig() if config is None else config
@@ -243,29 +254,34 @@ class FaultAwareAllocation(LeafSystem):
         self._config = copy.deepcopy(config)
         self._problem = BoxConstrainedAllocationProblem(
             vehicle.thruster_matrix_array(), limits.thrust_limits, config)
-        self.generalized_force_input_port = self.DeclareVectorInputPort("generalized_force", 3)
+        self.generalized_force_input_port = self.DeclareVectorInputPort(
+            "generalized_force", 3 * N)
         self.effectiveness_estimate_input_port = self.DeclareVectorInputPort(
-            "effectiveness_estimate", 4)
+            "effectiveness_estimate", 4 * N)
         tickets = {self.generalized_force_input_port.ticket(),
                    self.effectiveness_estimate_input_port.ticket()}
         self.thrust_command_output_port = self.DeclareVectorOutputPort(
-            "thrust_command", 4, self._calc_thrust_command, prerequisites_of_calc=tickets)
+            "thrust_command", 4 * N, self._calc_thrust_command, prerequisites_of_calc=tickets)
         self.unallocated_force_output_port = self.DeclareVectorOutputPort(
-            "unallocated_force", 3, self._calc_unallocated_force,
+            "unallocated_force", 3 * N, self._calc_unallocated_force,
             prerequisites_of_calc=tickets)
 
     @property
     def problem(self) -> BoxConstrainedAllocationProblem:
         return self._problem
 
+    def _rows(self, value):
+        """A port value as one vehicle's (k,) vector or N vehicles' (N, k) rows."""
+        return value if self.batch_size == 1 else batch_rows(value, self.batch_size)
+
     def _calc_thrust_command(self, context, output):
-        tau = self.generalized_force_input_port.Eval(context)
-        k_hat = self.effectiveness_estimate_input_port.Eval(context)
+        tau = self._rows(self.generalized_force_input_port.Eval(context))
+        k_hat = self._rows(self.effectiveness_estimate_input_port.Eval(context))
         u, _ = self._problem.solve(tau, k_hat)
-        output.SetFromVector(u)
+        output.SetFromVector(u.reshape(-1))
 
     def _calc_unallocated_force(self, context, output):
-        tau = self.generalized_force_input_port.Eval(context)
-        k_hat = self.effectiveness_estimate_input_port.Eval(context)
-        u = self.thrust_command_output_port.Eval(context)  # cached
-        output.SetFromVector(self._problem.unallocated_force(tau, k_hat, u))
+        tau = self._rows(self.generalized_force_input_port.Eval(context))
+        k_hat = self._rows(self.effectiveness_estimate_input_port.Eval(context))
+        u = self._rows(self.thrust_command_output_port.Eval(context))  # cached
+        output.SetFromVector(self._problem.unallocated_force(tau, k_hat, u).reshape(-1))

@@ -66,7 +66,6 @@ from auv_drake.blocks.batch.allocation import BatchThrusterAllocation
 from auv_drake.blocks.batch.controller import BatchAdaptiveRnnController
 from auv_drake.blocks.batch.current import BatchOceanCurrent
 from auv_drake.blocks.batch.current_turn import BatchCurrentDirectionTurn
-from auv_drake.blocks.batch.fault_aware_allocation import BatchFaultAwareAllocation
 from auv_drake.blocks.batch.faults import BatchThrusterFaultInjector
 from auv_drake.blocks.batch.hedge import BatchHedgeAcceleration
 from auv_drake.blocks.batch.measured_pose import BatchMeasuredPose
@@ -85,6 +84,7 @@ from auv_drake.blocks.ekf import (
     history_floats,
     max_batch_size,
 )
+from auv_drake.blocks.fault_aware_allocation import FaultAwareAllocation
 from auv_drake.model.validation import MAX_SEED, check_integer
 from auv_drake.simulation.batch_monitor import BatchRunMonitor
 from auv_drake.simulation.diagram import FEEDFORWARD_PORTS
@@ -181,7 +181,7 @@ class BatchLoop:
     plant: BatchOdinPlant
     current: BatchOceanCurrent
     faults: BatchThrusterFaultInjector
-    allocation: Union[BatchThrusterAllocation, BatchFaultAwareAllocation]
+    allocation: Union[BatchThrusterAllocation, FaultAwareAllocation]
     path: BatchDesiredPath
     reference: BatchReferenceModel
     hedge: BatchHedgeAcceleration
@@ -367,8 +367,8 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
                                                duration=first.duration))
     faults = add("faults", BatchThrusterFaultInjector([list(s.faults) for s in scenarios]))
     if first.allocation_kind == "fault_aware":
-        allocation = add("allocation", BatchFaultAwareAllocation(
-            vehicle, first.allocation, first.fault_aware_allocation, N))
+        allocation = add("allocation", FaultAwareAllocation(
+            vehicle, first.allocation, first.fault_aware_allocation, batch_size=N))
     else:
         allocation = add("allocation", BatchThrusterAllocation(vehicle, first.allocation, N))
     path = add("path", BatchDesiredPath([s.path for s in scenarios]))
