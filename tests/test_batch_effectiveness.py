@@ -1,4 +1,4 @@
-"""Batch forms of the thruster-effectiveness estimator and the fault-aware allocation (issue 14):
+"""The thruster-effectiveness estimator and the fault-aware allocation N wide (issue 14):
 each row of a batch block is the single block's, and batches of the *_estimated scenarios match
 their single runs, effectiveness metrics and fault-flag events included."""
 
@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from auv_drake.blocks.allocation import ThrusterAllocationConfig
-from auv_drake.blocks.batch.thruster_effectiveness import BatchThrusterEffectivenessEstimator
 from auv_drake.blocks.fault_aware_allocation import FaultAwareAllocation, FaultAwareAllocationConfig
 from auv_drake.blocks.thruster_effectiveness import (
     ThrusterEffectivenessEstimator,
@@ -86,7 +85,7 @@ def test_batch_estimator_rows_are_the_single_estimators_updates():
 
     vehicle, samples = synthetic_motion(N, duration, losses)
     config = ThrusterEffectivenessEstimatorConfig(enabled=True)
-    batch = BatchThrusterEffectivenessEstimator(vehicle, config, N)
+    batch = ThrusterEffectivenessEstimator(vehicle, config, batch_size=N)
     singles = [ThrusterEffectivenessEstimator(vehicle, config) for _ in range(N)]
     batch_context = batch.CreateDefaultContext()
     contexts = [single.CreateDefaultContext() for single in singles]
@@ -109,7 +108,7 @@ def test_batch_estimator_rows_are_the_single_estimators_updates():
                 single.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).CopyToVector())
             np.testing.assert_allclose(rows[i], context.get_discrete_state_vector().value(),
                                        rtol=0, atol=1e-12, err_msg=f"vehicle {i}, t = {t}")
-        flagged |= batch.estimator.flags_of(rows) > 0.5
+        flagged |= batch.flags_of(rows) > 0.5
         if round(t / 0.01) % 10:
             continue  # the outputs every 0.1 s
         for name in ("effectiveness_estimate", "fault_flags", "estimated_delivered_thrust"):
@@ -119,7 +118,7 @@ def test_batch_estimator_rows_are_the_single_estimators_updates():
             np.testing.assert_allclose(batch_out, single_out, rtol=0, atol=1e-12)
     # The paths were exercised: the lost thruster flagged and estimated dead, no false flag.
     assert flagged[1, 1] and not flagged[0].any()
-    assert batch.estimator.estimate_of(rows)[1, 1] == pytest.approx(1.0, abs=0.05)
+    assert batch.estimate_of(rows)[1, 1] == pytest.approx(1.0, abs=0.05)
 
     # A frozen vehicle holds its state; the others go on.
     batch.active_input_port.FixValue(batch_context, np.array([1.0, 0.0, 1.0]))
@@ -367,3 +366,20 @@ def test_batch_with_thruster_lag_and_pose_latency_matches_to_the_estimators_reso
         np.testing.assert_allclose(result.log["effectiveness_estimate"][before],
                                    single.log["effectiveness_estimate"][before], rtol=0,
                                    atol=LAG_LATENCY_ESTIMATE_ATOL, err_msg=f"seed {seed}")
+
+
+def test_one_vehicle_estimator_has_the_single_ports_and_state():
+    estimator = ThrusterEffectivenessEstimator(VehicleConfig(),
+                                               ThrusterEffectivenessEstimatorConfig(enabled=True))
+    assert estimator.batch_size == 1 and estimator.active_input_port is None
+    assert {estimator.get_input_port(i).get_name(): estimator.get_input_port(i).size()
+            for i in range(estimator.num_input_ports())} == {
+        "thrust_command": 4, "pose": 3, "world_velocity_estimate": 3}
+    context = estimator.CreateDefaultContext()
+    np.testing.assert_array_equal(estimator.states(context), estimator.initial_state())
+    wide = ThrusterEffectivenessEstimator(VehicleConfig(),
+                                          ThrusterEffectivenessEstimatorConfig(enabled=True),
+                                          batch_size=3)
+    np.testing.assert_array_equal(wide.states(wide.CreateDefaultContext()),
+                                  np.tile(estimator.initial_state(), (3, 1)))
+    assert wide.GetInputPort("active").size() == 3

@@ -188,7 +188,8 @@ def test_a_frozen_vehicle_holds_its_state_and_outputs():
 def test_bad_configs_raise():
     vehicle = VehicleConfig()
     with pytest.raises(ValueError, match="history_length"):
-        ExtendedKalmanFilter(vehicle, ExtendedKalmanFilterConfig(history_length=0.001), batch_size=2)
+        ExtendedKalmanFilter(vehicle, ExtendedKalmanFilterConfig(history_length=0.001),
+                             batch_size=2)
     with pytest.raises(ValueError, match="batch_size"):
         ExtendedKalmanFilter(vehicle, ExtendedKalmanFilterConfig(), batch_size=0)
     big = ExtendedKalmanFilterConfig(history_length=20.0, estimate_current=True,

@@ -73,6 +73,7 @@ from typing import List
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from auv_drake.blocks.stacked import batch_rows, check_batch_size
 from auv_drake.model.validation import (
     MAX_GAIN,
     MAX_PERIOD,
@@ -85,6 +86,7 @@ from auv_drake.model.validation import (
     check_number,
     check_vector,
 )
+from auv_drake.model.effectiveness_model import kalman_update, single_fault_hypotheses
 from auv_drake.model.rows import (
     dot_rows,
     matvec_rows,
@@ -243,64 +245,38 @@ def _heading(pose):
     return float(pose[2]) if pose.ndim == 1 else pose[..., 2]
 
 
-def kalman_update(x, covariance, measurement_matrix, measurement, noise_covariance, lower,
-                  upper):
-    """One measurement update of a Kalman filter, then the estimate projected onto the box
-    ``[lower, upper]`` (the projection keeps every estimate in range whatever the data).
-    Returns (x, covariance, innovation, innovation covariance S). Broadcasts over a leading
-    axis of vehicles (x (N, n), covariance (N, n, n), H (N, m, n), measurement (N, m))."""
-    H = measurement_matrix
-    innovation = measurement - matvec_rows(H, x)
-    S = H @ covariance @ transpose_rows(H) + noise_covariance
-    gain = transpose_rows(np.linalg.solve(S, H @ covariance))
-    x = np.clip(x + matvec_rows(gain, innovation), lower, upper)
-    # Joseph form: stays symmetric and positive semi-definite.
-    A = np.eye(x.shape[-1]) - gain @ H
-    covariance = A @ covariance @ transpose_rows(A) + gain @ noise_covariance @ transpose_rows(gain)
-    return x, covariance, innovation, S
-
-
-def single_fault_hypotheses(a, b, k_hat):
-    """Generalised likelihood ratio of "thruster j's loss jumped by delta_j" from the
-    sums a_j = sum s_j^T S^-1 r, b_j = sum s_j^T S^-1 s_j: delta_j = a_j / b_j, clipped so that
-    k_hat_j + delta_j stays in [0, 1], and ell_j = 2 a_j delta_j - b_j delta_j^2 (the exact gain
-    of the constrained scalar least squares). Returns (delta, ell)."""
-    a = np.asarray(a, dtype=float)
-    b = np.asarray(b, dtype=float)
-    safe = np.where(b > 0.0, b, 1.0)
-    delta = np.where(b > 0.0, np.clip(a / safe, -np.asarray(k_hat), 1.0 - np.asarray(k_hat)),
-                     0.0)
-    return delta, 2.0 * a * delta - b * delta ** 2
-
-
 class ThrusterEffectivenessEstimator(LeafSystem):
-    """Sampled estimator of each thruster's effectiveness loss k_i, with fault flags.
+    """Sampled estimator of each thruster's effectiveness loss k_i, with fault flags, for one
+    vehicle or N sharing the vehicle and the config (``batch_size``).
 
-    Input ports:
-      - ``thrust_command`` (4, N): the thrust sent (what the observer is told without faults).
-        Read at each sample, it is the command held over the past period.
-      - ``pose`` (3): [x, y, psi] (m, m, rad), the pose the controller uses.
-      - ``world_velocity_estimate`` (3): the observer's eta_dot_hat (m/s, m/s, rad/s), world
+    Input ports (N vehicles' vectors stacked: vehicle i's at [i k, (i + 1) k)):
+      - ``thrust_command`` (4 N, N): the thrust sent (what the observer is told without
+        faults). Read at each sample, it is the command held over the past period.
+      - ``pose`` (3 N): [x, y, psi] (m, m, rad), the pose the controller uses.
+      - ``world_velocity_estimate`` (3 N): the observer's eta_dot_hat (m/s, m/s, rad/s), world
         (read only with ``velocity_source: observer``).
+      - ``active`` (N, only when N > 1): 1 to run, 0 to hold the vehicle's state (frozen).
     Output ports (from discrete state, no feedthrough, except the last):
-      - ``effectiveness_estimate`` (4): k_hat_i in [0, 1].
-      - ``effectiveness_uncertainty`` (4): the filter's standard deviation of k_hat_i.
-      - ``fault_flags`` (4): 1 while thruster i is flagged faulty, else 0.
-      - ``fault_flag_times`` (4, s): when flag i last rose, -1 if never.
-      - ``current_estimate`` (2, m/s): the world current m + d.
-      - ``estimated_delivered_thrust`` (4, N): (1 - k_hat) * thrust_command, element-wise (direct
-        feedthrough from ``thrust_command``; the fault-aware observer's input).
+      - ``effectiveness_estimate`` (4 N): k_hat_i in [0, 1].
+      - ``effectiveness_uncertainty`` (4 N): the filter's standard deviation of k_hat_i.
+      - ``fault_flags`` (4 N): 1 while thruster i is flagged faulty, else 0.
+      - ``fault_flag_times`` (4 N, s): when flag i last rose, -1 if never.
+      - ``current_estimate`` (2 N, m/s): the world current m + d.
+      - ``estimated_delivered_thrust`` (4 N, N): (1 - k_hat) * thrust_command, element-wise
+        (direct feedthrough from ``thrust_command``; the fault-aware observer's input).
 
-    State (one discrete group, period ``config.period``; layout ``_slices``): the previous nu
-    (3), pose (3) and command (4), a count of the first samples (1), the filter's x (8) and
-    covariance (64), the hypotheses' sums a (4), b (4) and E (1), how long innovations have been
-    gated (1, s), a frozen-dead mask (4), flags (4), flag times (4, s), time above the raise
-    threshold (4, s).
+    State (one discrete group of S N, period ``config.period``; a vehicle's S-vector, layout
+    ``_slices``): the previous nu (3), pose (3) and command (4), a count of the first samples
+    (1), the filter's x (8) and covariance (64), the hypotheses' sums a (4), b (4) and E (1), how
+    long innovations have been gated (1, s), a frozen-dead mask (4), flags (4), flag times (4,
+    s), time above the raise threshold (4, s). The update is :meth:`step` on one vehicle's (S,)
+    state, or on the (N, S) rows (each vehicle's branches per-row selections).
     """
 
     def __init__(self, vehicle: VehicleConfig = None,
-                 config: ThrusterEffectivenessEstimatorConfig = None):
+                 config: ThrusterEffectivenessEstimatorConfig = None, batch_size: int = 1):
         super().__init__()
+        self.batch_size = N = check_batch_size(batch_size)
         vehicle = VehicleConfig() if vehicle is None else vehicle
         config = ThrusterEffectivenessEstimatorConfig() if config is None else config
         vehicle.validate()
@@ -330,26 +306,28 @@ class ThrusterEffectivenessEstimator(LeafSystem):
             np.zeros(2))
         initial[self._slices["covariance"]] = covariance.ravel()
         initial[self._slices["flag_times"]] = -1.0
-        self._state_index = self.DeclareDiscreteState(initial)
+        self._initial_state = initial
+        self._state_index = self.DeclareDiscreteState(np.tile(initial, N))
         speed = config.max_current_speed
         self._lower = np.r_[np.zeros(4), -speed * np.ones(4)]
         self._upper = np.r_[np.ones(4), speed * np.ones(4)]
 
-        self.thrust_command_input_port = self.DeclareVectorInputPort("thrust_command", 4)
-        self.pose_input_port = self.DeclareVectorInputPort("pose", 3)
+        self.thrust_command_input_port = self.DeclareVectorInputPort("thrust_command", 4 * N)
+        self.pose_input_port = self.DeclareVectorInputPort("pose", 3 * N)
         self.world_velocity_estimate_input_port = self.DeclareVectorInputPort(
-            "world_velocity_estimate", 3)
+            "world_velocity_estimate", 3 * N)
+        self.active_input_port = None if N == 1 else self.DeclareVectorInputPort("active", N)
         state_ticket = {self.xd_ticket()}
-        for name, size, calc in (
-                ("effectiveness_estimate", 4, self._calc_estimate),
-                ("effectiveness_uncertainty", 4, self._calc_uncertainty),
-                ("fault_flags", 4, self._calc_flags),
-                ("fault_flag_times", 4, self._calc_flag_times),
-                ("current_estimate", 2, self._calc_current)):
+        for name, size, of in (
+                ("effectiveness_estimate", 4, self.estimate_of),
+                ("effectiveness_uncertainty", 4, self.uncertainty_of),
+                ("fault_flags", 4, self.flags_of),
+                ("fault_flag_times", 4, self.flag_times_of),
+                ("current_estimate", 2, self.current_of)):
             setattr(self, f"{name}_output_port", self.DeclareVectorOutputPort(
-                name, size, calc, prerequisites_of_calc=state_ticket))
+                name, size * N, self._output_of(of), prerequisites_of_calc=state_ticket))
         self.estimated_delivered_thrust_output_port = self.DeclareVectorOutputPort(
-            "estimated_delivered_thrust", 4, self._calc_delivered,
+            "estimated_delivered_thrust", 4 * N, self._calc_delivered,
             prerequisites_of_calc={self.xd_ticket(),
                                    self.thrust_command_input_port.ticket()})
         self.DeclarePeriodicDiscreteUpdateEvent(config.period, 0.0, self._update)
@@ -391,43 +369,39 @@ class ThrusterEffectivenessEstimator(LeafSystem):
             return covariance
         return np.where(small[..., None, None], isotropic, covariance)
 
-    def _part(self, context, key) -> np.ndarray:
-        return context.get_discrete_state(self._state_index).get_value()[self._slices[key]]
-
-    def get_estimate(self, context) -> np.ndarray:
-        """k_hat (4) held in ``context``."""
-        return np.array(self._part(context, "x")[LOSSES])
-
-    def set_estimate(self, context, effectiveness_loss) -> None:
-        """Overwrite k_hat in ``context`` (e.g. a known initial fault)."""
-        state = context.get_mutable_discrete_state(self._state_index).get_mutable_value()
-        start = self._slices["x"].start
-        state[start:start + 4] = np.clip(effectiveness_loss, 0.0, 1.0)
-
-    def _calc_estimate(self, context, output):
-        output.SetFromVector(self.estimate_of(self._state(context)))
-
-    def _calc_uncertainty(self, context, output):
-        output.SetFromVector(self.uncertainty_of(self._state(context)))
-
-    def _calc_flags(self, context, output):
-        output.SetFromVector(self.flags_of(self._state(context)))
-
-    def _calc_flag_times(self, context, output):
-        output.SetFromVector(self.flag_times_of(self._state(context)))
-
-    def _calc_current(self, context, output):
-        output.SetFromVector(self.current_of(self._state(context)))
-
-    def _calc_delivered(self, context, output):
-        output.SetFromVector(self.delivered_thrust_of(
-            self._state(context), self.thrust_command_input_port.Eval(context)))
+    def _rows(self, value) -> np.ndarray:
+        """A stacked vector as one vehicle's (k,) (itself) or N vehicles' (N, k) rows."""
+        return value if self.batch_size == 1 else batch_rows(value, self.batch_size)
 
     def _state(self, context) -> np.ndarray:
-        return context.get_discrete_state(self._state_index).get_value()
+        """The state held in ``context``: (S,) for one vehicle, (N, S); a read-only view."""
+        return self._rows(context.get_discrete_state(self._state_index).get_value())
 
-    # The outputs as functions of a discrete-state vector of this block (S,), or of the (N, S)
-    # rows of a batch (``auv_drake.blocks.batch.thruster_effectiveness``).
+    def states(self, context) -> np.ndarray:
+        """The estimator state(s) held in ``context``, (S,) or (N, S), a copy."""
+        return self._state(context).copy()
+
+    def get_estimate(self, context) -> np.ndarray:
+        """k_hat (4, or (N, 4)) held in ``context``."""
+        return self.estimate_of(self._state(context))
+
+    def set_estimate(self, context, effectiveness_loss) -> None:
+        """Overwrite k_hat in ``context`` (e.g. a known initial fault; (4,) or (N, 4))."""
+        state = self._rows(
+            context.get_mutable_discrete_state(self._state_index).get_mutable_value())
+        start = self._slices["x"].start
+        state[..., start:start + 4] = np.clip(effectiveness_loss, 0.0, 1.0)
+
+    def _output_of(self, of):
+        def calc(context, output):
+            output.SetFromVector(of(self._state(context)).reshape(-1))
+        return calc
+
+    def _calc_delivered(self, context, output):
+        output.SetFromVector(self.delivered_thrust_of(self._state(context), self._rows(
+            self.thrust_command_input_port.Eval(context))).reshape(-1))
+
+    # The outputs as functions of one vehicle's discrete-state vector (S,), or of (N, S) rows.
 
     @property
     def state_size(self) -> int:
@@ -484,18 +458,21 @@ class ThrusterEffectivenessEstimator(LeafSystem):
         return forces[..., 0, :], transpose_rows(forces[..., 1:, :] - forces[..., :1, :]) / step
 
     def initial_state(self) -> np.ndarray:
-        """The default discrete state (a copy)."""
-        return np.array(self.AllocateDiscreteVariables().get_vector(
-            self._state_index).CopyToVector())
+        """One vehicle's default discrete state (S,), a copy."""
+        return self._initial_state.copy()
 
     def _update(self, context, discrete_state):
+        held = self._state(context)
         state = self.step(
-            np.array(context.get_discrete_state(self._state_index).get_value()),
-            context.get_time(),
-            self.thrust_command_input_port.Eval(context),
-            self.pose_input_port.Eval(context),
-            self.world_velocity_estimate_input_port.Eval(context))
-        discrete_state.get_mutable_vector(self._state_index).SetFromVector(state)
+            np.array(held), context.get_time(),
+            self._rows(self.thrust_command_input_port.Eval(context)),
+            self._rows(self.pose_input_port.Eval(context)),
+            self._rows(self.world_velocity_estimate_input_port.Eval(context)))
+        if self.batch_size > 1:  # a frozen vehicle holds its state
+            active = self.active_input_port.Eval(context) > 0.5
+            if not active.all():
+                state = np.where(active[:, None], state, held)
+        discrete_state.get_mutable_vector(self._state_index).SetFromVector(state.reshape(-1))
 
     def step(self, state, t, thrust_command, pose, world_velocity_estimate) -> np.ndarray:
         """The discrete update as a function: the next state from ``state`` and the inputs at

@@ -75,7 +75,6 @@ from auv_drake.blocks.batch.plant import BatchOdinPlant
 from auv_drake.blocks.batch.pose_sensor import BatchHeadingSensor, BatchPositionSensor
 from auv_drake.blocks.batch.reference import BatchReferenceModel
 from auv_drake.blocks.batch.thruster_dynamics import BatchThrusterDynamics
-from auv_drake.blocks.batch.thruster_effectiveness import BatchThrusterEffectivenessEstimator
 from auv_drake.blocks.current import ConstantCurrentConfig
 from auv_drake.blocks.ekf import (
     MAX_BATCH_HISTORY_FLOATS,
@@ -85,6 +84,7 @@ from auv_drake.blocks.ekf import (
     max_batch_size,
 )
 from auv_drake.blocks.fault_aware_allocation import FaultAwareAllocation
+from auv_drake.blocks.thruster_effectiveness import ThrusterEffectivenessEstimator
 from auv_drake.model.validation import MAX_SEED, check_integer
 from auv_drake.simulation.batch_monitor import BatchRunMonitor
 from auv_drake.simulation.diagram import FEEDFORWARD_PORTS
@@ -199,7 +199,7 @@ class BatchLoop:
     heading_sensor: Optional[BatchHeadingSensor] = None
     measured_pose: Optional[BatchMeasuredPose] = None
     # With effectiveness_estimator.enabled (None otherwise).
-    effectiveness_estimator: Optional[BatchThrusterEffectivenessEstimator] = None
+    effectiveness_estimator: Optional[ThrusterEffectivenessEstimator] = None
 
 
 def _same(a, b) -> bool:
@@ -386,8 +386,8 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
     effectiveness_estimator = None
     if first.effectiveness_estimator.enabled:
         effectiveness_estimator = add("effectiveness_estimator",
-                                      BatchThrusterEffectivenessEstimator(
-                                          vehicle, first.effectiveness_estimator, N))
+                                      ThrusterEffectivenessEstimator(
+                                          vehicle, first.effectiveness_estimator, batch_size=N))
     # The losses' estimates the metrics take: the estimator's, and the EKF's loss states (under
     # the prefix "observer_" beside the estimator's), as build_closed_loop logs them.
     ekf_losses = uses_ekf and first.ekf_estimates_thruster_loss()
@@ -482,7 +482,8 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
                     into(allocation, "effectiveness_estimate"))
         if first.observer_uses_estimated_effectiveness:
             told_thrust = port(effectiveness_estimator, "estimated_delivered_thrust")
-        connect(port(monitor, "active"), into(effectiveness_estimator, "active"))
+        if effectiveness_estimator.active_input_port is not None:  # N > 1
+            connect(port(monitor, "active"), effectiveness_estimator.active_input_port)
         connect(port(effectiveness_estimator, "effectiveness_estimate"),
                 into(monitor, "effectiveness_estimate"))
         connect(port(effectiveness_estimator, "fault_flags"), into(monitor, "fault_flags"))
