@@ -66,8 +66,6 @@ def _stack(*components):
     return np.array(components)
 
 
-
-
 class NominalOdinModel:
     """The nominal ODIN model of the filter: Eq. 1 driven by the commanded thrust (with the
     estimated current and losses when the filter has those states).
@@ -384,13 +382,9 @@ def apply_measurement(x, P, channel, z, initializes, noise_covariances):
     return x, P
 
 
-#: Columns of a history row: [t, prior x (n), prior P (n^2, row-major), thrust (4)]; for the
-#: 6-state filter 47.
-HISTORY_ROW_SIZE = 47
-
-
 def history_row_layout(n: int):
-    """(row size, x slice, P slice, thrust slice) of a history row of an n-state filter."""
+    """(row size, x slice, P slice, thrust slice) of a history row [t, prior x (n), prior P
+    (n^2, row-major), thrust (4)] of an n-state filter (47 floats for n = 6)."""
     return 1 + n + n * n + 4, slice(1, 1 + n), slice(1 + n, 1 + n + n * n), \
         slice(1 + n + n * n, 5 + n + n * n)
 
@@ -403,13 +397,12 @@ def projection_of(model):
 
 # -- bookkeeping of the history and the measurement log -------------------------------------
 # Written once for one vehicle or a stack (the technique of auv_drake.blocks.pose_sensor's
-# ChannelModel): the single filter passes one vehicle WITHOUT the vehicle axis (the bookkeeping a
-# sequence of 8 floats, per-vehicle values Python scalars, the log (L, 5), its size an int: the
-# single update stays scalar work), the batch N vehicles with it (the bookkeeping (N, 8),
-# per-vehicle values (N,), the log (N, L, 5), the sizes (N,) int); the small helpers below (and
-# model.rows' any_vehicle, where_vehicle) give both the same per-vehicle result. Per-channel values are pairs (position, heading) of
-# per-vehicle values. The history's row times are shared by the vehicles (they update together);
-# everything else is per vehicle.
+# ChannelModel): one vehicle WITHOUT the vehicle axis (the bookkeeping a sequence of 8 floats,
+# per-vehicle values Python scalars, the log (L, 5), its size an int: scalar work), N vehicles
+# with it (the bookkeeping (N, 8), per-vehicle values (N,), the log (N, L, 5), the sizes (N,)
+# int); the small helpers below (and model.rows' any_vehicle, where_vehicle) give both the same
+# per-vehicle result. Per-channel values are pairs (position, heading) of per-vehicle values.
+# The history's row times are shared by the vehicles (they update together).
 
 #: Columns of the bookkeeping group: [t_N, position count seen, heading count seen, dropped
 #: count, position initialised, heading initialised, history size, log size].
@@ -427,13 +420,6 @@ def _minimum(a, b):
     if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
         return np.minimum(a, b)
     return min(a, b)
-
-
-def _maximum(a, b):
-    """Per vehicle the larger of a and b (np.maximum for N, max for one vehicle)."""
-    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
-        return np.maximum(a, b)
-    return max(a, b)
 
 
 def _field(bookkeeping, column):
@@ -616,24 +602,22 @@ def _rows_of(array, rows):
 
 def _set_rows(array, rows, value):
     """``array`` with the vehicles ``rows`` set to ``value`` (``value`` for one vehicle)."""
-    if rows is None:
-        return value
-    array[rows] = value
-    return array
+    if rows is not None:
+        array[rows] = value
+    return value if rows is None else array
 
 
 def refilter(model, history, starts, log, log_sizes, process_noise_density, noise_covariances):
     """Re-run the filter of each vehicle from its history row ``starts`` to the newest row
     through its logged measurements; returns the posteriors at the newest row's time.
 
-    One vehicle: ``history`` (rows, 5 + n + n^2) of rows [t, x (n), P (n^2, row-major), thrust
-    (4)] (n = ``model.state_size``, 6 without the attribute; 47 columns for n = 6) in time order:
-    the *prior* (predicted, before that time's corrections) at t, and the thrust held over the
-    interval that led to t; ``starts`` an int; ``log`` (L, 5) the measurement log, rows [t_m,
-    channel, z0, z1, initialises] in time order, the first ``log_sizes`` (an int) valid. Returns
-    (x (n,), P (n, n)). A stack of N vehicles whose rows have the same times: ``history`` (N,
-    rows, ...), ``starts`` (N,), ``log`` (N, L, 5), ``log_sizes`` (N,); returns (x (N, n), P (N,
-    n, n)). Rows start + 1... are overwritten in place with the new priors.
+    One vehicle: ``history`` (rows, 5 + n + n^2) of rows [t, x, P, thrust] (``history_row_layout``;
+    n = ``model.state_size``, 6 without it) in time order: the *prior* (before that time's
+    corrections) at t, and the thrust held over the interval that led to t; ``starts`` an int;
+    ``log`` (L, 5) the measurement log, rows [t_m, channel, z0, z1, initialises] in time order,
+    the first ``log_sizes`` (an int) valid. Returns (x (n,), P (n, n)). N vehicles whose rows have
+    the same times: ``history`` (N, rows, ...), ``starts``, ``log_sizes`` (N,), ``log`` (N, L,
+    5); returns (x (N, n), P (N, n, n)). Rows start + 1... are overwritten with the new priors.
 
     Each vehicle's measurements taken at or after its start row's time are applied at their own
     time t_m: predict to t_m with the thrust of the interval containing it, correct (or
@@ -651,8 +635,7 @@ def refilter(model, history, starts, log, log_sizes, process_noise_density, nois
         x = history[starts, _X].copy()
         P = history[starts, _P].reshape(n, n).copy()
         times = history[:, 0]
-        # The valid rows' times and an infinite one past them; the next measurement: the first
-        # at or after the start row's time (the log is sorted).
+        # The valid rows' times, then infinity; the next: the first at or after t_start.
         padded = log[:log_sizes, 0].tolist() + [math.inf]
         pointer = bisect.bisect_left(padded, times[starts])
     else:
@@ -682,8 +665,7 @@ def refilter(model, history, starts, log, log_sizes, process_noise_density, nois
             entries = log[pointer] if rows is None else log[rows, pointer[rows]]
             xs, Ps = _rows_of(x, rows), _rows_of(P, rows)
             if k + 1 < size:
-                t_m = _maximum(entries[0] if rows is None else entries[:, 0],
-                               _rows_of(t_current, rows))
+                t_m = np.maximum(entries[..., 0], _rows_of(t_current, rows))
                 xs, Ps = project(*predict(
                     model, xs, Ps, _rows_of(history[..., k + 1, _THRUST], rows),
                     t_m - _rows_of(t_current, rows), process_noise_density))
