@@ -28,7 +28,7 @@ and, as the single run, when the scenarios have them::
     allocation (thrust_command) -> thruster dynamics (thrust) -> faults, observer
     thruster dynamics (thrust_shortfall) -> hedge    (hedge_lag_shortfall: B shortfall added)
     monitor (active) -> thruster dynamics
-    with observer_kind ekf (``BatchExtendedKalmanFilter`` in the observer slot): position_sensor,
+    with observer_kind ekf (``ExtendedKalmanFilter`` N wide in the observer slot): position_sensor,
     heading_sensor (measurements, times, counts), the told thrust -> EKF -> controller (velocity;
     pose with controller_pose_source estimate), monitor (pose_estimate; its loss states, as
     effectiveness_estimate or, beside the estimator, observer_effectiveness_estimate) and, with
@@ -63,17 +63,16 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Adder, Gain, LogVectorOutput
 
 from auv_drake.blocks.allocation import ThrusterAllocation
-from auv_drake.blocks.batch.ekf import (
+from auv_drake.blocks.ekf import (
     MAX_BATCH_HISTORY_FLOATS,
-    BatchExtendedKalmanFilter,
+    ExtendedKalmanFilter,
     connect_batch_ekf,
     history_floats,
     max_batch_size,
 )
-from auv_drake.blocks.batch.fault_aware_allocation import BatchFaultAwareAllocation
-from auv_drake.blocks.batch.thruster_effectiveness import BatchThrusterEffectivenessEstimator
 from auv_drake.blocks.controller import AdaptiveRnnController
 from auv_drake.blocks.current import ConstantCurrentConfig, CurrentDirectionTurn, OceanCurrent
+from auv_drake.blocks.fault_aware_allocation import FaultAwareAllocation
 from auv_drake.blocks.faults import ThrusterFaultInjector
 from auv_drake.blocks.hedge import HedgeAcceleration
 from auv_drake.blocks.observer import SlidingModeObserver
@@ -82,6 +81,7 @@ from auv_drake.blocks.plant import OdinPlant
 from auv_drake.blocks.pose_sensor import HeadingSensor, PositionSensor, add_measured_pose
 from auv_drake.blocks.reference import ReferenceModel
 from auv_drake.blocks.thruster_dynamics import ThrusterDynamics
+from auv_drake.blocks.thruster_effectiveness import ThrusterEffectivenessEstimator
 from auv_drake.model.validation import MAX_SEED, check_integer
 from auv_drake.simulation.batch_monitor import BatchRunMonitor
 from auv_drake.simulation.diagram import FEEDFORWARD_PORTS
@@ -178,11 +178,11 @@ class BatchLoop:
     plant: OdinPlant
     current: OceanCurrent
     faults: ThrusterFaultInjector
-    allocation: Union[ThrusterAllocation, BatchFaultAwareAllocation]
+    allocation: Union[ThrusterAllocation, FaultAwareAllocation]
     path: DesiredPath
     reference: ReferenceModel
     hedge: HedgeAcceleration
-    observer: object  # SlidingModeObserver, or BatchExtendedKalmanFilter (observer_kind ekf)
+    observer: object  # SlidingModeObserver, or ExtendedKalmanFilter (observer_kind ekf)
     controller: AdaptiveRnnController
     monitor: BatchRunMonitor
     loggers: dict
@@ -196,7 +196,7 @@ class BatchLoop:
     heading_sensor: Optional[HeadingSensor] = None
     measured_pose: Optional[object] = None
     # With effectiveness_estimator.enabled (None otherwise).
-    effectiveness_estimator: Optional[BatchThrusterEffectivenessEstimator] = None
+    effectiveness_estimator: Optional[ThrusterEffectivenessEstimator] = None
 
 
 def _same(a, b) -> bool:
@@ -263,7 +263,7 @@ def _validate_per_vehicle(scenario: Scenario, first: Scenario) -> None:
 
 def batch_size_limit(scenario: Scenario) -> Optional[int]:
     """The most vehicles of ``scenario``'s structure one batch may carry, None for no limit: with
-    observer_kind ekf, the EKF histories' cap (``blocks.batch.ekf.max_batch_size``: 1342
+    observer_kind ekf, the EKF histories' cap (``blocks.ekf.max_batch_size``: 1342
     acoustic_10hz vehicles). ValueError if the EKF's config is invalid."""
     if scenario.observer_kind == "ekf":
         scenario.ekf_config().validate()
@@ -364,8 +364,8 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
                                           duration=first.duration, active_input=True))
     faults = add("faults", ThrusterFaultInjector([list(s.faults) for s in scenarios]))
     if first.allocation_kind == "fault_aware":
-        allocation = add("allocation", BatchFaultAwareAllocation(
-            vehicle, first.allocation, first.fault_aware_allocation, N))
+        allocation = add("allocation", FaultAwareAllocation(
+            vehicle, first.allocation, first.fault_aware_allocation, batch_size=N))
     else:
         allocation = add("allocation", ThrusterAllocation(vehicle, first.allocation, batch_size=N))
     path = add("path", DesiredPath([s.path for s in scenarios]))
@@ -375,8 +375,8 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
     lag_shortfall = first.thruster_dynamics.enabled and first.thruster_dynamics.hedge_lag_shortfall
     hedge = add("hedge", HedgeAcceleration(vehicle, batch_size=N, thrust_shortfall=lag_shortfall))
     uses_ekf = first.observer_kind == "ekf"
-    observer = add("observer", BatchExtendedKalmanFilter(vehicle, first.ekf_config(), N) if uses_ekf
-                   else SlidingModeObserver(vehicle, first.observer, batch_size=N))
+    observer = add("observer", ExtendedKalmanFilter(vehicle, first.ekf_config(), batch_size=N)
+                   if uses_ekf else SlidingModeObserver(vehicle, first.observer, batch_size=N))
     controller = add("controller", AdaptiveRnnController(
         vehicle, [s.seeded_controller() for s in scenarios]))
     sensors = first.pose_sensors
@@ -384,8 +384,8 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
     effectiveness_estimator = None
     if first.effectiveness_estimator.enabled:
         effectiveness_estimator = add("effectiveness_estimator",
-                                      BatchThrusterEffectivenessEstimator(
-                                          vehicle, first.effectiveness_estimator, N))
+                                      ThrusterEffectivenessEstimator(
+                                          vehicle, first.effectiveness_estimator, batch_size=N))
     # The losses' estimates the metrics take: the estimator's, and the EKF's loss states (under
     # the prefix "observer_" beside the estimator's), as build_closed_loop logs them.
     ekf_losses = uses_ekf and first.ekf_estimates_thruster_loss()
@@ -472,7 +472,8 @@ def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
                     into(allocation, "effectiveness_estimate"))
         if first.observer_uses_estimated_effectiveness:
             told_thrust = port(effectiveness_estimator, "estimated_delivered_thrust")
-        connect(port(monitor, "active"), into(effectiveness_estimator, "active"))
+        if effectiveness_estimator.active_input_port is not None:  # N > 1
+            connect(port(monitor, "active"), effectiveness_estimator.active_input_port)
         connect(port(effectiveness_estimator, "effectiveness_estimate"),
                 into(monitor, "effectiveness_estimate"))
         connect(port(effectiveness_estimator, "fault_flags"), into(monitor, "fault_flags"))
