@@ -1,4 +1,4 @@
-"""The batch of N vehicles in one diagram (auv_drake.blocks.batch, auv_drake.simulation.batch).
+"""The batch of N vehicles in one diagram (auv_drake.simulation.batch).
 
 Checked against the single run, which the rest of the suite checks against the paper and hand
 derivations: the model functions row by row ((k,) against (N, k)), each vehicle's metrics against

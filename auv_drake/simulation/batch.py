@@ -2,7 +2,8 @@
 
 A campaign is bound by the cost of each block evaluation (a Python or pybind11 call), not by
 arithmetic on a vehicle's few dozen floats. ``simulate_batch`` builds ONE closed loop whose blocks
-(``auv_drake.blocks.batch``) each evaluate all N vehicles in one call, with the N vehicles'
+(the single run's, built for N vehicles: ``auv_drake.blocks.stacked``) each evaluate all N
+vehicles in one call, with the N vehicles'
 vectors stacked on every port and state, and the single run's error-controlled integrator
 settings. Per vehicle: seed (initial weights, current noise, sensor noise, dropouts and outliers),
 current (and its turn), fault schedule, path and initial pose; the rest of the scenario is shared
