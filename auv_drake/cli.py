@@ -35,94 +35,24 @@ import json
 import os
 import sys
 
+from auv_drake.commands import observer_design
+from auv_drake.commands.options import (
+    DURATION,
+    FLOAT,
+    INTEGER,
+    MAX_FORCE,
+    MAX_FPS,
+    MAX_RATE,
+    PORT,
+    SEED,
+    check_output_file,
+    check_output_folder,
+    number_option,
+    vehicle_option,
+)
+
 EXIT_BAD_INPUT = 2
 
-#: The bounds of the numeric options (the configs' ranges, auv_drake.model.validation).
-MAX_DURATION_S = 1e5
-MAX_FORCE = 1e5
-MAX_RATE = 1e3
-MAX_FPS = 240.0
-
-
-def _number_option(minimum=None, strict=False, maximum=None, strict_maximum=False):
-    """An argparse ``type``: a finite float within the bounds (argparse then exits 2 with
-    "argument --NAME: value must be ...")."""
-    def parse(text):
-        from auv_drake.model.validation import check_number
-        from auv_drake.model.yaml_check import is_number_text
-        if not is_number_text(text):
-            raise argparse.ArgumentTypeError(f"not a number: {text!r}")
-        value = float(text)
-        try:
-            return check_number("value", value, minimum, strict, maximum, strict_maximum)
-        except ValueError as error:
-            raise argparse.ArgumentTypeError(str(error)) from None
-    return parse
-
-
-def _integer_option(minimum=None, maximum=None):
-    """An argparse ``type``: an integer within the bounds."""
-    def parse(text):
-        from auv_drake.model.yaml_check import is_integer_text
-        if not is_integer_text(text):
-            raise argparse.ArgumentTypeError(f"not an integer: {text!r}")
-        value = int(text)
-        if (minimum is not None and value < minimum) or (maximum is not None and value > maximum):
-            raise argparse.ArgumentTypeError(f"value must be in {minimum}..{maximum}, got {value}")
-        return value
-    return parse
-
-
-#: Plain numbers without bounds (the commands check them, naming the option).
-_FLOAT = _number_option()
-_INTEGER = _integer_option()
-_SEED = _integer_option(0, 2**32 - 1)
-_PORT = _integer_option(1, 65535)
-_DURATION = _number_option(0, strict=True, maximum=MAX_DURATION_S)
-
-
-def _check_output_folder(option: str, folder: str) -> None:
-    """Raise ValueError naming ``option`` unless ``folder`` is (or can be made) a folder a file
-    can be written into; checked before any work, so a bad ``--out`` loses nothing."""
-    from auv_drake.model.validation import check_writable_folder
-    check_writable_folder(f"{option} {folder}", folder)
-
-
-def _check_output_file(option: str, path: str) -> None:
-    """Raise ValueError naming ``option`` unless ``path`` can be written as a file (not a
-    folder, in a folder that exists or can be made and is writable)."""
-    if os.path.isdir(path):
-        raise ValueError(f"{option} {path}: is a folder, not a file to write")
-    _check_output_folder(f"{option} {path}: its folder", os.path.dirname(os.path.abspath(path)))
-
-
-def _vehicle_option(path):
-    """The VehicleConfig of ``--parameters PATH`` (the defaults without it). PATH must be a
-    YAML file: VehicleConfig.from_yaml also reads YAML text, which a mistyped path must not be
-    taken for."""
-    from auv_drake.model.vehicle import VehicleConfig
-    import yaml
-
-    from auv_drake.model.yaml_check import MAX_YAML_CHARACTERS, is_empty_yaml
-    if path is None:
-        return VehicleConfig()
-    from auv_drake.model.validation import check_not_special_file
-    check_not_special_file(f"--parameters {path}", path)
-    if os.path.isdir(path):
-        raise ValueError(f"--parameters {path}: is a folder, not a VehicleConfig YAML file")
-    if not os.path.isfile(path):
-        raise ValueError(f"--parameters {path}: no such file (expected a VehicleConfig YAML file)")
-    try:
-        with open(path, "rb") as handle:
-            empty = is_empty_yaml(handle.read(MAX_YAML_CHARACTERS + 1).decode("utf-8"))
-    except (OSError, UnicodeError, ValueError, yaml.YAMLError):
-        empty = False   # from_yaml says what is wrong with it
-    if empty:
-        # from_yaml takes an empty file for the defaults but refuses one of only comments.
-        print(f"auv-drake: note: --parameters {path} sets nothing (empty or only comments): "
-              "the default vehicle", file=sys.stderr)
-        return VehicleConfig()
-    return VehicleConfig.from_yaml(path)
 EXIT_DIVERGED = 3
 #: A campaign stopped because its Dask scheduler or all its workers were lost (finished runs are
 #: recorded; rerun to resume).
@@ -234,7 +164,7 @@ def _cmd_plot(args) -> int:
     # RUN_DIR may be the log.npz itself: the figures then go beside it.
     out = args.out or (args.run_dir if os.path.isdir(args.run_dir)
                        else os.path.dirname(os.path.abspath(args.run_dir)))
-    _check_output_folder("--out" if args.out else "the run folder", out)
+    check_output_folder("--out" if args.out else "the run folder", out)
     paths = write_paper_figures(log, out)
     print("\n".join(paths.values()))
     return 0
@@ -248,7 +178,7 @@ def _cmd_playback(args) -> int:
     if not args.live:
         folder = (args.run_dir if os.path.isdir(args.run_dir)
                   else os.path.dirname(os.path.abspath(args.run_dir)))
-        _check_output_file("--out" if args.out else "the playback file",
+        check_output_file("--out" if args.out else "the playback file",
                            args.out or os.path.join(folder, "playback.html"))
     replay_run(args.run_dir, live=args.live, out_html_path=args.out, rate=args.rate,
                port=args.port, frames_per_second=args.fps, wait=not args.no_wait)
@@ -264,8 +194,8 @@ def _cmd_open_loop(args) -> int:
     from auv_drake.simulation.scenario import CurrentScenarioConfig, default_simulator_config
     from auv_drake.simulation.rigs import build_open_loop
 
-    vehicle = _vehicle_option(args.parameters)
-    _check_output_folder("--out", args.out)
+    vehicle = vehicle_option(args.parameters)
+    check_output_folder("--out", args.out)
     current = CurrentScenarioConfig(kind=args.current)
     current.gauss_markov = dataclasses.replace(current.gauss_markov, seed=args.seed)
     rig = build_open_loop(vehicle, np.asarray(args.force, dtype=float), current=current,
@@ -299,7 +229,7 @@ def _cmd_linearize(args) -> int:
     from auv_drake.blocks.plant_linearization import OPERATING_POINT_NAMES
     from auv_drake.simulation.analysis import format_report, linearize_all, results_to_json
 
-    vehicle = _vehicle_option(args.parameters)
+    vehicle = vehicle_option(args.parameters)
     names = tuple(args.point) if args.point else OPERATING_POINT_NAMES
     results = linearize_all(vehicle, names)
     if args.json:
@@ -307,129 +237,6 @@ def _cmd_linearize(args) -> int:
     else:
         sys.stdout.write(format_report(results))
     return 0
-
-
-def _cmd_sampled_observer_design(args) -> int:
-    """The multi-rate observer's per-axis gain for one sensor channel (discrete LMI: decay rate
-    against the noise-to-estimation-error gain); exit 1 with the failing constraint if
-    infeasible."""
-    from auv_drake.model.sampled_observer_lmi import (
-        SampledObserverDesignError,
-        design_sampled_observer_gains,
-        format_report,
-    )
-
-    if args.decay_rate is not None and not args.decay_rate > 0:
-        raise ValueError(f"--decay-rate must be > 0 with --sample-period (the sampled design "
-                         f"certifies a decay rate), got {args.decay_rate:g}")
-    try:
-        design = design_sampled_observer_gains(
-            args.sample_period, args.latency, args.noise,
-            1.0 if args.decay_rate is None else args.decay_rate, args.max_gain,
-            position_weight=args.position_weight)
-    except SampledObserverDesignError as error:
-        # With --json, still JSON (as the continuous design's "design_error").
-        print(json.dumps({"designed": None, "design_error": str(error)}, indent=2)
-              if args.json else f"Design failed: {error}")
-        return 1
-    print(json.dumps(design.as_dict(), indent=2) if args.json else format_report(design))
-    return 0
-
-
-#: observer-design options that only one of its two designs reads (option -> attribute), and
-#: their defaults (the parser's defaults are None, so that a given option can be told apart).
-OBSERVER_DESIGN_ONLY_OPTIONS = {
-    "--eps0": "eps0", "--sigma": "sigma", "--required-margin": "required_margin", "--T2": "T2",
-    "--latency": "latency", "--noise": "noise", "--position-weight": "position_weight"}
-SAMPLED_DESIGN_ONLY_OPTIONS = ("--latency", "--noise", "--position-weight")
-OBSERVER_DESIGN_DEFAULTS = {"eps0": 1.0, "sigma": 0.5, "required_margin": 0.05, "T2": None,
-                            "latency": 0.0, "noise": 0.0, "position_weight": 0.0}
-
-
-def _cmd_observer_design(args) -> int:
-    """Check the paper's gains, design a new set, print both; exit 1 if the design fails. With
-    ``--sample-period``: the multi-rate observer's gain instead."""
-    # Each design reads only its own options: one the other design's is refused, not ignored.
-    chosen = [option for option, value in OBSERVER_DESIGN_ONLY_OPTIONS.items()
-              if getattr(args, value) is not None]
-    sampled_only = [option for option in chosen if option in SAMPLED_DESIGN_ONLY_OPTIONS]
-    continuous_only = [option for option in chosen if option not in SAMPLED_DESIGN_ONLY_OPTIONS]
-    if args.sample_period is not None and continuous_only:
-        raise ValueError(f"observer-design: {', '.join(continuous_only)} "
-                         f"{'applies' if len(continuous_only) == 1 else 'apply'} to the "
-                         "continuous observer's design, not to the multi-rate one "
-                         "--sample-period asks for")
-    if args.sample_period is None and sampled_only:
-        raise ValueError(f"observer-design: {', '.join(sampled_only)} "
-                         f"{'applies' if len(sampled_only) == 1 else 'apply'} only with "
-                         "--sample-period (the multi-rate observer's design)")
-    for option, value in OBSERVER_DESIGN_ONLY_OPTIONS.items():
-        if getattr(args, value) is None:
-            setattr(args, value, OBSERVER_DESIGN_DEFAULTS[value])
-    if args.T2 is None:
-        from auv_drake.model.observer_lmi import PAPER_T2
-        args.T2 = PAPER_T2
-    if args.sample_period is not None:
-        return _cmd_sampled_observer_design(args)
-    if args.max_gain is None:
-        args.max_gain = 20.0
-    from auv_drake.model.observer_lmi import (
-        ObserverDesignError,
-        check_paper_gains,
-        design_observer_gains,
-        format_eigenvalues,
-        paper_sigma_max,
-    )
-
-    paper = check_paper_gains(args.eps0, args.sigma)
-    sigma_max = paper_sigma_max(args.eps0)
-    try:
-        design = design_observer_gains(args.T2, args.eps0, args.sigma, args.max_gain,
-                                       args.decay_rate, required_margin=args.required_margin)
-        design_error = None
-    except ObserverDesignError as error:
-        design, design_error = None, str(error)
-
-    if args.json:
-        output = {
-            "paper_gains_feasible": paper.feasible,
-            "paper_margin": paper.margin,
-            "paper_riccati_margin": paper.riccati_margin,
-            "paper_failures": paper.failures,
-            "paper_A_o_eigenvalues": [[float(z.real), float(z.imag)]
-                                      for z in paper.A_o_eigenvalues],
-            "paper_sigma_max": sigma_max,
-            "eps0": args.eps0,
-            "sigma": args.sigma,
-            "designed": design.as_dict() if design is not None else None,
-        }
-        if design_error is not None:
-            output["design_error"] = design_error
-        print(json.dumps(output, indent=2))
-    else:
-        print(f"Paper gains (Eq. 38-39) at eps0 = {args.eps0:g}, sigma = {args.sigma:g}: "
-              f"{'feasible' if paper.feasible else 'INFEASIBLE (' + paper.failure + ')'}")
-        print(f"  LMI (Eq. 25) largest eigenvalue {paper.margin:+.4f}, "
-              f"Riccati (Eq. 21) {paper.riccati_margin:+.4f}")
-        print(f"  A_o eigenvalues: {format_eigenvalues(paper.A_o_eigenvalues)}")
-        print(f"  largest sigma with these gains at eps0 = {args.eps0:g}: {sigma_max:.4f}")
-        if design is None:
-            print(f"Design failed: {design_error}")
-        else:
-            print(f"Designed gains ({design.solver}; smallest |L| bound meeting margin "
-                  f"{args.required_margin:g}"
-                  + (f", decay rate {args.decay_rate:g}" if args.decay_rate else "") + "):")
-            print(f"  T2 = {design.T2}")
-            print(f"  L1 = {[round(v, 4) for v in design.L1]}")
-            print(f"  L2 = {[round(v, 4) for v in design.L2]}")
-            blocks = [round(design.P[0][0], 4), round(design.P[0][3], 4), round(design.P[3][3], 4)]
-            print(f"  P blocks [[p1 I, p2 I], [p2 I, p3 I]]: p = {blocks}")
-            low, high = design.gain_bound_bracket
-            print(f"  gain bound {design.gain_bound:.4f} (bisection bracket [{low:.4f}, "
-                  f"{high:.4f}]), LMI largest eigenvalue "
-                  f"{design.margin:+.4f}")
-            print(f"  A_o eigenvalues: {format_eigenvalues(design.check.A_o_eigenvalues)}")
-    return 0 if design is not None else 1
 
 
 def _cmd_sweep(args) -> int:
@@ -449,18 +256,21 @@ def _cmd_sweep(args) -> int:
                                 retry_failed=args.retry_failed,
                                 worker_timeout_s=args.worker_timeout,
                                 batch_size=args.batch_size)
-    except CampaignInterrupted as error:
-        print(f"auv-drake sweep: {error}", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    except WorkersLost as error:
-        print(f"auv-drake sweep: {error}", file=sys.stderr)
-        return EXIT_WORKERS_LOST
+    except (CampaignInterrupted, WorkersLost) as error:
+        return _campaign_stopped("sweep", error)
     counts = {}
     for row in rows:
         counts[row["status"]] = counts.get(row["status"], 0) + 1
     print(json.dumps({"runs": len(rows), "status": counts,
                       "results": os.path.join(out_dir, RESULTS_CSV)}, indent=2))
     return 0
+
+
+def _campaign_stopped(command: str, error) -> int:
+    """Say why campaign ``command`` stopped (its finished runs are recorded); its exit status."""
+    from auv_drake.campaigns.execution import CampaignInterrupted
+    print(f"auv-drake {command}: {error}", file=sys.stderr)
+    return EXIT_INTERRUPTED if isinstance(error, CampaignInterrupted) else EXIT_WORKERS_LOST
 
 
 @contextlib.contextmanager
@@ -514,12 +324,8 @@ def _cmd_compare(args) -> int:
                                   scheduler=args.scheduler,
                                   worker_timeout_s=args.worker_timeout,
                                   batch_size=args.batch_size)
-    except CampaignInterrupted as error:
-        print(f"auv-drake compare: {error}", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    except WorkersLost as error:
-        print(f"auv-drake compare: {error}", file=sys.stderr)
-        return EXIT_WORKERS_LOST
+    except (CampaignInterrupted, WorkersLost) as error:
+        return _campaign_stopped("compare", error)
     print(comparison_markdown(rows))
     print("wrote: " + ", ".join(paths.values()), file=sys.stderr)
     return 0
@@ -527,13 +333,13 @@ def _cmd_compare(args) -> int:
 
 def _add_campaign_execution_arguments(parser):
     parser.add_argument("--out", help="campaign folder (results are kept there; rerun to resume)")
-    parser.add_argument("--duration", type=_FLOAT, help="override every scenario's duration, s")
-    parser.add_argument("--workers", type=_INTEGER, default=2,
+    parser.add_argument("--duration", type=FLOAT, help="override every scenario's duration, s")
+    parser.add_argument("--workers", type=INTEGER, default=2,
                         help="local worker processes (default 2; 0 runs in this process)")
     parser.add_argument("--scheduler", metavar="ADDRESS",
                         help="run on this Dask distributed scheduler (e.g. tcp://host:8786; "
                              "refused at once if not an address, after 5 s if unreachable)")
-    parser.add_argument("--worker-timeout", type=_FLOAT, default=300.0, metavar="SECONDS",
+    parser.add_argument("--worker-timeout", type=FLOAT, default=300.0, metavar="SECONDS",
                         help="with --scheduler: stop (exit 4) after this long with no Dask "
                              "worker and no run finishing (default 300)")
     parser.add_argument("--batch-size", metavar="N|auto", default=None,
@@ -552,14 +358,14 @@ def make_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="simulate a scenario and write its results")
     run.add_argument("scenario", help="built-in name (see `auv-drake scenarios`) or a YAML file")
     run.add_argument("--out", help="output folder (default runs/NAME)")
-    run.add_argument("--seed", type=_SEED, help="override the scenario's seed (0..2^32-1)")
-    run.add_argument("--duration", type=_DURATION, help="override the simulated time, s")
+    run.add_argument("--seed", type=SEED, help="override the scenario's seed (0..2^32-1)")
+    run.add_argument("--duration", type=DURATION, help="override the simulated time, s")
     run.add_argument("--blocks", choices=("symbolic", "python"),
                      help="override the scenario's block_implementation (python: the Python "
                           "LeafSystems themselves, e.g. to debug a block)")
     run.add_argument("--meshcat", action="store_true", help="serve a live meshcat view")
-    run.add_argument("--meshcat-port", type=_PORT, default=None)
-    run.add_argument("--rate", type=_number_option(0, maximum=MAX_RATE), default=1.0,
+    run.add_argument("--meshcat-port", type=PORT, default=None)
+    run.add_argument("--rate", type=number_option(0, maximum=MAX_RATE), default=1.0,
                      help="real-time rate with --meshcat (default 1.0)")
     run.add_argument("--no-playback", action="store_true", help="skip playback.html")
     run.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -581,10 +387,10 @@ def make_parser() -> argparse.ArgumentParser:
     playback.add_argument("--live", action="store_true",
                           help="replay in a live Meshcat server instead of writing HTML")
     playback.add_argument("--out", help="HTML file to write (default DIR/playback.html)")
-    playback.add_argument("--rate", type=_number_option(0, maximum=MAX_RATE), default=1.0,
+    playback.add_argument("--rate", type=number_option(0, maximum=MAX_RATE), default=1.0,
                           help="real-time rate of --live (default 1.0; 0 = as fast as possible)")
-    playback.add_argument("--port", type=_PORT, default=None, help="Meshcat port for --live")
-    playback.add_argument("--fps", type=_number_option(0, strict=True, maximum=MAX_FPS),
+    playback.add_argument("--port", type=PORT, default=None, help="Meshcat port for --live")
+    playback.add_argument("--fps", type=number_option(0, strict=True, maximum=MAX_FPS),
                           default=30.0,
                           help="animation frames per second of the HTML (default 30)")
     playback.add_argument("--no-wait", action="store_true",
@@ -594,17 +400,17 @@ def make_parser() -> argparse.ArgumentParser:
     open_loop = sub.add_parser("open-loop", help="open-loop run of plant, current, faults, "
                                                  "allocation under a constant force command")
     open_loop.add_argument("--out", default="runs/open-loop")
-    open_loop.add_argument("--force", type=_number_option(-MAX_FORCE, maximum=MAX_FORCE), nargs=3,
+    open_loop.add_argument("--force", type=number_option(-MAX_FORCE, maximum=MAX_FORCE), nargs=3,
                            default=[40.0, 0.0, 2.0],
                            metavar=("X", "Y", "N"), help="body-frame command [N, N, N m]")
-    open_loop.add_argument("--duration", type=_DURATION, default=30.0, help="simulated time, s")
+    open_loop.add_argument("--duration", type=DURATION, default=30.0, help="simulated time, s")
     open_loop.add_argument("--current", choices=("gauss_markov", "constant", "none"),
                            default="gauss_markov")
     open_loop.add_argument("--fault", action="store_true", help="apply the Eq. 41 ramp fault")
-    open_loop.add_argument("--seed", type=_SEED, default=0)
+    open_loop.add_argument("--seed", type=SEED, default=0)
     from auv_drake.simulation.scenario import INTEGRATION_SCHEMES
     open_loop.add_argument("--integrator", default="runge_kutta3", choices=INTEGRATION_SCHEMES)
-    open_loop.add_argument("--accuracy", type=_number_option(0, strict=True, maximum=1),
+    open_loop.add_argument("--accuracy", type=number_option(0, strict=True, maximum=1),
                            default=1e-4, help="integrator accuracy, in (0, 1] (default 1e-4)")
     open_loop.add_argument("--parameters", help="VehicleConfig YAML file")
     open_loop.set_defaults(func=_cmd_open_loop)
@@ -632,7 +438,7 @@ def make_parser() -> argparse.ArgumentParser:
     comparison.add_argument("--controllers",
                             help="comma-separated controller kinds (default: all: adaptive_rnn, "
                                  "rnn_measured_velocity, pid, computed_torque, lqr)")
-    comparison.add_argument("--seed", type=_INTEGER, help="override every scenario's seed")
+    comparison.add_argument("--seed", type=INTEGER, help="override every scenario's seed")
     _add_campaign_execution_arguments(comparison)
     comparison.set_defaults(func=_cmd_compare)
 
@@ -655,41 +461,7 @@ def make_parser() -> argparse.ArgumentParser:
         help="VehicleConfig YAML file (default: paper-notes values)")
     linearize.set_defaults(func=_cmd_linearize)
 
-    design = sub.add_parser(
-        "observer-design",
-        help="check the paper's observer gains and design new ones (LMI, cvxpy) "
-             "(see `auv-drake observer-design --help`)",
-        description="Check the paper's sliding-mode observer gains (Eq. 38-39) against the LMI of "
-                    "Eq. 25 and design a new set with cvxpy.")
-    positive = _number_option(0, strict=True, maximum=1e6)
-    non_negative = _number_option(0, maximum=1e6)
-    design.add_argument("--eps0", type=positive, default=None, help="Young's weight eps0 (default 1)")
-    design.add_argument("--sigma", type=non_negative, default=None,
-                        help="Lipschitz bound of F - F_hat, Eq. 13 (default 0.5)")
-    design.add_argument("--max-gain", type=positive, default=None,
-                        help="largest acceptable per-axis gain norm (default 20; with "
-                             "--sample-period: no bound)")
-    design.add_argument("--decay-rate", type=non_negative, default=None,
-                        help="required decay rate alpha, 1/s (default none; with "
-                             "--sample-period: 1)")
-    design.add_argument("--required-margin", type=non_negative, default=None,
-                        help="LMI largest eigenvalue must be <= -this (default 0.05)")
-    design.add_argument("--T2", type=positive, default=None, help="T2 (default 1.2, Eq. 38)")
-    design.add_argument("--json", action="store_true", help="print JSON instead of text")
-    sampled = design.add_argument_group(
-        "multi-rate observer (a sensor channel's sampled design, discrete LMI)")
-    sampled.add_argument("--sample-period", type=_number_option(1e-4, maximum=1e3), default=None,
-                         metavar="H",
-                         help="the channel's sample period, s: design the multi-rate observer's "
-                              "gain K = [k_p, k_v] instead of the continuous observer's")
-    sampled.add_argument("--latency", type=_number_option(0, maximum=1e3), default=None,
-                         help="the channel's latency, s (default 0)")
-    sampled.add_argument("--noise", type=non_negative, default=None,
-                         help="the channel's noise standard deviation, m or rad (default 0)")
-    sampled.add_argument("--position-weight", type=non_negative, default=None,
-                         help="weight of the position error beside the velocity error in the "
-                              "noise gain, 1/s (default 0)")
-    design.set_defaults(func=_cmd_observer_design)
+    observer_design.add_parser(sub)
 
     return parser
 

@@ -140,7 +140,7 @@ def test_the_package_import_graph_is_acyclic():
 
 
 #: What each floor of the package may import besides itself (the layout of the README). The CLI on
-#: top may import anything.
+#: top may import anything; its sub-command pieces (auv_drake.commands) anything but the CLI.
 FLOOR_IMPORTS = {
     "auv_drake.model": (),
     "auv_drake.blocks": ("auv_drake.model",),
@@ -148,6 +148,8 @@ FLOOR_IMPORTS = {
     "auv_drake.viewer": ("auv_drake.model", "auv_drake.simulation.logs"),
     "auv_drake.campaigns": ("auv_drake.model", "auv_drake.blocks", "auv_drake.simulation"),
     "auv_drake.reporting": ("auv_drake.model", "auv_drake.simulation", "auv_drake.viewer"),
+    "auv_drake.commands": ("auv_drake.model", "auv_drake.blocks", "auv_drake.simulation",
+                           "auv_drake.viewer", "auv_drake.campaigns", "auv_drake.reporting"),
 }
 
 
