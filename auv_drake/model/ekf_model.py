@@ -396,7 +396,7 @@ def projection_of(model):
 
 
 # -- bookkeeping of the history and the measurement log -------------------------------------
-# Written once for one vehicle or a stack (the technique of auv_drake.blocks.pose_sensor's
+# Written once for one vehicle or a stack (the technique of auv_drake.model.sensor_channel's
 # ChannelModel): one vehicle WITHOUT the vehicle axis (the bookkeeping a sequence of 8 floats,
 # per-vehicle values Python scalars, the log (L, 5), its size an int: scalar work), N vehicles
 # with it (the bookkeeping (N, 8), per-vehicle values (N,), the log (N, L, 5), the sizes (N,)

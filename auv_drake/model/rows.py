@@ -52,7 +52,7 @@ def trailing_axis(value):
 
 
 # -- per-vehicle values: a scalar for one vehicle (Python bool, int, float: scalar work), an (N,)
-# array for N. Both forms give the same per-vehicle result (pose_sensor.ChannelModel and the
+# array for N. Both forms give the same per-vehicle result (sensor_channel.ChannelModel and the
 # EKF's bookkeeping in ekf_model pass one vehicle without the vehicle axis).
 
 def any_vehicle(values) -> bool:
