@@ -42,7 +42,7 @@ from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 from auv_drake.blocks.controller import ControllerSlotPorts
 from auv_drake.blocks.faults import FaultConfig, effectiveness_loss, stuck_thrust
 from auv_drake.model.validation import MAX_GAIN, MAX_PERIOD, MIN_PERIOD, check_bool, \
-    check_choice, check_number, check_vector
+    check_choice, check_number, check_vector, validated_copy
 from auv_drake.model.vehicle import VehicleConfig, mass_matrix, rotation_matrix
 
 #: The entries of a per-axis gain list, named in its length error.
@@ -207,8 +207,7 @@ class SampledTrackingController(ControllerSlotPorts, LeafSystem):
     def __init__(self, vehicle: VehicleConfig, period: float, surface_lambda,
                  integral_limit=(math.inf, math.inf, math.inf)):
         super().__init__()
-        vehicle.validate()
-        self.vehicle = copy.deepcopy(vehicle)
+        self.vehicle = validated_copy(vehicle, VehicleConfig)
         self.period = float(period)
         self._mass_matrix = mass_matrix(self.vehicle)
         self._surface_lambda = np.asarray(surface_lambda, dtype=float)
@@ -277,10 +276,7 @@ class PidController(SampledTrackingController):
     """
 
     def __init__(self, vehicle: VehicleConfig = None, params: PidControllerConfig = None):
-        vehicle = VehicleConfig() if vehicle is None else vehicle
-        params = PidControllerConfig() if params is None else params
-        params.validate()
-        self.params = copy.deepcopy(params)
+        self.params = params = validated_copy(params, PidControllerConfig)
         self._kp = np.asarray(params.kp, dtype=float)
         self._ki = np.asarray(params.ki, dtype=float)
         self._kd = np.asarray(params.kd, dtype=float)
@@ -324,9 +320,7 @@ class ComputedTorqueController(SampledTrackingController):
     def __init__(self, vehicle: VehicleConfig = None, params: ComputedTorqueControllerConfig = None,
                  faults=(), thrust_limits=None):
         vehicle = VehicleConfig() if vehicle is None else vehicle
-        params = ComputedTorqueControllerConfig() if params is None else params
-        params.validate()
-        self.params = copy.deepcopy(params)
+        self.params = params = validated_copy(params, ComputedTorqueControllerConfig)
         self.faults = [copy.deepcopy(fault) for fault in faults]
         for fault in self.faults:
             if not isinstance(fault, FaultConfig):
@@ -418,11 +412,8 @@ class LqrController(SampledTrackingController):
     """
 
     def __init__(self, vehicle: VehicleConfig = None, params: LqrControllerConfig = None):
-        vehicle = VehicleConfig() if vehicle is None else vehicle
-        params = LqrControllerConfig() if params is None else params
-        params.validate()
-        vehicle.validate()
-        self.params = copy.deepcopy(params)
+        vehicle = validated_copy(vehicle, VehicleConfig)
+        self.params = params = validated_copy(params, LqrControllerConfig)
         self.gain, self.A, self.B_tau = lqr_design(vehicle, params)
         self._A_vv = self.A[3:6, 3:6]
         self._B_v_inverse = np.linalg.inv(self.B_tau[3:6, :])

@@ -31,7 +31,7 @@ from auv_drake.model.network import (
     weights_to_vector,
 )
 from auv_drake.model.validation import MAX_GAIN, MAX_PERIOD, MAX_SEED, MIN_PERIOD, check_integer, \
-    check_number, check_vector
+    check_number, check_vector, validated_copy
 
 #: Most hidden units of the network (the paper: 6).
 MAX_NUM_HIDDEN = 1000
@@ -269,12 +269,11 @@ class AdaptiveRnnController(ControllerSlotPorts, LeafSystem):
     def __init__(self, vehicle: VehicleConfig | None = None,
                  params: AdaptiveRnnControllerConfig | list | None = None):
         super().__init__()
-        vehicle = VehicleConfig() if vehicle is None else vehicle
+        self.vehicle = validated_copy(vehicle, VehicleConfig)
         params = AdaptiveRnnControllerConfig() if params is None else params
         params_list = list(params) if isinstance(params, (list, tuple)) else [params]
         self.batch_size = N = check_batch_size(len(params_list))
         params = params_list[0]
-        vehicle.validate()
         params.validate()
         for index, other in enumerate(params_list[1:], 1):
             if not isinstance(other, AdaptiveRnnControllerConfig) or dataclasses.replace(
@@ -283,7 +282,6 @@ class AdaptiveRnnController(ControllerSlotPorts, LeafSystem):
                                  f"differs from vehicle 0's in more than its seed")
             check_integer(f"AdaptiveRnnControllerConfig.seed (vehicle {index})", other.seed,
                           0, MAX_SEED)
-        self.vehicle = copy.deepcopy(vehicle)
         self.params = copy.deepcopy(params)
         #: Each vehicle's seed of its initial weights.
         self.seeds = [int(other.seed) for other in params_list]

@@ -32,7 +32,8 @@ from auv_drake.blocks.scalars import numeric_time
 from auv_drake.blocks.stacked import batch_rows, check_batch_size, frozen
 from auv_drake.model.seeding import first_standard_normals, sample_index, seeded_generator
 from auv_drake.model.validation import MAX_FREQUENCY, MAX_PERIOD, MAX_SEED, MAX_SPEED, \
-    MAX_ANGLE, MAX_TIME, MIN_PERIOD, check_bool, check_integer, check_number, check_vector
+    MAX_ANGLE, MAX_TIME, MIN_PERIOD, check_bool, check_integer, check_number, check_vector, \
+    validated_copy
 
 
 @dataclasses.dataclass
@@ -150,8 +151,7 @@ class HeldNoiseSamples(LeafSystem):
 
     def __init__(self, config: GaussMarkovCurrentConfig):
         super().__init__()
-        config.validate()
-        self._config = copy.deepcopy(config)
+        self._config = validated_copy(config, GaussMarkovCurrentConfig)
         self._noise_state_index = self.DeclareDiscreteState(
             BasicVector([noise_sample(config, 0)]))
         self.DeclarePeriodicDiscreteUpdateEvent(
@@ -226,8 +226,7 @@ class GaussMarkovCurrentLinearSystem(Diagram):
 
     def __init__(self, config: GaussMarkovCurrentConfig):
         super().__init__()
-        config.validate()
-        self._config = copy.deepcopy(config)
+        self._config = validated_copy(config, GaussMarkovCurrentConfig)
         A, B, C, D = gauss_markov_matrices(config)
         builder = DiagramBuilder()
         self.noise_samples = builder.AddNamedSystem("noise_samples", HeldNoiseSamples(config))

@@ -22,7 +22,6 @@ A thruster estimated to deliver less than ``dead_effectiveness`` of its command 
 (its bounds set to 0): commanding a nearly dead thruster at its limit buys a few newtons.
 """
 
-import copy
 import dataclasses
 from typing import List
 
@@ -34,7 +33,7 @@ from auv_drake.blocks.allocation import ThrusterAllocationConfig
 from auv_drake.blocks.stacked import batch_rows, check_batch_size
 from auv_drake.model.box_qp import BoxQpError, solve_box_qp, solve_box_qp_batch
 from auv_drake.model.rows import matvec_rows, transpose_rows
-from auv_drake.model.validation import check_choice, check_number, check_vector
+from auv_drake.model.validation import check_choice, check_number, check_vector, validated_copy
 from auv_drake.model.vehicle import VehicleConfig, matvec
 
 
@@ -245,13 +244,9 @@ class FaultAwareAllocation(LeafSystem):
                  config: FaultAwareAllocationConfig = None, batch_size: int = 1):
         super().__init__()
         self.batch_size = N = check_batch_size(batch_size)
-        vehicle = VehicleConfig() if vehicle is None else vehicle
-        limits = ThrusterAllocationConfig() if limits is None else limits
-        config = FaultAwareAllocationConfig() if config is None else config
-        vehicle.validate()
-        limits.validate()
-        config.validate()
-        self._config = copy.deepcopy(config)
+        vehicle = validated_copy(vehicle, VehicleConfig)
+        limits = validated_copy(limits, ThrusterAllocationConfig)
+        self._config = config = validated_copy(config, FaultAwareAllocationConfig)
         self._problem = BoxConstrainedAllocationProblem(
             vehicle.thruster_matrix_array(), limits.thrust_limits, config)
         self.generalized_force_input_port = self.DeclareVectorInputPort(

@@ -23,7 +23,7 @@ from auv_drake.blocks.pose_sensor import (
     declare_measurement_input_ports,
 )
 from auv_drake.model.validation import MAX_GAIN, MAX_PERIOD, MAX_SWITCHING_GAIN, MAX_TIME, \
-    MIN_PERIOD, check_history_rows, check_number, check_vector
+    MIN_PERIOD, check_history_rows, check_number, check_vector, validated_copy
 from auv_drake.model.vehicle import VehicleConfig, input_matrix_world
 
 #: How the default gains were designed (``design_sampled_observer_gains(**...)``): position at
@@ -185,17 +185,8 @@ class MultiRateSlidingModeObserver(LeafSystem):
     def __init__(self, vehicle: VehicleConfig | None = None,
                  params: MultiRateObserverConfig | None = None):
         super().__init__()
-        vehicle = VehicleConfig() if vehicle is None else vehicle
-        params = MultiRateObserverConfig() if params is None else params
-        vehicle.validate()
-        params.validate()
-        self.vehicle = dataclasses.replace(
-            vehicle, thruster_matrix=[list(row) for row in vehicle.thruster_matrix])
-        self.params = dataclasses.replace(
-            params, position_gain=list(params.position_gain),
-            heading_gain=list(params.heading_gain), rho=list(params.rho),
-            boundary_layer=list(params.boundary_layer),
-            initial_estimate=list(params.initial_estimate))
+        self.vehicle = validated_copy(vehicle, VehicleConfig)
+        self.params = validated_copy(params, MultiRateObserverConfig)
         # M^-1 B (3x4): thrust to body acceleration; G(psi) u = J(psi) M^-1 B u (Eq. 3).
         self._body_input_matrix = input_matrix_world(self.vehicle, 0.0)
         self._gains = np.array([self.params.position_gain, self.params.position_gain,

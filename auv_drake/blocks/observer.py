@@ -39,6 +39,7 @@ from auv_drake.model.validation import (
     check_number,
     check_vector,
     format_complex,
+    validated_copy,
 )
 from auv_drake.model.vehicle import VehicleConfig, entry, input_matrix_world, matvec
 
@@ -233,16 +234,8 @@ def SlidingModeObserver_(T):
                        converter=None):
             LeafSystem_[T].__init__(self, converter=converter)
             self.batch_size = N = check_batch_size(batch_size)
-            vehicle = VehicleConfig() if vehicle is None else vehicle
-            params = SlidingModeObserverConfig() if params is None else params
-            vehicle.validate()
-            params.validate()
-            self.vehicle = dataclasses.replace(
-                vehicle, thruster_matrix=[list(row) for row in vehicle.thruster_matrix])
-            self.params = dataclasses.replace(
-                params, T2=list(params.T2), L1=list(params.L1), L2=list(params.L2),
-                rho=list(params.rho), P=[list(row) for row in params.P],
-                initial_estimate=list(params.initial_estimate))
+            self.vehicle = validated_copy(vehicle, VehicleConfig)
+            self.params = validated_copy(params, SlidingModeObserverConfig)
 
             P = self.params.P_array()
             P_inverse = np.linalg.inv(P)

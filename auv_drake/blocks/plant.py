@@ -4,7 +4,6 @@ vehicle or N vehicles sharing one ``VehicleConfig`` (``auv_drake.blocks.stacked`
 The parameters and the vehicle math this system evaluates live in ``auv_drake.model.vehicle``.
 """
 
-import dataclasses
 
 import numpy as np
 from pydrake.systems.framework import (
@@ -15,7 +14,7 @@ from pydrake.systems.framework import (
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from auv_drake.blocks.stacked import check_batch_size, frozen
-from auv_drake.model.validation import scalar_arithmetic_guard
+from auv_drake.model.validation import scalar_arithmetic_guard, validated_copy
 from auv_drake.model.vehicle import (
     VehicleConfig,
     as_vector,
@@ -74,15 +73,7 @@ def OdinPlant_(T):
             self.batch_size = N = check_batch_size(batch_size)
             self._has_active_input = (N > 1 if active_input is None
                                       else bool(active_input))
-            if vehicle is None:
-                vehicle = VehicleConfig()
-            vehicle.validate()
-            # Keep a private copy so later edits of the caller's object
-            # cannot change a built plant.
-            self.vehicle = dataclasses.replace(
-                vehicle,
-                thruster_matrix=[list(row) for row in vehicle.thruster_matrix],
-            )
+            self.vehicle = validated_copy(vehicle, VehicleConfig)
             self._thruster_matrix = self.vehicle.thruster_matrix_array()
 
             self.thrust_input_port = self.DeclareVectorInputPort(

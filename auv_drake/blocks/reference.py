@@ -29,7 +29,6 @@ Headings are not wrapped: ``eta_d - etaR`` is a plain difference, so ``psi_d`` m
 (the path sources in ``auv_drake.blocks.paths`` are).
 """
 
-import copy
 import dataclasses
 import math
 
@@ -38,7 +37,8 @@ from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, Leaf
 from pydrake.systems.primitives import LinearSystem, Multiplexer, PassThrough
 
 from auv_drake.blocks.stacked import batch_rows, check_batch_size, frozen
-from auv_drake.model.validation import MAX_FREQUENCY, MAX_GAIN, check_bool, check_number
+from auv_drake.model.validation import MAX_FREQUENCY, MAX_GAIN, check_bool, check_number, \
+    validated_copy
 
 
 #: Size of the "reference" output: etaR (3), etaR_dot (3), etaR_ddot (3).
@@ -154,8 +154,7 @@ class ReferenceModelLinearSystem(Diagram):
 
     def __init__(self, config: ReferenceModelConfig = None, initial_pose=None):
         super().__init__()
-        self.config = copy.deepcopy(config or ReferenceModelConfig())
-        self.config.validate()
+        self.config = validated_copy(config, ReferenceModelConfig)
         A, B, C, D = reference_model_matrices(self.config)
         builder = DiagramBuilder()
         self.linear_system = builder.AddNamedSystem("linear_system", LinearSystem(A, B, C, D))
@@ -217,7 +216,7 @@ class ReferenceModel(LeafSystem):
         initial_poses = np.asarray(initial_poses, dtype=float).reshape(-1, 3)
         self.batch_size = N = check_batch_size(len(initial_poses))
         active_input = N > 1 if active_input is None else bool(active_input)
-        self.config = copy.deepcopy(config or ReferenceModelConfig())
+        self.config = validated_copy(config, ReferenceModelConfig)
         A, B, C, D = reference_model_matrices(self.config)
         self._A_T, self._B_T, self._C_T, self._D_T = A.T, B.T, C.T, D.T
         self.desired_input_port = self.DeclareVectorInputPort("desired", DESIRED_SIZE * N)

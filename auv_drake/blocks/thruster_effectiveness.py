@@ -85,6 +85,7 @@ from auv_drake.model.validation import (
     check_choice,
     check_number,
     check_vector,
+    validated_copy,
 )
 from auv_drake.model.effectiveness_model import kalman_update, single_fault_hypotheses
 from auv_drake.model.rows import (
@@ -277,12 +278,8 @@ class ThrusterEffectivenessEstimator(LeafSystem):
                  config: ThrusterEffectivenessEstimatorConfig = None, batch_size: int = 1):
         super().__init__()
         self.batch_size = N = check_batch_size(batch_size)
-        vehicle = VehicleConfig() if vehicle is None else vehicle
-        config = ThrusterEffectivenessEstimatorConfig() if config is None else config
-        vehicle.validate()
-        config.validate()
-        self._vehicle = vehicle
-        self._config = config
+        self._vehicle = vehicle = validated_copy(vehicle, VehicleConfig)
+        self._config = config = validated_copy(config, ThrusterEffectivenessEstimatorConfig)
         self._B = vehicle.thruster_matrix_array()
         self._M = vehicle.mass_matrix()
         self._R = np.diag(np.asarray(config.equation_noise, dtype=float) ** 2)

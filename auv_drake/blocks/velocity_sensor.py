@@ -19,7 +19,6 @@ of delay, as a real sampled sensor would have.
 """
 
 # No `from __future__ import annotations`: yaml_load_typed needs real type hints on the configs.
-import copy
 import dataclasses
 from typing import List
 
@@ -28,7 +27,7 @@ from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
 from auv_drake.model.seeding import sample_index, seeded_generator
 from auv_drake.model.validation import MAX_PERIOD, MAX_SPEED, MIN_PERIOD, check_choice, \
-    check_number, check_vector
+    check_number, check_vector, validated_copy
 
 #: SeedSequence stream numbers, so each random signal of a scenario has its own stream (101 was
 #: the retired held-pose sensor's; the pose sensors use 111 and 112).
@@ -130,9 +129,7 @@ class VelocitySensor(LeafSystem):
 
     def __init__(self, config: VelocitySensorConfig = None, seed: int = 0):
         super().__init__()
-        config = VelocitySensorConfig() if config is None else config
-        config.validate()
-        self.config = copy.deepcopy(config)
+        self.config = config = validated_copy(config, VelocitySensorConfig)
         self.seed = int(seed)
         self._noise_std = np.asarray(config.noise_std, dtype=float)
         self._bias = np.asarray(config.bias, dtype=float)

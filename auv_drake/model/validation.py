@@ -5,6 +5,7 @@ Each check raises ``ValueError`` whose message starts with the field's name as t
 """
 
 import contextlib
+import copy
 import math
 import numbers
 import os
@@ -159,6 +160,14 @@ def check_choice(name: str, value, choices) -> None:
     """Raise unless ``value`` is one of ``choices``."""
     if value not in choices:
         raise ValueError(f"{name} must be one of {tuple(choices)}, got {excerpt(value)}")
+
+
+def validated_copy(config, default):
+    """A block's private copy of ``config`` (``default()`` when None), validated: later edits of
+    the caller's object cannot change a built block."""
+    config = default() if config is None else config
+    config.validate()
+    return copy.deepcopy(config)
 
 
 def scalar_arithmetic_guard(T):
