@@ -337,9 +337,6 @@ class ComputedTorqueController(SampledTrackingController):
     def declare_extra_inputs(self):
         self.unknown_dynamics_input_port = self.DeclareVectorInputPort("unknown_dynamics", 3)
 
-    def get_unknown_dynamics_input_port(self):
-        return self.unknown_dynamics_input_port
-
     def fault_compensation(self, t, tau_needed):
         """The force to command so that the faulty thrusters deliver ``tau_needed`` at time t."""
         if not self.params.compensate_fault or not self.faults:

@@ -346,9 +346,6 @@ def ThrusterFaultInjector_(T):
         def get_delivered_thrust_output_port(self):
             return self.delivered_thrust_output_port
 
-        def get_effectiveness_loss_output_port(self):
-            return self.effectiveness_loss_output_port
-
         def _mark_switching_time(self, context):
             pass  # The event exists only to end the integrator's step here.
 

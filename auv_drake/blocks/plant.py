@@ -116,9 +116,6 @@ def OdinPlant_(T):
         def get_current_input_port(self):
             return self.current_input_port
 
-        def get_active_input_port(self):
-            return self.active_input_port
-
         def get_state_output_port(self):
             return self.state_output_port
 

@@ -185,12 +185,6 @@ def ThrusterDynamics_(T):
         def get_commanded_thrust_input_port(self):
             return self.commanded_thrust_input_port
 
-        def get_thrust_output_port(self):
-            return self.thrust_output_port
-
-        def get_thrust_shortfall_output_port(self):
-            return self.thrust_shortfall_output_port
-
         def thrust_derivatives(self, thrust, commanded):
             """u_dot (4, N/s) for the delivered thrust u and the command u_c; scalar-generic
             (``thrust_derivatives`` of this module)."""

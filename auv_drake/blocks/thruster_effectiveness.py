@@ -378,17 +378,6 @@ class ThrusterEffectivenessEstimator(LeafSystem):
         """The estimator state(s) held in ``context``, (S,) or (N, S), a copy."""
         return self._state(context).copy()
 
-    def get_estimate(self, context) -> np.ndarray:
-        """k_hat (4, or (N, 4)) held in ``context``."""
-        return self.estimate_of(self._state(context))
-
-    def set_estimate(self, context, effectiveness_loss) -> None:
-        """Overwrite k_hat in ``context`` (e.g. a known initial fault; (4,) or (N, 4))."""
-        state = self._rows(
-            context.get_mutable_discrete_state(self._state_index).get_mutable_value())
-        start = self._slices["x"].start
-        state[..., start:start + 4] = np.clip(effectiveness_loss, 0.0, 1.0)
-
     def _output_of(self, of):
         def calc(context, output):
             output.SetFromVector(of(self._state(context)).reshape(-1))

@@ -143,15 +143,6 @@ class VelocitySensor(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=config.sample_period, offset_sec=0.0, update=self._sample)
 
-    def get_world_velocity_input_port(self):
-        return self.world_velocity_input_port
-
-    def get_measured_velocity_output_port(self):
-        return self.measured_velocity_output_port
-
-    def get_valid_output_port(self):
-        return self.valid_output_port
-
     def is_dropped(self, t: float, k: int) -> bool:
         """Whether sample k (taken at time t) is lost."""
         if any(window.contains(t) for window in self.config.dropouts):
