@@ -52,6 +52,17 @@ AXES = "x, y, psi"
 LQR_OPERATING_POINTS = ("at_rest", "station_keeping_mean_current")
 
 
+def _check_integral_period_surface(name, config):
+    """The checks of the fields the PID and the LQR share: integral_limit, period and
+    surface_lambda."""
+    check_vector(f"{name}.integral_limit", config.integral_limit, 3, AXES, minimum=0,
+                 ceiling=MAX_GAIN)
+    check_number(f"{name}.period", config.period, 0, strict=True,
+                 floor=MIN_PERIOD, ceiling=MAX_PERIOD)
+    check_vector(f"{name}.surface_lambda", config.surface_lambda, 3, AXES, minimum=0,
+                 strict=True, ceiling=MAX_GAIN)
+
+
 @dataclasses.dataclass
 class PidControllerConfig:
     """Gains of :class:`PidController` (per axis x, y, psi; world frame).
@@ -83,13 +94,8 @@ class PidControllerConfig:
         for field in ("kp", "ki", "kd"):
             check_vector(f"{name}.{field}", getattr(self, field), 3, AXES, minimum=0,
                          ceiling=MAX_GAIN)
-        check_vector(f"{name}.integral_limit", self.integral_limit, 3, AXES, minimum=0,
-                     ceiling=MAX_GAIN)
         check_bool(f"{name}.acceleration_feedforward", self.acceleration_feedforward)
-        check_number(f"{name}.period", self.period, 0, strict=True,
-                     floor=MIN_PERIOD, ceiling=MAX_PERIOD)
-        check_vector(f"{name}.surface_lambda", self.surface_lambda, 3, AXES, minimum=0, strict=True,
-                     ceiling=MAX_GAIN)
+        _check_integral_period_surface(name, self)
 
 
 @dataclasses.dataclass
@@ -157,12 +163,7 @@ class LqrControllerConfig:
         check_vector(f"{name}.force_weight", self.force_weight, 3, AXES, minimum=0, strict=True,
                      ceiling=MAX_GAIN)
         check_choice(f"{name}.operating_point", self.operating_point, LQR_OPERATING_POINTS)
-        check_vector(f"{name}.integral_limit", self.integral_limit, 3, AXES, minimum=0,
-                     ceiling=MAX_GAIN)
-        check_number(f"{name}.period", self.period, 0, strict=True,
-                     floor=MIN_PERIOD, ceiling=MAX_PERIOD)
-        check_vector(f"{name}.surface_lambda", self.surface_lambda, 3, AXES, minimum=0, strict=True,
-                     ceiling=MAX_GAIN)
+        _check_integral_period_surface(name, self)
 
 
 @dataclasses.dataclass

@@ -279,6 +279,29 @@ class ObserverDesign(DesignRecord):
     check: ObserverCheck = dataclasses.field(repr=False)
 
 
+def solve_for_certificate(problem, P, solver):
+    """Solve the cvxpy ``problem`` with ``solver``: (the symmetrised value of its variable ``P``,
+    None) when the solver answers with a positive-definite P, else (None, what it answered).
+    cvxpy's "Solution may be inaccurate" warning (SCS near the feasibility edge) is silenced: no
+    solution is trusted as it stands, every design is accepted only when an independent numpy
+    check confirms it."""
+    import cvxpy as cp
+
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="Solution may be inaccurate",
+                                    category=UserWarning)
+            problem.solve(solver=solver)
+    except cp.error.SolverError as error:
+        return None, f"solver error ({str(error).splitlines()[0]})"
+    if problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or P.value is None:
+        return None, problem.status
+    P_scaled = 0.5 * (P.value + P.value.T)
+    if np.linalg.eigvalsh(P_scaled)[0] <= 0:
+        return None, "P not positive definite"
+    return P_scaled, None
+
+
 class _AxisProblem:
     """The per-axis SDP of Eq. 25 (2 states), with the gain bound gamma^2 as a cvxpy parameter.
 
@@ -322,24 +345,9 @@ class _AxisProblem:
 
     def solve(self, gain_bound, solver):
         """(P 2x2, [l1, l2]) if feasible at this gain bound, else None."""
-        import cvxpy as cp
-
         self.gain_bound_squared.value = gain_bound**2
-        try:
-            # cvxpy warns when a solver reports an inaccurate solution (SCS does near the
-            # feasibility edge of the bisection). Such a result is never trusted as it stands:
-            # design_observer_gains accepts a solution only if the independent numpy check of
-            # Eq. 25 (_axis_check) confirms it, so the warning carries nothing for the caller.
-            with warnings.catch_warnings():
-                warnings.filterwarnings("ignore", message="Solution may be inaccurate",
-                                        category=UserWarning)
-                self.problem.solve(solver=solver)
-        except cp.error.SolverError:
-            return None
-        if self.problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or self.P.value is None:
-            return None
-        P_scaled = 0.5 * (self.P.value + self.P.value.T)
-        if np.linalg.eigvalsh(P_scaled)[0] <= 0:
+        P_scaled, _ = solve_for_certificate(self.problem, self.P, solver)
+        if P_scaled is None:
             return None
         S = np.diag([1.0, 1.0 / self.scale])
         gains_scaled = np.linalg.solve(P_scaled, self.m.value).ravel()

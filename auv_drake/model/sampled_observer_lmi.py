@@ -49,11 +49,10 @@ reports the exact steady-state RMS of the velocity error (discrete Lyapunov equa
 
 import dataclasses
 import math
-import warnings
 
 import numpy as np
 
-from auv_drake.model.observer_lmi import DEFAULT_SOLVERS, DesignRecord
+from auv_drake.model.observer_lmi import DEFAULT_SOLVERS, DesignRecord, solve_for_certificate
 
 #: Margin of the SDP's LMIs (scaled coordinates): the solver must leave this much positive
 #: definiteness, so the numpy check (which accepts eigenvalues >= 0) is not decided by rounding.
@@ -339,28 +338,12 @@ class _Problem:
         gamma)`` (when given) returns None for; otherwise ``accept`` returns why it refuses.
         ``self.attempts`` lists, per solver tried, what it answered (for error messages).
         """
-        import cvxpy as cp
-
         self.alpha_squared.value = float(alpha) ** 2
         self.attempts = []
         for solver in solvers:
-            try:
-                with warnings.catch_warnings():
-                    # Inaccurate solutions are never trusted as they stand: the caller accepts
-                    # only what check_sampled_observer_gains confirms.
-                    warnings.filterwarnings("ignore", message="Solution may be inaccurate",
-                                            category=UserWarning)
-                    self.problem.solve(solver=solver)
-            except cp.error.SolverError as error:
-                self.attempts.append(f"{solver}: solver error ({str(error).splitlines()[0]})")
-                continue
-            if (self.problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
-                    or self.P.value is None):
-                self.attempts.append(f"{solver}: {self.problem.status}")
-                continue
-            P_scaled = 0.5 * (self.P.value + self.P.value.T)
-            if np.linalg.eigvalsh(P_scaled)[0] <= 0:
-                self.attempts.append(f"{solver}: P not positive definite")
+            P_scaled, failure = solve_for_certificate(self.problem, self.P, solver)
+            if P_scaled is None:
+                self.attempts.append(f"{solver}: {failure}")
                 continue
             K = np.linalg.inv(self.scale) @ np.linalg.solve(P_scaled, self.Y.value)
             # z was scaled by h, so the certificate of the unscaled output is P / h^2 (divide
