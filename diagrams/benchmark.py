@@ -23,7 +23,7 @@ Prints, for the scenario (60 s for the paper's):
    Drake's integrator floor on the same state (``integrator_floor``: C++ integrators with zero
    derivatives, as wide as the batch's continuous-state blocks) and the vehicle-seconds per
    wall-second that floor allows if every block cost nothing; then the best N on
-   ``--workers`` processes at once, and today's single-run campaign path (batch size 1) on as
+   ``--workers`` processes at once, and the campaign's single-run path (batch size 1) on as
    many workers, so that the ratio is measured on one machine in one run; last, the
    ``--campaign-seeds``-seed paper campaign through ``auv-drake sweep`` itself on ``--workers``
    workers at batch size 1 and at the automatic batch size (``diagrams/campaign_benchmark.py``):
@@ -261,12 +261,13 @@ def batch_job(job) -> dict:
     }
 
 
-def _fresh_process_batch(job, timeout):
-    """``batch_job(job)`` in a new process (its peak memory alone); None after ``timeout`` s."""
+def _in_fresh_process(function, job, timeout):
+    """``function(job)`` in a new process (its own peak memory, clean figures); None after
+    ``timeout`` s."""
     context = multiprocessing.get_context("spawn")
     pool = context.Pool(1)
     try:
-        return pool.apply_async(batch_job, (job,)).get(timeout)
+        return pool.apply_async(function, (job,)).get(timeout)
     except multiprocessing.TimeoutError:
         return None
     finally:
@@ -292,7 +293,7 @@ def batch_section(name, duration, batch_sizes, workers, single_runs, timeout, ou
           f"{'ms/step':>8s} {'floor ms/step':>14s} {'ceiling veh-s/s':>16s}", file=out)
     rows = []
     for batch_size in batch_sizes:
-        row = _fresh_process_batch((name, duration, batch_size, 0), timeout)
+        row = _in_fresh_process(batch_job, (name, duration, batch_size, 0), timeout)
         if row is None:
             row = {"batch_size": batch_size, "status": "timeout", "timeout_s": timeout}
             print(f"  {batch_size:5d} timed out after {timeout:.0f} s", file=out)
@@ -327,24 +328,11 @@ def batch_section(name, duration, batch_sizes, workers, single_runs, timeout, ou
     _, elapsed = _parallel(_run_job, single_jobs, workers)
     report["single_runs_per_minute"] = 60.0 * single_runs / elapsed
     report["single_runs"] = single_runs
-    print(f"  single-run path (batch size 1, today's campaign): {single_runs} runs on {workers} "
+    print(f"  single-run path (batch size 1, the campaign's): {single_runs} runs on {workers} "
           f"workers in {elapsed:.1f} s: {report['single_runs_per_minute']:.1f} runs per minute; "
           f"ratio {report['best_runs_per_minute'] / report['single_runs_per_minute']:.1f}",
           file=out)
     return report
-
-
-def _fresh_process_run(job, timeout):
-    """``_run_job(job)`` in a new process (clean memory figures); None after ``timeout`` s."""
-    context = multiprocessing.get_context("spawn")
-    pool = context.Pool(1)
-    try:
-        return pool.apply_async(_run_job, (job,)).get(timeout)
-    except multiprocessing.TimeoutError:
-        return None
-    finally:
-        pool.terminate()
-        pool.join()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -614,8 +602,8 @@ def main(argv=None) -> int:
         print_profile(report["profile"], out)
 
     if "memory" in sections:
-        figures = _fresh_process_run(
-            (args.scenario, args.duration, None, None, None, None), args.timeout)
+        figures = _in_fresh_process(
+            _run_job, (args.scenario, args.duration, None, None, None, None), args.timeout)
         report["memory"] = figures
         print("\n3. peak memory of one run in a fresh process", file=out)
         if figures is None:
@@ -634,8 +622,8 @@ def main(argv=None) -> int:
               f"{'bar':>4s}", file=out)
         rows = []
         for scheme, accuracy, error_control in points:
-            row = _fresh_process_run(
-                (args.scenario, args.duration, None, scheme, accuracy, error_control),
+            row = _in_fresh_process(
+                _run_job, (args.scenario, args.duration, None, scheme, accuracy, error_control),
                 args.timeout)
             if row is None:
                 row = {"scheme": scheme, "accuracy": accuracy, "error_control": error_control,
