@@ -18,7 +18,8 @@ def add_parser(sub) -> None:
                     "Eq. 25 and design a new set with cvxpy.")
     positive = number_option(0, strict=True, maximum=1e6)
     non_negative = number_option(0, maximum=1e6)
-    design.add_argument("--eps0", type=positive, default=None, help="Young's weight eps0 (default 1)")
+    design.add_argument("--eps0", type=positive, default=None,
+                        help="Young's weight eps0 (default 1)")
     design.add_argument("--sigma", type=non_negative, default=None,
                         help="Lipschitz bound of F - F_hat, Eq. 13 (default 0.5)")
     design.add_argument("--max-gain", type=positive, default=None,
