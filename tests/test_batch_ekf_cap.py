@@ -12,7 +12,7 @@ from auv_drake.blocks.ekf import MAX_BATCH_HISTORY_FLOATS, history_floats, max_b
 from auv_drake.campaigns import batching
 from auv_drake.campaigns.batching import MAX_AUTOMATIC_BATCH_SIZE, group_runs, plan_batches
 from auv_drake.campaigns.spec import expand_campaign
-from auv_drake.simulation import batch as batch_module
+from auv_drake.simulation import diagram as diagram_module
 from auv_drake.simulation.batch import batch_size_limit, build_batch, check_batch
 from auv_drake.simulation.scenario import load_scenario
 
@@ -36,7 +36,7 @@ def test_check_batch_refuses_more_vehicles_than_the_cap_before_any_block_is_buil
         raise AssertionError("a block was built")
 
     for name in ("OdinPlant", "ExtendedKalmanFilter"):
-        monkeypatch.setattr(batch_module, name, no_block)
+        monkeypatch.setattr(diagram_module, name, no_block)  # build_loop's
     scenarios = [dataclasses.replace(scenario, seed=seed) for seed in range(limit + 1)]
     with pytest.raises(ValueError) as error:
         build_batch(scenarios)

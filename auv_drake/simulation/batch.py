@@ -56,36 +56,14 @@ handles the update events of an instant after the publish events that end the st
 import copy
 import dataclasses
 import time
-from typing import List, Optional, Union
+from typing import List, Optional
 
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
-from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import Adder, Gain, LogVectorOutput
 
-from auv_drake.blocks.allocation import ThrusterAllocation
-from auv_drake.blocks.ekf import (
-    MAX_BATCH_HISTORY_FLOATS,
-    ExtendedKalmanFilter,
-    connect_batch_ekf,
-    history_floats,
-    max_batch_size,
-)
-from auv_drake.blocks.controller import AdaptiveRnnController
-from auv_drake.blocks.current import ConstantCurrentConfig, CurrentDirectionTurn, OceanCurrent
-from auv_drake.blocks.fault_aware_allocation import FaultAwareAllocation
-from auv_drake.blocks.faults import ThrusterFaultInjector
-from auv_drake.blocks.hedge import HedgeAcceleration
-from auv_drake.blocks.observer import SlidingModeObserver
-from auv_drake.blocks.paths import DesiredPath
-from auv_drake.blocks.plant import OdinPlant
-from auv_drake.blocks.pose_sensor import HeadingSensor, PositionSensor, add_measured_pose
-from auv_drake.blocks.reference import ReferenceModel
-from auv_drake.blocks.thruster_dynamics import ThrusterDynamics
-from auv_drake.blocks.thruster_effectiveness import ThrusterEffectivenessEstimator
+from auv_drake.blocks.ekf import MAX_BATCH_HISTORY_FLOATS, history_floats, max_batch_size
 from auv_drake.model.validation import MAX_SEED, check_integer
-from auv_drake.simulation.batch_monitor import BatchRunMonitor
-from auv_drake.simulation.diagram import FEEDFORWARD_PORTS
+from auv_drake.simulation.diagram import ClosedLoop, build_loop
 from auv_drake.simulation.health import run_health
 from auv_drake.simulation.run import MAX_STEP_SLACK, DivergenceLimits, run_settings
 from auv_drake.simulation.scenario import NAME_PATTERN, Scenario, check_initial_pose
@@ -170,34 +148,8 @@ class BatchRunResult:
     log: Optional[dict] = None
 
 
-@dataclasses.dataclass
-class BatchLoop:
-    """The built batch diagram and its blocks (``build_batch``)."""
-
-    diagram: object
-    scenarios: List[Scenario]
-    plant: OdinPlant
-    current: OceanCurrent
-    faults: ThrusterFaultInjector
-    allocation: Union[ThrusterAllocation, FaultAwareAllocation]
-    path: DesiredPath
-    reference: ReferenceModel
-    hedge: HedgeAcceleration
-    observer: object  # SlidingModeObserver, or ExtendedKalmanFilter (observer_kind ekf)
-    controller: AdaptiveRnnController
-    monitor: BatchRunMonitor
-    loggers: dict
-    # The turn of the currents when any vehicle's current turns (its output is the plant's and
-    # the logged "current"); the thruster dynamics when the scenarios have them. None: absent.
-    current_turn: Optional[CurrentDirectionTurn] = None
-    thruster_dynamics: Optional[ThrusterDynamics] = None
-    # The pose sensors' channels (None: no such channel) and the held measured pose's output
-    # port (add_measured_pose; None without sensors: the plant's pose is wired directly).
-    position_sensor: Optional[PositionSensor] = None
-    heading_sensor: Optional[HeadingSensor] = None
-    measured_pose: Optional[object] = None
-    # With effectiveness_estimator.enabled (None otherwise).
-    effectiveness_estimator: Optional[ThrusterEffectivenessEstimator] = None
+#: The built batch diagram and its blocks (``build_batch``): the closed loop of N vehicles.
+BatchLoop = ClosedLoop
 
 
 def _same(a, b) -> bool:
@@ -306,229 +258,14 @@ def check_batch(scenarios: List[Scenario]) -> None:
                 "shorter ekf.history_length")
 
 
-def _current_config(scenario: Scenario):
-    current = scenario.seeded_current()
-    if current.kind == "gauss_markov":
-        return current.gauss_markov
-    if current.kind == "constant":
-        return ConstantCurrentConfig(list(current.constant_velocity))
-    return None
-
-
-#: Logged signals of a batch with keep_logs: log name -> (block attribute, port, size). The
-#: "current" is the current turn's output when the batch has one (as the single run logs the
-#: turned current).
-BATCH_LOGGED_SIGNALS = {
-    "state": ("plant", "state", 6), "world_velocity": ("plant", "world_velocity", 3),
-    "desired": ("path", "desired", 9), "reference": ("reference", "reference", 9),
-    "thrust_command": ("allocation", "thrust_command", 4),
-    "unallocated_force": ("allocation", "unallocated_force", 3),
-    "delivered_thrust": ("faults", "delivered_thrust", 4),
-    "effectiveness_loss": ("faults", "effectiveness_loss", 4),
-    "current": ("current", "current", 3),
-    "world_velocity_estimate": ("observer", "world_velocity_estimate", 3),
-    "unknown_dynamics_estimate": ("controller", "unknown_dynamics_estimate", 3),
-    "sliding_variable": ("controller", "sliding_variable", 3),
-    "generalized_force": ("controller", "generalized_force", 3),
-    # Logged when the batch has the block (the single run's OPTIONAL_LOGGED_SIGNALS).
-    "pose_estimate": ("observer", "pose_estimate", 3),
-    "position_measurement": ("position_sensor", "position_measurement", 2),
-    "position_time": ("position_sensor", "position_time", 1),
-    "position_count": ("position_sensor", "position_count", 1),
-    "heading_measurement": ("heading_sensor", "heading_measurement", 1),
-    "heading_time": ("heading_sensor", "heading_time", 1),
-    "heading_count": ("heading_sensor", "heading_count", 1),
-    "actuator_thrust": ("thruster_dynamics", "thrust", 4),
-    # The EKF's optional states (and "feedforward_force", its force port when the allocation
-    # reads it, 3 per vehicle).
-    "current_estimate": ("observer", "current_estimate", 2),
-    "disturbance_estimate": ("observer", "disturbance_estimate", 3),
-    # Only when the scenarios have the effectiveness estimator (the single run's optional logs).
-    "effectiveness_estimate": ("effectiveness_estimator", "effectiveness_estimate", 4),
-    "effectiveness_uncertainty": ("effectiveness_estimator", "effectiveness_uncertainty", 4),
-    "fault_flags": ("effectiveness_estimator", "fault_flags", 4),
-}
-
-
 def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
                 log_period: Optional[float] = None,
                 limits: Optional[DivergenceLimits] = None) -> BatchLoop:
-    """The batch diagram of ``scenarios`` (checked by :func:`check_batch`)."""
+    """The batch diagram of ``scenarios`` (checked by :func:`check_batch`): ``build_loop`` of
+    the N vehicles with the batch's blocks and its ``BatchRunMonitor``."""
     check_batch(scenarios)
-    limits = limits or DivergenceLimits()
-    first = scenarios[0]
-    vehicle, N = first.vehicle, len(scenarios)
-    builder = DiagramBuilder()
-    add = builder.AddNamedSystem
-    plant = add("plant", OdinPlant(vehicle, batch_size=N, active_input=True))
-    current = add("current", OceanCurrent([_current_config(s) for s in scenarios],
-                                          duration=first.duration, active_input=True))
-    faults = add("faults", ThrusterFaultInjector([list(s.faults) for s in scenarios]))
-    if first.allocation_kind == "fault_aware":
-        allocation = add("allocation", FaultAwareAllocation(
-            vehicle, first.allocation, first.fault_aware_allocation, batch_size=N))
-    else:
-        allocation = add("allocation", ThrusterAllocation(vehicle, first.allocation, batch_size=N))
-    path = add("path", DesiredPath([s.path for s in scenarios]))
-    reference = add("reference", ReferenceModel(first.reference,
-                                                [s.initial_pose for s in scenarios],
-                                                active_input=True))
-    lag_shortfall = first.thruster_dynamics.enabled and first.thruster_dynamics.hedge_lag_shortfall
-    hedge = add("hedge", HedgeAcceleration(vehicle, batch_size=N, thrust_shortfall=lag_shortfall))
-    uses_ekf = first.observer_kind == "ekf"
-    observer = add("observer", ExtendedKalmanFilter(vehicle, first.ekf_config(), batch_size=N)
-                   if uses_ekf else SlidingModeObserver(vehicle, first.observer, batch_size=N))
-    controller = add("controller", AdaptiveRnnController(
-        vehicle, [s.seeded_controller() for s in scenarios]))
-    sensors = first.pose_sensors
-    has_sensors = sensors.position.enabled or sensors.heading.enabled
-    effectiveness_estimator = None
-    if first.effectiveness_estimator.enabled:
-        effectiveness_estimator = add("effectiveness_estimator",
-                                      ThrusterEffectivenessEstimator(
-                                          vehicle, first.effectiveness_estimator, batch_size=N))
-    # The losses' estimates the metrics take: the estimator's, and the EKF's loss states (under
-    # the prefix "observer_" beside the estimator's), as build_closed_loop logs them.
-    ekf_losses = uses_ekf and first.ekf_estimates_thruster_loss()
-    estimates = (("effectiveness_estimate",) if effectiveness_estimator is not None else ()) + (
-        (("observer_effectiveness_estimate" if effectiveness_estimator is not None
-          else "effectiveness_estimate"),) if ekf_losses else ())
-    monitor = add("monitor", BatchRunMonitor(
-        N, first.log_period, first.allocation.thrust_limits, limits, pose_estimate=has_sensors,
-        effectiveness_estimates=estimates, fault_flags=effectiveness_estimator is not None,
-        fix_channels=[channel for channel in ("position", "heading")
-                      if getattr(sensors, channel).enabled]))
-    current_turn = thruster_dynamics = None
-    if any(s.current.turning.enabled for s in scenarios):
-        current_turn = add("current_turn", CurrentDirectionTurn(
-            [s.current.turning for s in scenarios]))
-    if first.thruster_dynamics.enabled:
-        thruster_dynamics = add("thruster_dynamics", ThrusterDynamics(
-            first.thruster_dynamics, num_thrusters=len(first.allocation.thrust_limits),
-            batch_size=N))
-    connect = builder.Connect
-    port = lambda block, name: block.GetOutputPort(name)  # noqa: E731
-    into = lambda block, name: block.GetInputPort(name)  # noqa: E731
-    # The pose sensors (add_pose_sensors) and the held measured pose (add_measured_pose): the
-    # observer's, controller's and hedge's pose (the plant's without sensors).
-    seeds = [s.seed for s in scenarios]
-    position_sensor = heading_sensor = None
-    if sensors.position.enabled:
-        position_sensor = add("position_sensor", PositionSensor(sensors.position, seed=seeds))
-    if sensors.heading.enabled:
-        heading_sensor = add("heading_sensor", HeadingSensor(sensors.heading, seed=seeds))
-    for channel, sensor in (("position", position_sensor), ("heading", heading_sensor)):
-        if sensor is not None:
-            connect(port(plant, "pose"), into(sensor, "pose"))
-            if sensor.HasInputPort("active"):  # N = 1: the single ports
-                connect(port(monitor, "active"), into(sensor, "active"))
-            connect(port(sensor, f"{channel}_count"), into(monitor, f"{channel}_count"))
-    measured_pose_port = add_measured_pose(builder, port(plant, "pose"), position_sensor,
-                                           heading_sensor, batch_size=N)
-    if has_sensors:
-        connect(port(observer, "pose_estimate"), into(monitor, "pose_estimate"))
-    connect(port(path, "desired"), into(reference, "desired"))
-    connect(port(reference, "reference"), into(controller, "reference"))
-    # The controller's (and hedge's) pose: the measured pose or the observer's estimate.
-    pose_port = (port(observer, "pose_estimate") if first.pose_source() == "estimate"
-                 else measured_pose_port)
-    connect(pose_port, into(controller, "measured_pose"))
-    connect(pose_port, into(hedge, "pose"))
-    if not uses_ekf:  # the paper's continuous observer reads the (held) pose and F_hat
-        connect(measured_pose_port, into(observer, "measured_pose"))
-        connect(port(controller, "unknown_dynamics_estimate"),
-                into(observer, "unknown_dynamics_estimate"))
-    connect(port(observer, "world_velocity_estimate"), into(controller, "world_velocity_estimate"))
-    feedforward_port = None
-    if first.estimator_force_feedforward == "none":
-        connect(port(controller, "generalized_force"), into(allocation, "generalized_force"))
-    else:  # tau - F_ff, as build_closed_loop (Gain(-1) is its MatrixGain(-I), N-wide)
-        feedforward_port = port(observer, FEEDFORWARD_PORTS[first.estimator_force_feedforward])
-        negate = add("feedforward_negation", Gain(-1.0, 3 * N))
-        total = add("feedforward_sum", Adder(2, 3 * N))
-        connect(feedforward_port, negate.get_input_port())
-        connect(port(controller, "generalized_force"), total.get_input_port(0))
-        connect(negate.get_output_port(), total.get_input_port(1))
-        connect(total.get_output_port(), into(allocation, "generalized_force"))
-    # The observer is told the thrust before any fault: the command, or with thruster dynamics
-    # what their lag and rate limit make of it (as the single run), or with
-    # observer_uses_estimated_effectiveness the estimator's (1 - k_hat) of that.
-    if thruster_dynamics is None:
-        told_thrust = port(allocation, "thrust_command")
-    else:
-        connect(port(allocation, "thrust_command"), into(thruster_dynamics, "commanded_thrust"))
-        told_thrust = port(thruster_dynamics, "thrust")
-        if lag_shortfall:  # the hedge adds B thrust_shortfall to the unallocated force
-            connect(port(thruster_dynamics, "thrust_shortfall"), into(hedge, "thrust_shortfall"))
-    connect(told_thrust, into(faults, "commanded_thrust"))
-    if effectiveness_estimator is not None:
-        # The estimator reads what the observer would be told, the controller's pose and the
-        # observer's velocity estimate; its outputs are all discrete state (no loop).
-        connect(told_thrust, into(effectiveness_estimator, "thrust_command"))
-        connect(pose_port, into(effectiveness_estimator, "pose"))
-        connect(port(observer, "world_velocity_estimate"),
-                into(effectiveness_estimator, "world_velocity_estimate"))
-        if first.allocation_kind == "fault_aware":
-            connect(port(effectiveness_estimator, "effectiveness_estimate"),
-                    into(allocation, "effectiveness_estimate"))
-        if first.observer_uses_estimated_effectiveness:
-            told_thrust = port(effectiveness_estimator, "estimated_delivered_thrust")
-        if effectiveness_estimator.active_input_port is not None:  # N > 1
-            connect(port(monitor, "active"), effectiveness_estimator.active_input_port)
-        connect(port(effectiveness_estimator, "effectiveness_estimate"),
-                into(monitor, "effectiveness_estimate"))
-        connect(port(effectiveness_estimator, "fault_flags"), into(monitor, "fault_flags"))
-    elif first.allocation_kind == "fault_aware":  # the EKF's loss states (from its state)
-        connect(port(observer, "effectiveness_estimate"),
-                into(allocation, "effectiveness_estimate"))
-    if ekf_losses:
-        connect(port(observer, "effectiveness_estimate"), into(monitor, estimates[-1]))
-    if estimates:
-        connect(port(faults, "effectiveness_loss"), into(monitor, "effectiveness_loss"))
-    if uses_ekf:  # the six measurement ports, the told thrust and the active flag
-        connect_batch_ekf(builder, observer, [position_sensor, heading_sensor], told_thrust,
-                          port(monitor, "active"))
-    else:
-        connect(told_thrust, into(observer, "thrust_command"))
-    connect(port(allocation, "unallocated_force"), into(hedge, "unallocated_force"))
-    connect(port(hedge, "hedge_acceleration"), into(reference, "hedge_acceleration"))
-    connect(port(faults, "delivered_thrust"), into(plant, "thrust"))
-    plant_current = current
-    if current_turn is not None:
-        connect(port(current, "current"), into(current_turn, "current"))
-        plant_current = current_turn
-    connect(port(plant_current, "current"), into(plant, "current"))
-    for block in (plant, current, reference, None if uses_ekf else observer, controller,
-                  thruster_dynamics):
-        if block is not None and block.HasInputPort("active"):  # N = 1: the single ports
-            connect(port(monitor, "active"), into(block, "active"))
-    for block, name in ((plant, "state"), (reference, "reference"), (path, "desired"),
-                        (plant, "world_velocity"), (observer, "world_velocity_estimate"),
-                        (allocation, "thrust_command"), (controller, "generalized_force")):
-        connect(port(block, name), into(monitor, name))
-    blocks = dict(plant=plant, current=current, faults=faults, allocation=allocation, path=path,
-                  reference=reference, hedge=hedge, observer=observer, controller=controller,
-                  position_sensor=position_sensor, heading_sensor=heading_sensor,
-                  effectiveness_estimator=effectiveness_estimator)
-    loggers = {}
-    if keep_logs:
-        period = first.log_period if log_period is None else log_period
-        logged = dict(blocks, current=plant_current, thruster_dynamics=thruster_dynamics)
-        for name, (block_name, output, _) in BATCH_LOGGED_SIGNALS.items():
-            block = logged.get(block_name)
-            if block is not None and block.HasOutputPort(output):
-                loggers[name] = LogVectorOutput(port(block, output), builder, period)
-        if feedforward_port is not None:
-            loggers["feedforward_force"] = LogVectorOutput(feedforward_port, builder, period)
-        if ekf_losses:  # the EKF's loss states, under the single run's log name
-            loggers[estimates[-1]] = LogVectorOutput(port(observer, "effectiveness_estimate"),
-                                                     builder, period)
-    diagram = builder.Build()
-    diagram.set_name(f"batch_of_{N}")
-    return BatchLoop(diagram=diagram, scenarios=list(scenarios), monitor=monitor, loggers=loggers,
-                     measured_pose=measured_pose_port if has_sensors else None,
-                     current_turn=current_turn,
-                     thruster_dynamics=thruster_dynamics, **blocks)
+    return build_loop(scenarios, batch=True, keep_logs=keep_logs, log_period=log_period,
+                      limits=limits or DivergenceLimits())
 
 
 def _vehicle_logs(loop: BatchLoop, root_context, until) -> List[dict]:
@@ -573,10 +310,7 @@ def simulate_batch(scenarios: List[Scenario], *, keep_logs: bool = False,
         simulator.get_mutable_integrator().set_maximum_step_size(
             config.max_step_size * (1.0 + MAX_STEP_SLACK))
     root_context = simulator.get_mutable_context()
-    plant_context = loop.plant.GetMyMutableContextFromRoot(root_context)
-    plant_context.SetContinuousState(np.concatenate(
-        [np.concatenate([np.asarray(s.initial_pose, dtype=float), np.zeros(3)])
-         for s in scenarios]))
+    loop.set_initial_conditions(root_context)
     build_time = time.perf_counter() - build_start
     failure = None
     wall_start = time.perf_counter()

@@ -57,17 +57,22 @@ Any block can be swapped for another Drake system with the same port names
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable, Dict, Mapping, Optional
+from typing import Callable, Dict, List, Mapping, Optional
 
 import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder, System
-from pydrake.systems.primitives import Adder, LogVectorOutput, MatrixGain, VectorLogSink
+from pydrake.systems.primitives import Adder, Gain, LogVectorOutput, MatrixGain, VectorLogSink
 
 from auv_drake.blocks.allocation import ThrusterAllocation
 from auv_drake.blocks.baselines import ComputedTorqueController, LqrController, PidController
 from auv_drake.blocks.controller import AdaptiveRnnController
 from auv_drake.blocks.ekf import ExtendedKalmanFilter
-from auv_drake.blocks.current import ConstantCurrentConfig, CurrentDirectionTurn, make_current_source
+from auv_drake.blocks.current import (
+    ConstantCurrentConfig,
+    CurrentDirectionTurn,
+    OceanCurrent,
+    make_current_source,
+)
 from auv_drake.blocks.fault_aware_allocation import FaultAwareAllocation
 from auv_drake.blocks.faults import ThrusterFaultInjector
 from auv_drake.blocks.thruster_effectiveness import ThrusterEffectivenessEstimator
@@ -76,7 +81,7 @@ from auv_drake.blocks.observer import SlidingModeObserver
 from auv_drake.blocks.paths import make_path
 from auv_drake.blocks.plant import OdinPlant
 from auv_drake.blocks.hedge import HedgeAcceleration
-from auv_drake.blocks.reference import make_reference_model_linear_system
+from auv_drake.blocks.reference import ReferenceModel, make_reference_model_linear_system
 from auv_drake.simulation.scenario import CurrentScenarioConfig, Scenario, \
     replaced_blocks_refusal
 from auv_drake.blocks.pose_sensor import (
@@ -88,6 +93,8 @@ from auv_drake.blocks.pose_sensor import (
 )
 from auv_drake.blocks.velocity_sensor import VelocitySensor
 from auv_drake.blocks.thruster_dynamics import ThrusterDynamics
+from auv_drake.simulation.batch_monitor import BatchRunMonitor
+from auv_drake.simulation.metrics import FIX_CHANNELS
 from auv_drake.simulation.symbolic_blocks import SymbolicBlock, to_symbolic_vector_system
 
 #: Signals logged by every closed-loop run: log name -> (block attribute, output port name).
@@ -302,6 +309,13 @@ class ClosedLoop:
     velocity_sensor: Optional[VelocitySensor] = None
     thruster_dynamics: Optional[System] = None
     effectiveness_estimator: Optional[System] = None
+    # The N scenarios (``build_loop``; ``[scenario]`` for one run), the batch's monitor (None in
+    # a single run), the current's turn and the held measured pose's output port (None: no
+    # turn; no pose sensor, the plant's pose wired directly).
+    scenarios: Optional[List[Scenario]] = None
+    monitor: Optional[BatchRunMonitor] = None
+    current_turn: Optional[System] = None
+    measured_pose: Optional[object] = None
 
     def plant_state_context(self, root_context):
         """The context whose continuous state is the plant's [x, y, psi, u, v, r] (for a traced
@@ -312,7 +326,7 @@ class ClosedLoop:
         return context
 
     def set_initial_conditions(self, root_context):
-        """Vehicle at rest at the scenario's pose; reference model at that pose at rest (§4);
+        """Vehicles at rest at their scenarios' poses; reference model at that pose at rest (§4);
         every traced block (``SymbolicBlock``) at its block's default state (e.g. the observer's
         initial estimate)."""
         for block in (self.plant, self.current, self.faults, self.allocation, self.path,
@@ -320,9 +334,11 @@ class ClosedLoop:
                       self.thruster_dynamics):
             if isinstance(block, SymbolicBlock):
                 block.set_default_state(block.GetMyMutableContextFromRoot(root_context))
+        scenarios = self.scenarios or [self.scenario]
         pose = np.asarray(self.scenario.initial_pose, dtype=float)
-        self.plant_state_context(root_context).SetContinuousState(
-            np.concatenate([pose, np.zeros(3)]))
+        self.plant_state_context(root_context).SetContinuousState(np.concatenate(
+            [np.concatenate([np.asarray(s.initial_pose, dtype=float), np.zeros(3)])
+             for s in scenarios]))
         if hasattr(self.reference, "set_initial_pose"):  # a replacement keeps its own default
             self.reference.set_initial_pose(
                 self.reference.GetMyMutableContextFromRoot(root_context), pose)
@@ -360,7 +376,8 @@ def current_output_port(block):
 def make_controller(scenario: Scenario, controller_config=None):
     """The controller of ``scenario.controller_kind`` (not yet added to a builder).
 
-    ``controller_config``: the seeded AdaptiveRnnControllerConfig (``seeded_controller``).
+    ``controller_config``: the seeded AdaptiveRnnControllerConfig (``seeded_controller``), or
+    a list of N (one per vehicle).
     """
     kind = scenario.controller_kind
     vehicle = scenario.vehicle
@@ -379,21 +396,24 @@ def make_controller(scenario: Scenario, controller_config=None):
     raise ValueError(f"scenario.controller_kind {kind!r} is not a known controller")
 
 
-def make_observer(scenario: Scenario):
-    """The estimator of ``scenario.observer_kind`` (not yet added to a builder)."""
+def make_observer(scenario: Scenario, batch_size: int = 1):
+    """The estimator of ``scenario.observer_kind`` (not yet added to a builder), for
+    ``batch_size`` vehicles (the sliding-mode observer and the EKF)."""
     kind = scenario.observer_kind
     if kind == "sliding_mode":
-        return SlidingModeObserver(scenario.vehicle, scenario.observer)
+        return SlidingModeObserver(scenario.vehicle, scenario.observer, batch_size=batch_size)
     if kind == "multirate_sliding_mode":
         return MultiRateSlidingModeObserver(scenario.vehicle, scenario.multirate_observer)
     if kind == "ekf":
-        return ExtendedKalmanFilter(scenario.vehicle, scenario.ekf_config())
+        return ExtendedKalmanFilter(scenario.vehicle, scenario.ekf_config(),
+                                    batch_size=batch_size)
     raise ValueError(f"scenario.observer_kind {kind!r} is not a known estimator")
 
 
 def build_closed_loop(scenario: Scenario, visualization: Optional[Callable] = None,
                       block_replacements: Optional[Mapping[str, Callable]] = None) -> ClosedLoop:
-    """Build the paper's closed loop for ``scenario``; loggers on every signal of the log format.
+    """Build the paper's closed loop for ``scenario``; loggers on every signal of the log format
+    (``build_loop`` of one vehicle, as a single run builds it).
 
     ``visualization``: ``f(builder, blocks, scenario)``, called before the diagram is built to
     add systems that draw the loop (``blocks``: the blocks by name, each with its named ports),
@@ -413,21 +433,84 @@ def build_closed_loop(scenario: Scenario, visualization: Optional[Callable] = No
                 name: scenario.replaced_blocks[name] for name in missing}),
             f"scenario {scenario.name!r}"))
     replaced = {}  # what the caller's replacements returned, for scenario.replaced_blocks
-    block_replacements = {name: _recording(name, replace, replaced)
-                          for name, replace in (block_replacements or {}).items()}
-    vehicle = scenario.vehicle
-    sampled_observer = scenario.observer_kind != "sliding_mode"
+    loop = build_loop([scenario], visualization=visualization, block_replacements={
+        name: _recording(name, replace, replaced)
+        for name, replace in (block_replacements or {}).items()})
+    if replaced:
+        loop.scenario = dataclasses.replace(scenario, replaced_blocks=replaced)
+        loop.scenarios = [loop.scenario]
+    return loop
+
+
+def _add_current(builder: DiagramBuilder, scenarios, batch: bool, replace):
+    """The current of ``scenarios``: ``(current, plant_current, current_turn)``, the source
+    block, the block whose "current" the plant reads (and the log records) and the turn (None
+    without one). One run: ``add_current`` (C++ LinearSystem; with a turn, that turn is
+    "current" and the source "current_source"). A batch: ``OceanCurrent`` of every vehicle
+    (with its ``active`` input), then a ``CurrentDirectionTurn`` ("current_turn") if any
+    vehicle's current turns."""
+    if not batch:
+        current = add_current(builder, scenarios[0].seeded_current(), replace=replace)
+        turn = current if scenarios[0].current.turning.enabled else None
+        return current, current, turn
+    configs = []
+    for scenario in scenarios:
+        config = scenario.seeded_current()
+        configs.append(config.gauss_markov if config.kind == "gauss_markov" else
+                       ConstantCurrentConfig(list(config.constant_velocity))
+                       if config.kind == "constant" else None)
+    current = builder.AddNamedSystem("current", OceanCurrent(
+        configs, duration=scenarios[0].duration, active_input=True))
+    if not any(s.current.turning.enabled for s in scenarios):
+        return current, current, None
+    turn = builder.AddNamedSystem("current_turn", CurrentDirectionTurn(
+        [s.current.turning for s in scenarios]))
+    builder.Connect(current.GetOutputPort("current"), turn.GetInputPort("current"))
+    return current, turn, turn
+
+
+def _one_or_each(values: list):
+    """The one vehicle's value (N = 1) or the list of the N vehicles' (a block's per-vehicle
+    argument)."""
+    return values[0] if len(values) == 1 else list(values)
+
+
+def build_loop(scenarios, *, batch: bool = False, visualization: Optional[Callable] = None,
+               block_replacements: Optional[Mapping[str, Callable]] = None,
+               keep_logs: bool = True, log_period: Optional[float] = None,
+               limits=None) -> ClosedLoop:
+    """The closed loop of ``scenarios`` (N >= 1 vehicles of one structure, already validated:
+    ``build_closed_loop`` and ``simulation.batch.build_batch`` check them), every block N wide.
+
+    The wiring is the same for every N; what ``batch`` chooses is blocks. ``batch`` False (one
+    vehicle, the single run): the current and reference model are C++ LinearSystems, the
+    continuous blocks traced (``block_implementation: symbolic``), ``block_replacements``
+    applied, and ``visualization`` called. ``batch`` True: the per-vehicle current and
+    reference model (``OceanCurrent``, ``ReferenceModel``), and a ``BatchRunMonitor``
+    ("monitor", ``limits``: a ``DivergenceLimits``) that samples the signals, accumulates the
+    metrics and drives every stateful block's ``active`` input. ``keep_logs``: loggers (at
+    ``log_period``, the scenario's by default) on every signal of the log format.
+    """
+    scenarios = list(scenarios)
+    first = scenarios[0]
+    N = len(scenarios)
+    if not batch and N != 1:
+        raise ValueError(f"build_loop: a single run has one vehicle, got {N} scenarios")
+    block_replacements = dict(block_replacements or {})
+    vehicle = first.vehicle
+    sampled_observer = first.observer_kind != "sliding_mode"
     # The controller first: whether it reads the plant's unknown_dynamics decides what a traced
     # plant must output.
     controller_block = _replace_block(
-        "controller", make_controller(scenario, scenario.seeded_controller()), block_replacements)
-    if scenario.block_implementation == "symbolic":
+        "controller", make_controller(first, _one_or_each(
+            [s.seeded_controller() for s in scenarios])), block_replacements)
+    if not batch and first.block_implementation == "symbolic":
         traced = symbolic_block_replacements(
             plant_unknown_dynamics=controller_block.HasInputPort("unknown_dynamics"),
             trace_observer=not sampled_observer)
-        if scenario.allocation_kind == "fault_aware":
+        if first.allocation_kind == "fault_aware":
             del traced["allocation"]  # a QP per sample: not traced (a user's replacement stays)
-        block_replacements = {**traced, **(block_replacements or {})}
+        block_replacements = {**traced, **block_replacements}
     builder = DiagramBuilder()
 
     def add(name, default, ports=None):
@@ -436,62 +519,71 @@ def build_closed_loop(scenario: Scenario, visualization: Optional[Callable] = No
         block.set_name(name)
         return builder.AddSystem(block)
 
-    plant = add("plant", OdinPlant(vehicle))
-    current = add_current(builder, scenario.seeded_current(),
-                          replace=lambda source: _replace_block(
-                              "current", source, block_replacements))
-    faults = add("faults", ThrusterFaultInjector(list(scenario.faults)))
-    if scenario.allocation_kind == "fault_aware":
+    plant = add("plant", OdinPlant(vehicle, batch_size=N, active_input=True if batch else None))
+    current, plant_current, current_turn = _add_current(
+        builder, scenarios, batch, replace=lambda source: _replace_block(
+            "current", source, block_replacements))
+    faults = add("faults", ThrusterFaultInjector(_one_or_each([list(s.faults)
+                                                                for s in scenarios])))
+    if first.allocation_kind == "fault_aware":
         allocation = add("allocation", FaultAwareAllocation(
-            vehicle, scenario.allocation, scenario.fault_aware_allocation))
+            vehicle, first.allocation, first.fault_aware_allocation, batch_size=N))
     else:
-        allocation = add("allocation", ThrusterAllocation(vehicle, scenario.allocation))
-    path = add("path", make_path(scenario.path))
-    reference = add("reference", make_reference_model_linear_system(
-        scenario.reference, initial_pose=scenario.initial_pose))
-    hedge = add("hedge", HedgeAcceleration(vehicle))
-    observer_inputs, observer_outputs = OBSERVER_SLOT_PORTS[scenario.observer_kind]
-    if scenario.pose_source() == "estimate":  # the controller reads the estimated pose
+        allocation = add("allocation", ThrusterAllocation(vehicle, first.allocation,
+                                                          batch_size=N))
+    path = add("path", make_path(_one_or_each([s.path for s in scenarios])))
+    if batch:
+        reference = add("reference", ReferenceModel(
+            first.reference, [s.initial_pose for s in scenarios], active_input=True))
+    else:
+        reference = add("reference", make_reference_model_linear_system(
+            first.reference, initial_pose=first.initial_pose))
+    hedge = add("hedge", HedgeAcceleration(vehicle, batch_size=N))
+    observer_inputs, observer_outputs = OBSERVER_SLOT_PORTS[first.observer_kind]
+    if first.pose_source() == "estimate":  # the controller reads the estimated pose
         observer_outputs = tuple(observer_outputs) + ("pose_estimate",)
-    if scenario.estimator_force_feedforward != "none":  # the allocation reads its force
+    if first.estimator_force_feedforward != "none":  # the allocation reads its force
         observer_outputs = tuple(observer_outputs) + (FEEDFORWARD_PORTS[
-            scenario.estimator_force_feedforward],)
-    if scenario.allocation_kind == "fault_aware" and not scenario.effectiveness_estimator.enabled:
+            first.estimator_force_feedforward],)
+    if first.allocation_kind == "fault_aware" and not first.effectiveness_estimator.enabled:
         observer_outputs = tuple(observer_outputs) + ("effectiveness_estimate",)  # EKF's losses
-    observer = add("observer", make_observer(scenario), (observer_inputs, observer_outputs))
+    observer = add("observer", make_observer(first, batch_size=N),
+                   (observer_inputs, observer_outputs))
     controller = add("controller", controller_block)
     thruster_dynamics = None
-    if scenario.thruster_dynamics.enabled:
-        thruster_dynamics = add("thruster_dynamics",
-                                ThrusterDynamics(scenario.thruster_dynamics))
+    if first.thruster_dynamics.enabled:
+        thruster_dynamics = add("thruster_dynamics", ThrusterDynamics(
+            first.thruster_dynamics, num_thrusters=len(first.allocation.thrust_limits),
+            batch_size=N))
 
     connect = builder.Connect
     # The pose sensors (position and heading channels), when the scenario has them; the held
     # [x, y, psi] of their latest measurements is the "measured" pose (exact without sensors).
     position_sensor, heading_sensor = add_pose_sensors(
-        builder, plant.GetOutputPort("pose"), scenario.pose_sensors, seed=scenario.seed)
+        builder, plant.GetOutputPort("pose"), first.pose_sensors,
+        seed=_one_or_each([s.seed for s in scenarios]))
     measured_pose_port = add_measured_pose(builder, plant.GetOutputPort("pose"),
-                                           position_sensor, heading_sensor)
+                                           position_sensor, heading_sensor, batch_size=N)
     if sampled_observer:
         for sensor in (position_sensor, heading_sensor):
             for port_name in MEASUREMENT_PORTS:
-                if sensor.HasOutputPort(port_name):
+                if sensor is not None and sensor.HasOutputPort(port_name):
                     connect(sensor.GetOutputPort(port_name), observer.GetInputPort(port_name))
     else:
         connect(measured_pose_port, observer.GetInputPort("measured_pose"))
     # The controller's (and hedge's) pose: the measured pose or the observer's estimate.
-    pose_port = (observer.GetOutputPort("pose_estimate") if scenario.pose_source() == "estimate"
+    pose_port = (observer.GetOutputPort("pose_estimate") if first.pose_source() == "estimate"
                  else measured_pose_port)
     # The controller's velocity: the observer's estimate (the paper), a velocity sensor, or the
     # truth (then the true pose as well: the oracle of the computed-torque bound).
     controller_pose_port = pose_port
     velocity_sensor = None
-    velocity_source = scenario.velocity_source()
+    velocity_source = first.velocity_source()
     if velocity_source == "observer":
         velocity_port = observer.GetOutputPort("world_velocity_estimate")
     elif velocity_source == "sensor":
         velocity_sensor = builder.AddNamedSystem(
-            "velocity_sensor", VelocitySensor(scenario.velocity_sensor, seed=scenario.seed))
+            "velocity_sensor", VelocitySensor(first.velocity_sensor, seed=first.seed))
         connect(plant.GetOutputPort("world_velocity"),
                 velocity_sensor.GetInputPort("world_velocity"))
         velocity_port = velocity_sensor.GetOutputPort("measured_velocity")
@@ -507,16 +599,16 @@ def build_closed_loop(scenario: Scenario, visualization: Optional[Callable] = No
     connect(pose_port, hedge.GetInputPort("pose"))
     connect(velocity_port, controller.GetInputPort("world_velocity_estimate"))
     feedforward_port = None
-    if scenario.estimator_force_feedforward == "none":
+    if first.estimator_force_feedforward == "none":
         connect(controller.GetOutputPort("generalized_force"),
                 allocation.GetInputPort("generalized_force"))
     else:
         # tau - F_ff: the controller's force less the EKF's estimate of the forces its nominal
         # model lacks ("disturbance") or of all non-thrust forces ("model").
         feedforward_port = observer.GetOutputPort(
-            FEEDFORWARD_PORTS[scenario.estimator_force_feedforward])
-        negate = builder.AddNamedSystem("feedforward_negation", MatrixGain(-np.eye(3)))
-        total = builder.AddNamedSystem("feedforward_sum", Adder(2, 3))
+            FEEDFORWARD_PORTS[first.estimator_force_feedforward])
+        negate = builder.AddNamedSystem("feedforward_negation", Gain(-1.0, 3 * N))
+        total = builder.AddNamedSystem("feedforward_sum", Adder(2, 3 * N))
         connect(feedforward_port, negate.get_input_port())
         connect(controller.GetOutputPort("generalized_force"), total.get_input_port(0))
         connect(negate.get_output_port(), total.get_input_port(1))
@@ -529,23 +621,23 @@ def build_closed_loop(scenario: Scenario, visualization: Optional[Callable] = No
     told_thrust_port = (allocation.GetOutputPort("thrust_command") if thruster_dynamics is None
                         else thruster_dynamics.GetOutputPort("thrust"))
     effectiveness_estimator = None
-    if scenario.effectiveness_estimator.enabled:
+    if first.effectiveness_estimator.enabled:
         # The estimator reads what the observer would be told, the controller's pose and the
         # observer's velocity estimate; its outputs are all discrete state (no loop).
         effectiveness_estimator = builder.AddNamedSystem(
-            "effectiveness_estimator",
-            ThrusterEffectivenessEstimator(vehicle, scenario.effectiveness_estimator))
+            "effectiveness_estimator", ThrusterEffectivenessEstimator(
+                vehicle, first.effectiveness_estimator, batch_size=N))
         connect(told_thrust_port, effectiveness_estimator.GetInputPort("thrust_command"))
         connect(pose_port, effectiveness_estimator.GetInputPort("pose"))
         connect(observer.GetOutputPort("world_velocity_estimate"),
                 effectiveness_estimator.GetInputPort("world_velocity_estimate"))
-        if scenario.allocation_kind == "fault_aware":
+        if first.allocation_kind == "fault_aware":
             connect(effectiveness_estimator.GetOutputPort("effectiveness_estimate"),
                     allocation.GetInputPort("effectiveness_estimate"))
-        if scenario.observer_uses_estimated_effectiveness:
+        if first.observer_uses_estimated_effectiveness:
             told_thrust_port = effectiveness_estimator.GetOutputPort(
                 "estimated_delivered_thrust")
-    if scenario.allocation_kind == "fault_aware" and effectiveness_estimator is None:
+    if first.allocation_kind == "fault_aware" and effectiveness_estimator is None:
         # The EKF's loss states (ekf.estimate_thruster_loss; from state, so no loop).
         connect(observer.GetOutputPort("effectiveness_estimate"),
                 allocation.GetInputPort("effectiveness_estimate"))
@@ -555,7 +647,7 @@ def build_closed_loop(scenario: Scenario, visualization: Optional[Callable] = No
                 faults.GetInputPort("commanded_thrust"))
         connect(allocation.GetOutputPort("unallocated_force"),
                 hedge.GetInputPort("unallocated_force"))
-    elif not scenario.thruster_dynamics.hedge_lag_shortfall:
+    elif not first.thruster_dynamics.hedge_lag_shortfall:
         # The hedge sees only what saturation cut (ThrusterDynamicsConfig.hedge_lag_shortfall).
         connect(allocation.GetOutputPort("thrust_command"),
                 thruster_dynamics.GetInputPort("commanded_thrust"))
@@ -569,10 +661,11 @@ def build_closed_loop(scenario: Scenario, visualization: Optional[Callable] = No
         connect(thruster_dynamics.GetOutputPort("thrust"),
                 faults.GetInputPort("commanded_thrust"))
         # The hedge sees what the thrusters could not deliver: what saturation cut,
-        # tau - B sat(u), plus what the lag and rate limit held back, B (sat(u) - thrust).
-        lag_force = builder.AddNamedSystem(
-            "thrust_shortfall_force", MatrixGain(vehicle.thruster_matrix_array()))
-        undelivered = builder.AddNamedSystem("undelivered_force", Adder(2, 3))
+        # tau - B sat(u), plus what the lag and rate limit held back, B (sat(u) - thrust)
+        # (each vehicle's B: block diagonal for N).
+        lag_force = builder.AddNamedSystem("thrust_shortfall_force", MatrixGain(
+            np.kron(np.eye(N), vehicle.thruster_matrix_array())))
+        undelivered = builder.AddNamedSystem("undelivered_force", Adder(2, 3 * N))
         connect(thruster_dynamics.GetOutputPort("thrust_shortfall"), lag_force.get_input_port())
         connect(allocation.GetOutputPort("unallocated_force"), undelivered.get_input_port(0))
         connect(lag_force.get_output_port(), undelivered.get_input_port(1))
@@ -580,17 +673,10 @@ def build_closed_loop(scenario: Scenario, visualization: Optional[Callable] = No
     connect(hedge.GetOutputPort("hedge_acceleration"),
             reference.GetInputPort("hedge_acceleration"))
     connect(faults.GetOutputPort("delivered_thrust"), plant.GetInputPort("thrust"))
-    connect(current_output_port(current), plant.GetInputPort("current"))
+    connect(current_output_port(plant_current), plant.GetInputPort("current"))
 
     blocks = dict(plant=plant, current=current, faults=faults, allocation=allocation, path=path,
                   reference=reference, hedge=hedge, observer=observer, controller=controller)
-    loggers = {}
-    for log_name, (block_name, port_name) in CLOSED_LOOP_LOGGED_SIGNALS.items():
-        block = blocks[block_name]
-        port = (current_output_port(block) if block_name == "current"
-                else block.GetOutputPort(port_name))
-        loggers[log_name] = LogVectorOutput(port, builder, scenario.log_period)
-        loggers[log_name].set_name(f"log_{log_name}")
     # Signals logged only when the scenario has their block.
     optional_ports = {}
     if observer.HasOutputPort("pose_estimate"):
@@ -618,19 +704,65 @@ def build_closed_loop(scenario: Scenario, visualization: Optional[Callable] = No
         optional_ports["observer_effectiveness_estimate" if effectiveness_estimator is not None
                        else "effectiveness_estimate"] = observer.GetOutputPort(
                            "effectiveness_estimate")
-    for log_name, port in optional_ports.items():
-        loggers[log_name] = LogVectorOutput(port, builder, scenario.log_period)
-        loggers[log_name].set_name(f"log_{log_name}")
+    monitor = None
+    if batch:
+        monitor = _add_monitor(builder, first, N, limits, dict(
+            blocks, current_turn=current_turn, position_sensor=position_sensor,
+            heading_sensor=heading_sensor, effectiveness_estimator=effectiveness_estimator,
+            thruster_dynamics=thruster_dynamics), optional_ports)
+    loggers = {}
+    if keep_logs:
+        period = first.log_period if log_period is None else log_period
+        logged = {}
+        for log_name, (block_name, port_name) in CLOSED_LOOP_LOGGED_SIGNALS.items():
+            block = plant_current if block_name == "current" else blocks[block_name]
+            logged[log_name] = block.GetOutputPort(port_name)
+        for log_name, port in {**logged, **optional_ports}.items():
+            loggers[log_name] = LogVectorOutput(port, builder, period)
+            loggers[log_name].set_name(f"log_{log_name}")
 
     if visualization is not None:
-        visualization(builder, blocks, scenario)
+        visualization(builder, blocks, first)
 
     diagram = builder.Build()
-    diagram.set_name(f"closed_loop_{scenario.name}")
-    if replaced:
-        scenario = dataclasses.replace(scenario, replaced_blocks=replaced)
-    return ClosedLoop(diagram=diagram, scenario=scenario, loggers=loggers,
+    diagram.set_name(f"batch_of_{N}" if batch else f"closed_loop_{first.name}")
+    return ClosedLoop(diagram=diagram, scenario=first, scenarios=scenarios, loggers=loggers,
                       position_sensor=position_sensor, heading_sensor=heading_sensor,
                       velocity_sensor=velocity_sensor, thruster_dynamics=thruster_dynamics,
-                      effectiveness_estimator=effectiveness_estimator,
+                      effectiveness_estimator=effectiveness_estimator, monitor=monitor,
+                      current_turn=current_turn,
+                      measured_pose=(None if position_sensor is None and heading_sensor is None
+                                     else measured_pose_port),
                       **blocks)
+
+
+def _add_monitor(builder: DiagramBuilder, first: Scenario, N: int, limits, blocks: dict,
+                 optional_ports: dict) -> BatchRunMonitor:
+    """The ``BatchRunMonitor`` of a batch of N vehicles of ``first``'s structure, fed the
+    logged signals its metrics take, its ``active`` flags driving every block's ``active``."""
+    estimates = tuple(name for name in ("effectiveness_estimate",
+                                        "observer_effectiveness_estimate")
+                      if name in optional_ports)
+    channels = [channel for channel in FIX_CHANNELS if blocks[f"{channel}_sensor"] is not None]
+    estimator = blocks["effectiveness_estimator"]
+    monitor = builder.AddNamedSystem("monitor", BatchRunMonitor(
+        N, first.log_period, first.allocation.thrust_limits, limits,
+        pose_estimate=bool(channels), effectiveness_estimates=estimates,
+        fault_flags=estimator is not None, fix_channels=channels))
+    connect = builder.Connect
+    for block in blocks.values():
+        if block is not None and block.HasInputPort("active"):  # N = 1: the single ports
+            connect(monitor.GetOutputPort("active"), block.GetInputPort("active"))
+    for block_name, name in (("plant", "state"), ("reference", "reference"), ("path", "desired"),
+                             ("plant", "world_velocity"), ("observer", "world_velocity_estimate"),
+                             ("allocation", "thrust_command"),
+                             ("controller", "generalized_force")):
+        connect(blocks[block_name].GetOutputPort(name), monitor.GetInputPort(name))
+    wanted = [f"{channel}_count" for channel in channels] + list(estimates) + (
+        ["pose_estimate"] if channels else []) + (["fault_flags"] if estimator is not None else [])
+    for name in wanted:
+        connect(optional_ports[name], monitor.GetInputPort(name))
+    if estimates:
+        connect(blocks["faults"].GetOutputPort("effectiveness_loss"),
+                monitor.GetInputPort("effectiveness_loss"))
+    return monitor
