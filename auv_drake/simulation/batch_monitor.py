@@ -30,8 +30,8 @@ from auv_drake.simulation.metrics import (
     FIX_CHANNELS,
     SATURATION_TOLERANCE,
     VELOCITY_METRIC_START_TIME,
+    metrics_from_sums,
     pose_estimate_error,
-    relative_rms_error,
 )
 
 #: Per-vehicle accumulator columns: name -> width. The columns from "error_sum" to
@@ -263,52 +263,29 @@ class BatchRunMonitor(LeafSystem):
         return self._accumulate(t, context, accumulators, due)
 
     def metrics(self, accumulators_row: np.ndarray) -> dict:
-        """One vehicle's tracking and effort metrics (the keys of ``tracking_metrics``) from its
-        accumulator row."""
+        """One vehicle's tracking and effort metrics from its accumulator row: the single run's
+        ``metrics_from_sums`` (the keys of ``tracking_metrics``)."""
         row = {name: accumulators_row[columns] for name, columns in self.columns.items()}
         count = row["count"][0]
         if count < 1:
             return {}
-        as_list = lambda values: [float(v) for v in values]  # noqa: E731
-        def std(prefix):  # population standard deviation from the sums, as np.std
-            mean = row[f"{prefix}error_sum"] / count
-            return np.sqrt(np.maximum(row[f"{prefix}error_squared_sum"] / count - mean ** 2, 0.0))
-
-        metrics = {
-            "mean_abs_error": as_list(row["abs_error_sum"] / count),
-            "std_error": as_list(std("")),
-            "max_abs_error": as_list(row["abs_error_max"]),
-            "mean_abs_error_desired": as_list(row["abs_desired_error_sum"] / count),
-            "std_error_desired": as_list(std("desired_")),
-            "max_abs_error_desired": as_list(row["abs_desired_error_max"]),
-        }
-        window = row["window_count"][0]
-        if window > 0:
-            rms_error = np.sqrt(row["velocity_error_squared_sum"] / window)
-            rms_velocity = np.sqrt(row["velocity_squared_sum"] / window)
-            relative = relative_rms_error(rms_error, rms_velocity)
-            metrics["velocity_rms_error_after_3s"] = as_list(rms_error)
-            metrics["velocity_rms_error_relative_after_3s"] = as_list(relative)
-        else:
-            metrics["velocity_rms_error_after_3s"] = None
-            metrics["velocity_rms_error_relative_after_3s"] = None
-        at_limit = as_list(row["at_limit_count"] / count)
-        metrics["saturation_fraction"] = float(row["any_at_limit_count"][0] / count)
-        metrics["saturation_fraction_per_thruster"] = at_limit
-        duration = float(row["last_time"][0] - row["first_time"][0])
-        metrics["thrust_rms"] = as_list(np.sqrt(row["thrust_squared_sum"] / count))
-        metrics["thrust_total_variation_per_s"] = as_list(
-            row["thrust_variation_sum"] / duration if duration > 0 else np.zeros(4))
-        metrics["thrust_at_limit_fraction"] = list(at_limit)
-        metrics["thrust_energy_proxy"] = float(row["energy"][0])
-        if self.pose_estimate:
-            metrics.update(self._pose_estimate_metrics(row, count))
-        metrics.update(self._effectiveness_metrics(row))
+        sums = {name: (values[0] if len(values) == 1 else values)
+                for name, values in row.items()}
+        for prefix in ("", "desired_"):  # sum of (e - mean)^2 from the plain sums
+            total = row[f"{prefix}error_sum"]
+            sums[f"{prefix}error_deviation_squared_sum"] = np.maximum(
+                row[f"{prefix}error_squared_sum"] - total * (total / count), 0.0)
+        fixes = {}
         for channel in self._fix_channels:
             gap = max(row[f"{channel}_fix_gap"][0],
                       row["last_time"][0] - row[f"{channel}_fix_mark"][0])
-            metrics[f"{channel}_fixes"] = int(row[f"{channel}_fix_count"][0])
-            metrics[f"{channel}_fix_gap_s"] = float(gap)
+            fixes[f"{channel}_fixes"] = int(row[f"{channel}_fix_count"][0])
+            fixes[f"{channel}_fix_gap_s"] = float(gap)
+        metrics = metrics_from_sums(sums, fixes=fixes, fault_flags=self._fault_flag_events(row))
+        if self._fault_flags:
+            dropped = int(row["fault_flag_event_count"][0]) - len(metrics["fault_flags"])
+            if dropped > 0:
+                metrics["fault_flags_dropped"] = dropped
         return metrics
 
     def _accumulate_fixes(self, t, context, a, first):
@@ -393,28 +370,13 @@ class BatchRunMonitor(LeafSystem):
             a[:, c["fault_flag_event_count"]] += rises.sum(axis=1, keepdims=True)
         a[:, c["fault_flags_previous"]] = flags
 
-    def _effectiveness_metrics(self, row) -> dict:
-        """The optional metrics (``tracking_metrics``' keys) from one vehicle's columns."""
-        as_list = lambda values: [float(v) for v in values]  # noqa: E731
-        metrics = {}
-        if self._fault_flags:
-            count = int(row["fault_flag_event_count"][0])
-            kept = min(count, self._flag_capacity)
-            metrics["fault_flags"] = [
-                {"thruster": int(row["fault_flag_event_thruster"][j]),
+    def _fault_flag_events(self, row):
+        """The kept fault-flag events of one vehicle's columns (None without the flags)."""
+        if not self._fault_flags:
+            return None
+        kept = min(int(row["fault_flag_event_count"][0]), self._flag_capacity)
+        return [{"thruster": int(row["fault_flag_event_thruster"][j]),
                  "time": float(row["fault_flag_event_time"][j])} for j in range(kept)]
-            if count > kept:
-                metrics["fault_flags_dropped"] = count - kept
-        late = row["effectiveness_late_count"][0] if self._estimates else 0.0
-        for prefix in self._estimates:
-            metrics[f"{prefix}effectiveness_estimate_final"] = as_list(
-                row[f"{prefix}effectiveness_estimate_last"])
-            if not prefix:
-                metrics["effectiveness_loss_final"] = as_list(row["effectiveness_loss_last"])
-            metrics[f"{prefix}effectiveness_mean_abs_error"] = (
-                as_list(row[f"{prefix}effectiveness_abs_error_sum"] / late) if late > 0
-                else None)
-        return metrics
 
     # -- the optional pose-estimate accumulator (pose_estimate=True) ----------------------------
 
@@ -422,11 +384,6 @@ class BatchRunMonitor(LeafSystem):
         """Add this sample's |eta_hat - eta| (heading wrapped) to ``a`` (N, width), in place."""
         error = pose_estimate_error(self._input(context, "pose_estimate"), pose)
         a[:, self.columns["pose_estimate_abs_error_sum"]] += np.abs(error)
-
-    def _pose_estimate_metrics(self, row, count) -> dict:
-        """``pose_estimate_mean_abs_error`` from a vehicle's accumulator ``row`` (by column)."""
-        return {"pose_estimate_mean_abs_error": [
-            float(v) for v in row["pose_estimate_abs_error_sum"] / count]}
 
     def divergence_message(self, time_s: float, code: int, values) -> tuple:
         """(signal, message) as the single run's ``DivergenceError`` words them."""

@@ -46,7 +46,7 @@ sampled at t_0..t_K; they make a chattering command visible where the tracking e
 
 from __future__ import annotations
 
-from typing import Dict
+from typing import Dict, Optional
 
 import numpy as np
 
@@ -90,54 +90,124 @@ def _list(values) -> list:
 
 
 def tracking_metrics(log: Dict[str, np.ndarray]) -> dict:
-    """Tracking, velocity-estimate and saturation metrics from a log dict (see module doc)."""
+    """Tracking, velocity-estimate and saturation metrics from a log dict (see module doc):
+    ``metrics_from_sums`` of the log's ``log_sums``."""
     t = log["t"]
-    pose = log["state"][:, :3]
-    error = log["reference"][:, :3] - pose
-    error_desired = log["desired"][:, :3] - pose
-    metrics = {
-        "mean_abs_error": _list(np.mean(np.abs(error), axis=0)),
-        "std_error": _list(np.std(error, axis=0)),
-        "max_abs_error": _list(np.max(np.abs(error), axis=0)),
-        "mean_abs_error_desired": _list(np.mean(np.abs(error_desired), axis=0)),
-        "std_error_desired": _list(np.std(error_desired, axis=0)),
-        "max_abs_error_desired": _list(np.max(np.abs(error_desired), axis=0)),
-    }
-    if "pose_estimate" in log and ("position_measurement" in log or "heading_measurement" in log):
-        estimate_error = pose_estimate_error(log["pose_estimate"], pose)
-        metrics["pose_estimate_mean_abs_error"] = _list(np.mean(np.abs(estimate_error), axis=0))
+    fixes = {}
     for channel in FIX_CHANNELS:
         if f"{channel}_count" in log:
-            metrics.update(fix_metrics(channel, t, log[f"{channel}_count"]))
+            fixes.update(fix_metrics(channel, t, log[f"{channel}_count"]))
+    return metrics_from_sums(log_sums(log), fixes=fixes, fault_flags=(
+        fault_flag_events(t, log["fault_flags"]) if "fault_flags" in log else None))
+
+
+def _sum(values) -> np.ndarray:
+    return np.sum(values, axis=0)
+
+
+def log_sums(log: Dict[str, np.ndarray]) -> dict:
+    """The sums over a log's samples that ``metrics_from_sums`` takes (what the batch's
+    ``BatchRunMonitor`` accumulates sample by sample), each per axis or thruster."""
+    t = log["t"]
+    pose = log["state"][:, :3]
+    sums = {"count": float(len(t)), "first_time": float(t[0]), "last_time": float(t[-1])}
+    for prefix, target in (("", "reference"), ("desired_", "desired")):
+        error = log[target][:, :3] - pose
+        mean = np.sum(error, axis=0, keepdims=True) / len(t)
+        sums[f"{prefix}error_deviation_squared_sum"] = _sum((error - mean) ** 2)
+        sums[f"abs_{prefix}error_sum"] = _sum(np.abs(error))
+        sums[f"abs_{prefix}error_max"] = np.max(np.abs(error), axis=0)
+    if "pose_estimate" in log and ("position_measurement" in log or "heading_measurement" in log):
+        sums["pose_estimate_abs_error_sum"] = _sum(np.abs(pose_estimate_error(
+            log["pose_estimate"], pose)))
     window = t >= VELOCITY_METRIC_START_TIME
+    sums["window_count"] = float(np.count_nonzero(window))
     if np.any(window):
         velocity = log["world_velocity"][window]
-        velocity_error = log["world_velocity_estimate"][window] - velocity
-        rms_error = np.sqrt(np.mean(velocity_error ** 2, axis=0))
-        rms_velocity = np.sqrt(np.mean(velocity ** 2, axis=0))
-        relative = relative_rms_error(rms_error, rms_velocity)
-        metrics["velocity_rms_error_after_3s"] = _list(rms_error)
-        metrics["velocity_rms_error_relative_after_3s"] = _list(relative)
-    else:
-        metrics["velocity_rms_error_after_3s"] = None
-        metrics["velocity_rms_error_relative_after_3s"] = None
-    limits = np.asarray(log["thrust_limits"], dtype=float)
-    at_limit = np.abs(log["thrust_command"]) >= limits * (1.0 - SATURATION_TOLERANCE)
-    metrics["saturation_fraction"] = float(np.mean(np.any(at_limit, axis=1)))
-    metrics["saturation_fraction_per_thruster"] = _list(np.mean(at_limit, axis=0))
-    metrics.update(effort_metrics(t, log["thrust_command"], at_limit))
-    if "fault_flags" in log:
-        metrics["fault_flags"] = fault_flag_events(t, log["fault_flags"])
+        sums["velocity_error_squared_sum"] = _sum(
+            (log["world_velocity_estimate"][window] - velocity) ** 2)
+        sums["velocity_squared_sum"] = _sum(velocity ** 2)
+    u = np.asarray(log["thrust_command"], dtype=float)
+    at_limit = np.abs(u) >= np.asarray(log["thrust_limits"], dtype=float) * (
+        1.0 - SATURATION_TOLERANCE)
+    sums["at_limit_count"] = _sum(at_limit).astype(float)
+    sums["any_at_limit_count"] = float(np.count_nonzero(np.any(at_limit, axis=1)))
+    sums["thrust_squared_sum"] = _sum(u ** 2)
+    sums["thrust_variation_sum"] = _sum(np.abs(np.diff(u, axis=0)))
+    power = np.sum(np.abs(u) ** 1.5, axis=1)
+    # Trapezoid rule over the (possibly uneven) samples.
+    sums["energy"] = float(np.sum(0.5 * (power[1:] + power[:-1]) * np.diff(t)))
     late = t >= EFFECTIVENESS_METRIC_START_TIME
+    sums["effectiveness_late_count"] = float(np.count_nonzero(late))
     for prefix in ("", "observer_"):
         if f"{prefix}effectiveness_estimate" in log:
             truth = np.asarray(log["effectiveness_loss"], dtype=float)
             estimate = np.asarray(log[f"{prefix}effectiveness_estimate"], dtype=float)
-            metrics[f"{prefix}effectiveness_estimate_final"] = _list(estimate[-1])
+            sums[f"{prefix}effectiveness_estimate_last"] = estimate[-1]
+            sums["effectiveness_loss_last"] = truth[-1]
+            sums[f"{prefix}effectiveness_abs_error_sum"] = _sum(
+                np.abs(estimate[late] - truth[late]))
+    return sums
+
+
+def metrics_from_sums(sums: dict, fixes: Optional[dict] = None,
+                      fault_flags: Optional[list] = None) -> dict:
+    """The metrics of the module doc from a run's sums over its samples (``log_sums`` of a log,
+    or a batch vehicle's ``BatchRunMonitor`` accumulators; scalars or per axis / thruster):
+    count, first_time, last_time; abs_error_sum, abs_error_max, error_deviation_squared_sum
+    (sum of (e - mean e)^2) and the same with "desired_"; window_count,
+    velocity_error_squared_sum, velocity_squared_sum (samples from
+    ``VELOCITY_METRIC_START_TIME``); at_limit_count, any_at_limit_count, thrust_squared_sum,
+    thrust_variation_sum, energy; optionally pose_estimate_abs_error_sum and, per estimate
+    prefix ("" or "observer_"), <prefix>effectiveness_estimate_last and
+    <prefix>effectiveness_abs_error_sum with effectiveness_loss_last and
+    effectiveness_late_count. ``fixes`` (the fix metrics) and ``fault_flags`` (the events) are
+    put in as given."""
+    count = sums["count"]
+    metrics = {}
+    for prefix, suffix in (("", ""), ("desired_", "_desired")):
+        metrics[f"mean_abs_error{suffix}"] = _list(sums[f"abs_{prefix}error_sum"] / count)
+        metrics[f"std_error{suffix}"] = _list(np.sqrt(
+            sums[f"{prefix}error_deviation_squared_sum"] / count))
+        metrics[f"max_abs_error{suffix}"] = _list(sums[f"abs_{prefix}error_max"])
+    metrics = {key: metrics[key] for key in (
+        "mean_abs_error", "std_error", "max_abs_error", "mean_abs_error_desired",
+        "std_error_desired", "max_abs_error_desired")}
+    if "pose_estimate_abs_error_sum" in sums:
+        metrics["pose_estimate_mean_abs_error"] = _list(sums["pose_estimate_abs_error_sum"]
+                                                        / count)
+    metrics.update(fixes or {})
+    window = sums["window_count"]
+    if window > 0:
+        rms_error = np.sqrt(sums["velocity_error_squared_sum"] / window)
+        rms_velocity = np.sqrt(sums["velocity_squared_sum"] / window)
+        metrics["velocity_rms_error_after_3s"] = _list(rms_error)
+        metrics["velocity_rms_error_relative_after_3s"] = _list(
+            relative_rms_error(rms_error, rms_velocity))
+    else:
+        metrics["velocity_rms_error_after_3s"] = None
+        metrics["velocity_rms_error_relative_after_3s"] = None
+    at_limit = _list(sums["at_limit_count"] / count)
+    metrics["saturation_fraction"] = float(sums["any_at_limit_count"] / count)
+    metrics["saturation_fraction_per_thruster"] = at_limit
+    duration = float(sums["last_time"] - sums["first_time"])
+    variation = np.asarray(sums["thrust_variation_sum"], dtype=float)
+    metrics["thrust_rms"] = _list(np.sqrt(sums["thrust_squared_sum"] / count))
+    metrics["thrust_total_variation_per_s"] = _list(
+        variation / duration if duration > 0 else np.zeros(variation.shape))
+    metrics["thrust_at_limit_fraction"] = list(at_limit)
+    metrics["thrust_energy_proxy"] = float(sums["energy"])
+    if fault_flags is not None:
+        metrics["fault_flags"] = fault_flags
+    late = sums.get("effectiveness_late_count", 0.0)
+    for prefix in ("", "observer_"):
+        if f"{prefix}effectiveness_estimate_last" in sums:
+            metrics[f"{prefix}effectiveness_estimate_final"] = _list(
+                sums[f"{prefix}effectiveness_estimate_last"])
             if not prefix:
-                metrics["effectiveness_loss_final"] = _list(truth[-1])
+                metrics["effectiveness_loss_final"] = _list(sums["effectiveness_loss_last"])
             metrics[f"{prefix}effectiveness_mean_abs_error"] = (
-                _list(np.mean(np.abs(estimate[late] - truth[late]), axis=0)) if np.any(late)
+                _list(sums[f"{prefix}effectiveness_abs_error_sum"] / late) if late > 0
                 else None)
     return metrics
 
