@@ -387,14 +387,20 @@ class BatchRunMonitor(LeafSystem):
 
     def divergence_message(self, time_s: float, code: int, values) -> tuple:
         """(signal, message) as the single run's ``DivergenceError`` words them."""
-        limits = self.limits
-        signal = DIVERGENCE_SIGNALS[code]
-        x, y, _, u, v, r = values
-        details = {
-            1: f"is not finite: {np.asarray(values)}",
-            2: f"left {limits.max_position} m: ({x:.3g}, {y:.3g})",
-            3: f"exceeds {limits.max_speed} m/s: ({u:.3g}, {v:.3g})",
-            4: f"exceeds {limits.max_yaw_rate} rad/s: {r:.3g}",
-            5: f"is not finite or exceeds {limits.max_force}: {np.asarray(values[:3])}",
-        }
-        return signal, f"simulation diverged at t = {time_s:.4f} s: {signal} {details[code]}"
+        signal, detail = divergence_words(code, values, self.limits)
+        return signal, f"simulation diverged at t = {time_s:.4f} s: {signal} {detail}"
+
+
+def divergence_words(code: int, values, limits) -> tuple:
+    """(signal, what it did) of a divergence of code ``code`` (``DIVERGENCE_SIGNALS``), from the
+    plant state [x, y, psi, u, v, r] (or the force in the first 3 of ``values``) and the
+    ``DivergenceLimits`` crossed: the words of the single run and of the batch alike."""
+    signal = DIVERGENCE_SIGNALS[code]
+    if code == 5:
+        return signal, f"is not finite or exceeds {limits.max_force}: {np.asarray(values[:3])}"
+    if code == 1:
+        return signal, f"is not finite: {np.asarray(values)}"
+    x, y, _, u, v, r = values
+    return signal, {2: f"left {limits.max_position} m: ({x:.3g}, {y:.3g})",
+                    3: f"exceeds {limits.max_speed} m/s: ({u:.3g}, {v:.3g})",
+                    4: f"exceeds {limits.max_yaw_rate} rad/s: {r:.3g}"}[code]

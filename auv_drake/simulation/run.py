@@ -34,6 +34,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import EventStatus
 
 from auv_drake.model.validation import MAX_FORCE
+from auv_drake.simulation.batch_monitor import divergence_words
 from auv_drake.simulation.diagram import ClosedLoop, build_closed_loop
 from auv_drake.simulation.health import run_health
 from auv_drake.simulation.logs import logged_samples
@@ -123,27 +124,23 @@ class DivergenceMonitor:
         t = root_context.get_time()
         state = self.plant_context.get_continuous_state_vector().CopyToVector()
         x, y, _, u, v, r = values = state.tolist()
-        problem = None
+        code = 0  # the first failing check (batch_monitor.DIVERGENCE_SIGNALS), in its order
         if not all(map(math.isfinite, values)):
-            problem = ("plant.state", f"is not finite: {state}")
+            code = 1
         elif math.hypot(x, y) > self.limits.max_position:
-            problem = ("plant.state (x, y)",
-                       f"left {self.limits.max_position} m: ({x:.3g}, {y:.3g})")
+            code = 2
         elif max(abs(u), abs(v)) > self.limits.max_speed:
-            problem = ("plant.state (u, v)",
-                       f"exceeds {self.limits.max_speed} m/s: ({u:.3g}, {v:.3g})")
+            code = 3
         elif abs(r) > self.limits.max_yaw_rate:
-            problem = ("plant.state (r)",
-                       f"exceeds {self.limits.max_yaw_rate} rad/s: {r:.3g}")
+            code = 4
         else:
             force = self.force_port.Eval(self.controller_context)
             force_values = force.tolist()
             if (not all(map(math.isfinite, force_values))
                     or max(map(abs, force_values)) > self.limits.max_force):
-                problem = ("controller.generalized_force",
-                           f"is not finite or exceeds {self.limits.max_force}: {force}")
-        if problem is not None:
-            self.failure = DivergenceError(t, *problem)
+                code, state = 5, force
+        if code:
+            self.failure = DivergenceError(t, *divergence_words(code, state, self.limits))
             return EventStatus.Failed(None, str(self.failure))
         if t >= self.next_progress:
             wall = time.perf_counter() - self.wall_start
