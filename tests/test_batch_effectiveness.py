@@ -236,6 +236,11 @@ def test_monitor_effectiveness_and_flag_accumulators_give_tracking_metrics():
                      "observer_effectiveness_mean_abs_error"):
             np.testing.assert_allclose(batch[name], single[name], rtol=1e-12, err_msg=name)
         assert "observer_effectiveness_loss_final" not in batch
+        # Every key of the run's metrics, the same numbers (one finishing, metrics_from_sums).
+        assert set(batch) - {"fault_flags_dropped"} == set(single)
+        for name, value in single.items():
+            if name != "fault_flags":
+                np.testing.assert_allclose(batch[name], value, rtol=1e-9, err_msg=name)
         events = fault_flag_events(t, flags[:, i])
         if i < 2:
             assert batch["fault_flags"] == events and "fault_flags_dropped" not in batch

@@ -1,6 +1,8 @@
 """The closed-loop diagram: it builds, has no algebraic loop, and each loop edge has the
 feedthrough it was designed with."""
 
+import os
+
 import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
@@ -156,3 +158,40 @@ def test_a_sampled_estimator_needs_both_pose_channels():
     scenario.observer_kind = "ekf"
     with pytest.raises(ValueError, match="pose_sensors.position.enabled"):
         build_closed_loop(scenario)
+
+
+def _edges(diagram):
+    """The diagram's connections as (source, output port, destination, input port) names,
+    leaving out the loggers and the batch's monitor (what only a batch adds)."""
+    edges = set()
+    for (destination, input_index), (source, output_index) in diagram.connection_map().items():
+        if destination.get_name().startswith("log_") or "monitor" in (
+                source.get_name(), destination.get_name()):
+            continue
+        edges.add((source.get_name(), source.get_output_port(output_index).get_name(),
+                   destination.get_name(), destination.get_input_port(input_index).get_name()))
+    return edges
+
+
+@pytest.mark.parametrize("variation", ["paper", "lag_shortfall", "feedforward"])
+def test_a_batch_is_the_single_runs_wiring_with_the_batchs_blocks(variation):
+    # One wiring for N >= 1 (build_loop): a batch of one and the single run connect the same
+    # ports of the same blocks; the batch only adds its monitor.
+    import dataclasses
+    from auv_drake.simulation.batch import build_batch
+    from auv_drake.simulation.scenario import load_scenario
+    scenario = paper_scenario()
+    if variation == "lag_shortfall":
+        scenario = dataclasses.replace(scenario, thruster_dynamics=dataclasses.replace(
+            scenario.thruster_dynamics, enabled=True, hedge_lag_shortfall=True))
+    elif variation == "feedforward":
+        scenario = load_scenario(os.path.join(os.path.dirname(__file__), "..", "diagrams",
+                                              "scenarios", "acoustic_10hz.yaml"))
+        scenario = dataclasses.replace(scenario, estimator_force_feedforward="disturbance")
+    single = build_closed_loop(scenario)
+    batch = build_batch([scenario])
+    assert single.monitor is None and batch.monitor is not None
+    assert _edges(single.diagram) == _edges(batch.diagram)
+    if variation != "feedforward":  # (with sensors N > 1 holds the pose in one Selector)
+        two = build_batch([scenario, dataclasses.replace(scenario, seed=1)])
+        assert _edges(two.diagram) == _edges(batch.diagram)  # and for N = 2

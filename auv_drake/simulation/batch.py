@@ -9,36 +9,10 @@ settings. Per vehicle: seed (initial weights, current noise, sensor noise, dropo
 current (and its turn), fault schedule, path and initial pose; the rest of the scenario is shared
 (``batch_key``).
 
-Wiring (the paper's closed loop, ``auv_drake.simulation.diagram``, N-wide)::
-
-    path -> reference -> controller -> allocation -> faults -> plant;  current -> plant
-    allocation (thrust_command) -> observer;  allocation (unallocated_force) -> hedge -> reference
-    plant (pose) -> observer, controller, hedge;  observer -> controller;  controller -> observer
-    monitor (active) -> plant, current, reference, observer, controller, pose sensors
-
-With pose sensors (``pose_sensors``): plant (pose) -> position_sensor, heading_sensor (the
-enabled ones, ``auv_drake.blocks.pose_sensor``) -> measured pose (``add_measured_pose``:
-the held [x, y, psi], the exact components of a disabled channel from the plant) -> observer,
-controller, hedge (as ``build_closed_loop`` wires the paper's observer with sensors); the
-observer's pose_estimate -> monitor (``pose_estimate_mean_abs_error``) and, with
-``controller_pose_source: estimate``, -> controller, hedge instead of the measured pose.
-
-and, as the single run, when the scenarios have them::
-
-    current -> current turn -> plant      (any vehicle's current.turning; logged "current")
-    allocation (thrust_command) -> thruster dynamics (thrust) -> faults, observer
-    thruster dynamics (thrust_shortfall) -> hedge    (hedge_lag_shortfall: B shortfall added)
-    monitor (active) -> thruster dynamics
-    with observer_kind ekf (``ExtendedKalmanFilter`` N wide in the observer slot): position_sensor,
-    heading_sensor (measurements, times, counts), the told thrust -> EKF -> controller (velocity;
-    pose with controller_pose_source estimate), monitor (pose_estimate; its loss states, as
-    effectiveness_estimate or, beside the estimator, observer_effectiveness_estimate) and, with
-    estimator_force_feedforward, controller - EKF force -> allocation; with allocation_kind
-    fault_aware and no estimator, the EKF's loss states -> allocation
-    with effectiveness_estimator.enabled: allocation (thrust_command), plant (pose), observer
-    (velocity) -> effectiveness_estimator -> fault-aware allocation (allocation_kind
-    fault_aware), observer (observer_uses_estimated_effectiveness: its (1 - k_hat) u instead
-    of the command), monitor (its metrics; with faults' effectiveness_loss)
+Wiring: the single run's (``auv_drake.simulation.diagram.build_loop``, one wiring for N >= 1
+vehicles), with the batch's choice of blocks: the per-vehicle current (``OceanCurrent``, and a
+``CurrentDirectionTurn`` if any vehicle's current turns) and reference model
+(``ReferenceModel``), no tracing, and the monitor's ``active`` flags into every stateful block.
 
 The ``BatchRunMonitor`` (``auv_drake.simulation.batch_monitor``) samples the logged signals at
 ``log_period``, accumulates each vehicle's metrics and freezes a vehicle that crosses a

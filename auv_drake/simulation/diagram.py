@@ -49,6 +49,11 @@ Variations a scenario selects (the paper's case uses none of them, and is wired 
   is logged (as ``observer_effectiveness_estimate`` beside the estimator's) and, without the
   estimator, feeds a ``fault_aware`` allocation.
 
+One wiring for N >= 1 vehicles: ``build_loop`` builds the loop of a single run
+(``build_closed_loop``: traced blocks, C++ LinearSystems, loggers) and of a batch
+(``simulation.batch.build_batch``: the per-vehicle current and reference model, a
+``BatchRunMonitor`` and its ``active`` flags); they differ in the blocks chosen, not the wiring.
+
 Any block can be swapped for another Drake system with the same port names
 (``build_closed_loop(..., block_replacements={"observer": make_my_observer})``; see
 ``CLOSED_LOOP_BLOCK_PORTS`` for the ports each slot must have).
