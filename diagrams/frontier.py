@@ -31,7 +31,7 @@ import sys
 import numpy as np
 
 from auv_drake.campaigns.execution import run_campaign
-from auv_drake.campaigns.spec import RunSpec, run_key
+from auv_drake.campaigns.spec import RunSpec, run_id_of
 from auv_drake.model.sampled_observer_lmi import design_sampled_observer_gains
 from auv_drake.simulation.scenario import load_scenario
 
@@ -98,11 +98,11 @@ def frontier_specs(base, rates, noises, estimators, decay_per_sample, duration):
         if duration is not None:
             scenario.duration = duration
         scenario.validate()
-        text = scenario.to_yaml()
         overrides = {"estimator": estimator, "rate_hz": rate, "noise_m": noise}
-        specs.append(RunSpec(run_id=run_key(text, scenario.seed), scenario=scenario.name,
+        specs.append(RunSpec(run_id=run_id_of(scenario, scenario.seed), scenario=scenario.name,
                              source=base.name, controller_kind=scenario.controller_kind,
-                             seed=scenario.seed, overrides=overrides, yaml_text=text))
+                             seed=scenario.seed, overrides=overrides,
+                             base_yaml=scenario.to_yaml(), settings=()))
     return specs
 
 

@@ -18,12 +18,14 @@ from auv_drake.campaigns.spec import (
     expand_campaign,
     parse_assignment,
     parse_seeds,
+    run_id_of,
     run_key,
+    run_scenario_of,
     split_top_level,
 )
 from auv_drake.campaigns.store import TIMING_COLUMNS
 from auv_drake.cli import main as cli_main
-from auv_drake.simulation.scenario import load_scenario_text, paper_scenario
+from auv_drake.simulation.scenario import paper_scenario
 
 #: The 4-run sweep of the backend tests: 2 seeds x k in {40, 500}, 5 s each. k = 40 tracks;
 #: k = 500 blows the command past the divergence watch's 1e6 N within 0.1 s (with the paper's own
@@ -72,10 +74,12 @@ def test_expansion_is_every_combination_with_unique_keys():
     specs = expand_campaign(**SWEEP)
     assert len(specs) == 4 and len({spec.run_id for spec in specs}) == 4
     for spec in specs:
-        scenario = load_scenario_text(spec.yaml_text)
+        scenario = run_scenario_of(spec.to_dict())
         assert scenario.seed == spec.seed and scenario.duration == 5.0
         assert scenario.controller.k == spec.overrides["controller.k"]
-        assert spec.run_id == run_key(spec.yaml_text, spec.seed)
+        assert spec.settings == (("controller.k", spec.overrides["controller.k"]),
+                                 ("duration", 5.0), ("seed", spec.seed))
+        assert spec.run_id == run_id_of(scenario, spec.seed)
     assert run_key("a", 0) != run_key("a", 1) != run_key("b", 1)
     with pytest.raises(ValueError, match="controller.k=-1.*k must be > 0"):
         expand_campaign(["paper"], grid={"controller.k": [-1]})
@@ -105,7 +109,7 @@ def test_code_version_hashes_every_source_of_the_package_and_its_subpackages(tmp
 
 def test_a_run_that_raises_is_a_failed_row():
     spec = expand_campaign(["paper"], duration=1.0)[0].to_dict()
-    spec["yaml_text"] = "controller_kind: nonsense\n"
+    spec["settings"] = (("controller_kind", "nonsense"),) + tuple(spec["settings"])
     row = execute_run(spec)
     assert row["status"] == "failed"
     assert "controller_kind" in row["message"] and row["mean_abs_error_x"] is None

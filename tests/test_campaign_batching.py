@@ -402,26 +402,29 @@ def test_compare_and_the_robustness_script_run_in_batches(tmp_path, monkeypatch)
     assert exit_info.value.code == 2
 
 
-def test_a_batch_parses_each_grid_points_text_once_and_gets_the_scenarios_a_full_load_gives():
-    from auv_drake.simulation.batch import batch_key
-    from auv_drake.simulation.scenario import load_scenario_text
+def test_a_batch_loads_its_base_once_and_gets_the_scenarios_of_setting_each_run_up_alone(
+        monkeypatch):
+    from auv_drake.campaigns import spec as spec_module
+    from auv_drake.simulation import scenario as scenario_module
 
     specs = [spec.to_dict() for spec in expand_campaign(["paper"], seeds=[0, 3, 7],
                                                         grid={"duration": [2.0, 3.0]})]
-    loads = []
-
-    def counting_load(text, source):
-        loads.append(source)
-        return load_scenario_text(text, source=source)
-
-    scenarios = execution._batch_scenarios(specs, counting_load)
-    assert len(loads) == 2  # one per grid point (duration), not one per run
+    loads, validations = [], []
+    load, validate = scenario_module.load_scenario, scenario_module.Scenario.validate
+    monkeypatch.setattr(scenario_module, "load_scenario",
+                        lambda name: loads.append(name) or load(name))
+    monkeypatch.setattr(scenario_module.Scenario, "validate",
+                        lambda self: validations.append(self.duration) or validate(self))
+    spec_module._base_scenario.cache_clear()
+    scenarios = spec_module.run_scenarios(specs)
+    assert loads == ["paper"]  # the base once, not once per run
+    assert validations == [60.0, 2.0, 3.0]  # the base, then each grid point once
     for spec, scenario in zip(specs, scenarios):
-        expected = load_scenario_text(spec["yaml_text"])
-        assert scenario.seed == expected.seed == spec["seed"]
-        assert batch_key(scenario) == batch_key(expected)
-        assert scenario.duration == expected.duration
+        expected = load("paper")
+        expected.duration, expected.seed = spec["overrides"]["duration"], spec["seed"]
+        assert scenario.to_yaml() == expected.to_yaml()
     assert sorted({s.seed for s in scenarios}) == [0, 3, 7]
+    spec_module._base_scenario.cache_clear()
 
 
 def test_a_full_fault_flag_table_keeps_the_count_and_says_the_list_is_cut():

@@ -26,6 +26,8 @@ from auv_drake.campaigns.spec import (
     expand_campaign,
     parse_grid,
     parse_seeds,
+    run_id_of,
+    run_scenario_of,
 )
 from auv_drake.campaigns.store import (
     CampaignLock,
@@ -36,7 +38,7 @@ from auv_drake.campaigns.store import (
 )
 from auv_drake.cli import EXIT_BAD_INPUT, EXIT_WORKERS_LOST
 from auv_drake.cli import main as cli_main
-from auv_drake.simulation.scenario import load_scenario, load_scenario_text
+from auv_drake.simulation.scenario import load_scenario
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -383,10 +385,12 @@ def test_a_seed_grid_alone_labels_and_runs_each_seed():
     specs = expand_campaign(["paper"], grid={"seed": [1, 2]}, duration=1.0)
     assert [(spec.seed, spec.overrides) for spec in specs] == [(1, {"seed": 1}),
                                                               (2, {"seed": 2})]
-    assert [load_scenario_text(spec.yaml_text).seed for spec in specs] == [1, 2]
+    assert [run_scenario_of(spec.to_dict()).seed for spec in specs] == [1, 2]
+    assert [spec.settings for spec in specs] == [(("duration", 1.0), ("seed", 1)),
+                                                (("duration", 1.0), ("seed", 2))]
 
 
-def test_fast_expansion_gives_the_text_of_rendering_each_run_alone(monkeypatch):
+def test_each_run_gets_the_scenario_of_setting_it_up_alone(monkeypatch):
     stream = io.StringIO()
     monkeypatch.setattr(spec_module, "EXPANSION_PROGRESS_PERIOD_S", 0.0)
     specs = expand_campaign(["paper"], seeds=[0, 7, MAX_SEED],
@@ -396,7 +400,8 @@ def test_fast_expansion_gives_the_text_of_rendering_each_run_alone(monkeypatch):
         alone = load_scenario("paper")
         alone.controller.k = float(spec.overrides["controller.k"])
         alone.seed = spec.seed
-        assert spec.yaml_text == alone.to_yaml()
+        assert run_scenario_of(spec.to_dict()).to_yaml() == alone.to_yaml()
+        assert spec.run_id == run_id_of(alone, spec.seed)
     assert "campaign: expanding, 6 of 6 runs built" in stream.getvalue()
 
 

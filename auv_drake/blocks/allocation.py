@@ -46,9 +46,9 @@ class ThrusterAllocationConfig:
     # (the thrusters are reversible and symmetric).
     thrust_limits: list[float] = dataclasses.field(default_factory=lambda: [100.0] * 4)
 
-    def validate(self, num_thrusters: int = 4) -> None:
+    def validate(self, num_thrusters: int = 4, key: str = "") -> None:
         """Raises ValueError naming the field (and thruster) if a limit is unusable."""
-        name = type(self).__name__
+        name = key or type(self).__name__
         if len(self.thrust_limits) != num_thrusters:
             raise ValueError(f"{name}.thrust_limits must have {num_thrusters} entries (one per "
                              f"thruster), got {len(self.thrust_limits)}")

@@ -78,8 +78,8 @@ class PidControllerConfig:
     # Lambda of the logged sliding variable (Eq. 26), 1/s.
     surface_lambda: List[float] = dataclasses.field(default_factory=lambda: [5.0, 5.0, 5.0])
 
-    def validate(self):
-        name = "PidControllerConfig"
+    def validate(self, key: str = "PidControllerConfig"):
+        name = key
         for field in ("kp", "ki", "kd"):
             check_vector(f"{name}.{field}", getattr(self, field), 3, AXES, minimum=0,
                          ceiling=MAX_GAIN)
@@ -106,8 +106,8 @@ class ComputedTorqueControllerConfig:
     # Sample period, s.
     period: float = 0.01
 
-    def validate(self):
-        name = "ComputedTorqueControllerConfig"
+    def validate(self, key: str = "ComputedTorqueControllerConfig"):
+        name = key
         check_vector(f"{name}.Lambda", self.Lambda, 3, AXES, minimum=0, strict=True,
                      ceiling=MAX_GAIN)
         check_number(f"{name}.k", self.k, 0, ceiling=MAX_GAIN)
@@ -146,8 +146,8 @@ class LqrControllerConfig:
     # Lambda of the logged sliding variable (Eq. 26), 1/s.
     surface_lambda: List[float] = dataclasses.field(default_factory=lambda: [5.0, 5.0, 5.0])
 
-    def validate(self):
-        name = "LqrControllerConfig"
+    def validate(self, key: str = "LqrControllerConfig"):
+        name = key
         check_vector(f"{name}.pose_weight", self.pose_weight, 3, AXES, minimum=0, strict=True,
                      ceiling=MAX_GAIN)
         check_vector(f"{name}.velocity_weight", self.velocity_weight, 3, AXES, minimum=0,
@@ -174,12 +174,10 @@ class BaselineControllersConfig:
         default_factory=ComputedTorqueControllerConfig)
     lqr: LqrControllerConfig = dataclasses.field(default_factory=LqrControllerConfig)
 
-    def validate(self):
+    def validate(self, key: str = "baselines"):
+        """Raise ValueError naming the field (``<key>.<controller>.<field>``)."""
         for label in ("pid", "computed_torque", "lqr"):
-            try:
-                getattr(self, label).validate()
-            except ValueError as error:
-                raise ValueError(f"baselines.{label}: {error}") from None
+            getattr(self, label).validate(key=f"{key}.{label}")
 
 
 def sliding_surface(error, error_rate, integral, Lam):

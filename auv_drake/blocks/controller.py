@@ -98,9 +98,9 @@ class AdaptiveRnnControllerConfig:
         return initial_weights(self.seed, self.initial_weight_low, self.initial_weight_high,
                                PAPER_NUM_INPUTS, self.num_hidden, PAPER_NUM_OUTPUTS)
 
-    def validate(self) -> None:
-        """Raise ValueError naming the field if a parameter is unusable."""
-        name = "AdaptiveRnnControllerConfig"
+    def validate(self, key: str = "AdaptiveRnnControllerConfig") -> None:
+        """Raise ValueError naming the field (``<key>.<field>``) if a parameter is unusable."""
+        name = key
         check_vector(f"{name}.Lambda", self.Lambda, 3, "x, y, psi", minimum=0, strict=True,
                      ceiling=MAX_GAIN, reason="Eq. 26 needs a Hurwitz error polynomial")
         check_number(f"{name}.k", self.k, 0, strict=True, ceiling=MAX_GAIN,

@@ -71,9 +71,9 @@ class GaussMarkovCurrentConfig:
     # Seed of the noise; sample k is a pure function of (seed, k). Must be >= 0.
     seed: int = 0
 
-    def validate(self) -> None:
+    def validate(self, key: str = "") -> None:
         """Raises ValueError naming the field if any parameter is out of range."""
-        name = type(self).__name__
+        name = key or type(self).__name__
         check_number(f"{name}.mu", self.mu, 0, strict=True, ceiling=MAX_FREQUENCY,
                      reason="a stable process")
         check_number(f"{name}.noise_mean", self.noise_mean, -MAX_SPEED, maximum=MAX_SPEED)
@@ -270,9 +270,9 @@ class ConstantCurrentConfig:
     # normally 0).
     velocity_world: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
 
-    def validate(self) -> None:
+    def validate(self, key: str = "") -> None:
         """Raises ValueError naming the field if the velocity is not three finite numbers."""
-        name = type(self).__name__
+        name = key or type(self).__name__
         check_vector(f"{name}.velocity_world", self.velocity_world, 3, "Vx, Vy, 0",
                      minimum=-MAX_SPEED, maximum=MAX_SPEED)
 
@@ -449,9 +449,9 @@ class CurrentTurningConfig:
     # Time the turn stops, s (> start_time); .inf: it never stops.
     end_time: float = math.inf
 
-    def validate(self) -> None:
+    def validate(self, key: str = "") -> None:
         """Raises ValueError naming the field if a value is out of range."""
-        name = type(self).__name__
+        name = key or type(self).__name__
         check_number(f"{name}.rate", self.rate, -MAX_FREQUENCY, maximum=MAX_FREQUENCY)
         check_number(f"{name}.start_time", self.start_time, 0, ceiling=MAX_TIME)
         check_number(f"{name}.end_time", self.end_time, allow_infinity=True)

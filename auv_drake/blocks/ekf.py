@@ -183,9 +183,9 @@ class ExtendedKalmanFilterConfig:
     # Standard deviation of the initial loss estimate (0), (> 0): small, a healthy vehicle.
     thruster_loss_initial_std: float = 0.02
 
-    def validate(self):
-        """Raises ValueError naming the field if a value is out of range."""
-        name = "ExtendedKalmanFilterConfig"
+    def validate(self, key: str = "ExtendedKalmanFilterConfig"):
+        """Raises ValueError naming the field (``<key>.<field>``) if a value is out of range."""
+        name = key
         check_number(f"{name}.prediction_period", self.prediction_period, 0, strict=True,
                      floor=MIN_PERIOD, ceiling=MAX_PERIOD)
         # Noise figures enter squared or inverted: each within [MIN_NOISE, MAX_NOISE] where it

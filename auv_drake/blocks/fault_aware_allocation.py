@@ -61,9 +61,9 @@ class FaultAwareAllocationConfig:
     # ClarabelSolver through MathematicalProgram).
     solver: str = "active_set"
 
-    def validate(self) -> None:
+    def validate(self, key: str = "") -> None:
         """Raises ValueError naming the field if a value is unusable."""
-        name = type(self).__name__
+        name = key or type(self).__name__
         # The QP's Hessian is B^T W^2 B + eps I: beyond these ranges its conditioning (or W^2
         # itself) overflows and the solver fails at the first sample.
         check_vector(f"{name}.force_error_weights", self.force_error_weights, 3,

@@ -66,9 +66,9 @@ class FaultConfig:
     # Fraction of each period during which an intermittent fault is on, in [0, 1].
     duty: float = 0.5
 
-    def validate(self, num_thrusters: int = 4) -> None:
+    def validate(self, num_thrusters: int = 4, key: str = "") -> None:
         """Raises ValueError naming the field if a value is out of range."""
-        name = type(self).__name__
+        name = key or type(self).__name__
         check_integer(f"{name}.thruster", self.thruster, 1, num_thrusters)
         check_choice(f"{name}.kind", self.kind, FAULT_KINDS)
         check_number(f"{name}.start_time", self.start_time, -MAX_TIME, maximum=MAX_TIME)

@@ -76,24 +76,24 @@ class MultiRateObserverConfig:
     # (at its timestamp; the rate estimate is kept); False: it is corrected with K like any other.
     initialize_from_first_measurement: bool = True
 
-    def _vector(self, name, size, minimum=None, strict=False):
+    def _vector(self, name, size, minimum=None, strict=False, key="MultiRateObserverConfig"):
         value = getattr(self, name)
         try:
             array = np.array(value, dtype=float)
         except (TypeError, ValueError):
-            raise ValueError(f"MultiRateObserverConfig.{name} must be {size} numbers, "
+            raise ValueError(f"{key}.{name} must be {size} numbers, "
                              f"got {value!r}") from None
         if array.shape != (size,) or not np.all(np.isfinite(array)):
-            raise ValueError(f"MultiRateObserverConfig.{name} must be {size} finite numbers, "
+            raise ValueError(f"{key}.{name} must be {size} finite numbers, "
                              f"got {value!r}")
         if minimum is not None and not np.all(array > minimum if strict else array >= minimum):
-            raise ValueError(f"MultiRateObserverConfig.{name} entries must be "
+            raise ValueError(f"{key}.{name} entries must be "
                              f"{'>' if strict else '>='} {minimum}, got {value!r}")
         return array
 
-    def validate(self) -> None:
-        """Raise ValueError naming the field and the failed check."""
-        name = "MultiRateObserverConfig"
+    def validate(self, key: str = "MultiRateObserverConfig") -> None:
+        """Raise ValueError naming the field (``<key>.<field>``) and the failed check."""
+        name = key
         for field in ("prediction_period", "history_length"):
             value = getattr(self, field)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
@@ -110,9 +110,9 @@ class MultiRateObserverConfig:
                                    ("rho", 3, MAX_SWITCHING_GAIN)):
             check_vector(f"{name}.{field}", getattr(self, field), size, minimum=-bound,
                          maximum=bound)
-        self._vector("rho", 3, minimum=0.0)
-        self._vector("boundary_layer", 3, minimum=0.0, strict=True)
-        self._vector("initial_estimate", 6)
+        self._vector("rho", 3, minimum=0.0, key=key)
+        self._vector("boundary_layer", 3, minimum=0.0, strict=True, key=key)
+        self._vector("initial_estimate", 6, key=key)
         if not isinstance(self.initialize_from_first_measurement, bool):
             raise ValueError(f"{name}.initialize_from_first_measurement must be a bool, "
                              f"got {self.initialize_from_first_measurement!r}")

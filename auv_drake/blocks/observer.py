@@ -97,32 +97,32 @@ class SlidingModeObserverConfig:
         return cls(T2=list(design.T2), L1=list(design.L1), L2=list(design.L2),
                    P=[list(row) for row in design.P], **overrides)
 
-    def _vector(self, name, size, **bounds):
-        return check_vector(f"SlidingModeObserverConfig.{name}", getattr(self, name), size,
-                            **bounds)
+    def _vector(self, name, size, key="SlidingModeObserverConfig", **bounds):
+        return check_vector(f"{key}.{name}", getattr(self, name), size, **bounds)
 
-    def P_array(self) -> np.ndarray:
-        """P as a (6, 6) float array (raises ValueError if misshapen or not finite)."""
-        return check_array("SlidingModeObserverConfig.P", self.P, (6, 6))
+    def P_array(self, key: str = "SlidingModeObserverConfig") -> np.ndarray:
+        """P as a (6, 6) float array (raises ValueError naming ``<key>.P`` if misshapen or not
+        finite)."""
+        return check_array(f"{key}.P", self.P, (6, 6))
 
     def A_o(self) -> np.ndarray:
         """A_o = [[T2 - L1, I], [-(T2^2 + L2), -T2]] (Eq. 20), 6x6."""
         return observer_matrices(self._vector("T2", 3), self._vector("L1", 3),
                                  self._vector("L2", 3))[3]
 
-    def validate(self) -> None:
-        """Raise ValueError naming the field and the failed check."""
-        name = "SlidingModeObserverConfig"
-        self._vector("T2", 3, minimum=0, strict=True, ceiling=MAX_FREQUENCY,
+    def validate(self, key: str = "SlidingModeObserverConfig") -> None:
+        """Raise ValueError naming the field (``<key>.<field>``) and the failed check."""
+        name = key
+        self._vector("T2", 3, key, minimum=0, strict=True, ceiling=MAX_FREQUENCY,
                      reason="Eq. 16: a_i > 0")
-        self._vector("L1", 3, minimum=-MAX_GAIN, maximum=MAX_GAIN)
-        self._vector("L2", 3, minimum=-MAX_GAIN, maximum=MAX_GAIN)
-        self._vector("rho", 3, minimum=0, ceiling=MAX_SWITCHING_GAIN,
+        self._vector("L1", 3, key, minimum=-MAX_GAIN, maximum=MAX_GAIN)
+        self._vector("L2", 3, key, minimum=-MAX_GAIN, maximum=MAX_GAIN)
+        self._vector("rho", 3, key, minimum=0, ceiling=MAX_SWITCHING_GAIN,
                      reason="a switching gain above it makes the step size collapse")
-        self._vector("initial_estimate", 6)
+        self._vector("initial_estimate", 6, key)
         check_number(f"{name}.boundary_layer", self.boundary_layer, 0, reason="a width, m")
         check_number(f"{name}.symmetry_tolerance", self.symmetry_tolerance, 0)
-        P = self.P_array()
+        P = self.P_array(key)
         asymmetry = float(np.max(np.abs(P - P.T)))
         if asymmetry > self.symmetry_tolerance * max(1.0, float(np.max(np.abs(P)))):
             raise ValueError(f"{name}.P must be symmetric: max |P - P^T| = {asymmetry:.3g} exceeds "

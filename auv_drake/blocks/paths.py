@@ -57,7 +57,8 @@ class FigureEightPathConfig:
     # Constant rate of the desired heading psi_d, rad/s.
     yaw_rate: float = 0.1
 
-    def validate(self, prefix: str = "FigureEightPathConfig"):
+    def validate(self, key: str = "FigureEightPathConfig"):
+        prefix = key
         """Raises ValueError naming the first bad field."""
         for field in dataclasses.fields(self):
             is_amplitude = field.name in ("x_amplitude", "y_amplitude")
@@ -86,7 +87,8 @@ class CirclePathConfig:
     # Desired heading when heading_mode is "constant", rad.
     heading: float = 0.0
 
-    def validate(self, prefix: str = "CirclePathConfig"):
+    def validate(self, key: str = "CirclePathConfig"):
+        prefix = key
         """Raises ValueError naming the first bad field."""
         check_number(f"{prefix}.radius", self.radius, 0, ceiling=MAX_PATH_SIZE)
         for name, bound in (("angular_rate", MAX_FREQUENCY), ("initial_angle", MAX_ANGLE),
@@ -114,7 +116,8 @@ class StraightLinePathConfig:
     # Desired heading when heading_mode is "constant", rad.
     heading: float = 0.0
 
-    def validate(self, prefix: str = "StraightLinePathConfig"):
+    def validate(self, key: str = "StraightLinePathConfig"):
+        prefix = key
         """Raises ValueError naming the first bad field."""
         check_vector(f"{prefix}.start", self.start, 2, "x, y", minimum=-MAX_PATH_SIZE,
                      maximum=MAX_PATH_SIZE)
@@ -145,12 +148,12 @@ class PathConfig:
     straight_line: StraightLinePathConfig = dataclasses.field(
         default_factory=StraightLinePathConfig)
 
-    def validate(self):
+    def validate(self, key: str = "PathConfig"):
         """Raises ValueError naming the first bad field."""
-        check_choice("PathConfig.kind", self.kind, PATH_KINDS)
-        self.figure_eight.validate("PathConfig.figure_eight")
-        self.circle.validate("PathConfig.circle")
-        self.straight_line.validate("PathConfig.straight_line")
+        check_choice(f"{key}.kind", self.kind, PATH_KINDS)
+        self.figure_eight.validate(f"{key}.figure_eight")
+        self.circle.validate(f"{key}.circle")
+        self.straight_line.validate(f"{key}.straight_line")
 
 
 def _stack(*entries):

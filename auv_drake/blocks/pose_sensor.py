@@ -122,8 +122,9 @@ class MeasurementChannelConfig:
     # top of the noise.
     outlier_std: List[float] = dataclasses.field(default_factory=list)
 
-    def validate(self, num_components: int, name: str = "channel"):
-        """Raises ValueError naming the field (``<name>.<field>``) if a value is out of range."""
+    def validate(self, num_components: int, key: str = "channel"):
+        """Raises ValueError naming the field (``<key>.<field>``) if a value is out of range."""
+        name = key
         check_bool(f"{name}.enabled", self.enabled)
         check_number(f"{name}.sample_period", self.sample_period, 0, strict=True,
                      floor=MIN_PERIOD, ceiling=MAX_PERIOD)
@@ -161,9 +162,9 @@ class PoseSensorsConfig:
     heading: MeasurementChannelConfig = dataclasses.field(
         default_factory=_default_heading_channel)
 
-    def validate(self, name: Optional[str] = None):
-        """Raises ValueError naming the field; ``name`` prefixes the channel names."""
-        prefix = "" if not name else f"{name}."
+    def validate(self, key: Optional[str] = None):
+        """Raises ValueError naming the field; ``key`` prefixes the channel names."""
+        prefix = "" if not key else f"{key}."
         self.position.validate(len(POSITION_COMPONENTS), f"{prefix}position")
         self.heading.validate(len(HEADING_COMPONENTS), f"{prefix}heading")
 

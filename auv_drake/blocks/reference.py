@@ -71,27 +71,27 @@ class ReferenceModelConfig:
     # is a shortfall at first; ThrusterDynamicsConfig.hedge_lag_shortfall).
     hedge_feedforward: bool = True
 
-    def validate(self):
-        """Raises ValueError naming the first bad field."""
+    def validate(self, key: str = "ReferenceModelConfig"):
+        """Raises ValueError naming the first bad field (``<key>.<field>``)."""
         if not (math.isfinite(self.natural_frequency) and self.natural_frequency > 0):
-            raise ValueError("ReferenceModelConfig.natural_frequency must be > 0 and finite, "
+            raise ValueError(f"{key}.natural_frequency must be > 0 and finite, "
                              f"got {self.natural_frequency!r}")
-        check_number("ReferenceModelConfig.natural_frequency", self.natural_frequency, 0,
+        check_number(f"{key}.natural_frequency", self.natural_frequency, 0,
                      strict=True, ceiling=MAX_FREQUENCY, reason="rad/s")
         if not (math.isfinite(self.damping_ratio) and self.damping_ratio > 0):
-            raise ValueError("ReferenceModelConfig.damping_ratio must be > 0 and finite, "
+            raise ValueError(f"{key}.damping_ratio must be > 0 and finite, "
                              f"got {self.damping_ratio!r}")
-        check_number("ReferenceModelConfig.damping_ratio", self.damping_ratio, 0, strict=True,
+        check_number(f"{key}.damping_ratio", self.damping_ratio, 0, strict=True,
                      ceiling=1e3)
         if len(self.hedging_gain) != 3:
-            raise ValueError("ReferenceModelConfig.hedging_gain must have 3 elements [x, y, psi], "
+            raise ValueError(f"{key}.hedging_gain must have 3 elements [x, y, psi], "
                              f"got {len(self.hedging_gain)}: {self.hedging_gain!r}")
         for i, gain in enumerate(self.hedging_gain):
             if not (math.isfinite(gain) and gain >= 0):
-                raise ValueError(f"ReferenceModelConfig.hedging_gain[{i}] must be >= 0 and "
+                raise ValueError(f"{key}.hedging_gain[{i}] must be >= 0 and "
                                  f"finite, got {gain!r}")
-            check_number(f"ReferenceModelConfig.hedging_gain[{i}]", gain, 0, ceiling=MAX_GAIN)
-        check_bool("ReferenceModelConfig.hedge_feedforward", self.hedge_feedforward)
+            check_number(f"{key}.hedging_gain[{i}]", gain, 0, ceiling=MAX_GAIN)
+        check_bool(f"{key}.hedge_feedforward", self.hedge_feedforward)
 
 
 def _initial_state(initial_pose):

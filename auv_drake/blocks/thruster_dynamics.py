@@ -71,9 +71,9 @@ class ThrusterDynamicsConfig:
     # opens that loop (the hedge then slows the reference's state only) and keeps this term.
     hedge_lag_shortfall: bool = True
 
-    def validate(self, num_thrusters: int = 4) -> None:
+    def validate(self, num_thrusters: int = 4, key: str = "") -> None:
         """Raises ValueError naming the field if a value is out of range."""
-        name = type(self).__name__
+        name = key or type(self).__name__
         check_bool(f"{name}.enabled", self.enabled)
         check_bool(f"{name}.hedge_lag_shortfall", self.hedge_lag_shortfall)
         for field, smallest, largest in (("time_constant", MIN_PERIOD, MAX_TIME),

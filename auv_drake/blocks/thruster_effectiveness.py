@@ -177,9 +177,9 @@ class ThrusterEffectivenessEstimatorConfig:
     # allocation stops commanding a thruster it believes dead before the estimate reaches 1.
     dead_threshold: float = 0.6
 
-    def validate(self) -> None:
+    def validate(self, key: str = "") -> None:
         """Raises ValueError naming the field if a value is unusable."""
-        name = type(self).__name__
+        name = key or type(self).__name__
         check_bool(f"{name}.enabled", self.enabled)
         check_number(f"{name}.period", self.period, 0, strict=True, floor=MIN_PERIOD,
                      ceiling=MAX_PERIOD)

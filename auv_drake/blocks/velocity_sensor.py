@@ -60,7 +60,8 @@ class DropoutWindow:
     # End of the dropout, s (> start_time).
     end_time: float = 1.0
 
-    def validate(self, name="DropoutWindow"):
+    def validate(self, key: str = "DropoutWindow"):
+        name = key
         check_number(f"{name}.start_time", self.start_time)
         check_number(f"{name}.end_time", self.end_time)
         if not self.end_time > self.start_time:
@@ -94,9 +95,9 @@ class VelocitySensorConfig:
     # What a lost sample reads: "hold" (the last good sample) or "zero".
     dropout_mode: str = "hold"
 
-    def validate(self):
-        """Raises ValueError naming the field if a value is out of range."""
-        name = "VelocitySensorConfig"
+    def validate(self, key: str = "VelocitySensorConfig"):
+        """Raises ValueError naming the field (``<key>.<field>``) if a value is out of range."""
+        name = key
         check_number(f"{name}.sample_period", self.sample_period, 0, strict=True,
                      floor=MIN_PERIOD, ceiling=MAX_PERIOD)
         check_vector(f"{name}.noise_std", self.noise_std, 3, "x, y, psi", minimum=0,

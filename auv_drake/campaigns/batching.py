@@ -10,7 +10,7 @@ import dataclasses
 import math
 from typing import Dict, Hashable, List, Optional, Sequence
 
-from auv_drake.campaigns.spec import RunSpec, without_seed
+from auv_drake.campaigns.spec import RunSpec, run_scenarios
 from auv_drake.model.validation import check_integer
 from auv_drake.model.yaml_check import is_integer_text
 
@@ -140,14 +140,13 @@ class BatchPlan:
         return lines
 
 
-def _batching_key(yaml_text: str, run_id: str):
+def _batching_key(spec: RunSpec):
     """(batch key, None, the most runs of a batch of that key or None) for a run that may share a
     batch, else (None, why not, None)."""
     try:
         from auv_drake.simulation.batch import batch_key, batch_refusal, batch_size_limit
-        from auv_drake.simulation.scenario import load_scenario_text
 
-        scenario = load_scenario_text(yaml_text, source=f"run {run_id}")
+        (scenario,) = run_scenarios([spec.to_dict()])
         reason = batch_refusal(scenario)
         if reason is not None:
             return None, str(reason), None
@@ -175,10 +174,11 @@ def plan_batches(specs: Sequence[RunSpec], slots: int,
         return BatchPlan([[index] for index in range(len(specs))], {}, 1, slots)
     cache, keys, refused, limits = {}, [], {}, {}
     for spec in specs:
-        template = without_seed(spec.yaml_text)
-        if template not in cache:
-            cache[template] = _batching_key(spec.yaml_text, spec.run_id)
-        key, reason, limit = cache[template]
+        point = (spec.source, spec.base_yaml,
+                 repr([setting for setting in spec.settings if setting[0] != "seed"]))
+        if point not in cache:
+            cache[point] = _batching_key(spec)
+        key, reason, limit = cache[point]
         # Wrapped, so that a batch key of None is still a key.
         keys.append(None if reason is not None else (key,))
         if reason is not None:

@@ -49,8 +49,6 @@ SIGKILL before running it (how the tests stand in for a worker killed by the OOM
 
 import collections
 import contextlib
-import dataclasses
-import json
 import multiprocessing
 import os
 import signal
@@ -62,9 +60,9 @@ from typing import Callable, List, Optional, Sequence
 
 from auv_drake.campaigns import stopping
 from auv_drake.campaigns.batching import parse_batch_size, plan_batches
-from auv_drake.campaigns.spec import RunSpec, code_version, with_seed
+from auv_drake.campaigns.progress import Progress
+from auv_drake.campaigns.spec import RunSpec, code_version, run_scenarios
 from auv_drake.campaigns.store import (
-    AXES,
     FAILURE_INFRASTRUCTURE,
     FAILURE_RUN,
     CampaignLock,
@@ -93,15 +91,15 @@ def execute_run(spec: dict) -> dict:
     """Simulate one RunSpec (as a dict) and return its row; never raises.
 
     Top-level and free of Drake objects in its arguments and result, so that a process pool or a
-    Dask worker can run it: the diagram is built here from ``spec["yaml_text"]``.
+    Dask worker can run it: the scenario is loaded and the diagram built here
+    (``spec.run_scenarios``).
     """
     _test_hook_kill(spec["run_id"])
     start = time.perf_counter()
     try:
-        from auv_drake.simulation.scenario import load_scenario_text
         from auv_drake.simulation.run import run_scenario
 
-        scenario = load_scenario_text(spec["yaml_text"], source=f"run {spec['run_id']}")
+        (scenario,) = run_scenarios([spec])
         result = run_scenario(scenario, progress_every=None)
         row = metrics_row(spec, result.status, result.message, result.metrics)
     except Exception as error:  # A failed run is a row, never the end of the campaign.
@@ -141,25 +139,6 @@ def _batch_row(spec: dict, result, wall_time_s: float) -> dict:
     return row
 
 
-def _batch_scenarios(specs: Sequence[dict], load_scenario_text) -> list:
-    """The scenarios of a batch's RunSpecs (dicts). A text that is an already loaded one with
-    only its top-level seed line changed (``with_seed``: the runs of one grid point) is that
-    scenario with its seed replaced, without parsing the YAML again (parsing is most of a batch
-    run's time outside the simulation); any other text is loaded (``load_scenario_text``)."""
-    loaded, scenarios = [], []
-    for spec in specs:
-        text, seed = spec["yaml_text"], spec["seed"]
-        for known_text, known in loaded:
-            if type(seed) is int and with_seed(known_text, seed) == text:
-                scenarios.append(dataclasses.replace(known, seed=seed))
-                break
-        else:
-            scenario = load_scenario_text(text, source=f"run {spec['run_id']}")
-            loaded.append((text, scenario))
-            scenarios.append(scenario)
-    return scenarios
-
-
 def execute_batch(specs: Sequence[dict]) -> dict:
     """Simulate RunSpecs (as dicts) whose scenarios share a structure as one batch
     (``simulation.batch.simulate_batch``, without full logs); return ``{"rows": [their rows, in
@@ -175,9 +154,8 @@ def execute_batch(specs: Sequence[dict]) -> dict:
     start = time.perf_counter()
     try:
         from auv_drake.simulation.batch import simulate_batch
-        from auv_drake.simulation.scenario import load_scenario_text
 
-        scenarios = _batch_scenarios(specs, load_scenario_text)
+        scenarios = run_scenarios(specs)
         results = simulate_batch(scenarios)
         if len(results) != len(specs):
             raise RuntimeError(f"simulate_batch returned {len(results)} results for "
@@ -209,42 +187,6 @@ class CampaignInterrupted(RuntimeError):
 class WorkersLost(RuntimeError):
     """The Dask scheduler, or every Dask worker, was lost; the runs finished so far are
     recorded (``auv-drake sweep`` exits 4)."""
-
-
-class _Progress:
-    """One line per finished run on stderr: count, status, what ran, its errors, time left."""
-
-    def __init__(self, total: int, skipped: int, stream):
-        self.total, self.skipped, self.stream = total, skipped, stream
-        self.done = 0
-        self.start = time.perf_counter()
-        if stream is not None:
-            print(f"campaign: {total + skipped} runs, {skipped} already done, {total} to run",
-                  file=stream, flush=True)
-
-    def __call__(self, row: dict):
-        self.done += 1
-        if self.stream is None:
-            return
-        elapsed = time.perf_counter() - self.start
-        remaining = elapsed / self.done * max(self.total - self.done, 0)
-        width = len(str(self.total))
-        setting = " ".join(f"{key}={value}" for key, value in json.loads(row["overrides"]).items())
-        errors = [row.get(f"mean_abs_error_{axis}") for axis in AXES]
-        error_text = ("mean|e|=(" + ", ".join(f"{e:.2g}" for e in errors) + ")"
-                      if all(e is not None for e in errors) else "")
-        wall = row.get("run_wall_time_s")
-        wall_text = f"{wall:.1f} s" if isinstance(wall, (int, float)) else "-"
-        lost = f" [{row['message']}]" if row.get("failure_kind") == FAILURE_INFRASTRUCTURE else ""
-        print(f"[{self.done:{width}d}/{self.total}] {row['status']:8s} {row['scenario']} "
-              f"{row['controller_kind']} seed={row['seed']} {setting} {error_text}{lost} "
-              f"({wall_text}; elapsed {_clock(elapsed)}, left ~{_clock(remaining)})",
-              file=self.stream, flush=True)
-
-
-def _clock(seconds: float) -> str:
-    seconds = int(round(seconds))
-    return f"{seconds // 60}:{seconds % 60:02d}"
 
 
 def check_scheduler_address(address) -> str:
@@ -415,7 +357,7 @@ def _execute(specs, store, order, flight, workers, client, retry_failed, stream,
         print(f"campaign: {len(stale)} recorded runs came from other code (code_version "
               f"{store.rows[stale[0].run_id].get('code_version')}; now {version}) and run again",
               file=stream, flush=True)
-    progress = _Progress(len(todo), len(specs) - len(todo), stream)
+    progress = Progress(len(todo), len(specs) - len(todo), stream)
 
     def deliver(output):
         # Every row of a task is on disk before anything else happens (a Ctrl-C in a progress

@@ -1,10 +1,11 @@
 """What a campaign runs: :class:`RunSpec`, the ``--set KEY=V1,V2`` grammar, and the expansion of
 scenarios x grid points x seeds into RunSpecs.
 
-A RunSpec holds the complete YAML text of its scenario (every override and the seed applied) and is
-keyed by ``run_id`` (:func:`run_key`), a hash of that text and the seed. A worker builds its own
-diagram from the text (``execution.execute_run``), so nothing of Drake is ever pickled, and the
-same text gives the same result bit for bit on any backend. :func:`code_version` names the code
+A RunSpec holds its base scenario (a built-in name, or a file's YAML text) and the typed settings
+applied to it (``(dotted key, value)`` pairs: the grid point's values, the duration and the seed),
+and is keyed by ``run_id`` (:func:`run_id_of`), a hash of the resulting scenario and the seed. A
+worker loads the base and applies the settings itself (:func:`run_scenarios`), so nothing of Drake
+is ever pickled, and the same spec gives the same result bit for bit on any backend. :func:`code_version` names the code
 that produced a result, so that a resumed campaign reruns what other code recorded.
 """
 
@@ -16,7 +17,6 @@ import importlib.metadata
 import itertools
 import math
 import pathlib
-import re
 import time
 from typing import Dict, Iterable, List, Optional, Sequence, Tuple
 
@@ -25,7 +25,7 @@ from auv_drake.model.validation import check_integer
 #: Seeds are unsigned 32-bit integers (what every seeded draw and the Parquet column hold).
 MAX_SEED = 2**32 - 1
 #: The most runs one campaign expands to; larger requests are refused before anything is built
-#: (each run holds its scenario's YAML, about 5 kB).
+#: (each run holds its settings and shares its base scenario's text).
 MAX_CAMPAIGN_RUNS = 1_000_000
 #: How often a long expansion prints its progress, s.
 EXPANSION_PROGRESS_PERIOD_S = 2.0
@@ -33,9 +33,10 @@ EXPANSION_PROGRESS_PERIOD_S = 2.0
 
 @dataclasses.dataclass
 class RunSpec:
-    """One run of a campaign: the scenario text to simulate and what it is in the campaign."""
+    """One run of a campaign: its base scenario, the typed settings applied to it, and what it is
+    in the campaign."""
 
-    # Hash of the scenario YAML and the seed (the key that makes resuming work).
+    # Hash of the run's scenario and seed (the key that makes resuming work; :func:`run_id_of`).
     run_id: str
     # The scenario's name.
     scenario: str
@@ -43,14 +44,16 @@ class RunSpec:
     source: str
     controller_kind: str
     seed: int
-    # The grid values applied, dotted key -> value.
+    # The grid values applied, dotted key -> value (the campaign's labels of the run).
     overrides: Dict[str, object]
-    # The complete scenario as YAML (what a worker simulates).
-    yaml_text: str
+    # The base scenario's YAML text, or None for the built-in scenario named ``source``.
+    base_yaml: Optional[str]
+    # What a worker sets on the base, in order: (dotted key, value) pairs checked as ``--set``
+    # values are (:func:`apply_override`); the duration (when set) and the seed are among them.
+    settings: Tuple[Tuple[str, object], ...]
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
-
 
 
 @functools.lru_cache(maxsize=None)
@@ -77,6 +80,50 @@ def code_version(package_dir: Optional[str] = None) -> str:
 def run_key(yaml_text: str, seed: int) -> str:
     """The run's key: the first 16 hex digits of sha256(seed, scenario YAML)."""
     return hashlib.sha256(f"seed={int(seed)}\n{yaml_text}".encode()).hexdigest()[:16]
+
+
+def run_id_of(scenario, seed: int) -> str:
+    """The ``run_id`` of ``scenario`` run at ``seed``: :func:`run_key` of its YAML with the seed
+    set to 0 (the runs of one grid point share that text) and of ``seed``."""
+    return run_key(dataclasses.replace(scenario, seed=0).to_yaml(), seed)
+
+
+@functools.lru_cache(maxsize=16)
+def _base_scenario(source: str, base_yaml: Optional[str]):
+    from auv_drake.simulation.scenario import load_scenario, load_scenario_text
+    if base_yaml is None:
+        return load_scenario(source)
+    return load_scenario_text(base_yaml, source=source)
+
+
+def run_scenarios(specs: Sequence[dict]) -> list:
+    """The scenarios of RunSpecs (as dicts): each base loaded once per process, its settings
+    applied as typed values (:func:`apply_override`) and the result validated once per grid
+    point (the runs of one point differ only in their seed, which is checked and set last).
+    ValueError names the run and the reason."""
+    points, scenarios = {}, []
+    for spec in specs:
+        settings = [tuple(setting) for setting in spec["settings"]]
+        seed = dict(settings).get("seed", spec["seed"])
+        rest = [(key, value) for key, value in settings if key != "seed"]
+        point_key = (spec["source"], spec["base_yaml"], repr(rest))
+        try:
+            if point_key not in points:
+                scenario = copy.deepcopy(_base_scenario(spec["source"], spec["base_yaml"]))
+                for key, value in rest:
+                    apply_override(scenario, key, value)
+                scenario.validate()
+                points[point_key] = scenario
+            check_integer("scenario.seed", seed, 0, MAX_SEED)
+        except ValueError as error:
+            raise ValueError(f"run {spec['run_id']}: {error}") from None
+        scenarios.append(dataclasses.replace(points[point_key], seed=int(seed)))
+    return scenarios
+
+
+def run_scenario_of(spec: dict):
+    """The scenario of one RunSpec (as a dict; see :func:`run_scenarios`)."""
+    return run_scenarios([spec])[0]
 
 
 def split_top_level(text: str, separator: str = ",") -> List[str]:
@@ -255,26 +302,6 @@ def _coerce(value, schema):
     return value
 
 
-#: The scenario's own seed line in its YAML (top level, so not the nested configs' seeds).
-_SEED_LINE = re.compile(r"^seed: .*$", re.MULTILINE)
-
-
-def _with_seed(template: str, seed: int) -> str:
-    return _SEED_LINE.sub(f"seed: {int(seed)}", template, count=1)
-
-
-def with_seed(yaml_text: str, seed: int) -> str:
-    """A RunSpec's scenario text with its top-level seed line set to ``seed`` (how
-    :func:`expand_campaign` writes each run's text from its grid point's)."""
-    return _with_seed(yaml_text, seed)
-
-
-def without_seed(yaml_text: str) -> str:
-    """A RunSpec's scenario text with its top-level seed line blanked: the runs of one grid point
-    (which differ only in their seed) have the same text."""
-    return _SEED_LINE.sub("seed: ~", yaml_text, count=1)
-
-
 def expand_campaign(scenarios: Sequence[str], seeds: Optional[Sequence[int]] = None,
                     grid: Optional[Dict[str, Sequence]] = None,
                     duration: Optional[float] = None, stream=None,
@@ -290,10 +317,11 @@ def expand_campaign(scenarios: Sequence[str], seeds: Optional[Sequence[int]] = N
     ``seeds`` with a ``seed`` grid key, or ``duration`` with a ``duration`` key, are refused
     (one would silently relabel the other).
 
-    Each grid point is validated and rendered to YAML once; its seeds only rewrite the
-    scenario's top-level ``seed:`` line (the text is the same as rendering each run alone).
+    Each run holds its base (a built-in name, or the file's text) and its typed settings; each
+    grid point is validated and rendered to YAML once, for the run ids of its seeds.
     """
-    from auv_drake.simulation.scenario import load_scenario, replaced_blocks_refusal
+    from auv_drake.simulation.scenario import (BUILTIN_SCENARIOS, read_scenario_file,
+                                               replaced_blocks_refusal)
 
     grid = dict(grid or {})
     if seeds is not None and "seed" in grid:
@@ -323,17 +351,21 @@ def expand_campaign(scenarios: Sequence[str], seeds: Optional[Sequence[int]] = N
     specs, seen = [], set()
     built, last_report, start = 0, time.perf_counter(), time.perf_counter()
     for source in scenarios:
-        base = load_scenario(source)
+        base_yaml = None if source in BUILTIN_SCENARIOS else read_scenario_file(source)
+        base = _base_scenario(source, base_yaml)
         refusal = replaced_blocks_refusal(base, source)
         if refusal:
             raise ValueError(refusal)
         for values in itertools.product(*(grid[key] for key in keys)):
             overrides = dict(zip(keys, values))
-            scenario = copy.deepcopy(base)
-            for key, value in overrides.items():
-                apply_override(scenario, key, value)
+            settings = [(key, value) for key, value in overrides.items() if key != "seed"]
             if duration is not None:
-                scenario.duration = float(duration)
+                settings.append(("duration", float(duration)))
+            scenario = copy.deepcopy(base)
+            for key, value in settings:
+                apply_override(scenario, key, value)
+            if "seed" in overrides:
+                apply_override(scenario, "seed", overrides["seed"])
             point_seeds = seeds if seeds is not None else [scenario.seed]
             scenario.seed = int(point_seeds[0])
             described = ", ".join(f"{k}={v}" for k, v in overrides.items())
@@ -343,23 +375,17 @@ def expand_campaign(scenarios: Sequence[str], seeds: Optional[Sequence[int]] = N
             except ValueError as error:
                 raise ValueError(f"{source} with {described or 'no overrides'}: {error}") \
                     from None
-            template = scenario.to_yaml()
-            if len(_SEED_LINE.findall(template)) != 1:  # Never expected; the slow, sure way.
-                template = None
+            point_text = dataclasses.replace(scenario, seed=0).to_yaml()
             for seed in point_seeds:
-                if template is not None:
-                    text = _with_seed(template, seed)
-                else:
-                    scenario.seed = int(seed)
-                    text = scenario.to_yaml()
                 built += 1
-                run_id = run_key(text, seed)
+                run_id = run_key(point_text, seed)
                 if run_id in seen:
                     continue
                 seen.add(run_id)
                 specs.append(RunSpec(run_id=run_id, scenario=scenario.name, source=source,
                                      controller_kind=scenario.controller_kind, seed=int(seed),
-                                     overrides=overrides, yaml_text=text))
+                                     overrides=overrides, base_yaml=base_yaml,
+                                     settings=tuple(settings) + (("seed", int(seed)),)))
                 now = time.perf_counter()
                 if stream is not None and now - last_report >= EXPANSION_PROGRESS_PERIOD_S:
                     last_report = now

@@ -115,33 +115,34 @@ class VehicleConfig:
             ]
         )
 
-    def thruster_matrix_array(self) -> np.ndarray:
-        """B as a (3, 4) float array (raises ValueError if misshapen)."""
+    def thruster_matrix_array(self, key: str = "VehicleConfig") -> np.ndarray:
+        """B as a (3, 4) float array (raises ValueError naming ``<key>.thruster_matrix`` if
+        misshapen)."""
         try:
             B = np.array(self.thruster_matrix, dtype=float)
         except (TypeError, ValueError) as e:
             raise ValueError(
-                "VehicleConfig.thruster_matrix must be a 3x4 list of "
+                f"{key}.thruster_matrix must be a 3x4 list of "
                 f"numbers, got {self.thruster_matrix!r}"
             ) from e
         if B.shape != (3, 4):
             raise ValueError(
-                "VehicleConfig.thruster_matrix must be 3x4 (rows X, Y, N; "
+                f"{key}.thruster_matrix must be 3x4 (rows X, Y, N; "
                 f"one column per thruster), got shape {B.shape}"
             )
         return B
 
-    def validate(self) -> None:
-        """Raise ValueError naming the field if a parameter is unusable."""
+    def validate(self, key: str = "VehicleConfig") -> None:
+        """Raise ValueError naming the field (``<key>.<field>``) if a parameter is unusable."""
         scalar_fields = [
             f.name for f in dataclasses.fields(self)
             if f.name != "thruster_matrix"
         ]
         for name in scalar_fields:
-            check_number(f"VehicleConfig.{name}", getattr(self, name), -MAX_VEHICLE_PARAMETER,
+            check_number(f"{key}.{name}", getattr(self, name), -MAX_VEHICLE_PARAMETER,
                          maximum=MAX_VEHICLE_PARAMETER)
         for name in ("mass", "yaw_inertia", "hull_radius"):
-            check_number(f"VehicleConfig.{name}", getattr(self, name), 0,
+            check_number(f"{key}.{name}", getattr(self, name), 0,
                          strict=True)
         for name in (
             "linear_drag_surge", "linear_drag_sway", "linear_drag_yaw",
@@ -149,7 +150,7 @@ class VehicleConfig:
             "quadratic_drag_yaw",
         ):
             check_number(
-                f"VehicleConfig.{name}", getattr(self, name), 0,
+                f"{key}.{name}", getattr(self, name), 0,
                 reason="it is the magnitude of a dissipative derivative",
             )
         # M is diagonal, so it is positive definite iff every diagonal entry
@@ -163,20 +164,20 @@ class VehicleConfig:
             added = getattr(self, name)
             if not rigid + added > 0:
                 raise ValueError(
-                    f"VehicleConfig.{name} = {added!r} makes the mass matrix "
+                    f"{key}.{name} = {added!r} makes the mass matrix "
                     f"M not positive definite ({rigid_name} + {name} = "
                     f"{rigid + added!r} must be > 0)"
                 )
-        B = self.thruster_matrix_array()
+        B = self.thruster_matrix_array(key)
         if not np.all(np.isfinite(B)):
             raise ValueError(
-                "VehicleConfig.thruster_matrix must be finite, got "
+                f"{key}.thruster_matrix must be finite, got "
                 f"{self.thruster_matrix!r}"
             )
         rank = np.linalg.matrix_rank(B)
         if rank < 3:
             raise ValueError(
-                "VehicleConfig.thruster_matrix must have rank 3, got rank "
+                f"{key}.thruster_matrix must have rank 3, got rank "
                 f"{rank} (the vehicle must be fully actuated in the plane)"
             )
 

@@ -240,26 +240,8 @@ def _structure_difference(scenario: Scenario, first: Scenario) -> Optional[str]:
 def _validate_per_vehicle(scenario: Scenario, first: Scenario) -> None:
     """``scenario.validate()`` for a scenario whose shared fields equal those of ``first`` (a
     validated one): the checks of the per-vehicle fields only, skipping a part equal to
-    ``first``'s."""
-    if not (isinstance(scenario.name, str) and NAME_PATTERN.fullmatch(scenario.name)):
-        raise ValueError(f"scenario.name must be a plain label, got {scenario.name!r}")
-    check_integer("scenario.seed", scenario.seed, 0, MAX_SEED)
-    check_initial_pose(scenario.initial_pose)
-    for label in ("current", "path", "health"):
-        part = getattr(scenario, label)
-        if part == getattr(first, label):
-            continue
-        try:
-            part.validate()
-        except ValueError as error:
-            raise ValueError(f"scenario.{label}: {error}") from None
-    if scenario.faults == first.faults:
-        return
-    for index, fault in enumerate(scenario.faults):
-        try:
-            fault.validate()
-        except ValueError as error:
-            raise ValueError(f"scenario.faults[{index}]: {error}") from None
+    ``first``'s (``Scenario.validate_vehicle_fields``)."""
+    scenario.validate_vehicle_fields(like=first)
 
 
 def batch_size_limit(scenario: Scenario) -> Optional[int]:

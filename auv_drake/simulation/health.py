@@ -65,8 +65,9 @@ class HealthConfig:
     # run is a reason whatever the bound.
     max_fix_gap_s: float = 5.0
 
-    def validate(self, name: str = "health"):
-        """Raises ValueError naming the field (``<name>.<field>``)."""
+    def validate(self, key: str = "health"):
+        """Raises ValueError naming the field (``<key>.<field>``)."""
+        name = key
         check_bool(f"{name}.enabled", self.enabled)
         check_number(f"{name}.max_thrust_at_limit_fraction", self.max_thrust_at_limit_fraction,
                      0, maximum=1)

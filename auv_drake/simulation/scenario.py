@@ -14,8 +14,10 @@ heading channels with their own clocks, latency, noise, dropouts and outliers; o
 case), the estimator in the observer slot (``observer_kind``), where the controller's pose comes
 from (``controller_pose_source``), thruster dynamics, and the velocity sensor of
 ``auv_drake.blocks.velocity_sensor`` (a noisy, biased, failing velocity log for the baselines). Shipped
-scenario files are in ``diagrams/scenarios/``; :func:`load_scenario_text` loads YAML text (what a
-campaign worker receives).
+scenario files are in ``diagrams/scenarios/``; :func:`load_scenario_text` loads YAML text (a
+campaign's file scenarios travel as text). The kinds each slot selects and the bounds checked are in
+``auv_drake.simulation.scenario_choices`` (re-exported here). Each section's ``validate`` takes the
+YAML key it reports under (``validate(key="scenario.controller")``), so an error names the key.
 
 Seeds: the scenario's ``seed`` is the only one a user sets. It seeds the ocean-current noise and
 the network's initial weights (the ``seed`` fields of those two configs are overwritten from it by
@@ -27,9 +29,7 @@ dropouts and outliers (each on its own derived stream, ``auv_drake.blocks.veloci
 
 import copy
 import dataclasses
-import math
 import os
-import re
 from typing import Dict, List, Optional
 
 import numpy as np
@@ -47,8 +47,8 @@ from auv_drake.blocks.observer import SlidingModeObserverConfig
 from auv_drake.model.observer_lmi import per_axis_P
 from auv_drake.model.sampled_observer_lmi import closed_loop_matrices
 from auv_drake.blocks.paths import PathConfig
-from auv_drake.model.validation import MAX_PERIOD, MAX_SEED, MAX_SPEED, MIN_PERIOD, \
-    check_choice, check_integer, check_not_special_file, check_number, check_vector
+from auv_drake.model.validation import MAX_PERIOD, MAX_SEED, MIN_PERIOD, check_choice, \
+    check_integer, check_not_special_file, check_number
 from auv_drake.model.vehicle import VehicleConfig
 from auv_drake.model.yaml_check import MAX_YAML_CHARACTERS, check_yaml_data, check_yaml_text, \
     excerpt, is_empty_yaml, optional_item, schema_fields
@@ -60,167 +60,13 @@ from auv_drake.blocks.velocity_sensor import VelocitySensorConfig
 from auv_drake.blocks.thruster_dynamics import ThrusterDynamicsConfig
 from auv_drake.blocks.thruster_effectiveness import ThrusterEffectivenessEstimatorConfig
 from auv_drake.simulation.health import HealthConfig
-
-CURRENT_KINDS = ("gauss_markov", "constant", "none")
-
-#: The controllers ``Scenario.controller_kind`` selects (the paper's first; baselines.py).
-CONTROLLER_KINDS = ("adaptive_rnn", "rnn_measured_velocity", "pid", "computed_torque", "lqr")
-
-#: Where the controller's velocity input comes from (``Scenario.controller_velocity_source``).
-VELOCITY_SOURCES = ("auto", "observer", "sensor", "true")
-
-#: The estimators ``Scenario.observer_kind`` puts in the observer slot: the paper's continuous
-#: sliding-mode observer (fed the held pose when sensors are on), the multi-rate sliding-mode
-#: observer on the sensors' clocks, and an extended Kalman filter with the nominal ODIN model.
-OBSERVER_KINDS = ("sliding_mode", "multirate_sliding_mode", "ekf")
-
-#: The estimators that read the pose sensors' timestamped channels (both must be enabled).
-SAMPLED_OBSERVER_KINDS = ("multirate_sliding_mode", "ekf")
-
-#: Where the controller's (and hedge's) pose comes from (``Scenario.controller_pose_source``).
-POSE_SOURCES = ("auto", "measurement", "estimate")
-
-#: What ``Scenario.estimator_force_feedforward`` subtracts from the controller's generalized force
-#: (the EKF's force outputs; ``auv_drake.blocks.ekf``): nothing (the paper), the force of its
-#: augmented states (current drag change and bias: "disturbance_force_estimate") or every
-#: non-thrust force of its model ("model_force_estimate").
-FEEDFORWARD_KINDS = ("none", "disturbance", "model")
-
-#: The allocations ``Scenario.allocation_kind`` selects: the paper's sat(B^+ tau) and the
-#: box-constrained QP on the estimated effectiveness (``auv_drake.blocks.fault_aware_allocation``).
-ALLOCATION_KINDS = ("pseudo_inverse", "fault_aware")
-
-#: How the continuous-time blocks run (``Scenario.block_implementation``).
-BLOCK_IMPLEMENTATIONS = ("symbolic", "python")
-
-#: The velocity source "auto" resolves to, per controller kind.
-DEFAULT_VELOCITY_SOURCE = {
-    "adaptive_rnn": "observer",          # the paper: velocity never measured
-    "rnn_measured_velocity": "sensor",   # the paper's motivation: a measured velocity log
-    "pid": "sensor",
-    "computed_torque": "true",           # the ideal bound: true pose, velocity, F and fault
-    "lqr": "sensor",
-}
-
-
-@dataclasses.dataclass
-class CurrentScenarioConfig:
-    """Which ocean current acts on the vehicle.
-
-    kind: "gauss_markov" (Eq. 36, parameters in ``gauss_markov``), "constant" (``constant_velocity``
-    in the world frame, m/s) or "none".
-    """
-
-    kind: str = "gauss_markov"
-    gauss_markov: GaussMarkovCurrentConfig = dataclasses.field(
-        default_factory=GaussMarkovCurrentConfig)
-    # World-frame current [Vx, Vy, 0] in m/s, used when kind == "constant".
-    constant_velocity: List[float] = dataclasses.field(
-        default_factory=lambda: [0.0, 0.0, 0.0])
-    # Turn the current's direction over time (rate 0, the default: no turn, no extra block).
-    turning: CurrentTurningConfig = dataclasses.field(default_factory=CurrentTurningConfig)
-
-    def validate(self):
-        if self.kind not in CURRENT_KINDS:
-            raise ValueError(
-                f"current.kind must be one of {CURRENT_KINDS}, got {self.kind!r}")
-        if len(self.constant_velocity) != 3:
-            raise ValueError(
-                "current.constant_velocity must have 3 entries [Vx, Vy, 0], got "
-                f"{len(self.constant_velocity)}")
-        if not all(math.isfinite(v) for v in self.constant_velocity):
-            raise ValueError("current.constant_velocity must be finite")
-        check_vector("current.constant_velocity", self.constant_velocity, 3, "Vx, Vy, 0",
-                     minimum=-MAX_SPEED, maximum=MAX_SPEED)
-        if self.kind == "gauss_markov":
-            self.gauss_markov.validate()
-        try:
-            self.turning.validate()
-        except ValueError as error:
-            raise ValueError(f"current.turning: {error}") from None
-
-
-#: Where each component config sits in a scenario file, for error messages (class -> YAML key
-#: relative to the scenario section being validated; "" means the section itself).
-_CONFIG_KEYS = {
-    "VehicleConfig": "", "ThrusterAllocationConfig": "", "PathConfig": "",
-    "ReferenceModelConfig": "", "SlidingModeObserverConfig": "",
-    "AdaptiveRnnControllerConfig": "", "FaultConfig": "",
-    "GaussMarkovCurrentConfig": "gauss_markov", "CurrentTurningConfig": "turning",
-    "MultiRateObserverConfig": "", "ExtendedKalmanFilterConfig": "",
-    "ThrusterDynamicsConfig": "", "ThrusterEffectivenessEstimatorConfig": "", "HealthConfig": "",
-    "FaultAwareAllocationConfig": "", "VelocitySensorConfig": "",
-    "PidControllerConfig": "pid", "ComputedTorqueControllerConfig": "computed_torque",
-    "LqrControllerConfig": "lqr",
-}
-
-
-def _with_yaml_keys(message: str, section: str) -> str:
-    """A component's error as ``scenario.<section>...``: ``ClassName.field`` becomes the YAML key
-    ``section.field``, and a prefix that repeats the key it names is dropped
-    ("baselines.pid: baselines.pid.kp[0]" -> "scenario.baselines.pid.kp[0]")."""
-    for class_name, key in _CONFIG_KEYS.items():
-        prefix = f"{section}.{key}." if key else f"{section}."
-        message = message.replace(f"{class_name}.", prefix)
-    message = re.sub(r"([\w.\[\]]+): \1\.", r"\1.", message)
-    if message.startswith(f"{section}."):
-        return f"scenario.{message}"
-    return f"scenario.{section}: {message}"
-
-
-def default_simulator_config() -> SimulatorConfig:
-    """The paper scenario's integrator: error-controlled RK3 (see the README's accuracy sweep)."""
-    return SimulatorConfig(
-        integration_scheme="runge_kutta3",
-        max_step_size=0.01,
-        accuracy=1e-4,
-        use_error_control=True,
-        target_realtime_rate=0.0,
-        publish_every_time_step=False,
-    )
-
-
-#: The blocks ``block_replacements`` may swap (``diagram.CLOSED_LOOP_BLOCK_PORTS``' names).
-REPLACEABLE_BLOCKS = ("plant", "current", "faults", "allocation", "path", "reference", "hedge",
-                      "observer", "thruster_dynamics", "controller")
-#: What ``Scenario.replaced_blocks`` records of a replacement: its class, "module.ClassName".
-CLASS_NAME_PATTERN = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_<>][A-Za-z0-9_<>]*)+")
-
-#: What a scenario name may be: a plain label (it names the run's folder, runs/NAME).
-NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
-MAX_NAME_LENGTH = 100
-#: Longest simulated time, s (a day; the paper's case is 60 s).
-MAX_DURATION = 1e5
-#: Largest |initial position| and |heading|, m and rad.
-MAX_POSITION = 1e4
-#: Farthest from the origin the vehicle may be, m: a run beyond it is declared diverged
-#: (``auv_drake.simulation.run.DivergenceLimits.max_position``), so an initial position beyond
-#: it is refused.
-MAX_DISTANCE = 1.0e3
-#: Most logged samples of one run (duration / log_period: 10 million rows of ~60 floats).
-MAX_LOG_SAMPLES = 10_000_000
-#: Smallest integrator max_step_size, s.
-MIN_STEP_SIZE = 1e-6
-
-def check_initial_pose(pose) -> None:
-    """Raise ValueError unless ``pose`` is [x, y, psi] within MAX_POSITION and its position
-    within MAX_DISTANCE of the origin (where a run would be declared diverged at once)."""
-    x, y, _ = check_vector("scenario.initial_pose", pose, 3, "x, y, psi",
-                           minimum=-MAX_POSITION, maximum=MAX_POSITION)
-    distance = math.hypot(x, y)
-    if distance > MAX_DISTANCE:
-        raise ValueError(
-            f"scenario.initial_pose {excerpt(list(pose))} is {distance:g} m from the origin: it "
-            f"must be within {MAX_DISTANCE:g} m, the distance beyond which a run is declared "
-            "diverged (DivergenceLimits.max_position)")
-
-
-INTEGRATION_SCHEMES = (
-    "bogacki_shampine3", "explicit_euler", "implicit_euler", "radau1", "radau3",
-    "runge_kutta2", "runge_kutta3", "runge_kutta5", "semi_explicit_euler",
-    "velocity_implicit_euler",
+from auv_drake.simulation.scenario_choices import (  # noqa: F401 (re-exported)
+    ALLOCATION_KINDS, BLOCK_IMPLEMENTATIONS, CLASS_NAME_PATTERN, CONTROLLER_KINDS, CURRENT_KINDS,
+    DEFAULT_VELOCITY_SOURCE, FEEDFORWARD_KINDS, INTEGRATION_SCHEMES, MAX_DISTANCE, MAX_DURATION,
+    MAX_LOG_SAMPLES, MAX_NAME_LENGTH, MAX_POSITION, MIN_STEP_SIZE, NAME_PATTERN, OBSERVER_KINDS,
+    POSE_SOURCES, REPLACEABLE_BLOCKS, SAMPLED_OBSERVER_KINDS, VELOCITY_SOURCES,
+    CurrentScenarioConfig, check_initial_pose, default_simulator_config,
 )
-
 
 @dataclasses.dataclass
 class Scenario:
@@ -329,16 +175,10 @@ class Scenario:
     replaced_blocks: Dict[str, str] = dataclasses.field(default_factory=dict)
 
     def validate(self):
-        """Raise ValueError naming the first impossible value."""
-        if not (isinstance(self.name, str) and NAME_PATTERN.fullmatch(self.name)):
-            raise ValueError(
-                f"scenario.name must be a plain label of at most {MAX_NAME_LENGTH} letters, "
-                "digits, '-', '_' and '.', starting with a letter or digit (it names the output "
-                f"folder runs/NAME, so no '/', '..' or spaces), got {excerpt(self.name)}")
+        """Raise ValueError naming the first impossible value by its YAML key."""
+        self._check_name_seed_and_pose()
         check_number("scenario.duration", self.duration, 0, strict=True, ceiling=MAX_DURATION,
                      reason="seconds")
-        check_integer("scenario.seed", self.seed, 0, MAX_SEED)
-        check_initial_pose(self.initial_pose)
         check_number("scenario.log_period", self.log_period, 0, strict=True,
                      floor=MIN_PERIOD, ceiling=MAX_PERIOD, reason="seconds")
         if not self.log_period < self.duration:
@@ -382,10 +222,7 @@ class Scenario:
                             ("velocity_sensor", self.velocity_sensor),
                             ("effectiveness_estimator", self.effectiveness_estimator),
                             ("fault_aware_allocation", self.fault_aware_allocation)):
-            try:
-                part.validate()
-            except ValueError as error:
-                raise ValueError(_with_yaml_keys(str(error), label)) from None
+            part.validate(key=f"scenario.{label}")
         self.pose_sensors.validate("scenario.pose_sensors")
         self._check_periods_within_duration()
         estimator = self.effectiveness_estimator
@@ -464,12 +301,35 @@ class Scenario:
                         f"scenario.pose_sensors.{channel}.latency ({latency} s) must be below "
                         f"scenario.{key}.history_length ({history} s): older measurements "
                         f"cannot be placed at their timestamps{hint}")
-        for index, fault in enumerate(self.faults):
-            try:
-                fault.validate()
-            except ValueError as error:
-                raise ValueError(_with_yaml_keys(str(error), f"faults[{index}]")) from None
+        self._check_faults()
         self._check_replaced_blocks()
+
+    def validate_vehicle_fields(self, like: Optional["Scenario"] = None):
+        """The checks of :meth:`validate` on the fields that may differ within a batch (name,
+        seed, initial pose, current, path, health, faults, block implementation), skipping a
+        part equal to that of ``like`` (a validated scenario of the same batch)."""
+        self._check_name_seed_and_pose()
+        if self.block_implementation not in BLOCK_IMPLEMENTATIONS:
+            raise ValueError(f"scenario.block_implementation must be one of "
+                             f"{BLOCK_IMPLEMENTATIONS}, got {self.block_implementation!r}")
+        for label in ("current", "path", "health"):
+            if like is None or getattr(self, label) != getattr(like, label):
+                getattr(self, label).validate(key=f"scenario.{label}")
+        if like is None or self.faults != like.faults:
+            self._check_faults()
+
+    def _check_name_seed_and_pose(self):
+        if not (isinstance(self.name, str) and NAME_PATTERN.fullmatch(self.name)):
+            raise ValueError(
+                f"scenario.name must be a plain label of at most {MAX_NAME_LENGTH} letters, "
+                "digits, '-', '_' and '.', starting with a letter or digit (it names the output "
+                f"folder runs/NAME, so no '/', '..' or spaces), got {excerpt(self.name)}")
+        check_integer("scenario.seed", self.seed, 0, MAX_SEED)
+        check_initial_pose(self.initial_pose)
+
+    def _check_faults(self):
+        for index, fault in enumerate(self.faults):
+            fault.validate(key=f"scenario.faults[{index}]")
 
     def _check_replaced_blocks(self):
         """Raise unless ``replaced_blocks`` maps names of ``REPLACEABLE_BLOCKS`` to dotted
@@ -701,20 +561,26 @@ def load_scenario(name_or_path: str, notes=None) -> Scenario:
         scenario = BUILTIN_SCENARIOS[name_or_path]()
         scenario.validate()
         return scenario
-    check_not_special_file(name_or_path, name_or_path)
-    if not os.path.exists(name_or_path):
+    return load_scenario_text(read_scenario_file(name_or_path), source=name_or_path,
+                              notes=notes)
+
+
+def read_scenario_file(path: str) -> str:
+    """The text of the scenario file ``path``, checked as :func:`load_scenario_text` checks text
+    (ValueError naming the file: not a file, unreadable, too large, not plain YAML)."""
+    check_not_special_file(path, path)
+    if not os.path.exists(path):
         raise ValueError(
-            f"{name_or_path!r} is neither a built-in scenario ({', '.join(BUILTIN_SCENARIOS)}) "
+            f"{path!r} is neither a built-in scenario ({', '.join(BUILTIN_SCENARIOS)}) "
             "nor an existing YAML file")
-    if os.path.isdir(name_or_path):
-        raise ValueError(f"{name_or_path}: is a folder, not a scenario YAML file")
+    if os.path.isdir(path):
+        raise ValueError(f"{path}: is a folder, not a scenario YAML file")
     try:
-        with open(name_or_path, "rb") as handle:
+        with open(path, "rb") as handle:
             raw = handle.read(MAX_YAML_CHARACTERS + 1)
     except OSError as error:
-        raise ValueError(f"{name_or_path}: cannot be read ({error.strerror})") from None
+        raise ValueError(f"{path}: cannot be read ({error.strerror})") from None
     if len(raw) > MAX_YAML_CHARACTERS:
-        raise ValueError(f"{name_or_path}: larger than a config's {MAX_YAML_CHARACTERS} "
+        raise ValueError(f"{path}: larger than a config's {MAX_YAML_CHARACTERS} "
                          "bytes (a run's log or another data file?)")
-    return load_scenario_text(check_yaml_text(raw, name_or_path), source=name_or_path,
-                              notes=notes)
+    return check_yaml_text(raw, path)
