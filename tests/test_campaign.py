@@ -275,3 +275,18 @@ def test_rows_carry_the_fault_flags_of_estimator_runs():
     none = metrics_row(spec, "ok", "", {"fault_flags": []})
     assert none["fault_flag_count"] == 0 and none["fault_flags"] == "[]"
     assert "fault_flags" not in metrics_row(spec, "ok", "", {})  # no estimator: no column
+
+
+def test_a_run_of_a_file_holds_the_files_text_and_typed_settings_not_edited_yaml(tmp_path):
+    path = tmp_path / "slow.yaml"
+    path.write_text("name: slow\ncontroller:\n  k: 30.0\n")
+    (spec,) = expand_campaign([str(path)], seeds=[9], grid={"controller.Lambda": [[2, 2, 2]]},
+                              duration=1.5)
+    assert spec.base_yaml == path.read_text() and "yaml_text" not in spec.to_dict()
+    assert spec.settings == (("controller.Lambda", [2, 2, 2]), ("duration", 1.5), ("seed", 9))
+    path.write_text("name: edited\n")  # the run is what was expanded, not the file's later text
+    scenario = run_scenario_of(spec.to_dict())
+    assert (scenario.name, scenario.controller.k, scenario.duration, scenario.seed) == \
+        ("slow", 30.0, 1.5, 9)
+    assert scenario.controller.Lambda == [2.0, 2.0, 2.0]
+    assert all(isinstance(value, float) for value in scenario.controller.Lambda)

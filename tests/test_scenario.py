@@ -131,3 +131,42 @@ def test_the_design_for_the_stored_request_meets_what_it_reports():
         assert np.hypot(*gains) <= high
     _, _, _, A_o = observer_matrices(1.2, design.L1, design.L2)
     assert np.max(np.linalg.eigvals(A_o).real) <= -request["decay_rate"]
+
+
+def test_each_section_reports_under_the_yaml_key_it_is_given():
+    from auv_drake.blocks.controller import AdaptiveRnnControllerConfig
+    from auv_drake.blocks.observer import SlidingModeObserverConfig
+    from auv_drake.model.vehicle import VehicleConfig
+    with pytest.raises(ValueError, match=r"^scenario\.controller\.k must be > 0"):
+        AdaptiveRnnControllerConfig(k=-1.0).validate(key="scenario.controller")
+    with pytest.raises(ValueError, match=r"^AdaptiveRnnControllerConfig\.k must be > 0"):
+        AdaptiveRnnControllerConfig(k=-1.0).validate()  # alone: the class names it
+    with pytest.raises(ValueError, match=r"^scenario\.vehicle\.thruster_matrix must be 3x4"):
+        VehicleConfig(thruster_matrix=[[1.0, 0.0]]).validate(key="scenario.vehicle")
+    scenario = paper_scenario()
+    scenario.observer = SlidingModeObserverConfig(L1=[-100.0] * 3)
+    with pytest.raises(ValueError) as raised:
+        scenario.validate()
+    assert str(raised.value).startswith("scenario.observer: A_o = [[T2 - L1, I]")
+    scenario = paper_scenario()
+    scenario.baselines.pid.period = -1.0
+    with pytest.raises(ValueError, match=r"^scenario\.baselines\.pid\.period must be > 0"):
+        scenario.validate()
+
+
+def test_a_batch_checks_each_vehicle_with_the_scenarios_own_checks():
+    import copy
+
+    from auv_drake.simulation.batch import check_batch
+    first = paper_scenario()
+    first.duration = 2.0
+    for key, value in (("kind", "nonsense"), ("constant_velocity", [0.0, float("inf"), 0.0])):
+        vehicle = copy.deepcopy(first)
+        setattr(vehicle.current, key, value)
+        with pytest.raises(ValueError) as alone:
+            vehicle.validate()
+        with pytest.raises(ValueError) as batched:
+            check_batch([first, vehicle])
+        assert str(batched.value) == ("simulate_batch: scenario 1 (paper) is invalid: "
+                                      f"{alone.value}")
+        assert str(alone.value).startswith(f"scenario.current.{key}")
