@@ -13,7 +13,8 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from auv_drake.blocks.allocation import ThrusterAllocation, ThrusterAllocationConfig
 from auv_drake.blocks.current import ConstantCurrent
-from auv_drake.simulation.diagram import build_closed_loop, symbolic_block_replacements
+from auv_drake.simulation.diagram import build_closed_loop
+from auv_drake.simulation.replacements import symbolic_block_replacements
 from auv_drake.blocks.faults import FaultConfig, ThrusterFaultInjector
 from auv_drake.blocks.observer import SlidingModeObserver
 from auv_drake.blocks.paths import CirclePathConfig, PathConfig, make_path
@@ -349,7 +350,7 @@ def test_a_feedthrough_controller_is_refused_with_the_rule():
 
 
 def test_the_replaceable_blocks_are_the_closed_loops():
-    from auv_drake.simulation.diagram import CLOSED_LOOP_BLOCK_PORTS
+    from auv_drake.simulation.replacements import CLOSED_LOOP_BLOCK_PORTS
     from auv_drake.simulation.scenario import REPLACEABLE_BLOCKS
 
     assert sorted(REPLACEABLE_BLOCKS) == sorted(CLOSED_LOOP_BLOCK_PORTS)
