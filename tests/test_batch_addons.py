@@ -26,7 +26,6 @@ from auv_drake.blocks.thruster_dynamics import (
     ThrusterDynamics,
     ThrusterDynamicsConfig,
     thrust_derivatives,
-    undelivered_force,
 )
 from auv_drake.model.vehicle import VehicleConfig
 from auv_drake.simulation.batch import batch_key, batch_refusal, build_batch, simulate_batch
@@ -64,14 +63,9 @@ def test_the_shared_math_gives_the_same_rows_for_a_batch():
     thrust, commanded = 60 * rng.normal(size=(N, 4)), 80 * rng.normal(size=(N, 4))
     batch = thrust_derivatives(thrust, commanded, single._inverse_time_constant,
                                single._rate_limit)
-    B = VehicleConfig().thruster_matrix_array()
-    unallocated = rng.normal(size=(N, 3))
     for i in range(N):
         np.testing.assert_array_equal(batch[i], single.thrust_derivatives(thrust[i],
                                                                           commanded[i]))
-        np.testing.assert_allclose(undelivered_force(B, unallocated, commanded - thrust)[i],
-                                   undelivered_force(B, unallocated[i], commanded[i] - thrust[i]),
-                                   rtol=1e-14, atol=1e-12)
     assert np.any(np.abs(batch) == 50.0)  # some rows hit a rate limit
     controller = AdaptiveRnnController(VehicleConfig(), AdaptiveRnnControllerConfig(
         command_filter_time_constant=[0.05, 0.0, 0.1]))

@@ -215,48 +215,6 @@ def test_ports_are_the_single_filters_n_wide():
         assert batch_sizes == {name: 7 * size for name, size in sizes.items()}
 
 
-def test_connect_batch_ekf_wires_a_diagram_that_simulates():
-    from pydrake.systems.analysis import Simulator
-    from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import ConstantVectorSource
-
-    from auv_drake.blocks.ekf import connect_batch_ekf
-
-    params, _ = preset("tank_mocap")
-    N = 3
-    builder = DiagramBuilder()
-    ekf = builder.AddSystem(ExtendedKalmanFilter(VehicleConfig(), params, batch_size=N))
-    sources = {}
-    for name, size in (("position_measurement", 2), ("position_time", 1),
-                       ("position_count", 1), ("heading_measurement", 1), ("heading_time", 1),
-                       ("heading_count", 1)):
-        sources[name] = builder.AddSystem(ConstantVectorSource(np.ones(size * N)))
-        sources[name].set_name(name)
-    thrust = builder.AddSystem(ConstantVectorSource(np.zeros(4 * N)))
-    active = builder.AddSystem(ConstantVectorSource(np.ones(N)))
-
-    class Named:  # a sensor stand-in: one output port per measurement name
-        def __init__(self, name, system):
-            self.name, self.system = name, system
-
-        def HasOutputPort(self, name):
-            return name == self.name
-
-        def GetOutputPort(self, name):
-            return self.system.get_output_port()
-
-    connect_batch_ekf(builder, ekf, [Named(n, s) for n, s in sources.items()],
-                      thrust.get_output_port(), active.get_output_port())
-    simulator = Simulator(builder.Build())
-    simulator.AdvanceTo(0.05)
-    pose = ekf.GetOutputPort("pose_estimate").Eval(
-        ekf.GetMyContextFromRoot(simulator.get_context()))
-    np.testing.assert_allclose(np.asarray(pose).reshape(N, 3)[:, :2], 1.0, atol=1e-3)
-    with pytest.raises(ValueError, match="position_measurement"):
-        connect_batch_ekf(DiagramBuilder(), ekf, [], thrust.get_output_port(),
-                          active.get_output_port())
-
-
 def test_one_vehicle_has_the_single_ports_and_no_active_input():
     params, _ = preset("acoustic_10hz")
     ekf = ExtendedKalmanFilter(VehicleConfig(), params)

@@ -315,36 +315,24 @@ def test_hedge_acceleration_by_hand(vehicle, psi):
                                expected, rtol=1e-14, atol=1e-15)
 
 
-def test_n_vehicle_hedge_equals_one_hedge_per_vehicle_with_and_without_shortfall():
+def test_n_vehicle_hedge_equals_one_hedge_per_vehicle():
     generator = np.random.default_rng(7)
     N = 3
     poses = generator.uniform(-3, 3, (N, 3))
     forces = generator.uniform(-50, 50, (N, 3))
-    shortfalls = generator.uniform(-10, 10, (N, 4))
     vehicle = VehicleConfig()
-    B = np.array(vehicle.thruster_matrix)
     single = HedgeAcceleration(vehicle)
-    for with_shortfall in (False, True):
-        hedge = HedgeAcceleration(vehicle, batch_size=N, thrust_shortfall=with_shortfall)
-        context = hedge.CreateDefaultContext()
-        hedge.GetInputPort("pose").FixValue(context, poses.ravel())
-        hedge.GetInputPort("unallocated_force").FixValue(context, forces.ravel())
-        if with_shortfall:
-            hedge.GetInputPort("thrust_shortfall").FixValue(context, shortfalls.ravel())
-        else:
-            assert not hedge.HasInputPort("thrust_shortfall")
-        rows = hedge.get_hedge_acceleration_output_port().Eval(context).reshape(N, 3)
-        for i in range(N):
-            one = single.CreateDefaultContext()
-            single.get_pose_input_port().FixValue(one, poses[i])
-            single.get_unallocated_force_input_port().FixValue(
-                one, forces[i] + (B @ shortfalls[i] if with_shortfall else 0.0))
-            np.testing.assert_allclose(rows[i], single.get_hedge_acceleration_output_port().Eval(
-                one), rtol=1e-12, atol=1e-13)
-    # One vehicle with the shortfall input: the same sum, and it still converts.
-    hedge = HedgeAcceleration(vehicle, thrust_shortfall=True)
-    assert hedge.GetInputPort("thrust_shortfall").size() == 4
-    assert hedge.ToSymbolic().HasInputPort("thrust_shortfall")
+    hedge = HedgeAcceleration(vehicle, batch_size=N)
+    context = hedge.CreateDefaultContext()
+    hedge.GetInputPort("pose").FixValue(context, poses.ravel())
+    hedge.GetInputPort("unallocated_force").FixValue(context, forces.ravel())
+    rows = hedge.get_hedge_acceleration_output_port().Eval(context).reshape(N, 3)
+    for i in range(N):
+        one = single.CreateDefaultContext()
+        single.get_pose_input_port().FixValue(one, poses[i])
+        single.get_unallocated_force_input_port().FixValue(one, forces[i])
+        np.testing.assert_allclose(rows[i], single.get_hedge_acceleration_output_port().Eval(
+            one), rtol=1e-12, atol=1e-13)
 
 
 def test_hedge_acceleration_ports_feedthrough_and_conversion():

@@ -671,21 +671,3 @@ class ExtendedKalmanFilter(LeafSystem):
     def get_covariance_diagonal_output_port(self):
         return self.covariance_diagonal_output_port
 
-
-def connect_batch_ekf(builder, ekf: ExtendedKalmanFilter, sensors, thrust_port,
-                      active_port) -> None:
-    """Wire ``ekf``'s inputs as ``build_closed_loop`` wires the single filter's: each of the six
-    measurement inputs from the one of ``sensors`` (systems, e.g. the batch position and heading
-    sensors) that has an output port of that name, ``thrust_command`` from ``thrust_port`` (the
-    thrust the observer is told: the allocation's ``thrust_command``, or with thruster dynamics
-    their ``thrust``; 4 N), ``active`` from ``active_port`` (the monitor's, N). ValueError
-    naming a measurement port that no sensor has (the single filter needs all six)."""
-    for name in MEASUREMENT_INPUTS:
-        sources = [sensor for sensor in sensors if sensor.HasOutputPort(name)]
-        if len(sources) != 1:
-            raise ValueError(f"connect_batch_ekf: {len(sources)} of the sensors have an output "
-                             f"port {name!r}; the EKF needs exactly one")
-        builder.Connect(sources[0].GetOutputPort(name), ekf.GetInputPort(name))
-    builder.Connect(thrust_port, ekf.GetInputPort("thrust_command"))
-    if ekf.active_input_port is not None:  # N > 1 (one vehicle has no active input)
-        builder.Connect(active_port, ekf.active_input_port)

@@ -13,7 +13,6 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from auv_drake.blocks.stacked import check_batch_size
-from auv_drake.blocks.thruster_dynamics import undelivered_force
 from auv_drake.model.vehicle import VehicleConfig, mass_matrix, matvec, rotation_matrix
 
 
@@ -32,40 +31,28 @@ def HedgeAcceleration_(T):
             "pose" (3): [x, y, psi] (m, m, rad), world frame; only psi is read.
             "unallocated_force" (3): body-frame generalized force the allocation could not
                 deliver, tau - B sat(u) (N, N, N m).
-            "thrust_shortfall" (4, only with ``thrust_shortfall``): u_c - u of the thruster
-                dynamics, N; the hedged force is then ``unallocated_force + B thrust_shortfall``
-                (``thruster_dynamics.undelivered_force``; the single run sums it in C++ blocks
-                before the hedge instead).
         Output port:
             "hedge_acceleration" (3): world-frame acceleration (m/s^2, m/s^2, rad/s^2); direct
                 feedthrough from every input.
         No state. Parameters: ``VehicleConfig`` (M = M_RB + M_A). Scalar-convertible.
         """
 
-        def _construct(self, vehicle=None, batch_size: int = 1, thrust_shortfall: bool = False,
-                       converter=None):
+        def _construct(self, vehicle=None, batch_size: int = 1, converter=None):
             LeafSystem_[T].__init__(self, converter=converter)
             self.batch_size = N = check_batch_size(batch_size)
             self.vehicle = copy.deepcopy(vehicle or VehicleConfig())
             self.vehicle.validate()
             self._inverse_mass_matrix = np.linalg.inv(mass_matrix(self.vehicle))
-            self._thruster_matrix = self.vehicle.thruster_matrix_array()  # B, 3x4
             self.pose_input_port = self.DeclareVectorInputPort("pose", 3 * N)
             self.unallocated_force_input_port = self.DeclareVectorInputPort(
                 "unallocated_force", 3 * N)
-            tickets = {self.pose_input_port.ticket(), self.unallocated_force_input_port.ticket()}
-            self.thrust_shortfall_input_port = None
-            if thrust_shortfall:
-                self.thrust_shortfall_input_port = self.DeclareVectorInputPort(
-                    "thrust_shortfall", self._thruster_matrix.shape[1] * N)
-                tickets.add(self.thrust_shortfall_input_port.ticket())
             self.hedge_acceleration_output_port = self.DeclareVectorOutputPort(
                 "hedge_acceleration", 3 * N, self._calc_hedge_acceleration,
-                prerequisites_of_calc=tickets)
+                prerequisites_of_calc={self.pose_input_port.ticket(),
+                                       self.unallocated_force_input_port.ticket()})
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.vehicle, other.batch_size,
-                            other.thrust_shortfall_input_port is not None, converter=converter)
+            Impl._construct(self, other.vehicle, other.batch_size, converter=converter)
 
         def get_pose_input_port(self):
             return self.pose_input_port
@@ -84,10 +71,6 @@ def HedgeAcceleration_(T):
                 psi = pose[2]
             else:
                 psi, force = pose.reshape(N, 3)[:, 2], force.reshape(N, 3)
-            if self.thrust_shortfall_input_port is not None:
-                shortfall = self.thrust_shortfall_input_port.Eval(context)
-                force = undelivered_force(self._thruster_matrix, force,
-                                          shortfall if N == 1 else shortfall.reshape(N, -1))
             output.SetFromVector(self.hedge_acceleration(psi, force).ravel())
 
         def hedge_acceleration(self, psi, force):

@@ -33,7 +33,6 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from auv_drake.blocks.stacked import batch_rows, check_batch_size, frozen
 from auv_drake.model.validation import MAX_TIME, MIN_PERIOD, check_bool, check_vector
-from auv_drake.model.vehicle import matvec
 
 #: Largest thrust rate limit, N/s.
 MAX_RATE_LIMIT = 1e9
@@ -104,18 +103,6 @@ def thrust_derivatives(thrust, commanded, inverse_time_constant, rate_limit) -> 
 def thrust_shortfall(commanded, thrust) -> np.ndarray:
     """``u_c - u``: what the thrusters have not yet delivered, N ((4,) or a batch's (N, 4))."""
     return commanded - thrust
-
-
-def undelivered_force(thruster_matrix, unallocated_force, shortfall) -> np.ndarray:
-    """What the hedge sees with ``hedge_lag_shortfall``: ``unallocated_force + B shortfall``,
-    what saturation cut plus what the lag and rate limit held back (body frame, N, N, N m).
-
-    (3,) and (4,) for one vehicle, or (N, 3) and (N, 4) for a batch; ``thruster_matrix`` B
-    (3x4, or a ``model.vehicle`` matrix form ``matvec`` takes). The single run wires the same
-    sum from Drake's C++ ``MatrixGain(B)`` and ``Adder`` (``simulation.diagram``); a batch calls
-    this (``HedgeAcceleration`` with ``thrust_shortfall``).
-    """
-    return unallocated_force + matvec(thruster_matrix, shortfall)
 
 
 @TemplateSystem.define("ThrusterDynamics_")
