@@ -8,6 +8,8 @@ from auv_drake.simulation.metrics import (
     PAPER_MEAN_ABS_ERROR,
     TIMING_METRICS,
     VELOCITY_RELATIVE_RMS_BAR,
+    fault_flag_events,
+    finish_fix_metrics,
     fix_metrics,
     meets_acceptance_bar,
     tracking_metrics,
@@ -146,3 +148,22 @@ def test_fix_metrics_by_hand():
     # A delivery at the first sample is no rise; the rise seen at 0.2 s is: 0.8 s to the end.
     assert fix_metrics("heading", t, [1] * 2 + [2] * 9)["heading_fix_gap_s"] == \
         pytest.approx(0.8)
+
+
+def test_finish_fix_metrics_stretches_the_longest_gap_to_the_last_sample():
+    # Marks at 0.0 and 0.2 s (longest 0.2 s so far), last sample at 1.0 s: 0.8 s to the end.
+    assert finish_fix_metrics("position", 2.0, 0.2, 0.2, 1.0) == {
+        "position_fixes": 2, "position_fix_gap_s": pytest.approx(0.8)}
+    # A last mark near the end: the longest gap so far stands.
+    assert finish_fix_metrics("heading", 5.0, 0.7, 0.95, 1.0)["heading_fix_gap_s"] == 0.7
+
+
+def test_fault_flag_events_by_hand_in_time_then_thruster_order():
+    t = np.array([0.0, 0.5, 1.0, 1.5])
+    flags = np.array([[0, 0, 0, 1],     # T4 up from the first sample: a rise at 0 s
+                      [0, 0, 0, 1],
+                      [0, 1, 1, 0],     # T2 and T3 rise together at 1 s, T4 drops
+                      [0, 1, 1, 1]])    # T4 rises again
+    assert fault_flag_events(t, flags) == [
+        {"thruster": 4, "time": 0.0}, {"thruster": 2, "time": 1.0},
+        {"thruster": 3, "time": 1.0}, {"thruster": 4, "time": 1.5}]

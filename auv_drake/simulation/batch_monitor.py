@@ -30,6 +30,9 @@ from auv_drake.simulation.metrics import (
     FIX_CHANNELS,
     SATURATION_TOLERANCE,
     VELOCITY_METRIC_START_TIME,
+    fault_flag_event_list,
+    fault_flag_rises,
+    finish_fix_metrics,
     metrics_from_sums,
     pose_estimate_error,
 )
@@ -277,10 +280,9 @@ class BatchRunMonitor(LeafSystem):
                 row[f"{prefix}error_squared_sum"] - total * (total / count), 0.0)
         fixes = {}
         for channel in self._fix_channels:
-            gap = max(row[f"{channel}_fix_gap"][0],
-                      row["last_time"][0] - row[f"{channel}_fix_mark"][0])
-            fixes[f"{channel}_fixes"] = int(row[f"{channel}_fix_count"][0])
-            fixes[f"{channel}_fix_gap_s"] = float(gap)
+            fixes.update(finish_fix_metrics(
+                channel, row[f"{channel}_fix_count"][0], row[f"{channel}_fix_gap"][0],
+                row[f"{channel}_fix_mark"][0], row["last_time"][0]))
         metrics = metrics_from_sums(sums, fixes=fixes, fault_flags=self._fault_flag_events(row))
         if self._fault_flags:
             dropped = int(row["fault_flag_event_count"][0]) - len(metrics["fault_flags"])
@@ -290,8 +292,8 @@ class BatchRunMonitor(LeafSystem):
 
     def _accumulate_fixes(self, t, context, a, first):
         """Each fix channel's count, the time of its last rise (the first sample at first) and
-        the longest time between rises (``tracking_metrics``' ``<channel>_fix_gap_s`` before
-        the stretch to the last sample, which :meth:`metrics` adds)."""
+        the longest time between rises (``finish_fix_metrics`` adds the stretch to the last
+        sample)."""
         c = self.columns
         for channel in self._fix_channels:
             count = self._input(context, f"{channel}_count")[:, :1]
@@ -356,8 +358,8 @@ class BatchRunMonitor(LeafSystem):
         if not self._fault_flags:
             return
         c = self.columns
-        flags = self._input(context, "fault_flags") > 0.5
-        rises = flags & ~(a[:, c["fault_flags_previous"]] > 0.5)
+        flags = self._input(context, "fault_flags")
+        rises = fault_flag_rises(flags, a[:, c["fault_flags_previous"]])
         if rises.any():
             count = a[:, c["fault_flag_event_count"]][:, 0].astype(int)
             rank = np.cumsum(rises, axis=1) - 1
@@ -368,15 +370,15 @@ class BatchRunMonitor(LeafSystem):
             a[rows, c["fault_flag_event_thruster"].start + slot] = thrusters + 1
             a[rows, c["fault_flag_event_time"].start + slot] = t
             a[:, c["fault_flag_event_count"]] += rises.sum(axis=1, keepdims=True)
-        a[:, c["fault_flags_previous"]] = flags
+        a[:, c["fault_flags_previous"]] = flags > 0.5
 
     def _fault_flag_events(self, row):
         """The kept fault-flag events of one vehicle's columns (None without the flags)."""
         if not self._fault_flags:
             return None
         kept = min(int(row["fault_flag_event_count"][0]), self._flag_capacity)
-        return [{"thruster": int(row["fault_flag_event_thruster"][j]),
-                 "time": float(row["fault_flag_event_time"][j])} for j in range(kept)]
+        return fault_flag_event_list(row["fault_flag_event_thruster"][:kept],
+                                     row["fault_flag_event_time"][:kept])
 
     # -- the optional pose-estimate accumulator (pose_estimate=True) ----------------------------
 

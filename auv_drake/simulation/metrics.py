@@ -218,21 +218,43 @@ FIX_CHANNELS = ("position", "heading")
 
 def fix_metrics(channel: str, t, counts) -> dict:
     """``<channel>_fixes`` and ``<channel>_fix_gap_s`` (module doc) from the logged delivery
-    counts at the sample times ``t``."""
+    counts at the sample times ``t`` (``finish_fix_metrics`` of the log's marks)."""
     counts = np.asarray(counts, dtype=float).ravel()
-    marks = np.concatenate([t[:1], t[1:][np.diff(counts) > 0], t[-1:]])
-    return {f"{channel}_fixes": int(counts[-1]),
-            f"{channel}_fix_gap_s": float(np.max(np.diff(marks)))}
+    marks = np.concatenate([t[:1], t[1:][np.diff(counts) > 0]])
+    longest = float(np.max(np.diff(marks))) if marks.size > 1 else 0.0
+    return finish_fix_metrics(channel, counts[-1], longest, marks[-1], t[-1])
+
+
+def finish_fix_metrics(channel: str, count, longest_gap, last_mark, last_time) -> dict:
+    """The fix metrics of a channel from its delivery count at the last sample, the longest time
+    between marks so far (the first sample, then each sample at which the count rose; 0 before
+    a second mark), the last mark and the last sample's time: the gap is then stretched to the
+    last sample (the log's ``fix_metrics`` and a batch vehicle's accumulators alike)."""
+    return {f"{channel}_fixes": int(count),
+            f"{channel}_fix_gap_s": float(max(longest_gap, last_time - last_mark))}
+
+
+def fault_flag_rises(flags, previous) -> np.ndarray:
+    """Where a fault flag (0/1) is up and was not at the previous sample, elementwise (rows of
+    samples or of vehicles, 4 thrusters each)."""
+    return (np.asarray(flags) > 0.5) & ~(np.asarray(previous) > 0.5)
+
+
+def fault_flag_event_list(thrusters, times) -> list:
+    """The ``fault_flags`` metric: ``{"thruster": i (1-based), "time": t}`` per event, in the
+    order given."""
+    return [{"thruster": int(thruster), "time": float(time)}
+            for thruster, time in zip(thrusters, times)]
 
 
 def fault_flag_events(t, fault_flags) -> list:
     """Every rise of a logged fault flag (samples x 4, 0/1) as ``{"thruster": i (1-based),
-    "time": t}``, in time order (the time of the first logged sample with the flag up)."""
-    flags = np.asarray(fault_flags, dtype=float) > 0.5
-    previous = np.vstack([np.zeros((1, flags.shape[1]), dtype=bool), flags[:-1]])
-    rows, columns = np.nonzero(flags & ~previous)
-    return [{"thruster": int(column) + 1, "time": float(t[row])}
-            for row, column in sorted(zip(rows, columns))]
+    "time": t}``, in time order, then thruster order (the time of the first logged sample with
+    the flag up)."""
+    flags = np.asarray(fault_flags, dtype=float)
+    previous = np.vstack([np.zeros((1, flags.shape[1])), flags[:-1]])
+    rows, columns = np.nonzero(fault_flag_rises(flags, previous))  # row-major: time order
+    return fault_flag_event_list(columns + 1, t[rows])
 
 
 def meets_acceptance_bar(metrics: dict) -> bool:
@@ -246,21 +268,3 @@ def meets_acceptance_bar(metrics: dict) -> bool:
     return (all(value <= bar for value, bar in zip(mean_abs, PAPER_MEAN_ABS_ERROR))
             and all(value <= VELOCITY_RELATIVE_RMS_BAR for value in velocity[:2]))
 
-
-def effort_metrics(t, thrust_command, at_limit) -> dict:
-    """The effort metrics of the module doc from the sample times ``t`` (K+1,), the commanded
-    thrust (K+1, 4; N) and the at-limit mask (K+1, 4; bool)."""
-    t = np.asarray(t, dtype=float)
-    u = np.asarray(thrust_command, dtype=float)
-    duration = float(t[-1] - t[0]) if t.size > 1 else 0.0
-    variation = np.sum(np.abs(np.diff(u, axis=0)), axis=0)
-    power_proxy = np.sum(np.abs(u) ** 1.5, axis=1)
-    return {
-        "thrust_rms": _list(np.sqrt(np.mean(u ** 2, axis=0))),
-        "thrust_total_variation_per_s": _list(
-            variation / duration if duration > 0 else np.zeros(u.shape[1])),
-        "thrust_at_limit_fraction": _list(np.mean(at_limit, axis=0)),
-        # Trapezoid rule over the (possibly uneven) samples.
-        "thrust_energy_proxy": float(np.sum(0.5 * (power_proxy[1:] + power_proxy[:-1])
-                                            * np.diff(t))),
-    }
