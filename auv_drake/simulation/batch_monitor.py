@@ -169,24 +169,6 @@ class BatchRunMonitor(LeafSystem):
                 self._group(context, self.divergence_code_index).astype(int),
                 self._group(context, self.divergence_values_index).reshape(self.batch_size, 6))
 
-    def _check(self, state, force):
-        """The divergence code of each vehicle (0: fine), the single run's order of checks."""
-        limits = self.limits
-        code = np.zeros(self.batch_size, dtype=int)
-        x, y, u, v, r = state[:, 0], state[:, 1], state[:, 3], state[:, 4], state[:, 5]
-        with np.errstate(invalid="ignore"):
-            checks = (
-                (1, ~np.all(np.isfinite(state), axis=1)),
-                (2, np.hypot(x, y) > limits.max_position),
-                (3, np.maximum(np.abs(u), np.abs(v)) > limits.max_speed),
-                (4, np.abs(r) > limits.max_yaw_rate),
-                (5, ~np.all(np.isfinite(force), axis=1)
-                 | (np.max(np.abs(force), axis=1) > limits.max_force)),
-            )
-        for value, failed in reversed(checks):  # the first failing check wins
-            code = np.where(failed, value, code)
-        return code
-
     def _accumulate(self, t, context, accumulators, running):
         """The accumulators after the sample at time ``t`` of the vehicles ``running``."""
         a = accumulators.copy()
@@ -235,7 +217,7 @@ class BatchRunMonitor(LeafSystem):
         active, divergence_time, code, values = self.divergence(context)
         state = self._input(context, "state")
         force = self._input(context, "generalized_force")
-        new_code = np.where(active, self._check(state, force), 0)
+        new_code = np.where(active, divergence_codes(state, force, self.limits), 0)
         diverged = new_code > 0
         if diverged.any():
             values = values.copy()
@@ -261,7 +243,8 @@ class BatchRunMonitor(LeafSystem):
         t = context.get_time()
         accumulators = self.accumulators(context)
         active = self.divergence(context)[0]
-        code = self._check(self._input(context, "state"), self._input(context, "generalized_force"))
+        code = divergence_codes(self._input(context, "state"),
+                                self._input(context, "generalized_force"), self.limits)
         due = active & (code == 0) & (accumulators[:, self.columns["last_time"]][:, 0] < t)
         return self._accumulate(t, context, accumulators, due)
 
@@ -391,6 +374,27 @@ class BatchRunMonitor(LeafSystem):
         """(signal, message) as the single run's ``DivergenceError`` words them."""
         signal, detail = divergence_words(code, values, self.limits)
         return signal, f"simulation diverged at t = {time_s:.4f} s: {signal} {detail}"
+
+
+def divergence_codes(state, force, limits) -> np.ndarray:
+    """The divergence code of each vehicle (0: fine; else the first failing check, a key of
+    ``DIVERGENCE_SIGNALS``, in that order) from the plant states (N, 6) and the controller's
+    forces (N, 3) against ``DivergenceLimits``: the single run's check after every step
+    (``run.DivergenceMonitor``, N = 1) and the batch's at every sample."""
+    code = np.zeros(len(state), dtype=int)
+    x, y, u, v, r = state[:, 0], state[:, 1], state[:, 3], state[:, 4], state[:, 5]
+    with np.errstate(invalid="ignore"):
+        checks = (
+            (1, ~np.all(np.isfinite(state), axis=1)),
+            (2, np.hypot(x, y) > limits.max_position),
+            (3, np.maximum(np.abs(u), np.abs(v)) > limits.max_speed),
+            (4, np.abs(r) > limits.max_yaw_rate),
+            (5, ~np.all(np.isfinite(force), axis=1)
+             | (np.max(np.abs(force), axis=1) > limits.max_force)),
+        )
+    for value, failed in reversed(checks):  # the first failing check wins
+        code = np.where(failed, value, code)
+    return code
 
 
 def divergence_words(code: int, values, limits) -> tuple:

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import math
 import sys
 import time
 from typing import Dict, Optional
@@ -34,7 +33,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import EventStatus
 
 from auv_drake.model.validation import MAX_FORCE
-from auv_drake.simulation.batch_monitor import divergence_words
+from auv_drake.simulation.batch_monitor import divergence_codes, divergence_words
 from auv_drake.simulation.diagram import ClosedLoop, build_closed_loop
 from auv_drake.simulation.health import run_health
 from auv_drake.simulation.logs import logged_samples
@@ -119,26 +118,14 @@ class DivergenceMonitor:
         self.failure: Optional[DivergenceError] = None
 
     def __call__(self, root_context):
-        # Runs after every step: plain-Python checks on lists (numpy's per-call overhead on
-        # 6-vectors would be most of this monitor's cost).
+        # Runs after every step: the batch's check (batch_monitor.divergence_codes) of one vehicle.
         t = root_context.get_time()
         state = self.plant_context.get_continuous_state_vector().CopyToVector()
-        x, y, _, u, v, r = values = state.tolist()
-        code = 0  # the first failing check (batch_monitor.DIVERGENCE_SIGNALS), in its order
-        if not all(map(math.isfinite, values)):
-            code = 1
-        elif math.hypot(x, y) > self.limits.max_position:
-            code = 2
-        elif max(abs(u), abs(v)) > self.limits.max_speed:
-            code = 3
-        elif abs(r) > self.limits.max_yaw_rate:
-            code = 4
-        else:
-            force = self.force_port.Eval(self.controller_context)
-            force_values = force.tolist()
-            if (not all(map(math.isfinite, force_values))
-                    or max(map(abs, force_values)) > self.limits.max_force):
-                code, state = 5, force
+        force = self.force_port.Eval(self.controller_context)
+        code = int(divergence_codes(state.reshape(1, -1), np.reshape(force, (1, -1)),
+                                    self.limits)[0])
+        if code == 5:
+            state = force
         if code:
             self.failure = DivergenceError(t, *divergence_words(code, state, self.limits))
             return EventStatus.Failed(None, str(self.failure))
