@@ -32,3 +32,10 @@ def test_each_check_by_hand_and_the_first_failing_one_wins():
     assert divergence_words(3, states[4], LIMITS) == (
         "plant.state (u, v)", "exceeds 2.0 m/s: (0, -2.5)")
     assert divergence_words(5, forces[6], LIMITS)[0] == "controller.generalized_force"
+    # Without bounds only what is not finite diverges (an infinite force too).
+    unbounded = DivergenceLimits(max_position=np.inf, max_speed=np.inf, max_yaw_rate=np.inf,
+                                 max_force=np.inf)
+    forces[2] = [1e300, 0.0, 0.0]
+    forces[3] = [0.0, -np.inf, 0.0]
+    np.testing.assert_array_equal(divergence_codes(states, forces, unbounded),
+                                  [0, 1, 0, 5, 0, 0, 0, 5])

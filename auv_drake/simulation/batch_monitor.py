@@ -381,20 +381,16 @@ def divergence_codes(state, force, limits) -> np.ndarray:
     ``DIVERGENCE_SIGNALS``, in that order) from the plant states (N, 6) and the controller's
     forces (N, 3) against ``DivergenceLimits``: the single run's check after every step
     (``run.DivergenceMonitor``, N = 1) and the batch's at every sample."""
-    code = np.zeros(len(state), dtype=int)
-    x, y, u, v, r = state[:, 0], state[:, 1], state[:, 3], state[:, 4], state[:, 5]
-    with np.errstate(invalid="ignore"):
-        checks = (
-            (1, ~np.all(np.isfinite(state), axis=1)),
-            (2, np.hypot(x, y) > limits.max_position),
-            (3, np.maximum(np.abs(u), np.abs(v)) > limits.max_speed),
-            (4, np.abs(r) > limits.max_yaw_rate),
-            (5, ~np.all(np.isfinite(force), axis=1)
-             | (np.max(np.abs(force), axis=1) > limits.max_force)),
-        )
-    for value, failed in reversed(checks):  # the first failing check wins
-        code = np.where(failed, value, code)
-    return code
+    magnitude = np.abs(state)
+    force = np.abs(force).max(axis=1)  # NaN if any component is
+    failed = np.array([  # one row per code, in order; a NaN passes every bound test, not < inf
+        ~(magnitude.max(axis=1) < np.inf),
+        np.hypot(state[:, 0], state[:, 1]) > limits.max_position,
+        np.maximum(magnitude[:, 3], magnitude[:, 4]) > limits.max_speed,
+        magnitude[:, 5] > limits.max_yaw_rate,
+        ~(force < np.inf) | (force > limits.max_force),
+    ])
+    return np.where(failed.any(axis=0), failed.argmax(axis=0) + 1, 0)  # the first failing
 
 
 def divergence_words(code: int, values, limits) -> tuple:
