@@ -30,6 +30,9 @@ from auv_drake.simulation.metrics import (
     FIX_CHANNELS,
     SATURATION_TOLERANCE,
     VELOCITY_METRIC_START_TIME,
+    fault_flag_event_list,
+    fault_flag_rises,
+    finish_fix_metrics,
     metrics_from_sums,
     pose_estimate_error,
 )
@@ -166,24 +169,6 @@ class BatchRunMonitor(LeafSystem):
                 self._group(context, self.divergence_code_index).astype(int),
                 self._group(context, self.divergence_values_index).reshape(self.batch_size, 6))
 
-    def _check(self, state, force):
-        """The divergence code of each vehicle (0: fine), the single run's order of checks."""
-        limits = self.limits
-        code = np.zeros(self.batch_size, dtype=int)
-        x, y, u, v, r = state[:, 0], state[:, 1], state[:, 3], state[:, 4], state[:, 5]
-        with np.errstate(invalid="ignore"):
-            checks = (
-                (1, ~np.all(np.isfinite(state), axis=1)),
-                (2, np.hypot(x, y) > limits.max_position),
-                (3, np.maximum(np.abs(u), np.abs(v)) > limits.max_speed),
-                (4, np.abs(r) > limits.max_yaw_rate),
-                (5, ~np.all(np.isfinite(force), axis=1)
-                 | (np.max(np.abs(force), axis=1) > limits.max_force)),
-            )
-        for value, failed in reversed(checks):  # the first failing check wins
-            code = np.where(failed, value, code)
-        return code
-
     def _accumulate(self, t, context, accumulators, running):
         """The accumulators after the sample at time ``t`` of the vehicles ``running``."""
         a = accumulators.copy()
@@ -232,7 +217,7 @@ class BatchRunMonitor(LeafSystem):
         active, divergence_time, code, values = self.divergence(context)
         state = self._input(context, "state")
         force = self._input(context, "generalized_force")
-        new_code = np.where(active, self._check(state, force), 0)
+        new_code = np.where(active, divergence_codes(state, force, self.limits), 0)
         diverged = new_code > 0
         if diverged.any():
             values = values.copy()
@@ -258,7 +243,8 @@ class BatchRunMonitor(LeafSystem):
         t = context.get_time()
         accumulators = self.accumulators(context)
         active = self.divergence(context)[0]
-        code = self._check(self._input(context, "state"), self._input(context, "generalized_force"))
+        code = divergence_codes(self._input(context, "state"),
+                                self._input(context, "generalized_force"), self.limits)
         due = active & (code == 0) & (accumulators[:, self.columns["last_time"]][:, 0] < t)
         return self._accumulate(t, context, accumulators, due)
 
@@ -277,10 +263,9 @@ class BatchRunMonitor(LeafSystem):
                 row[f"{prefix}error_squared_sum"] - total * (total / count), 0.0)
         fixes = {}
         for channel in self._fix_channels:
-            gap = max(row[f"{channel}_fix_gap"][0],
-                      row["last_time"][0] - row[f"{channel}_fix_mark"][0])
-            fixes[f"{channel}_fixes"] = int(row[f"{channel}_fix_count"][0])
-            fixes[f"{channel}_fix_gap_s"] = float(gap)
+            fixes.update(finish_fix_metrics(
+                channel, row[f"{channel}_fix_count"][0], row[f"{channel}_fix_gap"][0],
+                row[f"{channel}_fix_mark"][0], row["last_time"][0]))
         metrics = metrics_from_sums(sums, fixes=fixes, fault_flags=self._fault_flag_events(row))
         if self._fault_flags:
             dropped = int(row["fault_flag_event_count"][0]) - len(metrics["fault_flags"])
@@ -290,8 +275,8 @@ class BatchRunMonitor(LeafSystem):
 
     def _accumulate_fixes(self, t, context, a, first):
         """Each fix channel's count, the time of its last rise (the first sample at first) and
-        the longest time between rises (``tracking_metrics``' ``<channel>_fix_gap_s`` before
-        the stretch to the last sample, which :meth:`metrics` adds)."""
+        the longest time between rises (``finish_fix_metrics`` adds the stretch to the last
+        sample)."""
         c = self.columns
         for channel in self._fix_channels:
             count = self._input(context, f"{channel}_count")[:, :1]
@@ -356,8 +341,8 @@ class BatchRunMonitor(LeafSystem):
         if not self._fault_flags:
             return
         c = self.columns
-        flags = self._input(context, "fault_flags") > 0.5
-        rises = flags & ~(a[:, c["fault_flags_previous"]] > 0.5)
+        flags = self._input(context, "fault_flags")
+        rises = fault_flag_rises(flags, a[:, c["fault_flags_previous"]])
         if rises.any():
             count = a[:, c["fault_flag_event_count"]][:, 0].astype(int)
             rank = np.cumsum(rises, axis=1) - 1
@@ -368,15 +353,15 @@ class BatchRunMonitor(LeafSystem):
             a[rows, c["fault_flag_event_thruster"].start + slot] = thrusters + 1
             a[rows, c["fault_flag_event_time"].start + slot] = t
             a[:, c["fault_flag_event_count"]] += rises.sum(axis=1, keepdims=True)
-        a[:, c["fault_flags_previous"]] = flags
+        a[:, c["fault_flags_previous"]] = flags > 0.5
 
     def _fault_flag_events(self, row):
         """The kept fault-flag events of one vehicle's columns (None without the flags)."""
         if not self._fault_flags:
             return None
         kept = min(int(row["fault_flag_event_count"][0]), self._flag_capacity)
-        return [{"thruster": int(row["fault_flag_event_thruster"][j]),
-                 "time": float(row["fault_flag_event_time"][j])} for j in range(kept)]
+        return fault_flag_event_list(row["fault_flag_event_thruster"][:kept],
+                                     row["fault_flag_event_time"][:kept])
 
     # -- the optional pose-estimate accumulator (pose_estimate=True) ----------------------------
 
@@ -389,6 +374,23 @@ class BatchRunMonitor(LeafSystem):
         """(signal, message) as the single run's ``DivergenceError`` words them."""
         signal, detail = divergence_words(code, values, self.limits)
         return signal, f"simulation diverged at t = {time_s:.4f} s: {signal} {detail}"
+
+
+def divergence_codes(state, force, limits) -> np.ndarray:
+    """The divergence code of each vehicle (0: fine; else the first failing check, a key of
+    ``DIVERGENCE_SIGNALS``, in that order) from the plant states (N, 6) and the controller's
+    forces (N, 3) against ``DivergenceLimits``: the single run's check after every step
+    (``run.DivergenceMonitor``, N = 1) and the batch's at every sample."""
+    magnitude = np.abs(state)
+    force = np.abs(force).max(axis=1)  # NaN if any component is
+    failed = np.array([  # one row per code, in order; a NaN passes every bound test, not < inf
+        ~(magnitude.max(axis=1) < np.inf),
+        np.hypot(state[:, 0], state[:, 1]) > limits.max_position,
+        np.maximum(magnitude[:, 3], magnitude[:, 4]) > limits.max_speed,
+        magnitude[:, 5] > limits.max_yaw_rate,
+        ~(force < np.inf) | (force > limits.max_force),
+    ])
+    return np.where(failed.any(axis=0), failed.argmax(axis=0) + 1, 0)  # the first failing
 
 
 def divergence_words(code: int, values, limits) -> tuple:
