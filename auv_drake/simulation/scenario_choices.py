@@ -105,7 +105,7 @@ def default_simulator_config() -> SimulatorConfig:
     )
 
 
-#: The blocks ``block_replacements`` may swap (``diagram.CLOSED_LOOP_BLOCK_PORTS``' names).
+#: The blocks ``block_replacements`` may swap (``replacements.CLOSED_LOOP_BLOCK_PORTS``' names).
 REPLACEABLE_BLOCKS = ("plant", "current", "faults", "allocation", "path", "reference", "hedge",
                       "observer", "thruster_dynamics", "controller")
 #: What ``Scenario.replaced_blocks`` records of a replacement: its class, "module.ClassName".
