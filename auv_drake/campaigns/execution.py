@@ -625,7 +625,12 @@ def _run_dask(items, client, deliver, worker_timeout_s, address, stream, flight)
                     queue.appendleft(item)  # Cancelled by someone else: submit again.
                     continue
                 try:
-                    output = future.result()
+                    # A finished task's rows live on its worker: if that worker is gone before
+                    # they are fetched (every worker lost), the fetch would wait forever.
+                    output = future.result(timeout=worker_timeout_s)
+                except TimeoutError:
+                    queue.appendleft(item)  # Submitted again; with no worker, the wait below.
+                    continue
                 except KilledWorker as error:
                     if _item_id(item) not in isolated:
                         suspects.append(item)
