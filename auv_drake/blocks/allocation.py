@@ -19,7 +19,7 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from auv_drake.blocks.stacked import check_batch_size
-from auv_drake.model.validation import check_number, scalar_arithmetic_guard
+from auv_drake.model.validation import check_config, check_number, scalar_arithmetic_guard
 from auv_drake.model.vehicle import VehicleConfig, matvec
 
 
@@ -101,10 +101,10 @@ def ThrusterAllocation_(T):
             self.batch_size = N = check_batch_size(batch_size)
             vehicle = VehicleConfig() if vehicle is None else vehicle
             config = ThrusterAllocationConfig() if config is None else config
-            vehicle.validate()
+            check_config(vehicle)
             self._thruster_matrix = vehicle.thruster_matrix_array()  # B, 3x4
             num_thrusters = self._thruster_matrix.shape[1]
-            config.validate(num_thrusters)
+            check_config(config, num_thrusters)
             self._vehicle = copy.deepcopy(vehicle)
             self._config = copy.deepcopy(config)
             self._pseudo_inverse = np.linalg.pinv(self._thruster_matrix)  # B^+, 4x3

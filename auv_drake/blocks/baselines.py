@@ -41,8 +41,8 @@ from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
 from auv_drake.blocks.controller import ControllerSlotPorts
 from auv_drake.blocks.faults import FaultConfig, effectiveness_loss, stuck_thrust
-from auv_drake.model.validation import MAX_GAIN, MAX_PERIOD, MIN_PERIOD, check_bool, \
-    check_choice, check_number, check_vector, validated_copy
+from auv_drake.model.validation import MAX_GAIN, MAX_PERIOD, MIN_PERIOD, check_bool, check_choice, \
+    check_config, check_number, check_vector, validated_copy
 from auv_drake.model.vehicle import VehicleConfig, mass_matrix, rotation_matrix
 
 #: The entries of a per-axis gain list, named in its length error.
@@ -325,7 +325,7 @@ class ComputedTorqueController(SampledTrackingController):
             if not isinstance(fault, FaultConfig):
                 raise TypeError(f"ComputedTorqueController faults must be FaultConfig, got "
                                 f"{type(fault).__name__}")
-            fault.validate()
+            check_config(fault)
         self._Lambda = np.asarray(params.Lambda, dtype=float)
         self._thruster_matrix = vehicle.thruster_matrix_array()
         self._pseudo_inverse = np.linalg.pinv(self._thruster_matrix)

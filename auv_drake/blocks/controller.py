@@ -30,8 +30,8 @@ from auv_drake.model.network import (
     weights_from_vector,
     weights_to_vector,
 )
-from auv_drake.model.validation import MAX_GAIN, MAX_PERIOD, MAX_SEED, MIN_PERIOD, check_integer, \
-    check_number, check_vector, validated_copy
+from auv_drake.model.validation import MAX_GAIN, MAX_PERIOD, MAX_SEED, MIN_PERIOD, check_config, \
+    check_integer, check_number, check_vector, validated_copy
 
 #: Most hidden units of the network (the paper: 6).
 MAX_NUM_HIDDEN = 1000
@@ -274,7 +274,7 @@ class AdaptiveRnnController(ControllerSlotPorts, LeafSystem):
         params_list = list(params) if isinstance(params, (list, tuple)) else [params]
         self.batch_size = N = check_batch_size(len(params_list))
         params = params_list[0]
-        params.validate()
+        check_config(params)
         for index, other in enumerate(params_list[1:], 1):
             if not isinstance(other, AdaptiveRnnControllerConfig) or dataclasses.replace(
                     other, seed=params.seed) != params:

@@ -31,8 +31,8 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from auv_drake.blocks.scalars import numeric_time
 from auv_drake.blocks.stacked import batch_rows, check_batch_size, frozen
 from auv_drake.model.seeding import first_standard_normals, sample_index, seeded_generator
-from auv_drake.model.validation import MAX_FREQUENCY, MAX_PERIOD, MAX_SEED, MAX_SPEED, \
-    MAX_ANGLE, MAX_TIME, MIN_PERIOD, check_bool, check_integer, check_number, check_vector, \
+from auv_drake.model.validation import MAX_ANGLE, MAX_FREQUENCY, MAX_PERIOD, MAX_SEED, MAX_SPEED, \
+    MAX_TIME, MIN_PERIOD, check_bool, check_config, check_integer, check_number, check_vector, \
     validated_copy
 
 
@@ -294,7 +294,7 @@ def ConstantCurrent_(T):
             if velocity_world is None:
                 velocity_world = [0.0, 0.0, 0.0]
             config = ConstantCurrentConfig(velocity_world=list(velocity_world))
-            config.validate()
+            check_config(config)
             self._velocity_world = [float(v) for v in config.velocity_world]
             self._velocity_parameter_index = NumericParameterIndex(self.DeclareNumericParameter(
                 BasicVector_[T]([T(v) for v in self._velocity_world])))
@@ -369,12 +369,12 @@ class OceanCurrent(LeafSystem):
         initial_speed = np.zeros(N)
         for i, config in enumerate(configs):
             if isinstance(config, GaussMarkovCurrentConfig):
-                config.validate()
+                check_config(config)
                 A, B, C, _ = gauss_markov_matrices(config)
                 self._A[i], self._B[i], self._C[i] = A[0, 0], B[0, 0], C[:3, 0]
                 initial_speed[i] = config.initial_speed
             elif isinstance(config, ConstantCurrentConfig):
-                config.validate()
+                check_config(config)
                 self._constant[i] = config.velocity_world
             elif config is not None:
                 raise TypeError(f"OceanCurrent: vehicle {i}'s current must be a "
@@ -522,7 +522,7 @@ def CurrentDirectionTurn_(T):
                 if not isinstance(item, CurrentTurningConfig):
                     raise TypeError(f"CurrentDirectionTurn: vehicle {i}'s turn must be a "
                                     f"CurrentTurningConfig, got {type(item).__name__}")
-                item.validate()
+                check_config(item)
             self._configs = [copy.deepcopy(item) for item in configs]
             self._config = self._configs[0]
             # N vehicles: the turning ones' rows and their (N_turning,) parameters.

@@ -36,6 +36,7 @@ from auv_drake.model.validation import (
     MIN_PERIOD,
     check_bool,
     check_choice,
+    check_config,
     check_history_rows,
     check_number,
     check_vector,
@@ -414,7 +415,7 @@ class ExtendedKalmanFilter(LeafSystem):
         self.batch_size = N = check_batch_size(batch_size)
         vehicle = VehicleConfig() if vehicle is None else vehicle
         params = ExtendedKalmanFilterConfig() if params is None else params
-        params.validate()
+        check_config(params)
         self.params = dataclasses.replace(params, history_length=params.history_seconds())
         self.model = (NominalOdinModel(vehicle, params.estimate_current,
                                        params.estimate_disturbance,

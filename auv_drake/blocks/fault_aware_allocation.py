@@ -33,7 +33,8 @@ from auv_drake.blocks.allocation import ThrusterAllocationConfig
 from auv_drake.blocks.stacked import batch_rows, check_batch_size
 from auv_drake.model.box_qp import BoxQpError, solve_box_qp, solve_box_qp_batch
 from auv_drake.model.rows import matvec_rows, transpose_rows
-from auv_drake.model.validation import check_choice, check_number, check_vector, validated_copy
+from auv_drake.model.validation import check_choice, check_config, check_number, check_vector, \
+    validated_copy
 from auv_drake.model.vehicle import VehicleConfig, matvec
 
 
@@ -79,7 +80,7 @@ class BoxConstrainedAllocationProblem:
     """The QP of the module doc, built once; :meth:`solve` updates its coefficients."""
 
     def __init__(self, thruster_matrix, thrust_limits, config: FaultAwareAllocationConfig):
-        config.validate()
+        check_config(config)
         self._B = np.asarray(thruster_matrix, dtype=float)
         self._limits = np.asarray(thrust_limits, dtype=float)
         self._W2 = np.diag(np.asarray(config.force_error_weights, dtype=float) ** 2)

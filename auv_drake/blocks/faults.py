@@ -20,7 +20,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from auv_drake.blocks.scalars import numeric_time
 from auv_drake.model.validation import MAX_FORCE, MAX_TIME, MIN_PERIOD, check_choice, \
-    check_integer, check_number
+    check_config, check_integer, check_number
 
 #: The fault kinds ``FaultConfig.kind`` accepts.
 FAULT_KINDS = ("ramp", "step", "total", "stuck", "intermittent")
@@ -292,7 +292,7 @@ def ThrusterFaultInjector_(T):
                         vehicle = f" (vehicle {index})" if N > 1 else ""
                         raise TypeError(f"ThrusterFaultInjector faults{vehicle} must be "
                                         f"FaultConfig, got {type(fault).__name__}")
-                    fault.validate(num_thrusters)
+                    check_config(fault, num_thrusters)
             self._fault_lists = fault_lists
             self._faults = fault_lists[0]
             self._num_thrusters = int(num_thrusters)

@@ -14,6 +14,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from auv_drake.blocks.stacked import check_batch_size
 from auv_drake.blocks.thruster_dynamics import undelivered_force
+from auv_drake.model.validation import check_config
 from auv_drake.model.vehicle import VehicleConfig, mass_matrix, matvec, rotation_matrix
 
 
@@ -47,7 +48,7 @@ def HedgeAcceleration_(T):
             LeafSystem_[T].__init__(self, converter=converter)
             self.batch_size = N = check_batch_size(batch_size)
             self.vehicle = copy.deepcopy(vehicle or VehicleConfig())
-            self.vehicle.validate()
+            check_config(self.vehicle)
             self._inverse_mass_matrix = np.linalg.inv(mass_matrix(self.vehicle))
             self._thruster_matrix = self.vehicle.thruster_matrix_array()  # B, 3x4
             self.pose_input_port = self.DeclareVectorInputPort("pose", 3 * N)

@@ -25,7 +25,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from auv_drake.blocks.stacked import check_batch_size
 from auv_drake.model.validation import MAX_ANGLE, MAX_FREQUENCY, MAX_SPEED, check_choice, \
-    check_number, check_vector
+    check_config, check_number, check_vector
 
 #: Largest path size (amplitude, radius, |centre|, |start|), m.
 MAX_PATH_SIZE = 1e4
@@ -239,7 +239,7 @@ def DesiredPath_(T):
             self.configs = [copy.deepcopy(item or PathConfig()) for item in configs]
             groups = {}
             for item in self.configs:
-                item.validate()
+                check_config(item)
                 groups.setdefault(_path_key(item), (item, []))
             for index, item in enumerate(self.configs):
                 groups[_path_key(item)][1].append(index)

@@ -28,7 +28,7 @@ from auv_drake.blocks.stacked import batch_rows, check_batch_size
 from auv_drake.model.seeding import seeded_generator, seeded_generators
 from auv_drake.model.sensor_channel import SAMPLES_PER_DRAW, ChannelModel, ChannelState, draw_block
 from auv_drake.model.validation import MAX_PERIOD, MAX_SEED, MAX_TIME, MIN_PERIOD, check_bool, \
-    check_integer, check_number
+    check_config, check_integer, check_number
 
 #: SeedSequence stream numbers (velocity_sensor.py uses 101-103).
 POSITION_CHANNEL_STREAM = 111
@@ -451,7 +451,7 @@ def add_pose_sensors(builder, pose_port, config: PoseSensorsConfig, seed: int = 
     """Adds the enabled channels of ``config`` to ``builder`` (named ``"position_sensor"`` and
     ``"heading_sensor"``), each reading the plant's ``pose_port`` (3). Returns
     ``(position_sensor, heading_sensor)``, ``None`` for a disabled channel."""
-    config.validate()
+    check_config(config)
     position_sensor = heading_sensor = None
     if config.position.enabled:
         position_sensor = builder.AddNamedSystem(

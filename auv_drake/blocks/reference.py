@@ -37,8 +37,8 @@ from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, Leaf
 from pydrake.systems.primitives import LinearSystem, Multiplexer, PassThrough
 
 from auv_drake.blocks.stacked import batch_rows, check_batch_size, frozen
-from auv_drake.model.validation import MAX_FREQUENCY, MAX_GAIN, check_bool, check_number, \
-    validated_copy
+from auv_drake.model.validation import MAX_FREQUENCY, MAX_GAIN, check_bool, check_config, \
+    check_number, validated_copy
 
 
 #: Size of the "reference" output: etaR (3), etaR_dot (3), etaR_ddot (3).
@@ -111,7 +111,7 @@ def reference_model_matrices(config: ReferenceModelConfig):
     ``hedge_feedforward`` false the output's etaR_ddot rows have zero hedge columns (the
     unhedged acceleration; the state's derivative keeps the hedge).
     """
-    config.validate()
+    check_config(config)
     wn, xi = config.natural_frequency, config.damping_ratio
     eye, zero = np.eye(3), np.zeros((3, 3))
     hedge = np.diag(config.hedging_gain)

@@ -32,7 +32,8 @@ from pydrake.systems.framework import BasicVector_, ContinuousStateIndex, LeafSy
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from auv_drake.blocks.stacked import batch_rows, check_batch_size, frozen
-from auv_drake.model.validation import MAX_TIME, MIN_PERIOD, check_bool, check_vector
+from auv_drake.model.validation import MAX_TIME, MIN_PERIOD, check_bool, check_config, \
+    check_vector
 from auv_drake.model.vehicle import matvec
 
 #: Largest thrust rate limit, N/s.
@@ -156,7 +157,7 @@ def ThrusterDynamics_(T):
             if not isinstance(num_thrusters, numbers.Integral) or num_thrusters < 1:
                 raise ValueError(
                     f"ThrusterDynamics num_thrusters must be >= 1, got {num_thrusters!r}")
-            config.validate(num_thrusters)
+            check_config(config, num_thrusters)
             self.config = dataclasses.replace(config, time_constant=list(config.time_constant),
                                               rate_limit=list(config.rate_limit))
             self._num_thrusters = int(num_thrusters)

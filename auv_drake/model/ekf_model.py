@@ -19,7 +19,8 @@ from typing import NamedTuple
 import numpy as np
 
 from auv_drake.model.rows import any_vehicle, matvec_rows, transpose_rows, where_vehicle
-from auv_drake.model.validation import MAX_FREQUENCY, MAX_SPEED, check_number, check_vector
+from auv_drake.model.validation import MAX_FREQUENCY, MAX_SPEED, check_config, check_number, \
+    check_vector
 from auv_drake.model.vehicle import VehicleConfig, mass_matrix
 
 
@@ -83,7 +84,7 @@ class NominalOdinModel:
     def __init__(self, vehicle: VehicleConfig, estimate_current: bool = False,
                  estimate_disturbance: bool = False, current_reversion_rate: float = 0.0,
                  current_mean=(0.0, 0.0), estimate_thruster_loss: bool = False):
-        vehicle.validate()
+        check_config(vehicle)
         self._vehicle = vehicle
         # Constant parts of Eq. 1, computed once (the filter calls f ~10 times a step).
         self._thruster_matrix = vehicle.thruster_matrix_array()

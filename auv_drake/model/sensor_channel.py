@@ -24,6 +24,7 @@ from typing import NamedTuple, Optional, Sequence
 import numpy as np
 
 from auv_drake.model.rows import any_vehicle, where_vehicle
+from auv_drake.model.validation import check_config
 
 #: Samples whose random numbers one generator draws (see "Random draws" above).
 SAMPLES_PER_DRAW = 256
@@ -77,7 +78,7 @@ class ChannelModel:
         if not components or any(index not in (0, 1, 2) for index in components):
             raise ValueError(f"components must be indices into [x, y, psi], got {components!r}")
         num_components = len(components)
-        config.validate(num_components, channel)
+        check_config(config, num_components, channel)
         self.config = copy.deepcopy(config)
         self.channel = channel
         self.components = components

@@ -5,6 +5,7 @@ Each check raises ``ValueError`` whose message starts with the field's name as t
 """
 
 import contextlib
+import contextvars
 import copy
 import math
 import numbers
@@ -162,11 +163,48 @@ def check_choice(name: str, value, choices) -> None:
         raise ValueError(f"{name} must be one of {tuple(choices)}, got {excerpt(value)}")
 
 
-def validated_copy(config, default):
-    """A block's private copy of ``config`` (``default()`` when None), validated: later edits of
-    the caller's object cannot change a built block."""
+#: True while a scenario plan's builder makes its blocks (``trusted_configs``).
+_TRUSTED = contextvars.ContextVar("trusted_configs", default=False)
+
+
+@contextlib.contextmanager
+def trusted_configs():
+    """Within: the blocks' constructors do not validate their configs (``check_config``,
+    ``validated_copy``). Only the builder of a validated scenario plan
+    (``auv_drake.simulation.plan``) enters it; a block built elsewhere validates its configs."""
+    token = _TRUSTED.set(True)
+    try:
+        yield
+    finally:
+        _TRUSTED.reset(token)
+
+
+def untrusted(function):
+    """``function`` called outside ``trusted_configs`` (a caller's code run by a plan's builder,
+    such as a block replacement, whose blocks validate their configs)."""
+    def call(*args, **kwargs):
+        token = _TRUSTED.set(False)
+        try:
+            return function(*args, **kwargs)
+        finally:
+            _TRUSTED.reset(token)
+    return call
+
+
+def check_config(config, *args, **kwargs) -> None:
+    """``config.validate(*args, **kwargs)``, skipped within ``trusted_configs`` (a plan's
+    builder, whose configs the plan validated)."""
+    if not _TRUSTED.get():
+        config.validate(*args, **kwargs)
+
+
+def validated_copy(config, default, validate: bool = True):
+    """A block's private copy of ``config`` (``default()`` when None), validated (unless
+    ``validate`` is False or within ``trusted_configs``): later edits of the caller's object
+    cannot change a built block."""
     config = default() if config is None else config
-    config.validate()
+    if validate:
+        check_config(config)
     return copy.deepcopy(config)
 
 

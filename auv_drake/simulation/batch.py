@@ -35,72 +35,14 @@ from typing import List, Optional
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
-from auv_drake.blocks.ekf import MAX_BATCH_HISTORY_FLOATS, history_floats, max_batch_size
-from auv_drake.model.validation import MAX_SEED, check_integer
+from auv_drake.model.validation import MAX_SEED, check_integer, trusted_configs
 from auv_drake.simulation.diagram import ClosedLoop, build_loop
 from auv_drake.simulation.health import run_health
+from auv_drake.simulation.plan import (  # the batch's checks, made by a plan; here as before
+    PER_VEHICLE_FIELDS, ScenarioPlan, batch_key, batch_refusal, batch_size_limit, check_batch,
+    plan)
 from auv_drake.simulation.run import MAX_STEP_SLACK, DivergenceLimits, run_settings
 from auv_drake.simulation.scenario import NAME_PATTERN, Scenario, check_initial_pose
-
-#: What each closed-loop variation would need that has no batch form: (test, reason).
-_REFUSALS = (
-    (lambda s: s.controller_kind != "adaptive_rnn",
-     lambda s: f"controller_kind {s.controller_kind!r}: its block "
-               f"({_CONTROLLER_BLOCKS.get(s.controller_kind, s.controller_kind)}) has no batch "
-               f"form (only AdaptiveRnnController)"),
-    (lambda s: s.velocity_source() != "observer",
-     lambda s: f"the controller's velocity source {s.velocity_source()!r} "
-               f"({'VelocitySensor' if s.velocity_source() == 'sensor' else 'the true velocity'})"
-               f" has no batch form (only the observer's estimate)"),
-    (lambda s: s.observer_kind not in ("sliding_mode", "ekf"),
-     lambda s: f"observer_kind {s.observer_kind!r}: its block "
-               f"({_OBSERVER_BLOCKS.get(s.observer_kind, s.observer_kind)}) has no batch form"),
-    (lambda s: bool(s.replaced_blocks),
-     lambda s: f"replaced_blocks {', '.join(s.replaced_blocks)}: a replaced block has no batch "
-               f"form (a batch builds only its own blocks)"),
-)
-_CONTROLLER_BLOCKS = {"pid": "PidController", "computed_torque": "ComputedTorqueController",
-                      "lqr": "LqrController", "rnn_measured_velocity": "VelocitySensor"}
-_OBSERVER_BLOCKS = {"multirate_sliding_mode": "MultiRateSlidingModeObserver"}
-
-
-def batch_refusal(scenario: Scenario) -> Optional[str]:
-    """Why ``scenario`` cannot go into a batch, naming the block (None: it can)."""
-    for refused, reason in _REFUSALS:
-        if refused(scenario):
-            return reason(scenario)
-    return None
-
-
-#: Scenario fields that may differ within a batch (per-vehicle numbers, or read only afterwards).
-PER_VEHICLE_FIELDS = ("name", "description", "seed", "faults", "path", "initial_pose", "current",
-                      "health", "block_implementation")
-
-
-def _frozen(value):
-    """A hashable, comparable form of a config value (dataclasses field by field)."""
-    if dataclasses.is_dataclass(value):
-        return (type(value).__name__,) + tuple(
-            (field.name, _frozen(getattr(value, field.name)))
-            for field in dataclasses.fields(value))
-    if isinstance(value, (list, tuple)):
-        return tuple(_frozen(item) for item in value)
-    if isinstance(value, (str, int, float, bool)) or value is None:
-        return value
-    return repr(value)  # Drake configs (SimulatorConfig) print every field
-
-
-def batch_key(scenario: Scenario):
-    """A hashable key: scenarios with equal keys share a structure and may be batched together.
-
-    Every field but ``PER_VEHICLE_FIELDS`` enters the key, and of the current only the
-    Gauss-Markov sampling period (one event holds every vehicle's noise sample).
-    """
-    return tuple((field.name, _frozen(getattr(scenario, field.name)))
-                 for field in dataclasses.fields(scenario)
-                 if field.name not in PER_VEHICLE_FIELDS) + (
-        ("current.gauss_markov.sampling_period", scenario.current.gauss_markov.sampling_period),)
-
 
 @dataclasses.dataclass
 class BatchRunResult:
@@ -126,102 +68,16 @@ class BatchRunResult:
 BatchLoop = ClosedLoop
 
 
-def _same(a, b) -> bool:
-    """Field equality of two config values (Drake configs, which compare by identity, by their
-    printed fields)."""
-    if dataclasses.is_dataclass(a) or isinstance(a, (list, tuple, str, int, float, bool)):
-        return a == b
-    return repr(a) == repr(b)
-
-
-def _difference(a, b, name: str) -> Optional[str]:
-    """The dotted name of the first field in which config values ``a`` and ``b`` differ (``name``
-    itself for unequal non-dataclass values), or None if they are equal."""
-    if dataclasses.is_dataclass(a) and type(a) is type(b):
-        for field in dataclasses.fields(a):
-            found = _difference(getattr(a, field.name), getattr(b, field.name),
-                                f"{name}.{field.name}")
-            if found is not None:
-                return found
-        return None
-    return None if _same(a, b) else name
-
-
-def _structure_difference(scenario: Scenario, first: Scenario) -> Optional[str]:
-    """The first shared field (dotted) in which ``scenario`` differs from ``first``, None when
-    ``batch_key(scenario) == batch_key(first)`` (compared field by field: cheaper)."""
-    for field in dataclasses.fields(scenario):
-        if field.name in PER_VEHICLE_FIELDS:
-            continue
-        found = _difference(getattr(scenario, field.name), getattr(first, field.name),
-                            field.name)
-        if found is not None:
-            return found
-    if (scenario.current.gauss_markov.sampling_period
-            != first.current.gauss_markov.sampling_period):
-        return "current.gauss_markov.sampling_period"
-    return None
-
-
-def _validate_per_vehicle(scenario: Scenario, first: Scenario) -> None:
-    """``scenario.validate()`` for a scenario whose shared fields equal those of ``first`` (a
-    validated one): the checks of the per-vehicle fields only, skipping a part equal to
-    ``first``'s (``Scenario.validate_vehicle_fields``)."""
-    scenario.validate_vehicle_fields(like=first)
-
-
-def batch_size_limit(scenario: Scenario) -> Optional[int]:
-    """The most vehicles of ``scenario``'s structure one batch may carry, None for no limit: with
-    observer_kind ekf, the EKF histories' cap (``blocks.ekf.max_batch_size``: 1342
-    acoustic_10hz vehicles). ValueError if the EKF's config is invalid."""
-    if scenario.observer_kind == "ekf":
-        scenario.ekf_config().validate()
-        return max_batch_size(scenario.ekf_config())
-    return None
-
-
-def check_batch(scenarios: List[Scenario]) -> None:
-    """Raise ValueError, naming the scenario index, if ``scenarios`` cannot share one batch: a
-    scenario that is invalid, refused (``batch_refusal``) or of another structure than the
-    first (``batch_key``), or more scenarios than the structure allows (``batch_size_limit``,
-    checked once scenario 0 is valid, before the others are)."""
-    if not scenarios:
-        raise ValueError("simulate_batch: no scenarios")
-    first = scenarios[0]
-    for index, scenario in enumerate(scenarios):
-        label = f"simulate_batch: scenario {index} ({scenario.name})"
-        reason = batch_refusal(scenario)
-        if reason is not None:
-            raise ValueError(f"{label} cannot be batched: {reason}")
-        difference = _structure_difference(scenario, first) if index else None
-        if difference is not None:
-            raise ValueError(f"{label} has a structure (batch_key) different from scenario 0's "
-                             f"({first.name}): its {difference} differs; only the seed, faults, "
-                             f"current, path and initial pose may differ within a batch")
-        try:
-            scenario.validate() if index == 0 else _validate_per_vehicle(scenario, first)
-        except ValueError as error:
-            raise ValueError(f"{label} is invalid: {error}") from None
-        limit = batch_size_limit(scenario) if index == 0 else None
-        if limit is not None and len(scenarios) > limit:
-            ekf = scenario.ekf_config()
-            raise ValueError(
-                f"{label}: a batch of {len(scenarios)} vehicles is more than the {limit} its "
-                f"EKF histories allow (each {ekf.history_capacity()} rows, ekf.history_length "
-                f"{ekf.history_length:g} s / prediction_period {ekf.prediction_period:g} s, of "
-                f"{history_floats(ekf) // ekf.history_capacity()} floats; at most "
-                f"{MAX_BATCH_HISTORY_FLOATS} floats in all): use a batch of at most {limit} or a "
-                "shorter ekf.history_length")
-
-
-def build_batch(scenarios: List[Scenario], keep_logs: bool = False,
+def build_batch(scenarios, keep_logs: bool = False,
                 log_period: Optional[float] = None,
                 limits: Optional[DivergenceLimits] = None) -> BatchLoop:
-    """The batch diagram of ``scenarios`` (checked by :func:`check_batch`): ``build_loop`` of
-    the N vehicles with the batch's blocks and its ``BatchRunMonitor``."""
-    check_batch(scenarios)
-    return build_loop(scenarios, batch=True, keep_logs=keep_logs, log_period=log_period,
-                      limits=limits or DivergenceLimits())
+    """The batch diagram of ``scenarios`` (a list, checked by :func:`check_batch`, or a batch's
+    ``ScenarioPlan``, not checked again): ``build_loop`` of the N vehicles with the batch's
+    blocks and its ``BatchRunMonitor``."""
+    scenarios = plan(scenarios, batch=True)
+    with trusted_configs():
+        return build_loop(scenarios, batch=True, keep_logs=keep_logs, log_period=log_period,
+                          limits=limits or DivergenceLimits())
 
 
 def _vehicle_logs(loop: BatchLoop, root_context, until) -> List[dict]:
@@ -245,17 +101,18 @@ def _vehicle_logs(loop: BatchLoop, root_context, until) -> List[dict]:
     return logs
 
 
-def simulate_batch(scenarios: List[Scenario], *, keep_logs: bool = False,
+def simulate_batch(scenarios, *, keep_logs: bool = False,
                    log_period: Optional[float] = None,
                    limits: Optional[DivergenceLimits] = None) -> List[BatchRunResult]:
-    """Simulate ``scenarios`` (N of them, one structure: equal ``batch_key``) as one diagram with
-    the first scenario's integrator settings, and return one :class:`BatchRunResult` per scenario,
-    in order. Raises ValueError up front, naming the scenario index and the reason, if they cannot
+    """Simulate ``scenarios`` (N of them, one structure: equal ``batch_key``; or their batch's
+    ``ScenarioPlan``) as one diagram with the first scenario's integrator settings, and return
+    one :class:`BatchRunResult` per scenario, in order. Raises ValueError up front, naming the scenario index and the reason, if they cannot
     share a batch. ``keep_logs``: also return each vehicle's log (decimated to ``log_period``, the
     scenario's by default). ``limits``: the divergence bounds (``DivergenceLimits()``).
     """
     build_start = time.perf_counter()
     loop = build_batch(scenarios, keep_logs=keep_logs, log_period=log_period, limits=limits)
+    scenarios = loop.scenarios  # the plan's (validated) copies
     first = scenarios[0]
     N = len(scenarios)
     simulator = Simulator(loop.diagram)

@@ -101,6 +101,8 @@ from auv_drake.blocks.thruster_dynamics import ThrusterDynamics
 from auv_drake.simulation.batch_monitor import BatchRunMonitor
 from auv_drake.simulation.metrics import FIX_CHANNELS
 from auv_drake.simulation.symbolic_blocks import SymbolicBlock, to_symbolic_vector_system
+from auv_drake.model.validation import trusted_configs, untrusted
+from auv_drake.simulation.plan import ScenarioPlan, plan
 
 #: Signals logged by every closed-loop run: log name -> (block attribute, output port name).
 CLOSED_LOOP_LOGGED_SIGNALS = {
@@ -417,7 +419,8 @@ def make_observer(scenario: Scenario, batch_size: int = 1):
 
 def build_closed_loop(scenario: Scenario, visualization: Optional[Callable] = None,
                       block_replacements: Optional[Mapping[str, Callable]] = None) -> ClosedLoop:
-    """Build the paper's closed loop for ``scenario``; loggers on every signal of the log format
+    """Build the paper's closed loop for ``scenario`` (a Scenario, validated here, or its
+    ``ScenarioPlan``, not validated again); loggers on every signal of the log format
     (``build_loop`` of one vehicle, as a single run builds it).
 
     ``visualization``: ``f(builder, blocks, scenario)``, called before the diagram is built to
@@ -429,7 +432,8 @@ def build_closed_loop(scenario: Scenario, visualization: Optional[Callable] = No
     ``CLOSED_LOOP_BLOCK_PORTS`` (e.g. a wrapped, traced or rewritten block). Checked before
     anything is built; a replacement without a needed port raises ValueError naming it.
     """
-    scenario.validate()
+    scenario_plan = plan(scenario)  # validated once (a plan: not again)
+    scenario = scenario_plan.scenario
     check_block_replacements(block_replacements)
     missing = [name for name in scenario.replaced_blocks if name not in (block_replacements or {})]
     if missing:
@@ -438,9 +442,10 @@ def build_closed_loop(scenario: Scenario, visualization: Optional[Callable] = No
                 name: scenario.replaced_blocks[name] for name in missing}),
             f"scenario {scenario.name!r}"))
     replaced = {}  # what the caller's replacements returned, for scenario.replaced_blocks
-    loop = build_loop([scenario], visualization=visualization, block_replacements={
-        name: _recording(name, replace, replaced)
-        for name, replace in (block_replacements or {}).items()})
+    with trusted_configs():  # the plan's configs; a caller's replacement still validates its own
+        loop = build_loop(scenario_plan, visualization=visualization, block_replacements={
+            name: _recording(name, untrusted(replace), replaced)
+            for name, replace in (block_replacements or {}).items()})
     if replaced:
         loop.scenario = dataclasses.replace(scenario, replaced_blocks=replaced)
         loop.scenarios = [loop.scenario]
@@ -484,8 +489,9 @@ def build_loop(scenarios, *, batch: bool = False, visualization: Optional[Callab
                block_replacements: Optional[Mapping[str, Callable]] = None,
                keep_logs: bool = True, log_period: Optional[float] = None,
                limits=None) -> ClosedLoop:
-    """The closed loop of ``scenarios`` (N >= 1 vehicles of one structure, already validated:
-    ``build_closed_loop`` and ``simulation.batch.build_batch`` check them), every block N wide.
+    """The closed loop of ``scenarios`` (a ``ScenarioPlan``, or N >= 1 vehicles of one
+    structure already validated: ``build_closed_loop`` and ``simulation.batch.build_batch`` make
+    the plan), every block N wide.
 
     The wiring is the same for every N; what ``batch`` chooses is blocks. ``batch`` False (one
     vehicle, the single run): the current and reference model are C++ LinearSystems, the
@@ -496,7 +502,7 @@ def build_loop(scenarios, *, batch: bool = False, visualization: Optional[Callab
     metrics and drives every stateful block's ``active`` input. ``keep_logs``: loggers (at
     ``log_period``, the scenario's by default) on every signal of the log format.
     """
-    scenarios = list(scenarios)
+    scenarios = list(scenarios.scenarios if isinstance(scenarios, ScenarioPlan) else scenarios)
     first = scenarios[0]
     N = len(scenarios)
     if not batch and N != 1:
