@@ -209,14 +209,19 @@ def plan(scenarios: Union[Scenario, Sequence[Scenario], ScenarioPlan],
         return scenarios
     single = isinstance(scenarios, Scenario)
     batch = (not single) if batch is None else bool(batch)
-    copies = copy.deepcopy([scenarios] if single else list(scenarios))
+    scenarios = [scenarios] if single else list(scenarios)
     if batch:
-        check_batch(copies)
+        check_batch(scenarios)
     else:
-        if len(copies) != 1:
-            raise ValueError(f"plan: a single run has one scenario, got {len(copies)}")
-        copies[0].validate()
-    first = copies[0]
+        if len(scenarios) != 1:
+            raise ValueError(f"plan: a single run has one scenario, got {len(scenarios)}")
+        scenarios[0].validate()
+    # The copies: the first whole; the others share its copy of the shared fields (equal, as
+    # check_batch found) and of a per-vehicle field that is the first's own object, and copy
+    # the rest of theirs.
+    first = copy.deepcopy(scenarios[0])
+    copies = [first] + [_vehicle_copy(scenario, scenarios[0], first)
+                        for scenario in scenarios[1:]]
     names = tuple(field.name for field in dataclasses.fields(Scenario))
     return ScenarioPlan(
         scenarios=tuple(copies), batch=batch,
@@ -224,3 +229,16 @@ def plan(scenarios: Union[Scenario, Sequence[Scenario], ScenarioPlan],
         per_vehicle_fields=tuple(name for name in names if name in PER_VEHICLE_FIELDS),
         pose_source=first.pose_source(), velocity_source=first.velocity_source(),
         ekf=first.ekf_config())
+
+
+def _vehicle_copy(scenario: Scenario, original: Scenario, first: Scenario) -> Scenario:
+    """A copy of ``scenario`` (checked to share its structure with ``original``) holding
+    ``first`` (``original``'s copy) for every shared field, and for a per-vehicle field that is
+    ``original``'s own object."""
+    vehicle = copy.copy(first)
+    for name in PER_VEHICLE_FIELDS:
+        value = getattr(scenario, name)
+        setattr(vehicle, name, getattr(first, name) if value is getattr(original, name)
+                else copy.deepcopy(value))
+    return vehicle
+
