@@ -1,6 +1,5 @@
-"""The extended Kalman filter's math: the nominal ODIN model, the prediction,
-the correction, the replay of delayed fixes and the bookkeeping of the history and the measurement
-log, for one vehicle or a stack of them.
+"""The extended Kalman filter's math: the nominal ODIN model, the prediction, the correction,
+the replay of delayed fixes and the history and log bookkeeping, for one vehicle or a stack.
 
 The Drake block is ``auv_drake.blocks.ekf.ExtendedKalmanFilter`` (its docstring gives the
 filter's equations, update order and state layout): built for one vehicle it calls these
