@@ -20,6 +20,8 @@ are dropped and the metrics say how many, ``fault_flags_dropped``); the pose-sen
 (``position_fixes``, ``position_fix_gap_s`` and the heading's) of the channels on.
 """
 
+import math
+
 import numpy as np
 from pydrake.systems.framework import EventStatus, LeafSystem
 
@@ -376,11 +378,31 @@ class BatchRunMonitor(LeafSystem):
         return signal, f"simulation diverged at t = {time_s:.4f} s: {signal} {detail}"
 
 
+_NO_DIVERGENCE = np.zeros(1, dtype=int)
+
+
+def _well_inside(state, force, limits) -> bool:
+    """Whether one vehicle's state [x, y, psi, u, v, r] and force (Python floats) pass every
+    check of :func:`divergence_codes` with room: each component below a bound that implies its
+    check (|x|, |y| below 0.7 max_position bounds the distance). False for a NaN (every
+    comparison fails) or near a bound, where the full check decides. The single run calls the
+    check after every step; on floats this screen costs a tenth of the array check."""
+    x, y, psi, u, v, r = state
+    box = 0.7 * limits.max_position
+    return (abs(x) < box and abs(y) < box and abs(psi) < math.inf
+            and abs(u) < limits.max_speed and abs(v) < limits.max_speed
+            and abs(r) < limits.max_yaw_rate
+            and all(abs(component) < math.inf and abs(component) <= limits.max_force
+                    for component in force))
+
+
 def divergence_codes(state, force, limits) -> np.ndarray:
     """The divergence code of each vehicle (0: fine; else the first failing check, a key of
     ``DIVERGENCE_SIGNALS``, in that order) from the plant states (N, 6) and the controller's
     forces (N, 3) against ``DivergenceLimits``: the single run's check after every step
     (``run.DivergenceMonitor``, N = 1) and the batch's at every sample."""
+    if len(state) == 1 and _well_inside(state[0].tolist(), force[0].tolist(), limits):
+        return _NO_DIVERGENCE
     magnitude = np.abs(state)
     force = np.abs(force).max(axis=1)  # NaN if any component is
     failed = np.array([  # one row per code, in order; a NaN passes every bound test, not < inf
