@@ -198,13 +198,11 @@ def check_config(config, *args, **kwargs) -> None:
         config.validate(*args, **kwargs)
 
 
-def validated_copy(config, default, validate: bool = True):
-    """A block's private copy of ``config`` (``default()`` when None), validated (unless
-    ``validate`` is False or within ``trusted_configs``): later edits of the caller's object
-    cannot change a built block."""
+def validated_copy(config, default):
+    """A block's private copy of ``config`` (``default()`` when None), validated (unless within
+    ``trusted_configs``): later edits of the caller's object cannot change a built block."""
     config = default() if config is None else config
-    if validate:
-        check_config(config)
+    check_config(config)
     return copy.deepcopy(config)
 
 
