@@ -254,8 +254,9 @@ def test_a_frozen_vehicles_thrusters_hold_while_the_others_run():
     times, thrust = log.sample_times(), log.data().T
     after = times > divergence_time[1] + 1e-9
     held = thrust[after, 4:8]
-    final = loop.thruster_dynamics.GetMyContextFromRoot(context).get_continuous_state_vector()
+    final = loop.thruster_dynamics.delivered_thrust(
+        loop.thruster_dynamics.GetMyContextFromRoot(context))
     np.testing.assert_array_equal(held, np.tile(held[0], (len(held), 1)))
-    np.testing.assert_array_equal(final.CopyToVector()[4:8], held[0])
+    np.testing.assert_array_equal(final[4:8], held[0])
     assert np.ptp(thrust[after, 0:4], axis=0).max() > 1.0  # the other one's thrusters move
     assert math.isfinite(held[0].sum())

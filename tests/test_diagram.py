@@ -153,6 +153,24 @@ def test_the_hedge_sees_saturation_and_lag_together():
     np.testing.assert_allclose(hedge_input, unallocated + B @ (command - thrust), atol=1e-12)
 
 
+def test_the_thruster_lag_costs_the_integrator_few_steps():
+    # The lag's state is the thrust as a fraction of a full-thrust unit, so Drake's error
+    # control holds it like the plant's metres: a run with the lag takes about the steps of one
+    # without (held in newtons it took 2.8 times as many on this preset).
+    import dataclasses
+    from auv_drake.simulation.run import run_scenario
+    from auv_drake.simulation.scenario import load_scenario
+    scenario = load_scenario(os.path.join(os.path.dirname(__file__), "..", "diagrams",
+                                          "scenarios", "acoustic_10hz.yaml"))
+    scenario.duration = 3.0
+    steps = {}
+    for lag in (True, False):
+        run = dataclasses.replace(scenario, thruster_dynamics=dataclasses.replace(
+            scenario.thruster_dynamics, enabled=lag))
+        steps[lag] = run_scenario(run, stream=None).metrics["integrator"]["steps_taken"]
+    assert steps[True] <= 1.1 * steps[False], steps
+
+
 def test_a_sampled_estimator_needs_both_pose_channels():
     scenario = paper_scenario()
     scenario.observer_kind = "ekf"

@@ -173,3 +173,41 @@ def test_n_vehicles_give_the_rows_of_n_single_blocks():
     for bad in (0, 1.5):
         with pytest.raises(ValueError, match="batch_size"):
             ThrusterDynamics(config, batch_size=bad)
+
+
+def test_the_state_is_the_thrust_in_units_of_its_scale():
+    from auv_drake.blocks.thruster_dynamics import thrust_scale_of
+    scale = thrust_scale_of([100.0, 51.5, math.inf, 0.3], [-100.0, -40.2, -math.inf, -1.0])
+    np.testing.assert_array_equal(scale, [128.0, 64.0, 1.0, 1.0])
+    config = ThrusterDynamicsConfig(time_constant=[0.1, 0.15, 0.3, 0.05],
+                                    rate_limit=[400.0, 100.0, 1000.0, 50.0])
+    in_newtons, scaled = ThrusterDynamics(config), ThrusterDynamics(config, thrust_scale=scale)
+    traced = to_symbolic_vector_system(scaled, output_names=["thrust", "thrust_shortfall"])
+    rng = np.random.default_rng(3)
+    contexts = [block.CreateDefaultContext() for block in (in_newtons, scaled)]
+    traced_context = traced.CreateDefaultContext()
+    for _ in range(20):
+        thrust, commanded = rng.normal(scale=60.0, size=4), rng.normal(scale=60.0, size=4)
+        contexts[0].SetContinuousState(thrust)
+        scaled.set_delivered_thrust(contexts[1], thrust)
+        np.testing.assert_array_equal(contexts[1].get_continuous_state_vector().CopyToVector(),
+                                      thrust / scale)
+        traced.state_context(traced_context).SetContinuousState(thrust / scale)
+        for block, context in zip((in_newtons, scaled, traced), contexts + [traced_context]):
+            block.get_input_port(0).FixValue(context, commanded)
+        # A power-of-two unit: the scaled block's numbers are the newton block's, exactly.
+        for name in ("thrust", "thrust_shortfall"):
+            np.testing.assert_array_equal(scaled.GetOutputPort(name).Eval(contexts[1]),
+                                          in_newtons.GetOutputPort(name).Eval(contexts[0]))
+            np.testing.assert_allclose(traced.GetOutputPort(name).Eval(traced_context),
+                                       in_newtons.GetOutputPort(name).Eval(contexts[0]),
+                                       rtol=1e-12, atol=1e-12)
+        newton_rate = in_newtons.EvalTimeDerivatives(contexts[0]).CopyToVector()
+        np.testing.assert_array_equal(
+            scaled.EvalTimeDerivatives(contexts[1]).CopyToVector() * scale, newton_rate)
+        np.testing.assert_allclose(
+            traced.EvalTimeDerivatives(traced_context).CopyToVector()[:4] * scale, newton_rate,
+            rtol=1e-12, atol=1e-9)
+    for bad in ([128.0] * 3, [128.0, 0.0, 128.0, 128.0], [128.0, -1.0, 128.0, 128.0]):
+        with pytest.raises(ValueError, match="thrust_scale"):
+            ThrusterDynamics(config, thrust_scale=bad)

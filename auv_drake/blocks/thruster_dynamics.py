@@ -28,7 +28,7 @@ import numpy as np
 
 from pydrake.math import max as drake_max
 from pydrake.math import min as drake_min
-from pydrake.systems.framework import BasicVector_, ContinuousStateIndex, LeafSystem_
+from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from auv_drake.blocks.stacked import batch_rows, check_batch_size, frozen
@@ -111,6 +111,17 @@ def thrust_derivatives(thrust, commanded, inverse_time_constant, rate_limit) -> 
             thrust, commanded, inverse_time_constant, rate_limit)])
 
 
+def thrust_scale_of(upper_limits, lower_limits) -> np.ndarray:
+    """Each thruster's unit of the lag's state, N: the power of two at or above the larger of
+    its forward and reverse thrust limits' magnitudes (128 N for ODIN's 100 N; 1 N where both
+    are infinite or zero). A power of two, so that scaling the state is exact in floating
+    point: the lag's arithmetic is that of a state in newtons."""
+    scale = np.maximum(np.abs(np.asarray(upper_limits, dtype=float)),
+                       np.abs(np.asarray(lower_limits, dtype=float)))
+    usable = np.isfinite(scale) & (scale > 0.0)
+    return np.where(usable, np.exp2(np.ceil(np.log2(np.where(usable, scale, 1.0)))), 1.0)
+
+
 def thrust_shortfall(commanded, thrust) -> np.ndarray:
     """``u_c - u``: what the thrusters have not yet delivered, N ((n,) or a batch's (N, n))."""
     return commanded - thrust
@@ -129,9 +140,13 @@ def ThrusterDynamics_(T):
           - ``"active"`` (N; only when N > 1): 1 to integrate a vehicle's lag, 0 to freeze it
             (zero derivatives).
         Continuous state:
-          - the thrust each thruster delivers to the fault injector, u (n N, N); 0 at start.
+          - the thrust each thruster delivers to the fault injector, as a fraction of its
+            ``thrust_scale``: u / thrust_scale (n N, dimensionless); 0 at start. Drake's error
+            control holds every state to one accuracy in the state's own units, so a thrust in
+            newtons (up to ~100 N) would be held 100 times tighter than the plant's metres and
+            tripled the presets' steps; as a fraction of full thrust it is held like them.
         Output ports:
-          - ``"thrust"`` (n N, N): the state u (no feedthrough).
+          - ``"thrust"`` (n N, N): u = thrust_scale * state (no feedthrough).
           - ``"thrust_shortfall"`` (n N, N): ``u_c - u``, what the thrusters have not yet
             delivered (direct feedthrough from the command). ``B * shortfall`` is the force the
             hedge must remove so the reference model sees what the thrusters really deliver.
@@ -139,13 +154,15 @@ def ThrusterDynamics_(T):
           ``u_dot_i = clamp((u_c,i - u_i) / time_constant_i, -rate_limit_i, rate_limit_i)``.
 
         Parameters: a ``ThrusterDynamicsConfig`` shared by the vehicles (validated; ``enabled``
-        is not read here: the diagram decides whether to add the block). Scalar-convertible; for
+        is not read here: the diagram decides whether to add the block); ``thrust_scale``: each
+        thruster's unit of the state, N (> 0; the diagram gives the larger of its forward and
+        reverse thrust limits; None: 1 N, the state is the thrust itself). Scalar-convertible; for
         N = 1 the clamp is ``pydrake.math.min/max``, so the block traces to a
         ``SymbolicVectorSystem``; for N > 1 it is numpy's on the (N, n) rows.
         """
 
         def _construct(self, config=None, num_thrusters: int | None = None, batch_size: int = 1,
-                       converter=None):
+                       thrust_scale=None, converter=None):
             LeafSystem_[T].__init__(self, converter)
             self.batch_size = N = check_batch_size(batch_size)
             config = ThrusterDynamicsConfig() if config is None else config
@@ -169,6 +186,14 @@ def ThrusterDynamics_(T):
             self._num_thrusters = int(num_thrusters)
             self._inverse_time_constant = [1.0 / float(tau) for tau in config.time_constant]
             self._rate_limit = [float(limit) for limit in config.rate_limit]
+            if thrust_scale is None:
+                thrust_scale = [1.0] * num_thrusters
+            check_vector("ThrusterDynamics thrust_scale", thrust_scale, num_thrusters,
+                         labels="one per thruster", minimum=0.0, strict=True)
+            self.thrust_scale = [float(scale) for scale in thrust_scale]
+            # u = state * scale, state_dot = u_dot * (1 / scale), over the N stacked vehicles.
+            self._scale = np.tile(self.thrust_scale, N)
+            self._inverse_scale = 1.0 / self._scale
             if N > 1:  # the (N, n) rows' parameters, as arrays once
                 self._inverse_time_constant_array = np.array(self._inverse_time_constant)
                 self._rate_limit_array = np.array(self._rate_limit)
@@ -178,8 +203,9 @@ def ThrusterDynamics_(T):
             self.active_input_port = (self.DeclareVectorInputPort("active", N) if N > 1
                                       else None)
             self.DeclareContinuousState(BasicVector_[T](np.zeros(num_thrusters * N)))
-            self.thrust_output_port = self.DeclareStateOutputPort(
-                "thrust", ContinuousStateIndex(0))
+            self.thrust_output_port = self.DeclareVectorOutputPort(
+                "thrust", num_thrusters * N, self._calc_thrust,
+                prerequisites_of_calc={self.xc_ticket()})
             self.thrust_shortfall_output_port = self.DeclareVectorOutputPort(
                 "thrust_shortfall", num_thrusters * N, self._calc_thrust_shortfall,
                 prerequisites_of_calc={self.xc_ticket(),
@@ -187,7 +213,7 @@ def ThrusterDynamics_(T):
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.config, other._num_thrusters, other.batch_size,
-                            converter=converter)
+                            other.thrust_scale, converter=converter)
 
         def get_commanded_thrust_input_port(self):
             return self.commanded_thrust_input_port
@@ -198,24 +224,35 @@ def ThrusterDynamics_(T):
             return thrust_derivatives(thrust, commanded, self._inverse_time_constant,
                                       self._rate_limit)
 
+        def delivered_thrust(self, context):
+            """u, N: the state times ``thrust_scale`` (n N)."""
+            return context.get_continuous_state_vector().CopyToVector() * self._scale
+
+        def set_delivered_thrust(self, context, thrust):
+            """Sets the state so that the block delivers ``thrust`` (n N, N)."""
+            context.SetContinuousState(np.asarray(thrust) * self._inverse_scale)
+
         def DoCalcTimeDerivatives(self, context, derivatives):
             N = self.batch_size
-            thrust = context.get_continuous_state_vector().CopyToVector()
+            thrust = self.delivered_thrust(context)
             commanded = self.commanded_thrust_input_port.Eval(context)
             if N == 1:
                 derivatives.get_mutable_vector().SetFromVector(
-                    self.thrust_derivatives(thrust, commanded))
+                    self.thrust_derivatives(thrust, commanded) * self._inverse_scale)
                 return
             thrust_dot = thrust_derivatives(
                 batch_rows(thrust, N), batch_rows(commanded, N),
                 self._inverse_time_constant_array, self._rate_limit_array)
             derivatives.get_mutable_vector().SetFromVector(
-                frozen(thrust_dot, self.active_input_port.Eval(context)).ravel())
+                frozen(thrust_dot, self.active_input_port.Eval(context)).ravel()
+                * self._inverse_scale)
+
+        def _calc_thrust(self, context, output):
+            output.SetFromVector(self.delivered_thrust(context))
 
         def _calc_thrust_shortfall(self, context, output):
             output.SetFromVector(thrust_shortfall(
-                self.commanded_thrust_input_port.Eval(context),
-                context.get_continuous_state_vector().CopyToVector()))
+                self.commanded_thrust_input_port.Eval(context), self.delivered_thrust(context)))
 
     return Impl
 

@@ -99,7 +99,7 @@ from auv_drake.blocks.pose_sensor import (
     add_pose_sensors,
 )
 from auv_drake.blocks.velocity_sensor import VelocitySensor
-from auv_drake.blocks.thruster_dynamics import ThrusterDynamics
+from auv_drake.blocks.thruster_dynamics import ThrusterDynamics, thrust_scale_of
 from auv_drake.simulation.batch_monitor import BatchRunMonitor
 from auv_drake.simulation.metrics import FIX_CHANNELS
 from auv_drake.simulation.replacements import (
@@ -448,9 +448,11 @@ def build_loop(scenarios, *, batch: bool = False, visualization: Optional[Callab
     controller = add("controller", controller_block)
     thruster_dynamics = None
     if first.thruster_dynamics.enabled:
+        allocation_config = first.allocation
         thruster_dynamics = add("thruster_dynamics", ThrusterDynamics(
-            first.thruster_dynamics, num_thrusters=len(first.allocation.thrust_limits),
-            batch_size=N))
+            first.thruster_dynamics, num_thrusters=len(allocation_config.thrust_limits),
+            batch_size=N, thrust_scale=thrust_scale_of(
+                allocation_config.upper_limits(), allocation_config.lower_limits())))
 
     connect = builder.Connect
     # The pose sensors (position and heading channels), when the scenario has them; the held
