@@ -342,6 +342,33 @@ def test_a_delayed_measurement_gives_the_estimate_of_applying_it_at_its_timestam
     assert abs(driver.estimate()[0][2] - final[0][0][2]) > 1e-3
 
 
+def test_an_update_whose_replay_rewrites_the_prior_at_t_does_not_predict_it(monkeypatch):
+    """Fixes one period late (a 100 Hz tank motion capture): each update's replay starts at the
+    previous row and rewrites the prior at t, so the update's own prediction to t is skipped;
+    an update without a fix still predicts."""
+    import auv_drake.blocks.ekf as ekf_block
+    calls = []
+    original = ekf_block.predict
+
+    def counting(*args, **kwargs):
+        calls.append(1)
+        return original(*args, **kwargs)
+    monkeypatch.setattr(ekf_block, "predict", counting)
+    driver = _Driver(_odin_filter())
+    driver.deliver("position", [0.1, -0.1], 0.0)
+    driver.deliver("heading", [0.2], 0.0)
+    driver.step(0.0, _thrust(0))
+    for k in range(1, 21):
+        driver.deliver("position", [0.1 + 0.01 * k, -0.1], (k - 1) * PERIOD)
+        driver.deliver("heading", [0.2 + 0.002 * k], (k - 1) * PERIOD)
+        driver.step(k * PERIOD, _thrust(k))
+    assert calls == []
+    x = driver.estimate()[0]
+    assert np.all(np.isfinite(x)) and abs(x[0] - 0.29) < 0.05  # the fixes were applied
+    driver.step(21 * PERIOD, _thrust(21))  # no new fix: the prior at t is the estimate
+    assert len(calls) == 1
+
+
 def test_out_of_sequence_off_grid_measurements_are_applied_in_timestamp_order():
     """Position taken at 0.043 s delivered at 0.15 s, after a heading taken at 0.081 s delivered
     at 0.09 s: the result equals predicting and correcting in timestamp order by hand, with the

@@ -552,24 +552,18 @@ class ExtendedKalmanFilter(LeafSystem):
         thrust = inputs("thrust_command")
         lead = x.shape[:-1]  # () or (running,)
 
-        # 1-2. Predict to t (not before the first update: the initial estimate is valid then),
-        # store the prior at t, keep the history's window.
-        if history_size:
-            x, P = self._project(*predict(self.model, x, P, thrust, t - t_last,
-                                          self._process_noise_density))
+        # 1. The history's window at t: the kept rows and t's own.
         times = np.append(stored[0 if N == 1 else running[0], :history_size, 0], t)
         first_kept = first_kept_row(times, t, params.history_length, params.prediction_period,
                                     capacity)
         size = len(times) - first_kept
         if first_kept:
             history[rows, :size - 1] = stored[rows, first_kept:history_size]
-        history[rows, size - 1] = np.concatenate(
-            [np.full(lead + (1,), t), x, P.reshape(lead + (-1,)), thrust], axis=-1)
         history[rows, size:history_size] = 0.0
         times = times[first_kept:]
         t_oldest = times[0]
 
-        # 3. New measurements (the newest of each channel, per vehicle); those older than the
+        # 2. New measurements (the newest of each channel, per vehicle); those older than the
         # history are dropped and counted; the log is pruned to the history's window and the
         # accepted fixes join it in time order (a channel's first accepted one initialises its
         # pose components if so configured); the vehicles with one replay from their start row.
@@ -579,10 +573,23 @@ class ExtendedKalmanFilter(LeafSystem):
             t, t_oldest, params.initialize_from_first_measurement)
         log, log_size = prune_log(log, log_size, t_oldest)
         accepted = any_accepted(fixes)
-        if any_vehicle(accepted):
+        replays = any_vehicle(accepted)
+        if replays:
             log, log_size = log_fixes(log, log_size, fixes, lambda channel: inputs(
                 ("position_measurement", "heading_measurement")[channel]))
             starts = replay_starts(times, fixes)
+
+        # 3. The prior at t, stored with the thrust held since the last update: predicted (not
+        # at the first update: the initial estimate is valid then) unless every vehicle's replay
+        # starts from an earlier row, which rewrites it.
+        if history_size and not (replays and bool(np.all(accepted & (starts < size - 1)))):
+            x, P = self._project(*predict(self.model, x, P, thrust, t - t_last,
+                                          self._process_noise_density))
+        history[rows, size - 1] = np.concatenate(
+            [np.full(lead + (1,), t), x, P.reshape(lead + (-1,)), thrust], axis=-1)
+
+        # 4. The replays.
+        if replays:
             if N == 1:
                 x, P = refilter(self.model, history[0, :size], starts, log, log_size,
                                 self._process_noise_density, self._noise_covariances)
