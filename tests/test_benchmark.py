@@ -85,9 +85,14 @@ def test_presets_section_beside_the_batch_section(tmp_path):
         runs = entry["campaign_runs"]
         assert runs[0]["batch_size"] == 1 and runs[1]["automatic"]
         assert all(run["status"] == {"ok": 2} for run in runs), (name, runs)
+        assert entry["cold_start_s"] > 0 and entry["warm_start_s"] > 0
+        assert entry["cold_start_extra_s"] == pytest.approx(
+            entry["cold_start_s"] - entry["warm_start_s"])
+    assert presets["cold_start_s"] > 0 and presets["warm_start_s"] > 0  # the paper's
     printed = printed.getvalue()
     assert "8. the realistic presets beside 'paper'" in printed
     assert "campaign throughput: " in printed and "acoustic_10hz.yaml over 2 seeds" in printed
+    assert "first run after install" in printed and "tank_mocap.yaml" in printed
 
 
 def test_the_null_controller_reads_its_inputs_and_holds_zero_force():

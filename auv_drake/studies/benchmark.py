@@ -34,8 +34,8 @@ Prints, for the scenario (60 s for the paper's):
    ``paper_estimated`` (sensors, the EKF, the effectiveness estimator, the fault-aware
    allocation), each one run's real-time factor beside the paper run's (best of ``--repeat``,
    the same process) and its ``--campaign-seeds``-seed campaign through ``auv-drake sweep`` on
-   ``--workers`` workers at batch size 1 and at the automatic size; the JSON's ``presets`` key,
-   beside ``batch``.
+   ``--workers`` workers at batch size 1 and at the automatic size; each one's first run after
+   an install and its next (:mod:`auv_drake.studies.start_time`); the JSON's ``presets`` key.
 
 Sections 3 to 6 run the scenario's ``block_implementation`` ("symbolic" for the built-in
 scenarios: the continuous-time blocks traced into Drake's C++ SymbolicVectorSystem); section 1
@@ -67,6 +67,7 @@ from auv_drake.simulation.metrics import (
     VELOCITY_RELATIVE_RMS_BAR,
     meets_acceptance_bar,
 )
+from auv_drake.studies.start_time import START_KEYS, each_start_times
 
 SWEEP_SCHEMES = ("runge_kutta3", "runge_kutta5", "radau3", "implicit_euler")
 SWEEP_ACCURACIES = (1e-3, 1e-4, 1e-5)
@@ -351,10 +352,9 @@ def batch_section(name, duration, batch_sizes, workers, single_runs, timeout, ou
 
 def presets_section(duration, repeat, campaign_seeds, workers, out,
                     presets=REALISTIC_PRESETS) -> dict:
-    """The figures of section 8 (see the module docstring): per preset (a file of
-    ``PRESET_DIR``) its single run (best of
-    ``repeat``) and, with ``campaign_seeds`` > 0, its campaign's runs per minute at batch size 1
-    and at the automatic size; the paper run's real-time factor measured beside them."""
+    """The figures of section 8 (module docstring): per preset (a file of ``PRESET_DIR``) its
+    single run (best of ``repeat``), cold and warm start and, with ``campaign_seeds`` > 0, its
+    campaign's runs per minute at batch size 1 and at the automatic size, beside the paper's."""
     from auv_drake.studies.campaign_benchmark import measure_campaign_throughput
 
     print(f"\n8. the realistic presets beside {REFERENCE_PRESET!r}: one run each (best of "
@@ -377,12 +377,15 @@ def presets_section(duration, repeat, campaign_seeds, workers, out,
     out.flush()
     report = {"duration_s": runs[REFERENCE_PRESET]["simulated_time_s"], "repeat": repeat,
               "paper_real_time_factor": paper_rtf, "presets": {}}
+    for name, figures in each_start_times(paths, duration, out).items():
+        runs[name].update(figures)
+    report.update({key: runs[REFERENCE_PRESET][key] for key in START_KEYS})
     for name in presets:
         entry = report["presets"][name] = {
             key: runs[name][key] for key in (
                 "real_time_factor", "ratio_to_paper_real_time_factor", "sim_wall_time_s",
                 "wall_times_s", "build_time_s", "steps", "derivative_evaluations", "status",
-                "mean_abs_error")}
+                "mean_abs_error") + START_KEYS}
         if campaign_seeds > 0:
             entry.update(measure_campaign_throughput(
                 seeds=campaign_seeds, workers=workers, duration=duration, stream=out,
