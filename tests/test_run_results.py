@@ -237,6 +237,11 @@ def test_a_run_with_a_replaced_block_records_it_and_is_not_rerun_as_the_default(
     assert main(["sweep", saved, "--out", str(tmp_path / "sweep"), "--workers", "0"]) == \
         EXIT_BAD_INPUT
     assert f"replaced the 'controller' by {held}" in capsys.readouterr().err
+    # Nor can a campaign's --set replace a block: refused before any run.
+    assert main(["sweep", "paper", "--set", f"replaced_blocks={{controller: {held}}}",
+                 "--out", str(tmp_path / "set"), "--workers", "0"]) == EXIT_BAD_INPUT
+    assert "--set replaced_blocks: a campaign cannot replace blocks" in capsys.readouterr().err
+    assert not (tmp_path / "set").exists()
     # From Python: refused without the replacement, run with it; never batched.
     with pytest.raises(ValueError, match=r"replaced the 'controller' by tests\.test_symbolic"):
         run_scenario(loaded)

@@ -402,6 +402,11 @@ def expand_campaign(scenarios: Sequence[str], seeds: Optional[Sequence[int]] = N
             point_seeds = seeds if seeds is not None else [scenario.seed]
             scenario.seed = int(point_seeds[0])
             described = ", ".join(f"{k}={v}" for k, v in overrides.items())
+            if scenario.replaced_blocks and not base.replaced_blocks:
+                raise ValueError(
+                    f"--set replaced_blocks: a campaign cannot replace blocks (a replaced block "
+                    f"is a Python class that a scenario's YAML cannot build); replace them from "
+                    f"Python with run_scenario(scenario, block_replacements={{...}})")
             try:
                 check_integer("seed", scenario.seed, 0, MAX_SEED)
                 scenario.validate()
