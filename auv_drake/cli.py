@@ -311,7 +311,7 @@ def _check_campaign_arguments(args, out_dir: str) -> None:
     ``args.batch_size`` becomes None (automatic) or an integer."""
     from auv_drake.model.validation import check_integer, check_number
     from auv_drake.campaigns.batching import parse_batch_size
-    from auv_drake.campaigns.store import prepare_campaign_folder
+    from auv_drake.campaigns.store import prepare_campaign_folder, refuse_foreign_folder
 
     check_integer("--workers", args.workers, 0, 1024)
     args.batch_size = parse_batch_size(args.batch_size)
@@ -322,6 +322,7 @@ def _check_campaign_arguments(args, out_dir: str) -> None:
     if args.duration is not None:
         check_number("--duration", args.duration, 0.0, strict=True)
     prepare_campaign_folder(out_dir)
+    refuse_foreign_folder(out_dir)
 
 
 def _cmd_compare(args) -> int:

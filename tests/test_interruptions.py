@@ -264,6 +264,31 @@ def test_sweep_refuses_a_single_runs_folder_as_out(tmp_path, monkeypatch, capsys
     assert sorted(os.listdir(run)) == ["metrics.json", "scenario.yaml"]
 
 
+def test_sweep_refuses_a_folder_of_other_files_as_out_and_resumes_a_campaigns(
+        tmp_path, monkeypatch, capsys):
+    notes = tmp_path / "notes"
+    notes.mkdir()
+    (notes / "plan.txt").write_text("my notes\n")
+    (notes / ".hidden").write_text("")
+    monkeypatch.setattr(execution, "execute_item", lambda item: pytest.fail("a run started"))
+    for command in ("sweep", "compare"):
+        code = cli_main([command, "paper", "--duration", "0.05", "--workers", "0", "--out",
+                         str(notes)])
+        assert code == EXIT_BAD_INPUT
+        assert (f"--out {notes}: holds files that are not a campaign's (plan.txt); choose an "
+                "empty folder or a campaign's folder") in capsys.readouterr().err
+    assert sorted(os.listdir(notes)) == [".hidden", "plan.txt"]
+    monkeypatch.undo()
+    # A campaign's folder, with the user's own files beside it, is resumed.
+    campaign = tmp_path / "campaign"
+    assert cli_main(["sweep", "paper", "--duration", "0.05", "--workers", "0", "--out",
+                     str(campaign)]) == 0
+    (campaign / "plan.txt").write_text("my notes\n")
+    assert cli_main(["sweep", "paper", "--duration", "0.05", "--workers", "0", "--out",
+                     str(campaign)]) == 0
+    assert "1 already done" in capsys.readouterr().err
+
+
 @pytest.mark.slow
 def test_a_second_ctrl_c_while_a_run_is_written_loses_nothing(tmp_path):
     out = tmp_path / "run"

@@ -162,6 +162,20 @@ def prepare_campaign_folder(out_dir: str) -> str:
     return out_dir
 
 
+def refuse_foreign_folder(out_dir: str) -> None:
+    """ValueError naming ``out_dir`` if it exists, holds files (other than hidden ones) and none
+    of a campaign's own: ``auv-drake sweep``/``compare`` write only into an empty folder or a
+    campaign's."""
+    if not os.path.isdir(out_dir):
+        return
+    names = sorted(name for name in os.listdir(out_dir) if not name.startswith("."))
+    if names and not set(names) & {RESULTS_JSONL, RESULTS_CSV, RESULTS_PARQUET, LOCK_FILE}:
+        shown = ", ".join(names[:5]) + (f" and {len(names) - 5} more" if len(names) > 5 else "")
+        raise ValueError(f"--out {out_dir}: holds files that are not a campaign's ({shown}); "
+                         "choose an empty folder or a campaign's folder (whose runs are "
+                         "resumed)")
+
+
 class CampaignLocked(ValueError):
     """Another campaign holds the folder's lock (a bad input: exit 2)."""
 
