@@ -152,15 +152,21 @@ def test_sweep_exits_4_when_the_cluster_has_no_worker(tmp_path, capsys):
     assert "no Dask worker" in capsys.readouterr().err
 
 
-def test_a_refused_scheduler_address_fails_fast_with_exit_2(tmp_path, monkeypatch, capsys):
+@pytest.mark.parametrize("address, reason", [
+    ("tcp://127.0.0.1:1", "cannot connect (Connection refused)"),
+    ("127.0.0.1:1", "cannot connect (Connection refused)"),
+    ("tcp://nosuchhost.invalid:8786", "cannot connect (unknown host 'nosuchhost.invalid'")])
+def test_an_unreachable_tcp_scheduler_is_refused_at_once_with_exit_2(
+        tmp_path, monkeypatch, capsys, address, reason):
+    # A TCP connection is tried first: a refused port or an unknown host is said at once, not
+    # after Dask's Client has retried until its timeout.
     forbid_runs(monkeypatch)
-    start = time.monotonic()
-    code = cli_main(["sweep", "paper", "--out", str(tmp_path), "--scheduler",
-                     "tcp://127.0.0.1:1"])
-    assert time.monotonic() - start <= 10.0
+    code = cli_main(["sweep", "paper", "--out", str(tmp_path / "sweep"), "--scheduler",
+                     address])
     error = capsys.readouterr().err
-    assert code == EXIT_BAD_INPUT and "tcp://127.0.0.1:1" in error
-    assert "Traceback" not in error
+    assert code == EXIT_BAD_INPUT
+    assert f"auv-drake: error: --scheduler {address}: {reason}" in error
+    assert "Traceback" not in error and not (tmp_path / "sweep").exists()
 
 
 def test_pool_workers_exit_when_the_campaign_process_is_killed(tmp_path):

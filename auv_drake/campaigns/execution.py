@@ -52,6 +52,7 @@ import contextlib
 import multiprocessing
 import os
 import signal
+import socket
 import threading
 import time
 import traceback
@@ -226,6 +227,9 @@ def connect_scheduler(address: str, timeout_s: float = SCHEDULER_CONNECT_TIMEOUT
     except ImportError:
         raise ValueError("--scheduler needs dask distributed: pip install -e \".[campaign]\"") \
             from None
+    unreachable = _tcp_unreachable(address, timeout_s)
+    if unreachable:
+        raise ValueError(f"--scheduler {address}: cannot connect ({unreachable})")
     try:
         return Client(address, timeout=timeout_s, set_as_default=False)
     except Exception as error:  # OSError / TimeoutError (refused, unreachable), bad address.
@@ -233,6 +237,25 @@ def connect_scheduler(address: str, timeout_s: float = SCHEDULER_CONNECT_TIMEOUT
         reason = str(error).splitlines()[0] if str(error) else type(error).__name__
         raise ValueError(f"--scheduler {address}: cannot connect within {timeout_s:g} s "
                          f"({reason})") from None
+
+
+def _tcp_unreachable(address: str, timeout_s: float) -> Optional[str]:
+    """Why a plain TCP scheduler address (``tcp://HOST:PORT`` or ``HOST:PORT``) takes no
+    connection, found by opening one (a refused port answers at once, where Dask's Client would
+    retry until its timeout), or None: reachable, or another scheme, which Dask tries."""
+    scheme, separator, rest = address.partition("://")
+    if separator and scheme != "tcp":
+        return None
+    host, _, port = (rest if separator else address).rpartition(":")
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s):
+            return None
+    except socket.gaierror as error:
+        return f"unknown host {host!r}: {error.strerror or error}"
+    except (socket.timeout, TimeoutError):
+        return f"no answer within {timeout_s:g} s"
+    except OSError as error:
+        return error.strerror or type(error).__name__
 
 
 def _drop_unborn_client(error: BaseException, client_type) -> None:
