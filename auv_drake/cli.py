@@ -319,6 +319,11 @@ def _check_campaign_arguments(args, out_dir: str) -> None:
     if args.scheduler is not None:
         from auv_drake.campaigns.execution import check_scheduler_address
         check_scheduler_address(args.scheduler)
+        if args.scheduler.startswith("inproc://"):
+            raise ValueError(f"--scheduler {args.scheduler}: an inproc:// address names a "
+                             "scheduler inside one Python process, and this command starts "
+                             "none; give the scheduler's tcp:// address (or call run_campaign "
+                             "from the process that holds it)")
     if args.duration is not None:
         check_number("--duration", args.duration, 0.0, strict=True)
     prepare_campaign_folder(out_dir)
