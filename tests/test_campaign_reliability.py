@@ -158,7 +158,7 @@ def test_sweep_exits_4_when_the_cluster_has_no_worker(tmp_path, capsys):
     ("tcp://nosuchhost.invalid:8786", "cannot connect (unknown host 'nosuchhost.invalid'"),
     ("inproc://10.0.0.1/123/1", "an inproc:// address names a scheduler inside one Python "
                                 "process, and this command starts none")])
-def test_an_unreachable_tcp_scheduler_is_refused_at_once_with_exit_2(
+def test_a_scheduler_the_command_cannot_reach_is_refused_at_once_with_exit_2(
         tmp_path, monkeypatch, capsys, address, reason):
     # A TCP connection is tried first: a refused port or an unknown host is said at once, not
     # after Dask's Client has retried until its timeout.
