@@ -149,6 +149,14 @@ def matrix_of(rows, like):
     return EntryMatrix(rows, like.shape)
 
 
+def vector_of(entries):
+    """The vector of ``entries`` (one vehicle's scalars, any scalar type: shape (k,)), or the
+    (N, k) batch of (N,) arrays (a float shared by the vehicles is broadcast)."""
+    if any(is_batch(value) for value in entries):
+        return np.stack(np.broadcast_arrays(*entries), axis=-1)
+    return np.array(entries)
+
+
 def entry(vector, i):
     """Entry i of a (k,) vector (a scalar), or column i, shape (N,), of an (N, k) batch."""
     return vector[i] if vector.ndim == 1 else vector[..., i]

@@ -2,16 +2,20 @@
 prediction with its covariance, the loss projection and the output's Euler extrapolation, for
 one vehicle and, row by row through the same kernel, for a stack.
 
-The hydrodynamic force and the relative velocity are plain scalar functions
-(:func:`hydrodynamic_force`, :func:`relative_velocity_terms`): the compiled kernels call them,
-and ``auv_drake.model.ekf_model.NominalOdinModel`` calls the very same functions on numpy arrays
-for its force outputs, so each equation has one source. The kernels are compiled by numba on
-their first call and cached on disk (``cache=True``): a later process loads the machine code.
+The kinematics, the relative velocity and the hydrodynamic force are the plant's own closed
+forms, ``auv_drake.model.vehicle``'s :func:`~auv_drake.model.vehicle.kinematics`,
+:func:`~auv_drake.model.vehicle.relative_velocity_terms` and
+:func:`~auv_drake.model.vehicle.diagonal_hydrodynamic_force`, compiled here (the filter's current
+does not rotate: r_r = r); ``auv_drake.model.ekf_model.NominalOdinModel`` calls the same
+functions on numpy arrays for its force outputs, so each equation has one source. The kernels
+are compiled by numba on their first call and cached on disk (``cache=True``): a later process
+loads the machine code.
 
-Layout of the model's constants (``NominalOdinModel``): ``hydro`` = [m, X_a, Y_a, X_u, X_uu,
-Y_v, Y_vv, N_r, N_rr] (mass, added masses as the vehicle gives them, linear and quadratic drag),
-``mass_inverse`` (3, 3), ``thruster_matrix`` (3, k); ``layout`` = [current start, disturbance
-start, loss start] (-1 for an absent group); ``reversion`` = [mu, mean_x, mean_y].
+Layout of the model's constants (``NominalOdinModel``): ``hydro`` = the vehicle's
+``hydrodynamic_parameters`` [m, X_a, Y_a, X_u, X_uu, Y_v, Y_vv, N_r, N_rr] (mass, added masses
+as the vehicle gives them, linear and quadratic drag), ``mass_inverse`` (3, 3),
+``thruster_matrix`` (3, k); ``layout`` = [current start, disturbance start, loss start] (-1 for
+an absent group); ``reversion`` = [mu, mean_x, mean_y].
 """
 
 import math
@@ -19,42 +23,18 @@ import math
 import numpy as np
 from numba import njit
 
+from auv_drake.model.vehicle import (
+    ADDED_SURGE, ADDED_SWAY, LINEAR_SURGE, LINEAR_SWAY, LINEAR_YAW, MASS, QUADRATIC_SURGE,
+    QUADRATIC_SWAY, QUADRATIC_YAW, diagonal_hydrodynamic_force, kinematics,
+    relative_velocity_terms)
+
 #: Compiled once, cached on disk; float division by zero gives inf (numpy's rule), not an error.
 _compiled = njit(cache=True, error_model="numpy")
 
-#: Index of each constant in ``hydro``.
-MASS, ADDED_SURGE, ADDED_SWAY, LINEAR_SURGE, QUADRATIC_SURGE, LINEAR_SWAY, QUADRATIC_SWAY, \
-    LINEAR_YAW, QUADRATIC_YAW = range(9)
-
-
-def kinematics(c, s, u, v, r):
-    """eta_dot = J(psi) nu = (c u - s v, s u + c v, r), c, s = cos, sin psi (scalars or
-    arrays)."""
-    return c * u - s * v, s * u + c * v, r
-
-
-def relative_velocity_terms(c, s, u, v, current_x, current_y):
-    """(u_r, v_r, along, across) of nu_r = nu - J(psi)^T [V_cx, V_cy, 0]: along, across = J^T
-    V_c's body x and y (scalars or arrays)."""
-    along = c * current_x + s * current_y
-    across = -s * current_x + c * current_y
-    return u - along, v - across, along, across
-
-
-def hydrodynamic_force(hydro, u, v, r, u_r, v_r):
-    """-C_RB(nu) nu - C_A(nu_r) nu_r - D(nu_r) nu_r for ODIN's diagonal added mass and drag
-    (r_r = r: the current does not rotate), the three components (scalars or arrays)."""
-    m, Xa, Ya = hydro[MASS], hydro[ADDED_SURGE], hydro[ADDED_SWAY]
-    return (m * v * r + Ya * v_r * r
-            - (hydro[LINEAR_SURGE] + hydro[QUADRATIC_SURGE] * abs(u_r)) * u_r,
-            -m * u * r - Xa * u_r * r
-            - (hydro[LINEAR_SWAY] + hydro[QUADRATIC_SWAY] * abs(v_r)) * v_r,
-            (Xa - Ya) * u_r * v_r - (hydro[LINEAR_YAW] + hydro[QUADRATIC_YAW] * abs(r)) * r)
-
-
+#: The vehicle's closed forms, compiled (the functions themselves: ``.py_func``).
 _kinematics = _compiled(kinematics)
 _relative_velocity_terms = _compiled(relative_velocity_terms)
-_hydrodynamic_force = _compiled(hydrodynamic_force)
+_hydrodynamic_force = _compiled(diagonal_hydrodynamic_force)
 
 
 @_compiled
@@ -75,7 +55,7 @@ def derivatives_into(x, thrust, hydro, mass_inverse, thruster_matrix, layout, re
     u, v, r = x[3], x[4], x[5]
     out[:] = 0.0
     out[0], out[1], out[2] = _kinematics(c, s, u, v, r)
-    h0, h1, h2 = _hydrodynamic_force(hydro, u, v, r, u_r, v_r)
+    h0, h1, h2 = _hydrodynamic_force(hydro, u, v, r, u_r, v_r, r)
     force = np.empty(3)
     force[0], force[1], force[2] = h0, h1, h2
     loss, k = layout[2], thruster_matrix.shape[1]

@@ -20,7 +20,9 @@ from auv_drake.model.rows import matvec_rows, transpose_rows
 from auv_drake.model.thruster_layout import default_num_thrusters
 from auv_drake.model.validation import MAX_FREQUENCY, MAX_SPEED, check_config, check_number, \
     check_vector
-from auv_drake.model.vehicle import VehicleConfig, mass_matrix
+from auv_drake.model.vehicle import (
+    VehicleConfig, diagonal_hydrodynamic_force, hydrodynamic_parameters, kinematics, mass_matrix,
+    relative_velocity_terms)
 
 
 #: Cap on each loss estimate's variance (standard deviation 1: the whole of [0, 1]).
@@ -70,12 +72,13 @@ class NominalOdinModel:
 
     f(x, thrust) = [J(psi) nu; M^-1 (B (I - K) thrust - C_RB(nu) nu - C_A(nu_r) nu_r - D(nu_r)
     nu_r) (+ b)], x = [eta; nu (; V_cx, V_cy) (; b) (; k)], nu_r = nu - J(psi)^T V_c (nu without
-    the current state), K = diag(k) (0 without the loss states). The hydrodynamic force and the
-    Jacobian F = df/dx are written out in closed form for ODIN's structure (diagonal added mass
-    and drag, ``auv_drake.model.vehicle``'s parameters) in floats: one filter step calls f four
-    times and F once, and the generic matrix helpers cost most of a step in Python. The tests
-    check f against ``plant_state_derivatives`` and F against AutoDiffXd through it, with and
-    without a current and losses.
+    the current state), K = diag(k) (0 without the loss states). f is built from the plant's
+    closed forms for a diagonal vehicle (``auv_drake.model.vehicle``'s ``kinematics``,
+    ``relative_velocity_terms``, ``diagonal_hydrodynamic_force``, compiled by
+    ``auv_drake.model.ekf_kernels``) and the Jacobian F = df/dx is written out from them, in
+    floats: one filter step calls f four times and F once. The tests check f against
+    ``plant_state_derivatives`` and F against AutoDiffXd through it, with and without a current
+    and losses.
     """
 
     def __init__(self, vehicle: VehicleConfig, estimate_current: bool = False,
@@ -114,10 +117,7 @@ class NominalOdinModel:
         # imported here, not at the top: a run without the filter does not load the compiler.
         from auv_drake.model import ekf_kernels
         self._kernels = ekf_kernels
-        self._hydro = np.array([vehicle.mass, vehicle.added_mass_surge, vehicle.added_mass_sway,
-                                vehicle.linear_drag_surge, vehicle.quadratic_drag_surge,
-                                vehicle.linear_drag_sway, vehicle.quadratic_drag_sway,
-                                vehicle.linear_drag_yaw, vehicle.quadratic_drag_yaw], dtype=float)
+        self._hydro = np.array(hydrodynamic_parameters(vehicle), dtype=float)
         self._layout = np.array([-1 if group is None else group.start for group in (
             self._current, self._disturbance, self.loss)], dtype=np.int64)
         self._reversion = np.array([self._current_reversion_rate, *self._current_mean])
@@ -155,7 +155,7 @@ class NominalOdinModel:
         u, v = x[3], x[4]
         if self._current is None:
             return c, s, u, v, 0.0, 0.0
-        return (c, s) + self._kernels.relative_velocity_terms(c, s, u, v, x[6], x[7])
+        return (c, s) + relative_velocity_terms(c, s, u, v, x[6], x[7])
 
     def relative_velocity(self, state) -> np.ndarray:
         """nu_r = nu - J(psi)^T [V_cx, V_cy, 0] (nu without a current state)."""
@@ -163,11 +163,10 @@ class NominalOdinModel:
         return _stack(u_r, v_r, state[..., 5])
 
     def _hydrodynamic_force(self, u, v, r, u_r, v_r):
-        """-C_RB(nu) nu - C_A(nu_r) nu_r - D(nu_r) nu_r of ``vehicle.hydrodynamic_force``,
-        written out for ODIN's diagonal added mass and drag (r_r = r: the current does not
-        rotate): ``ekf_kernels.hydrodynamic_force``, the compiled kernels' own equation. The
-        tests check it against the vehicle's function."""
-        return self._kernels.hydrodynamic_force(self._hydro, u, v, r, u_r, v_r)
+        """-C_RB(nu) nu - C_A(nu_r) nu_r - D(nu_r) nu_r: the vehicle's
+        ``diagonal_hydrodynamic_force`` (what the compiled kernels run) with r_r = r (the
+        current does not rotate)."""
+        return diagonal_hydrodynamic_force(self._hydro, u, v, r, u_r, v_r, r)
 
     def _constants(self):
         return (self._hydro, self._mass_matrix_inverse, self._thruster_matrix, self._layout,
@@ -355,8 +354,7 @@ def extrapolate(model, x, dt, thrust):
 
 def world_velocity(x):
     """eta_dot = J(psi) nu = [c u - s v, s u + c v, r] of a state x (n,) or a stack (N, n)
-    (``ekf_kernels.kinematics``)."""
-    from auv_drake.model.ekf_kernels import kinematics  # the compiler loads with the filter
+    (the vehicle's ``kinematics``)."""
     c, s = _cos_sin(x[..., 2])
     return _stack(*kinematics(c, s, x[..., 3], x[..., 4], x[..., 5]))
 

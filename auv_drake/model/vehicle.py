@@ -13,11 +13,19 @@ The Drake system built on them is ``auv_drake.blocks.plant.OdinPlant``.
 
 All helpers are scalar-generic: they accept floats or numpy arrays of
 ``float``, ``AutoDiffXd`` or ``symbolic.Expression`` and never branch on a
-signal value (``pydrake.math`` functions only), so the plant can be converted
-with ``ToAutoDiffXd()`` and ``ToSymbolic()`` and linearised by Drake. Which
-Coriolis form they use is decided by the configuration alone: a vehicle with a
-diagonal added-mass matrix and its centre of gravity at the body origin (ODIN)
-takes the diagonal forms, any other the general ones (Fossen 2011 §3, §6).
+signal value (``pydrake.math`` functions, or Python's ``abs``, which every one
+of those types has), so the plant can be converted with ``ToAutoDiffXd()`` and
+``ToSymbolic()`` and linearised by Drake. Which form of the hydrodynamic force
+they use is decided by the configuration alone: a vehicle with a diagonal
+added-mass matrix and its centre of gravity at the body origin (ODIN) takes the
+closed form :func:`diagonal_hydrodynamic_force`, any other the general matrix
+products (Fossen 2011 §3, §6).
+
+The closed forms :func:`kinematics`, :func:`relative_velocity_terms` and
+:func:`diagonal_hydrodynamic_force` are plain arithmetic on scalars or arrays:
+the plant evaluates them, and the extended Kalman filter's compiled kernels
+(``auv_drake.model.ekf_kernels``) compile these very functions, so the filter's
+nominal model and the plant share one source of each equation.
 
 Sign conventions follow Fossen (2011), the paper's ref. [22]: the
 hydrodynamic derivatives X_udot, Y_vdot, N_rdot, X_u, ... are negative
@@ -43,7 +51,8 @@ from pydrake.common.containers import namedview
 from pydrake.common.yaml import yaml_load_typed
 
 from auv_drake.model.batch_math import (  # noqa: F401 (entry, transpose: the blocks' imports)
-    abs_of, as_vector, components, cos_of, entry, matrix_of, matvec, sin_of, transpose)
+    abs_of, as_vector, components, cos_of, entry, matrix_of, matvec, sin_of, transpose,
+    vector_of)
 from auv_drake.model.validation import check_not_special_file, check_number, check_vector, \
     excerpt
 from auv_drake.model.vehicle_checks import (  # noqa: F401 (AXIS_NAMES, ... re-exported)
@@ -466,13 +475,32 @@ def mass_matrix(vehicle: VehicleConfig) -> np.ndarray:
     return vehicle.mass_matrix()
 
 
-def relative_velocity(psi, nu, current_world, rotation=None) -> np.ndarray:
-    """nu_r = nu - J(psi)^T V_c, body frame (Eq. 1); V_c world [Vx, Vy, 0]. ``rotation``: J(psi)
-    if the caller has it already."""
-    nu = as_vector(nu)
-    current_world = as_vector(current_world)
-    J = rotation_matrix(psi) if rotation is None else rotation
-    return nu - matvec(transpose(J), current_world)
+def kinematics(c, s, u, v, r):
+    """eta_dot = J(psi) nu = (c u - s v, s u + c v, r), c, s = cos, sin psi: the three
+    components (scalars of any type, or (N,) arrays)."""
+    return c * u - s * v, s * u + c * v, r
+
+
+def relative_velocity_terms(c, s, u, v, current_x, current_y):
+    """(u_r, v_r, along, across) of nu_r = nu - J(psi)^T [V_cx, V_cy, V_cr]: along, across =
+    J^T V_c's body x and y (scalars of any type, or (N,) arrays); r_r = r - V_cr."""
+    along = c * current_x + s * current_y
+    across = -s * current_x + c * current_y
+    return u - along, v - across, along, across
+
+
+def _relative_velocity_of(c, s, nu, current_world) -> np.ndarray:
+    """nu_r of :func:`relative_velocity` from c, s = cos, sin psi."""
+    u, v, r = components(as_vector(nu))
+    current_x, current_y, current_r = components(as_vector(current_world))
+    u_r, v_r, _, _ = relative_velocity_terms(c, s, u, v, current_x, current_y)
+    return vector_of((u_r, v_r, r - current_r))
+
+
+def relative_velocity(psi, nu, current_world) -> np.ndarray:
+    """nu_r = nu - J(psi)^T V_c, body frame (Eq. 1); V_c world [Vx, Vy, 0]
+    (:func:`relative_velocity_terms`)."""
+    return _relative_velocity_of(cos_of(psi), sin_of(psi), nu, current_world)
 
 
 def coriolis_rigid_body(vehicle: VehicleConfig, nu) -> np.ndarray:
@@ -536,11 +564,51 @@ def damping_matrix(vehicle: VehicleConfig, nu_r) -> np.ndarray:
     )
 
 
+#: Index of each constant in :func:`hydrodynamic_parameters`.
+MASS, ADDED_SURGE, ADDED_SWAY, LINEAR_SURGE, QUADRATIC_SURGE, LINEAR_SWAY, QUADRATIC_SWAY, \
+    LINEAR_YAW, QUADRATIC_YAW = range(9)
+
+
+def hydrodynamic_parameters(vehicle: VehicleConfig) -> tuple:
+    """The constants :func:`diagonal_hydrodynamic_force` reads, floats: (m, X_a, Y_a, X_u,
+    X_uu, Y_v, Y_vv, N_r, N_rr), the mass, the added masses as the vehicle gives them and the
+    linear and quadratic drag (magnitudes; indices ``MASS`` ... ``QUADRATIC_YAW``)."""
+    return tuple(float(value) for value in (
+        vehicle.mass, vehicle.added_mass_surge, vehicle.added_mass_sway,
+        vehicle.linear_drag_surge, vehicle.quadratic_drag_surge, vehicle.linear_drag_sway,
+        vehicle.quadratic_drag_sway, vehicle.linear_drag_yaw, vehicle.quadratic_drag_yaw))
+
+
+def diagonal_hydrodynamic_force(hydro, u, v, r, u_r, v_r, r_r):
+    """-C_RB(nu) nu - C_A(nu_r) nu_r - D(nu_r) nu_r written out for a diagonal vehicle
+    (``VehicleConfig.is_diagonal``: diagonal added mass, centre of gravity at the origin), the
+    three components: ``hydro`` the :func:`hydrodynamic_parameters`, nu = (u, v, r), nu_r =
+    (u_r, v_r, r_r) scalars of any type or (N,) arrays. Plain arithmetic and ``abs``: the
+    filter's kernels compile this function."""
+    m, Xa, Ya = hydro[MASS], hydro[ADDED_SURGE], hydro[ADDED_SWAY]
+    return (m * v * r + Ya * v_r * r_r
+            - (hydro[LINEAR_SURGE] + hydro[QUADRATIC_SURGE] * abs(u_r)) * u_r,
+            -m * u * r - Xa * u_r * r_r
+            - (hydro[LINEAR_SWAY] + hydro[QUADRATIC_SWAY] * abs(v_r)) * v_r,
+            (Xa - Ya) * u_r * v_r
+            - (hydro[LINEAR_YAW] + hydro[QUADRATIC_YAW] * abs(r_r)) * r_r)
+
+
 def hydrodynamic_force(vehicle: VehicleConfig, nu, nu_r) -> np.ndarray:
     """-C_RB(nu) nu - C_A(nu_r) nu_r - D(nu_r) nu_r: every body-frame force
-    on the vehicle except thrust (Eq. 1), shape (3,) ((N, 3) for a batch)."""
+    on the vehicle except thrust (Eq. 1), shape (3,) ((N, 3) for a batch).
+
+    One diagonal vehicle (``VehicleConfig.is_diagonal``; any scalar type: the traced plant,
+    AutoDiffXd, floats) takes the closed form :func:`diagonal_hydrodynamic_force`, the filter's
+    own. Any other vehicle, and a batch of float rows, take the matrix products: for a diagonal
+    vehicle these give the closed form's force to rounding (their yaw row adds C_RB's two
+    cancelling entries), and the thruster-effectiveness estimator differentiates a batch's rows
+    numerically, so their rounding is part of its results."""
     nu = as_vector(nu)
     nu_r = as_vector(nu_r)
+    if nu.ndim == 1 and vehicle.is_diagonal():
+        return vector_of(diagonal_hydrodynamic_force(
+            hydrodynamic_parameters(vehicle), *components(nu), *components(nu_r)))
     return (
         matvec(-coriolis_rigid_body(vehicle, nu), nu)
         - matvec(coriolis_added_mass(vehicle, nu_r), nu_r)
@@ -588,9 +656,11 @@ def unknown_dynamics_world(
 
 
 def world_velocity(state) -> np.ndarray:
-    """eta_dot = J(psi) nu (Eq. 1) of a plant state [x, y, psi, u, v, r], (3,) or (N, 3)."""
+    """eta_dot = J(psi) nu (Eq. 1, :func:`kinematics`) of a plant state [x, y, psi, u, v, r],
+    (3,) or (N, 3)."""
     state = as_vector(state)
-    return matvec(rotation_matrix(entry(state, 2)), state[..., 3:])
+    psi = entry(state, 2)
+    return vector_of(kinematics(cos_of(psi), sin_of(psi), *components(state[..., 3:])))
 
 
 def kinetic_energy(vehicle: VehicleConfig, nu) -> float:
@@ -605,11 +675,11 @@ def plant_state_derivatives(
     """[eta_dot; nu_dot] of the plant (Eq. 1), shape (6,); scalar-generic. A batch: state
     (N, 6), thrust (N, n), current (N, 3) give (N, 6)."""
     state = as_vector(state)
-    eta = state[..., :3]
     nu = state[..., 3:]
-    J = rotation_matrix(entry(eta, 2))
-    nu_r = relative_velocity(None, nu, current_world, rotation=J)
+    psi = entry(state, 2)
+    c, s = cos_of(psi), sin_of(psi)
+    nu_r = _relative_velocity_of(c, s, nu, current_world)
     tau = matvec(vehicle_matrices(vehicle)[1], as_vector(thrust))
-    eta_dot = matvec(J, nu)
+    eta_dot = vector_of(kinematics(c, s, *components(nu)))
     nu_dot = body_acceleration(vehicle, nu, nu_r, tau)
     return np.concatenate([eta_dot, nu_dot], axis=-1)
