@@ -1,9 +1,15 @@
-"""The EKF model's compiled kernels against the generic numpy prediction they replace."""
+"""The EKF model's compiled kernels against the generic numpy prediction they replace, and the
+plant's equations they compile."""
+
+import subprocess
+import sys
 
 import numpy as np
 
+from auv_drake.model import ekf_kernels, vehicle as vehicle_model
 from auv_drake.model.ekf_model import NominalOdinModel, predict
-from auv_drake.model.vehicle import VehicleConfig
+from auv_drake.model.vehicle import VehicleConfig, hydrodynamic_force, relative_velocity
+from auv_drake.model.vehicle_files import load_vehicle, shipped_vehicle_names
 
 
 class _Generic:
@@ -91,3 +97,55 @@ def test_compiled_correction_matches_the_numpy_update():
             for a, b, c in zip(single, expected, (stacked[0][row], stacked[1][row])):
                 np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
                 np.testing.assert_array_equal(a, c)
+
+
+def test_the_kernels_compile_the_plant_s_own_closed_forms():
+    """The filter's f has no equation of its own: each compiled function is the vehicle's."""
+    for compiled, function in ((ekf_kernels._kinematics, vehicle_model.kinematics),
+                               (ekf_kernels._relative_velocity_terms,
+                                vehicle_model.relative_velocity_terms),
+                               (ekf_kernels._hydrodynamic_force,
+                                vehicle_model.diagonal_hydrodynamic_force)):
+        assert compiled.py_func is function
+
+
+def test_the_filter_s_hydrodynamic_force_is_the_plant_s():
+    """On random states with a current, for every diagonal shipped vehicle: the model's force
+    (numpy, one vehicle and a stack) and the compiled f against the plant's hydrodynamic force
+    at the plant's relative velocity."""
+    rng = np.random.default_rng(11)
+    vehicles = [load_vehicle(name) for name in shipped_vehicle_names()]
+    vehicles = [vehicle for vehicle in vehicles if vehicle.is_diagonal()]
+    assert {"odin", "bluerov2_heavy"} <= {vehicle.name for vehicle in vehicles}
+    for vehicle in vehicles:
+        model = NominalOdinModel(vehicle, estimate_current=True)
+        states = rng.uniform(-1.0, 1.0, (30, 8)) * [5.0, 5.0, 3.0, 1.5, 1.5, 1.0, 0.8, 0.8]
+        stacked = model.model_force(states)
+        M = vehicle.mass_matrix()
+        for i, state in enumerate(states):
+            nu = state[3:6]
+            current = np.array([state[6], state[7], 0.0])
+            expected = hydrodynamic_force(vehicle, nu, relative_velocity(state[2], nu, current))
+            np.testing.assert_allclose(model.model_force(state), expected, rtol=1e-12,
+                                       atol=1e-12)
+            np.testing.assert_allclose(stacked[i], expected, rtol=1e-12, atol=1e-12)
+            no_thrust = np.zeros(model.num_thrusters)
+            np.testing.assert_allclose(M @ model.derivatives(state, no_thrust)[3:6], expected,
+                                       rtol=1e-12, atol=1e-11)
+
+
+def test_a_run_without_the_filter_never_loads_the_compiler():
+    """The paper's run (no EKF) builds and simulates without importing numba."""
+    code = ("import sys\n"
+            "from auv_drake.simulation.scenario import load_scenario\n"
+            "from auv_drake.simulation.run import run_scenario\n"
+            "scenario = load_scenario('paper')\n"
+            "scenario.duration = 0.2\n"
+            "assert run_scenario(scenario).status == 'ok'\n"
+            "loaded = sorted(name for name in sys.modules if name.split('.')[0] == 'numba')\n"
+            "assert not loaded, loaded[:5]\n"
+            "print('ok')\n")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                            timeout=600)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert result.stdout.strip().splitlines()[-1] == "ok"

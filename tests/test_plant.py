@@ -17,6 +17,12 @@ from auv_drake.model.vehicle import (
     VehicleConfig,
     OdinState,
     body_acceleration,
+    coriolis_added_mass,
+    coriolis_rigid_body,
+    damping_matrix,
+    diagonal_hydrodynamic_force,
+    hydrodynamic_force,
+    hydrodynamic_parameters,
     input_matrix_world,
     kinetic_energy,
     mass_matrix,
@@ -24,6 +30,7 @@ from auv_drake.model.vehicle import (
     rotation_matrix,
     unknown_dynamics_world,
 )
+from auv_drake.model.vehicle_files import load_vehicle, shipped_vehicle_names
 from conftest import feedthrough, fixed_input_context
 
 B_ODIN = np.array(ODIN_THRUSTER_MATRIX)
@@ -198,6 +205,48 @@ def test_body_acceleration_hand_value():
     np.testing.assert_allclose(
         body_acceleration(p, nu, nu, np.zeros(3)), [0, 0, -2.7 / 5.72],
         atol=1e-15)
+
+
+def _matrix_products(vehicle, nu, nu_r):
+    """-C_RB(nu) nu - C_A(nu_r) nu_r - D(nu_r) nu_r as the matrices' products."""
+    return (-coriolis_rigid_body(vehicle, nu) @ nu - coriolis_added_mass(vehicle, nu_r) @ nu_r
+            - damping_matrix(vehicle, nu_r) @ nu_r)
+
+
+def _diagonal_vehicles():
+    vehicles = [load_vehicle(name) for name in shipped_vehicle_names()] + [ASYMMETRIC]
+    diagonal = [vehicle for vehicle in vehicles if vehicle.is_diagonal()]
+    assert len(diagonal) >= 3  # ODIN, BlueROV2 Heavy, the synthetic triangle
+    return diagonal
+
+
+@SYMBOLIC_NUMPY_WARNING
+def test_the_closed_form_force_traces_to_the_matrix_products_expressions():
+    """The traced plant (the single run) evaluates the closed form: its Expressions must be the
+    matrix products' own (EqualTo), not just equal in value, for every diagonal vehicle."""
+    nu = np.array([Expression(Variable(name)) for name in ("u", "v", "r")])
+    nu_r = np.array([Expression(Variable(name)) for name in ("u_r", "v_r", "r_r")])
+    for vehicle in _diagonal_vehicles():
+        closed = diagonal_hydrodynamic_force(hydrodynamic_parameters(vehicle), *nu, *nu_r)
+        for got, expected in zip(closed, _matrix_products(vehicle, nu, nu_r)):
+            assert got.EqualTo(expected), (vehicle.name, got, expected)
+        for got, expected in zip(hydrodynamic_force(vehicle, nu, nu_r), closed):
+            assert got.EqualTo(expected)
+
+
+def test_the_closed_form_force_is_the_matrix_products_in_floats_and_in_a_batch():
+    rng = np.random.default_rng(7)
+    for vehicle in _diagonal_vehicles():
+        nu = rng.uniform(-1.5, 1.5, (20, 3))
+        nu_r = nu - rng.uniform(-0.8, 0.8, (20, 3)) * [1.0, 1.0, 0.0]
+        batch = hydrodynamic_force(vehicle, nu, nu_r)
+        for i in range(20):
+            one = hydrodynamic_force(vehicle, nu[i], nu_r[i])
+            np.testing.assert_array_equal(one, diagonal_hydrodynamic_force(
+                hydrodynamic_parameters(vehicle), *nu[i], *nu_r[i]))
+            expected = _matrix_products(vehicle, nu[i], nu_r[i])
+            np.testing.assert_allclose(one, expected, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(batch[i], expected, rtol=1e-12, atol=1e-12)
 
 
 def test_relative_velocity_hand_value():
