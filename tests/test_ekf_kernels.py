@@ -1,11 +1,15 @@
 """The EKF model's compiled kernels against the generic numpy prediction they replace, and the
 plant's equations they compile."""
 
+import json
+import os
+import shutil
 import subprocess
 import sys
 
 import numpy as np
 
+import auv_drake
 from auv_drake.model import ekf_kernels, vehicle as vehicle_model
 from auv_drake.model.ekf_model import NominalOdinModel, predict
 from auv_drake.model.vehicle import VehicleConfig, hydrodynamic_force, relative_velocity
@@ -149,3 +153,36 @@ def test_a_run_without_the_filter_never_loads_the_compiler():
                             timeout=600)
     assert result.returncode == 0, result.stderr[-3000:]
     assert result.stdout.strip().splitlines()[-1] == "ok"
+
+
+def test_an_edit_of_the_vehicle_s_closed_form_reaches_the_cached_kernels(tmp_path):
+    """Numba's disk cache keys a kernel on its own file: the kernels inlining vehicle.py's force
+    must still follow an edit of vehicle.py (a copy of the package, run twice)."""
+    package = tmp_path / "auv_drake"
+    shutil.copytree(os.path.dirname(auv_drake.__file__), package,
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    probe = ("import json\n"
+             "import numpy as np\n"
+             "from auv_drake.model.ekf_model import NominalOdinModel\n"
+             "from auv_drake.model.vehicle import VehicleConfig\n"
+             "model = NominalOdinModel(VehicleConfig())\n"
+             "x = np.array([0.0, 0.0, 0.3, 0.5, -0.2, 0.1])\n"
+             "f = model.derivatives(x, np.zeros(4))\n"
+             "print(json.dumps((VehicleConfig().mass_matrix() @ f[3:6] - model.model_force(x))"
+             ".tolist()))\n")
+
+    def residual():
+        environment = dict(os.environ, PYTHONPATH=str(tmp_path))
+        result = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                                timeout=600, cwd=tmp_path, env=environment)
+        assert result.returncode == 0, result.stderr[-3000:]
+        return np.array(json.loads(result.stdout.strip().splitlines()[-1]))
+
+    np.testing.assert_allclose(residual(), 0.0, atol=1e-12)  # compiled and cached
+    source = package / "model" / "vehicle.py"
+    text = source.read_text(encoding="utf-8")
+    old = "return (m * v * r + Ya * v_r * r_r"
+    assert text.count(old) == 1
+    source.write_text(text.replace(old, "return (2.0 * m * v * r + Ya * v_r * r_r"),
+                      encoding="utf-8")
+    np.testing.assert_allclose(residual(), 0.0, atol=1e-12)  # the kernels follow the edit

@@ -9,7 +9,9 @@ forms, ``auv_drake.model.vehicle``'s :func:`~auv_drake.model.vehicle.kinematics`
 does not rotate: r_r = r); ``auv_drake.model.ekf_model.NominalOdinModel`` calls the same
 functions on numpy arrays for its force outputs, so each equation has one source. The kernels
 are compiled by numba on their first call and cached on disk (``cache=True``): a later process
-loads the machine code.
+loads the machine code. Numba keys each cached kernel on its own file alone, and the kernels
+inline the vehicle's closed forms: :func:`drop_stale_kernels` (run at import) drops the cached
+kernels when ``auv_drake/model/vehicle.py`` has changed since they were compiled.
 
 Layout of the model's constants (``NominalOdinModel``): ``hydro`` = the vehicle's
 ``hydrodynamic_parameters`` [m, X_a, Y_a, X_u, X_uu, Y_v, Y_vv, N_r, N_rr] (mass, added masses
@@ -18,18 +20,30 @@ as the vehicle gives them, linear and quadratic drag), ``mass_inverse`` (3, 3),
 an absent group); ``reversion`` = [mu, mean_x, mean_y].
 """
 
+import hashlib
 import math
+import os
 
 import numpy as np
 from numba import njit
 
+from auv_drake.model import vehicle as vehicle_model
 from auv_drake.model.vehicle import (
     ADDED_SURGE, ADDED_SWAY, LINEAR_SURGE, LINEAR_SWAY, LINEAR_YAW, MASS, QUADRATIC_SURGE,
     QUADRATIC_SWAY, QUADRATIC_YAW, diagonal_hydrodynamic_force, kinematics,
     relative_velocity_terms)
 
-#: Compiled once, cached on disk; float division by zero gives inf (numpy's rule), not an error.
-_compiled = njit(cache=True, error_model="numpy")
+#: Every kernel compiled here (numba dispatchers), in definition order.
+KERNELS = []
+
+
+def _compiled(function):
+    """``function`` compiled once, cached on disk; float division by zero gives inf (numpy's
+    rule), not an error."""
+    kernel = njit(cache=True, error_model="numpy")(function)
+    KERNELS.append(kernel)
+    return kernel
+
 
 #: The vehicle's closed forms, compiled (the functions themselves: ``.py_func``).
 _kinematics = _compiled(kinematics)
@@ -316,3 +330,37 @@ def pose_estimate_of(estimate, bookkeeping, t, t_last_column, history_size_colum
     out = np.empty(3)
     extrapolated_pose_into(estimate, dt, out)
     return out
+
+
+#: The file beside the kernels' disk cache holding the hash of the vehicle.py they were
+#: compiled from.
+VEHICLE_STAMP_FILE = "ekf_kernels.vehicle-stamp"
+
+
+def drop_stale_kernels() -> bool:
+    """Flush every kernel's disk cache (so that each compiles afresh on its next call) unless
+    the stamp beside the cache is the hash of the current ``auv_drake/model/vehicle.py``, then
+    write that stamp. True when it flushed the caches and wrote the stamp; False when the stamp
+    was current or the cache folder cannot be written."""
+    with open(vehicle_model.__file__, "rb") as handle:
+        stamp = hashlib.sha256(handle.read()).hexdigest()
+    path = os.path.join(derivatives_into.stats.cache_path, VEHICLE_STAMP_FILE)
+    try:
+        with open(path, encoding="ascii") as handle:
+            if handle.read() == stamp:
+                return False
+    except OSError:
+        pass
+    try:
+        for kernel in KERNELS:
+            kernel.recompile()  # nothing compiled yet in this process: only the cache is flushed
+        temporary = f"{path}.{os.getpid()}"
+        with open(temporary, "w", encoding="ascii") as handle:
+            handle.write(stamp)
+        os.replace(temporary, path)
+    except OSError:
+        return False
+    return True
+
+
+drop_stale_kernels()
