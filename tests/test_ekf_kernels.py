@@ -186,3 +186,39 @@ def test_an_edit_of_the_vehicle_s_closed_form_reaches_the_cached_kernels(tmp_pat
     source.write_text(text.replace(old, "return (2.0 * m * v * r + Ya * v_r * r_r"),
                       encoding="utf-8")
     np.testing.assert_allclose(residual(), 0.0, atol=1e-12)  # the kernels follow the edit
+
+
+def test_the_compiled_output_estimates_are_the_extrapolated_state_s():
+    # One vehicle's pose and world velocity estimates are one compiled call each; they are,
+    # bit for bit, the numpy extrapolation x_N + dt f(x_N, thrust) and its kinematics.
+    from auv_drake.blocks.ekf import ExtendedKalmanFilter, ExtendedKalmanFilterConfig
+    from auv_drake.model.ekf_model import world_velocity
+    config = ExtendedKalmanFilterConfig(estimate_current=True, estimate_disturbance=True,
+                                        estimate_thruster_loss=True)
+    ekf = ExtendedKalmanFilter(params=config)
+    assert ekf._world_velocity_estimate_of is not None and ekf._pose_estimate_of is not None
+    rng = np.random.default_rng(4)
+    context = ekf.CreateDefaultContext()
+    for name in ("position_measurement", "position_time", "position_count",
+                 "heading_measurement", "heading_time", "heading_count"):
+        ekf.GetInputPort(name).FixValue(context, np.zeros(ekf.GetInputPort(name).size()))
+    for updated in (False, True):
+        context.SetTime(0.0)
+        values = ekf.EvalUniquePeriodicDiscreteUpdate(context) if updated else None
+        if values is not None:
+            context.SetDiscreteState(values)
+        for _ in range(5):
+            x, P = ekf.estimate(context)
+            x = x + rng.normal(size=x.shape) * 0.3
+            context.SetDiscreteState(ekf._ESTIMATE, np.concatenate([x, P.reshape(-1)]))
+            thrust = rng.normal(size=4) * 40.0
+            ekf.GetInputPort("thrust_command").FixValue(context, thrust)
+            context.SetTime(0.004 if updated else 0.0)
+            extrapolated = ekf.extrapolated_state(context)
+            if updated:
+                assert not np.array_equal(extrapolated, x)  # dt > 0: moved by the model
+            np.testing.assert_array_equal(
+                ekf.GetOutputPort("world_velocity_estimate").Eval(context),
+                world_velocity(extrapolated))
+            np.testing.assert_array_equal(ekf.GetOutputPort("pose_estimate").Eval(context),
+                                          extrapolated[:3])

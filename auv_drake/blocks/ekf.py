@@ -467,6 +467,8 @@ class ExtendedKalmanFilter(LeafSystem):
         self._extrapolated_pose = getattr(self.model, "extrapolated_pose", None)
         self._pose_estimate_of = (getattr(self.model, "pose_estimate_of", None)
                                   if N == 1 and self._extrapolated_pose is not None else None)
+        self._world_velocity_estimate_of = (
+            getattr(self.model, "world_velocity_estimate_of", None) if N == 1 else None)
         pose_extrapolation = extrapolation if self._extrapolated_pose is None else (
             extrapolation - {self.thrust_command_input_port.ticket()})
         from_state = {self.xd_ticket()}
@@ -659,6 +661,12 @@ class ExtendedKalmanFilter(LeafSystem):
             self._state_estimate(context), self._extrapolation_time(context)).reshape(-1))
 
     def _calc_world_velocity_estimate(self, context, output):
+        if self._world_velocity_estimate_of is not None:  # one compiled call, as the pose's
+            output.SetFromVector(self._world_velocity_estimate_of(
+                context.get_discrete_state(self._ESTIMATE).get_value(),
+                context.get_discrete_state(self._BOOKKEEPING).get_value(), context.get_time(),
+                T_LAST, HISTORY_SIZE, self.thrust_command_input_port.Eval(context)))
+            return
         output.SetFromVector(world_velocity(self.extrapolated_state(context)).reshape(-1))
 
     def _calc_covariance_diagonal(self, context, output):

@@ -332,6 +332,24 @@ def pose_estimate_of(estimate, bookkeeping, t, t_last_column, history_size_colum
     return out
 
 
+@_compiled
+def world_velocity_estimate_of(estimate, n, bookkeeping, t, t_last_column, history_size_column,
+                               thrust, hydro, mass_inverse, thruster_matrix, layout, reversion):
+    """The world velocity estimate of one vehicle's filter at time t from its discrete state:
+    eta_dot = J(psi) nu (``kinematics``) of x_N + dt f(x_N, thrust), dt = t - t_N (x_N itself
+    before the first update or at dt = 0); the estimate group's leading n entries are x_N."""
+    x = estimate[:n].copy()
+    dt = t - bookkeeping[t_last_column] if bookkeeping[history_size_column] > 0 else 0.0
+    if dt > 0.0:
+        rate = np.empty(n)
+        derivatives_into(x, thrust, hydro, mass_inverse, thruster_matrix, layout, reversion,
+                         rate)
+        x = x + dt * rate
+    out = np.empty(3)
+    out[0], out[1], out[2] = _kinematics(math.cos(x[2]), math.sin(x[2]), x[3], x[4], x[5])
+    return out
+
+
 #: The file beside the kernels' disk cache holding the hash of the vehicle.py they were
 #: compiled from.
 VEHICLE_STAMP_FILE = "ekf_kernels.vehicle-stamp"

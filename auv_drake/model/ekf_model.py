@@ -266,6 +266,15 @@ class NominalOdinModel:
         return self._kernels.pose_estimate_of(estimate, bookkeeping, float(t), t_last_column,
                                               history_size_column)
 
+    def world_velocity_estimate_of(self, estimate, bookkeeping, t, t_last_column,
+                                   history_size_column, thrust):
+        """One vehicle's :func:`world_velocity` of :func:`extrapolate` at time t from the
+        filter's discrete-state groups, as :meth:`pose_estimate_of` reads them, and the thrust
+        command (``ekf_kernels.world_velocity_estimate_of``)."""
+        return self._kernels.world_velocity_estimate_of(
+            estimate, self.state_size, bookkeeping, float(t), t_last_column, history_size_column,
+            np.asarray(thrust, dtype=float), *self._constants())
+
     def predict(self, x, P, thrust, dt, process_noise_density):
         """:func:`predict` of this model, compiled (``ekf_kernels.predict_into``): one vehicle
         with dt > 0, or a stack with dt (N,) (a row whose dt <= 0 unchanged)."""
