@@ -91,12 +91,15 @@ from auv_drake.model.validation import (
 )
 from auv_drake.model.effectiveness_model import kalman_update, single_fault_hypotheses
 from auv_drake.model.rows import (
+    all_vehicles,
+    any_vehicle,
     dot_rows,
     matvec_rows,
     solve_rows,
     trailing_axis,
     transpose_rows,
     vecmat_rows,
+    where_rows,
 )
 from auv_drake.model.vehicle import VehicleConfig, hydrodynamic_force, rotation_matrix
 
@@ -289,6 +292,12 @@ class ThrusterEffectivenessEstimator(LeafSystem):
         self._R = np.diag(np.asarray(config.equation_noise, dtype=float) ** 2)
         self._fluctuation_decay = np.exp(-config.period
                                          / config.current_fluctuation_time_constant)
+        # The prediction's constant parts: the mean's random walk, the losses' (per sample).
+        self._mean_noise = config.current_mean_random_walk ** 2 * config.period * np.eye(2)
+        self._loss_noise = np.eye(k)
+        self._loss_noise_variance = config.loss_random_walk ** 2 * config.period
+        self._loss_prior = config.initial_loss_std ** 2 * np.eye(k)
+        self._maximum_loss_variance = config.maximum_loss_std ** 2
         sizes = [("nu_previous", 3), ("pose_previous", 3), ("u_previous", k), ("started", 1),
                  ("x", n), ("covariance", n * n),
                  ("hypothesis_a", k), ("hypothesis_b", k), ("hypothesis_energy", 1),
@@ -471,7 +480,8 @@ class ThrusterEffectivenessEstimator(LeafSystem):
         Broadcasts over a leading axis of vehicles: (N, S) states and (N, k) inputs give the
         (N, S) next states, each row the one-vehicle update (the branches of a vehicle, e.g.
         a gated innovation or an isolated fault, become per-row selections); a one-vehicle
-        call, shape (S,), runs the operations it always ran."""
+        call, shape (S,), runs the operations it always ran (its per-vehicle conditions
+        are scalars, tested as Python booleans)."""
         config = self._config
         s = self._slices
         state = np.array(state, dtype=float)
@@ -487,16 +497,16 @@ class ThrusterEffectivenessEstimator(LeafSystem):
         state[..., s["pose_previous"]] = pose
         u_previous = state[..., s["u_previous"]].copy()
         state[..., s["u_previous"]] = u_now
-        waiting = np.zeros(batch, dtype=bool)
+        waiting = np.zeros(batch, dtype=bool) if batch else np.False_
         if config.velocity_source == "pose":
             # nu at the middle of the past period from the pose's difference; the equation then
             # spans the two past half-periods (the commands held over them averaged) and h is
             # taken at the sample between them.
             waiting = samples == 0.0
-            if np.all(waiting):
+            if all_vehicles(waiting):
                 state[..., started] = 1.0
                 return state
-            state[..., started] = np.where(waiting, 1.0, samples)
+            state[..., started] = where_rows(waiting, 1.0, samples)
             step = pose - pose_previous
             step[..., 2] = (step[..., 2] + np.pi) % (2.0 * np.pi) - np.pi
             psi = _heading(pose_previous)
@@ -507,17 +517,16 @@ class ThrusterEffectivenessEstimator(LeafSystem):
         else:
             psi = _heading(pose)
             nu = matvec_rows(transpose_rows(np.asarray(rotation_matrix(psi))),
-                     np.asarray(world_velocity_estimate, dtype=float))
+                             np.asarray(world_velocity_estimate, dtype=float))
             u = u_now
             first = samples == 0.0
-        if np.any(first):
-            state[..., s["nu_previous"]] = np.where(trailing_axis(first), nu,
-                                                    state[..., s["nu_previous"]])
-            state[..., started] = np.where(first, samples + 1.0, state[..., started])
+        if any_vehicle(first):
+            state[..., s["nu_previous"]] = where_rows(first, nu, state[..., s["nu_previous"]])
+            state[..., started] = where_rows(first, samples + 1.0, state[..., started])
         held = waiting | first  # rows whose update ends here (in a batch, merged at the end)
-        if np.all(held):
+        if all_vehicles(held):
             return state
-        before = state.copy() if np.any(held) else None
+        before = state.copy() if any_vehicle(held) else None
         detecting = t >= config.detection_start_time - 1e-9
         n = self._num_states
         losses = self._losses
@@ -528,10 +537,13 @@ class ThrusterEffectivenessEstimator(LeafSystem):
         commanded = np.abs(u) >= config.minimum_command
         # Dead: flagged, past dead_threshold and no longer commanded: k_hat = 1, frozen (no
         # random walk, no covariance) until commanded again.
-        newly_dead = (~commanded & (x[..., losses] > config.dead_threshold)
-                      & (state[..., s["flags"]] > 0.5))
-        dead = (dead | newly_dead) & ~commanded
-        x[..., losses][newly_dead] = 1.0
+        if not commanded.all():
+            newly_dead = (~commanded & (x[..., losses] > config.dead_threshold)
+                          & (state[..., s["flags"]] > 0.5))
+            dead = (dead | newly_dead) & ~commanded
+            x[..., losses][newly_dead] = 1.0
+        else:
+            dead = np.zeros_like(dead)
         # Prediction: losses a random walk (with optional exponential forgetting), the
         # current's mean a random walk, its fluctuation first-order Gauss-Markov (Eq. 36).
         a = self._fluctuation_decay
@@ -540,33 +552,33 @@ class ThrusterEffectivenessEstimator(LeafSystem):
         covariance[..., fluctuation_states, :] *= a
         covariance[..., :, fluctuation_states] *= a
         noise = np.zeros(batch + (n, n))
-        noise[..., mean_states, mean_states] = (config.current_mean_random_walk ** 2 * T
-                                                  * np.eye(2))
+        noise[..., mean_states, mean_states] = self._mean_noise
         noise[..., fluctuation_states, fluctuation_states] = (
             (1.0 - a * a) * self._fluctuation_covariance(
                 x[..., mean_states], covariance[..., mean_states, mean_states]))
         if detecting:
             # Detection starts: the losses' prior.
-            starting = ~np.any(np.diagonal(covariance, axis1=-2, axis2=-1)[..., losses],
-                               axis=-1)
-            if np.any(starting):
-                prior = config.initial_loss_std ** 2 * np.eye(self.num_thrusters)
-                covariance[..., losses, losses] = np.where(
-                    trailing_axis(trailing_axis(starting)), prior, covariance[..., losses, losses])
+            starting = ~np.diagonal(covariance, axis1=-2, axis2=-1)[..., losses].any(axis=-1)
+            if any_vehicle(starting):
+                covariance[..., losses, losses] = where_rows(
+                    starting, self._loss_prior, covariance[..., losses, losses])
             growing = ~dead
-            scale = np.where(growing, 1.0 / np.sqrt(config.forgetting_factor), 1.0)
-            covariance[..., losses, :] *= scale[..., :, None]
-            covariance[..., :, losses] *= scale[..., None, :]
-            noise[..., losses, losses] = np.eye(self.num_thrusters) * np.where(
-                growing, config.loss_random_walk ** 2 * T, 0.0)[..., None, :]
+            if config.forgetting_factor != 1.0:  # (a factor of 1 leaves the covariance as is)
+                scale = np.where(growing, 1.0 / np.sqrt(config.forgetting_factor), 1.0)
+                covariance[..., losses, :] *= scale[..., :, None]
+                covariance[..., :, losses] *= scale[..., None, :]
+            noise[..., losses, losses] = self._loss_noise * np.where(
+                growing, self._loss_noise_variance, 0.0)[..., None, :]
         covariance += noise
         # Cap each loss's variance (an unexcited thruster's grows to the cap, not beyond).
         variance = np.diagonal(covariance, axis1=-2, axis2=-1)[..., losses]
-        cap = np.where(variance > config.maximum_loss_std ** 2,
-                       config.maximum_loss_std / np.sqrt(np.maximum(variance, 1e-300)), 1.0)
-        covariance[..., losses, :] *= cap[..., :, None]
-        covariance[..., :, losses] *= cap[..., None, :]
-        if np.any(dead):
+        too_wide = variance > self._maximum_loss_variance
+        if too_wide.any():  # (a factor of 1 leaves the others as they are)
+            cap = np.where(too_wide,
+                           config.maximum_loss_std / np.sqrt(np.maximum(variance, 1e-300)), 1.0)
+            covariance[..., losses, :] *= cap[..., :, None]
+            covariance[..., :, losses] *= cap[..., None, :]
+        if dead.any():
             dead_rows = np.zeros(batch + (n,), dtype=bool)
             dead_rows[..., losses] = dead
             covariance = np.where(dead_rows[..., :, None] | dead_rows[..., None, :], 0.0,
@@ -583,46 +595,47 @@ class ThrusterEffectivenessEstimator(LeafSystem):
         H[..., :, mean_states] = current_jacobian
         H[..., :, fluctuation_states] = current_jacobian
         innovation = measurement - matvec_rows(H, x)
-        S = H @ covariance @ transpose_rows(H) + self._R
-        gated = np.zeros(batch, dtype=bool)
+        HP = H @ covariance
+        S = HP @ transpose_rows(H) + self._R
+        gated = np.zeros(batch, dtype=bool) if batch else np.False_
         if detecting:
             gated = dot_rows(innovation, solve_rows(S, innovation)) > config.innovation_gate
-        if np.any(gated):
+        prediction = (innovation, HP, S)  # the filter's, unless a reset changes x or P
+        if any_vehicle(gated):
             weighed = self._weigh_hypotheses(state, x, covariance, H, innovation, S, dead)
             x_weighed, covariance_weighed, still_gated, sums = weighed
-            x = np.where(trailing_axis(gated), x_weighed, x)
-            covariance = np.where(trailing_axis(trailing_axis(gated)), covariance_weighed,
-                                  covariance)
+            x = where_rows(gated, x_weighed, x)
+            covariance = where_rows(gated, covariance_weighed, covariance)
             for key, value in sums.items():  # the hypotheses' sums, 0 where not gated
-                state[..., s[key]] = np.where(trailing_axis(gated),
-                                              np.reshape(value, np.shape(gated) + (-1,)), 0.0)
+                state[..., s[key]] = where_rows(gated, np.reshape(value, np.shape(gated) + (-1,)),
+                                                0.0)
             gated = gated & still_gated
+            prediction = None
         else:
             for key in ("hypothesis_a", "hypothesis_b", "hypothesis_energy", "gated_time"):
                 state[..., s[key]] = 0.0
         filtered = ~gated
-        if np.any(filtered):
+        if any_vehicle(filtered):
             x_filtered, covariance_filtered, _, _ = kalman_update(
-                x, covariance, H, measurement, self._R, self._lower, self._upper)
-            x = np.where(trailing_axis(filtered), x_filtered, x)
-            covariance = np.where(trailing_axis(trailing_axis(filtered)), covariance_filtered,
-                                  covariance)
+                x, covariance, H, measurement, self._R, self._lower, self._upper, prediction)
+            x = where_rows(filtered, x_filtered, x)
+            covariance = where_rows(filtered, covariance_filtered, covariance)
         current = x[..., mean_states] + x[..., fluctuation_states]
         speed = np.hypot(current[..., 0], current[..., 1])
         too_fast = speed > config.max_current_speed
-        if np.any(too_fast):
-            factor = config.max_current_speed / np.where(too_fast, speed, 1.0)
+        if any_vehicle(too_fast):
+            factor = config.max_current_speed / where_rows(too_fast, speed, 1.0)
             currents = slice(mean_states.start, n)
-            x[..., currents] = np.where(trailing_axis(too_fast),
-                                        x[..., currents] * trailing_axis(factor), x[..., currents])
+            x[..., currents] = where_rows(too_fast, x[..., currents] * trailing_axis(factor),
+                                          x[..., currents])
         state[..., s["nu_previous"]] = nu
         if detecting:
             self._update_flags(state, t, x[..., losses])
         state[..., s["x"]] = x
         state[..., s["covariance"]] = covariance.reshape(batch + (n * n,))
-        state[..., s["dead"]] = dead.astype(float)
+        state[..., s["dead"]] = dead
         if before is not None:
-            state = np.where(trailing_axis(held), before, state)
+            state = where_rows(held, before, state)
         return state
 
     def _weigh_hypotheses(self, state, x, covariance, H, innovation, S, dead):

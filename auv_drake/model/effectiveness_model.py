@@ -2,26 +2,41 @@
 gives the estimator): a box-projected Kalman measurement update and the single-fault hypotheses'
 likelihood ratio, for one vehicle or a stack of them (a leading vehicle axis)."""
 
+import functools
+
 import numpy as np
 
 from auv_drake.model.rows import matvec_rows, transpose_rows
 
 
 def kalman_update(x, covariance, measurement_matrix, measurement, noise_covariance, lower,
-                  upper):
+                  upper, prediction=None):
     """One measurement update of a Kalman filter, then the estimate projected onto the box
     ``[lower, upper]`` (the projection keeps every estimate in range whatever the data).
     Returns (x, covariance, innovation, innovation covariance S). Broadcasts over a leading
-    axis of vehicles (x (N, n), covariance (N, n, n), H (N, m, n), measurement (N, m))."""
+    axis of vehicles (x (N, n), covariance (N, n, n), H (N, m, n), measurement (N, m)).
+    ``prediction``: (innovation, H P, S) of these x and P if the caller has them."""
     H = measurement_matrix
-    innovation = measurement - matvec_rows(H, x)
-    S = H @ covariance @ transpose_rows(H) + noise_covariance
-    gain = transpose_rows(np.linalg.solve(S, H @ covariance))
+    if prediction is None:
+        innovation = measurement - matvec_rows(H, x)
+        HP = H @ covariance
+        S = HP @ transpose_rows(H) + noise_covariance
+    else:
+        innovation, HP, S = prediction
+    gain = transpose_rows(np.linalg.solve(S, HP))
     x = np.clip(x + matvec_rows(gain, innovation), lower, upper)
     # Joseph form: stays symmetric and positive semi-definite.
-    A = np.eye(x.shape[-1]) - gain @ H
+    A = _identity(x.shape[-1]) - gain @ H
     covariance = A @ covariance @ transpose_rows(A) + gain @ noise_covariance @ transpose_rows(gain)
     return x, covariance, innovation, S
+
+
+@functools.lru_cache(maxsize=None)
+def _identity(n):
+    """The n x n identity (read-only: shared by the calls)."""
+    identity = np.eye(n)
+    identity.flags.writeable = False
+    return identity
 
 
 def single_fault_hypotheses(a, b, k_hat):

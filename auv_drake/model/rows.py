@@ -66,3 +66,18 @@ def where_vehicle(condition, if_true, if_false):
     if isinstance(condition, np.ndarray):
         return np.where(condition, if_true, if_false)
     return if_true if condition else if_false
+
+
+def all_vehicles(values) -> bool:
+    """Whether every vehicle's value is true (non-zero)."""
+    return bool(values.all()) if isinstance(values, np.ndarray) else bool(values)
+
+
+def where_rows(condition, if_true, if_false):
+    """Per vehicle ``if_true`` where ``condition`` holds, else ``if_false``, the condition a
+    vehicle's scalar (one of the two objects itself) or an (N,) array broadcast over the
+    trailing axes of the values (vectors (N, k), matrices (N, m, k))."""
+    if not isinstance(condition, np.ndarray):
+        return if_true if condition else if_false
+    extra = max(np.ndim(if_true), np.ndim(if_false)) - condition.ndim
+    return np.where(condition.reshape(condition.shape + (1,) * extra), if_true, if_false)
