@@ -298,6 +298,9 @@ class ThrusterEffectivenessEstimator(LeafSystem):
         self._loss_noise_variance = config.loss_random_walk ** 2 * config.period
         self._loss_prior = config.initial_loss_std ** 2 * np.eye(k)
         self._maximum_loss_variance = config.maximum_loss_std ** 2
+        self._isotropic_fluctuation = config.current_fluctuation_std[0] ** 2 * np.eye(2)
+        self._isotropic_fluctuation.flags.writeable = False
+        self._quarter_turn = np.array([-1.0, 1.0])
         sizes = [("nu_previous", 3), ("pose_previous", 3), ("u_previous", k), ("started", 1),
                  ("x", n), ("covariance", n * n),
                  ("hypothesis_a", k), ("hypothesis_b", k), ("hypothesis_energy", 1),
@@ -358,23 +361,24 @@ class ThrusterEffectivenessEstimator(LeafSystem):
         along, across = self._config.current_fluctuation_std
         current_mean = np.asarray(current_mean)
         speed = np.hypot(current_mean[..., 0], current_mean[..., 1])
-        isotropic = along ** 2 * np.eye(2)
+        isotropic = self._isotropic_fluctuation
         small = speed < 0.05
-        if np.all(small):
+        if all_vehicles(small):
             return isotropic if current_mean.ndim == 1 else np.broadcast_to(
                 isotropic, current_mean.shape[:-1] + (2, 2))
-        safe = np.where(small, 1.0, speed) if current_mean.ndim > 1 else float(speed)
-        direction = current_mean / trailing_axis(safe)
-        normal = np.stack([-direction[..., 1], direction[..., 0]], axis=-1)
+        one = current_mean.ndim == 1
+        safe = float(speed) if one else np.where(small, 1.0, speed)
+        direction = current_mean / (safe if one else safe[..., None])
+        normal = direction[..., ::-1] * self._quarter_turn  # [-direction_y, direction_x]
         angle_variance = 0.0
         if mean_covariance is not None:
             angle_variance = np.minimum(
                 dot_rows(vecmat_rows(normal, mean_covariance), normal) / safe ** 2, 1.0)
         across_variance = across ** 2 + along ** 2 * angle_variance
         covariance = (along ** 2 * (direction[..., :, None] * direction[..., None, :])
-                      + trailing_axis(trailing_axis(across_variance)) * (normal[..., :, None]
-                                                              * normal[..., None, :]))
-        if current_mean.ndim == 1:
+                      + np.asarray(across_variance)[..., None, None]
+                      * (normal[..., :, None] * normal[..., None, :]))
+        if one:
             return covariance
         return np.where(small[..., None, None], isotropic, covariance)
 
@@ -462,8 +466,8 @@ class ThrusterEffectivenessEstimator(LeafSystem):
 
     def _update(self, context, discrete_state):
         held = self._state(context)
-        state = self.step(
-            np.array(held), context.get_time(),
+        state = self.step(  # (step copies the state)
+            held, context.get_time(),
             self._rows(self.thrust_command_input_port.Eval(context)),
             self._rows(self.pose_input_port.Eval(context)),
             self._rows(self.world_velocity_estimate_input_port.Eval(context)))
@@ -693,11 +697,9 @@ class ThrusterEffectivenessEstimator(LeafSystem):
         above = np.where(k_hat > config.raise_threshold,
                          state[..., s["time_above"]] + config.period, 0.0)
         state[..., s["time_above"]] = above
-        flags = state[..., s["flags"]].copy()
-        times = state[..., s["flag_times"]].copy()
+        flags = state[..., s["flags"]]  # views: set in place
         rise = (flags == 0.0) & (above >= config.raise_hold_time - 1e-9)
-        flags[rise] = 1.0
-        times[rise] = t
+        if rise.any():
+            flags[rise] = 1.0
+            state[..., s["flag_times"]][rise] = t
         flags[(flags == 1.0) & (k_hat < config.clear_threshold)] = 0.0
-        state[..., s["flags"]] = flags
-        state[..., s["flag_times"]] = times
