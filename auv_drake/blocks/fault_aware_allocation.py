@@ -77,6 +77,15 @@ class FaultAwareAllocationConfig:
         check_choice(f"{name}.solver", self.solver, SOLVERS)
 
 
+def _decomposition(A):
+    """(U, singular values, V^T, full row rank) of A's thin SVD (the rank test of numpy's
+    matrix_rank); broadcasts over a leading axis of vehicles."""
+    U, singular, Vt = np.linalg.svd(A, full_matrices=False)
+    full_rank = (singular > singular[..., :1] * max(A.shape[-2:]) * np.finfo(float).eps).all(
+        axis=-1)
+    return U, singular, Vt, full_rank
+
+
 class BoxConstrainedAllocationProblem:
     """The QP of the module doc, built once; :meth:`solve` updates its coefficients."""
 
@@ -104,6 +113,7 @@ class BoxConstrainedAllocationProblem:
         self._bounds = self._program.AddBoundingBoxConstraint(
             -self._reverse_magnitudes, self._limits, self._u).evaluator()
         self._solver = ClarabelSolver()
+        self._cached_decomposition = None  # (A's live columns as bytes, their decomposition)
 
     def effectiveness_used(self, effectiveness_loss) -> np.ndarray:
         """e = 1 - k_hat, clipped to [0, 1], with thrusters below ``dead_effectiveness`` at 0
@@ -140,16 +150,25 @@ class BoxConstrainedAllocationProblem:
         A_alive = A[..., alive]
         if A_alive.shape[-1] < A.shape[-2]:
             return u, np.zeros(A.shape[:-2], dtype=bool)
-        # A^+ tau from one SVD (the rank test of numpy's matrix_rank, then its pinv).
-        U, singular, Vt = np.linalg.svd(A_alive, full_matrices=False)
-        full_rank = np.all(singular > singular[..., :1] * max(A_alive.shape[-2:])
-                           * np.finfo(float).eps, axis=-1)
-        if A.ndim == 2 and not full_rank:
-            return u, full_rank
+        if A.ndim == 2:  # one vehicle: A's SVD is kept until A changes
+            U, singular, Vt, full_rank = self._decomposition(A_alive)
+            if not full_rank:
+                return u, full_rank
+            u[alive] = Vt.T @ ((U.T @ tau) / singular)
+            return u, bool(((u >= lower) & (u <= upper)).all())
+        U, singular, Vt, full_rank = _decomposition(A_alive)
         with np.errstate(divide="ignore", invalid="ignore"):  # rank-deficient rows: unused
             projected = matvec_rows(transpose_rows(U), tau) / singular
             u[..., alive] = matvec_rows(transpose_rows(Vt), projected)
         return u, full_rank & np.all((u >= lower) & (u <= upper), axis=-1)
+
+    def _decomposition(self, A_alive):
+        """:func:`_decomposition` of one vehicle's live columns, recomputed only when they
+        change (the estimate moves slowly or not at all: a healthy vehicle's stays at B)."""
+        key = A_alive.tobytes()
+        if self._cached_decomposition is None or self._cached_decomposition[0] != key:
+            self._cached_decomposition = (key, _decomposition(A_alive))
+        return self._cached_decomposition[1]
 
     def qp_coefficients(self, A, tau):
         """(Q, b) of the QP for A = B diag(e) and tau (broadcasts over a leading axis)."""
