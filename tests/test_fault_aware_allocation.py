@@ -136,3 +136,21 @@ def test_unknown_solver_is_rejected():
 def test_non_finite_force_names_tau_and_k_hat():
     with pytest.raises(RuntimeError, match="tau = .*nan.*k_hat"):
         make().problem.solve(np.array([np.nan, 0.0, 0.0]), np.zeros(4))
+
+
+def test_one_vehicles_kept_svd_follows_the_estimate():
+    # One problem solving a sequence of estimates (repeats keep A's SVD) gives, every time, what
+    # a fresh problem gives: a decomposition kept past a change of the estimate would not.
+    problem = make().problem
+    force = np.array([20.0, -10.0, 5.0])
+    sequence = [[0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0], [0.3, 0.0, 0.0, 0.0],
+                [0.3, 0.0, 0.0, 0.0], [0.0, 0.2, 0.0, 0.1], [0.0, 0.0, 0.0, 1.0],
+                [0.0, 0.0, 0.0, 0.0]]
+    previous = None
+    for k_hat in sequence:
+        u, _ = problem.solve(force, np.array(k_hat))
+        np.testing.assert_array_equal(u, make().problem.solve(force, np.array(k_hat))[0])
+        np.testing.assert_array_less(np.abs(u), LIMITS)  # the minimum-norm path
+        if previous is not None and k_hat != previous[0]:
+            assert not np.array_equal(u, previous[1])
+        previous = (k_hat, u)

@@ -9,6 +9,7 @@ from auv_drake.blocks.thruster_effectiveness import (
     kalman_update,
     single_fault_hypotheses,
 )
+from auv_drake.model.rows import all_vehicles, where_rows
 from auv_drake.model.vehicle import VehicleConfig, plant_state_derivatives, rotation_matrix
 from conftest import feedthrough
 
@@ -295,3 +296,53 @@ def test_dead_thruster_snaps_to_one_once_no_longer_commanded():
         state[flags.start] = flagged
         state = estimator.step(state, 10.0, [0.0, 30.0, 30.0, 30.0], np.zeros(3), np.zeros(3))
         assert state[x.start] == pytest.approx(expected, abs=1e-12)
+
+
+def test_kalman_update_with_the_callers_prediction_is_the_same_update():
+    rng = np.random.default_rng(4)
+    x = rng.uniform(0.0, 0.5, 6)
+    root = rng.normal(size=(6, 6))
+    covariance = root @ root.T + np.eye(6)
+    H = rng.normal(size=(3, 6))
+    measurement = rng.normal(size=3)
+    R = np.diag([0.3, 0.3, 0.01]) ** 2
+    innovation = measurement - H @ x
+    HP = H @ covariance
+    S = HP @ H.T + R
+    fresh = kalman_update(x, covariance, H, measurement, R, LOWER, UPPER)
+    given = kalman_update(x, covariance, H, measurement, R, LOWER, UPPER, (innovation, HP, S))
+    for a, b in zip(fresh, given):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_forgetting_factor_inflates_the_losses_covariance():
+    # No command: the losses' columns of H are 0, so the update leaves their variance at the
+    # prediction's P / forgetting_factor + random walk.
+    variances = {}
+    for factor in (1.0, 0.9):
+        config = ThrusterEffectivenessEstimatorConfig(enabled=True, forgetting_factor=factor)
+        estimator = ThrusterEffectivenessEstimator(VehicleConfig(), config)
+        state = estimator.initial_state()
+        state[estimator._slices["started"]] = 2.0
+        covariance = state[estimator._slices["covariance"]].reshape(8, 8)
+        covariance[:4, :4] = 0.01 * np.eye(4)
+        state[estimator._slices["covariance"]] = covariance.ravel()
+        state = estimator.step(state, 10.0, np.zeros(4), np.zeros(3), np.zeros(3))
+        variances[factor] = np.diag(state[estimator._slices["covariance"]].reshape(8, 8))[:4]
+    walk = config.loss_random_walk ** 2 * config.period
+    np.testing.assert_allclose(variances[1.0], 0.01 + walk, rtol=1e-9)
+    np.testing.assert_allclose(variances[0.9], 0.01 / 0.9 + walk, rtol=1e-9)
+
+
+def test_row_selections_for_one_vehicle_and_a_batch():
+    # One vehicle's conditions are scalars (the chosen object itself), a batch's (N,) arrays
+    # broadcast over each row's vector or matrix.
+    vector, matrix = np.arange(3.0), np.ones((2, 2))
+    assert where_rows(np.True_, vector, 0.0) is vector
+    assert where_rows(np.False_, vector, 0.0) == 0.0
+    assert all_vehicles(np.True_) and not all_vehicles(np.array([True, False]))
+    condition = np.array([True, False])
+    np.testing.assert_array_equal(where_rows(condition, np.ones((2, 3)), 0.0),
+                                  [[1.0, 1.0, 1.0], [0.0, 0.0, 0.0]])
+    np.testing.assert_array_equal(where_rows(condition, matrix, np.zeros((2, 2, 2))),
+                                  [matrix, np.zeros((2, 2))])
