@@ -145,7 +145,8 @@ class BoxConstrainedAllocationProblem:
         """(u, fits): the error-free minimum-norm allocation A^+ tau over the thrusters
         ``alive`` (an (n,) mask shared by the rows), 0 for the others, and whether it exists
         (A's live columns of full row rank) and fits ``[lower, upper]``. Broadcasts over a
-        leading axis of vehicles (A (N, 3, n), tau (N, 3), bounds (N, n) -> (N, n), (N,))."""
+        leading axis of vehicles (A (N, 3, n), tau (N, 3), bounds (N, n) -> (N, n), (N,)). For
+        one vehicle the SVD of A's live columns is kept while they stay the same."""
         u = np.zeros(A.shape[:-2] + A.shape[-1:])
         A_alive = A[..., alive]
         if A_alive.shape[-1] < A.shape[-2]:
