@@ -452,11 +452,11 @@ class ThrusterEffectivenessEstimator(LeafSystem):
         currents[..., 2, 1] += step
         if not batch:
             nu_r = nu - currents @ rotation_matrix(psi)
-            forces = hydrodynamic_force(self._vehicle, np.broadcast_to(nu, (3, 3)), nu_r)
+            forces = hydrodynamic_force(self._vehicle, nu[None].repeat(3, axis=0), nu_r)
             return forces[0], (forces[1:] - forces[0]).T / step
         nu_r = nu[..., None, :] - currents @ np.asarray(rotation_matrix(psi))
         forces = hydrodynamic_force(
-            self._vehicle, np.broadcast_to(nu[..., None, :], nu_r.shape).reshape(-1, 3),
+            self._vehicle, np.repeat(nu.reshape(-1, 3), 3, axis=0),
             nu_r.reshape(-1, 3)).reshape(nu_r.shape)
         return forces[..., 0, :], transpose_rows(forces[..., 1:, :] - forces[..., :1, :]) / step
 
