@@ -294,8 +294,8 @@ class ThrusterEffectivenessEstimator(LeafSystem):
                                          / config.current_fluctuation_time_constant)
         # The prediction's constant parts: the mean's random walk, the losses' (per sample).
         self._mean_noise = config.current_mean_random_walk ** 2 * config.period * np.eye(2)
-        self._loss_noise = np.eye(k)
         self._loss_noise_variance = config.loss_random_walk ** 2 * config.period
+        self._loss_noise = np.eye(k) * self._loss_noise_variance  # no thruster dead
         self._loss_prior = config.initial_loss_std ** 2 * np.eye(k)
         self._maximum_loss_variance = config.maximum_loss_std ** 2
         self._isotropic_fluctuation = config.current_fluctuation_std[0] ** 2 * np.eye(2)
@@ -571,8 +571,9 @@ class ThrusterEffectivenessEstimator(LeafSystem):
                 scale = np.where(growing, 1.0 / np.sqrt(config.forgetting_factor), 1.0)
                 covariance[..., losses, :] *= scale[..., :, None]
                 covariance[..., :, losses] *= scale[..., None, :]
-            noise[..., losses, losses] = self._loss_noise * np.where(
-                growing, self._loss_noise_variance, 0.0)[..., None, :]
+            noise[..., losses, losses] = self._loss_noise if not dead.any() else (
+                np.eye(self.num_thrusters) * np.where(
+                    growing, self._loss_noise_variance, 0.0)[..., None, :])
         covariance += noise
         # Cap each loss's variance (an unexcited thruster's grows to the cap, not beyond).
         variance = np.diagonal(covariance, axis1=-2, axis2=-1)[..., losses]
