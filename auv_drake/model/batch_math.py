@@ -152,9 +152,16 @@ def matrix_of(rows, like):
 def vector_of(entries):
     """The vector of ``entries`` (one vehicle's scalars, any scalar type: shape (k,)), or the
     (N, k) batch of (N,) arrays (a float shared by the vehicles is broadcast)."""
-    if any(is_batch(value) for value in entries):
-        return np.stack(np.broadcast_arrays(*entries), axis=-1)
-    return np.array(entries)
+    batches = [value for value in entries if is_batch(value)]
+    if not batches:
+        return np.array(entries)
+    shape = batches[0].shape
+    if any(value.shape != shape for value in batches):
+        shape = np.broadcast_shapes(*(value.shape for value in batches))
+    vector = np.empty(shape + (len(entries),), dtype=np.result_type(*batches, float))
+    for i, value in enumerate(entries):  # column by column: copies, as np.stack would make
+        vector[..., i] = value
+    return vector
 
 
 def entry(vector, i):
