@@ -27,49 +27,14 @@ from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 from auv_drake.blocks.pose_sensor import MEASUREMENT_INPUTS
 from auv_drake.blocks.stacked import batch_rows, check_batch_size
 from auv_drake.model.validation import (
-    MAX_FREQUENCY,
-    MAX_NOISE,
-    MAX_PERIOD,
-    MAX_SPEED,
-    MAX_TIME,
-    MIN_NOISE,
-    MIN_PERIOD,
-    check_bool,
-    check_choice,
-    check_config,
-    check_history_rows,
-    check_number,
-    check_vector,
-)
+    MAX_FREQUENCY, MAX_NOISE, MAX_PERIOD, MAX_SPEED, MAX_TIME, MIN_NOISE, MIN_PERIOD, check_bool,
+    check_choice, check_config, check_history_rows, check_number, check_vector)
 from auv_drake.model.ekf_history import (
-    MAX_BATCH_HISTORY_FLOATS,
-    any_accepted,
-    bookkeeping_rows,
-    cleared_log,
-    first_kept_row,
-    history_floats,
-    log_fixes,
-    max_batch_size,
-    prune_log,
-    refilter,
-    replay_starts,
-    take_new_fixes,
-)
+    MAX_BATCH_HISTORY_FLOATS, any_accepted, bookkeeping_rows, cleared_log, first_kept_row,
+    history_floats, log_fixes, max_batch_size, prune_log, refilter, replay_starts, take_new_fixes)
 from auv_drake.model.ekf_model import (
-    DROPPED,
-    HEADING_CHANNEL,
-    HISTORY_SIZE,
-    LOG_ROW_SIZE,
-    LOG_SIZE,
-    POSITION_CHANNEL,
-    T_LAST,
-    NominalOdinModel,
-    extrapolate,
-    history_row_layout,
-    predict,
-    projection_of,
-    world_velocity,
-)
+    DROPPED, HEADING_CHANNEL, HISTORY_SIZE, LOG_ROW_SIZE, LOG_SIZE, POSITION_CHANNEL, T_LAST,
+    NominalOdinModel, extrapolate, history_row_layout, predict, projection_of, world_velocity)
 from auv_drake.model.rows import any_vehicle
 from auv_drake.model.thruster_layout import default_num_thrusters
 from auv_drake.model.vehicle import VehicleConfig
@@ -515,7 +480,7 @@ class ExtendedKalmanFilter(LeafSystem):
 
     # -- the update -----------------------------------------------------------
     def _update(self, context, discrete_state):
-        N, n, capacity, row_size = self.batch_size, self._n, self._capacity, self._row_size
+        N, capacity, row_size = self.batch_size, self._capacity, self._row_size
         params = self.params
         t = context.get_time()
         # One vehicle without the vehicle axis (the bookkeeping as Python floats, per-vehicle
@@ -645,29 +610,29 @@ class ExtendedKalmanFilter(LeafSystem):
         """x of the last update, (n,) or (N, n), a read-only view."""
         return self._group(context, self._ESTIMATE)[..., :self._n]
 
+    def _compiled_estimate(self, kernel, context, *inputs):
+        """One vehicle's estimate at the context's time by the model's compiled ``kernel``, one
+        call on the discrete state's own arrays (at every integrator stage of its readers)."""
+        return kernel(context.get_discrete_state(self._ESTIMATE).get_value(),
+                      context.get_discrete_state(self._BOOKKEEPING).get_value(),
+                      context.get_time(), T_LAST, HISTORY_SIZE, *inputs)
+
     def _calc_pose_estimate(self, context, output):
         if self._pose_estimate_of is not None:
-            # One vehicle, at every integrator stage of the blocks reading it: one compiled call
-            # on the discrete state's own arrays.
-            output.SetFromVector(self._pose_estimate_of(
-                context.get_discrete_state(self._ESTIMATE).get_value(),
-                context.get_discrete_state(self._BOOKKEEPING).get_value(), context.get_time(),
-                T_LAST, HISTORY_SIZE))
-            return
-        if self._extrapolated_pose is None:
+            output.SetFromVector(self._compiled_estimate(self._pose_estimate_of, context))
+        elif self._extrapolated_pose is None:
             output.SetFromVector(self.extrapolated_state(context)[..., :3].reshape(-1))
-            return
-        output.SetFromVector(self._extrapolated_pose(
-            self._state_estimate(context), self._extrapolation_time(context)).reshape(-1))
+        else:
+            output.SetFromVector(self._extrapolated_pose(
+                self._state_estimate(context), self._extrapolation_time(context)).reshape(-1))
 
     def _calc_world_velocity_estimate(self, context, output):
-        if self._world_velocity_estimate_of is not None:  # one compiled call, as the pose's
-            output.SetFromVector(self._world_velocity_estimate_of(
-                context.get_discrete_state(self._ESTIMATE).get_value(),
-                context.get_discrete_state(self._BOOKKEEPING).get_value(), context.get_time(),
-                T_LAST, HISTORY_SIZE, self.thrust_command_input_port.Eval(context)))
-            return
-        output.SetFromVector(world_velocity(self.extrapolated_state(context)).reshape(-1))
+        if self._world_velocity_estimate_of is not None:
+            output.SetFromVector(self._compiled_estimate(
+                self._world_velocity_estimate_of, context,
+                self.thrust_command_input_port.Eval(context)))
+        else:
+            output.SetFromVector(world_velocity(self.extrapolated_state(context)).reshape(-1))
 
     def _calc_covariance_diagonal(self, context, output):
         value, n = self._group(context, self._ESTIMATE), self._n
