@@ -77,30 +77,12 @@ from pydrake.systems.framework import LeafSystem
 
 from auv_drake.blocks.stacked import batch_rows, check_batch_size
 from auv_drake.model.validation import (
-    MAX_GAIN,
-    MAX_PERIOD,
-    MAX_SPEED,
-    MAX_TIME,
-    MIN_NOISE,
-    MIN_PERIOD,
-    check_bool,
-    check_choice,
-    check_number,
-    check_vector,
-    validated_copy,
-)
+    MAX_GAIN, MAX_PERIOD, MAX_SPEED, MAX_TIME, MIN_NOISE, MIN_PERIOD, check_bool, check_choice,
+    check_number, check_vector, validated_copy)
 from auv_drake.model.effectiveness_model import kalman_update, single_fault_hypotheses
 from auv_drake.model.rows import (
-    all_vehicles,
-    any_vehicle,
-    dot_rows,
-    matvec_rows,
-    solve_rows,
-    trailing_axis,
-    transpose_rows,
-    vecmat_rows,
-    where_rows,
-)
+    all_vehicles, any_vehicle, dot_rows, matvec_rows, solve_rows, trailing_axis, transpose_rows,
+    vecmat_rows, where_rows)
 from auv_drake.model.vehicle import VehicleConfig, hydrodynamic_force, rotation_matrix
 
 VELOCITY_SOURCES = ("pose", "observer")
