@@ -189,3 +189,15 @@ def test_the_viewer_imports_only_the_model_the_logs_and_itself():
             outside = [t for t in targets
                        if not t.startswith(("auv_drake.viewer",) + allowed)]
             assert not outside, f"{name} imports {outside}"
+
+
+#: The most lines a module of the package may have (a longer one is split by what it does).
+MAX_MODULE_LINES = 700
+
+
+def test_no_module_is_longer_than_the_bound():
+    lengths = {}
+    for name, path in package_modules().items():
+        with open(path, encoding="utf-8") as handle:
+            lengths[name] = sum(1 for _ in handle)
+    assert lengths and not {name: n for name, n in lengths.items() if n > MAX_MODULE_LINES}
