@@ -208,6 +208,7 @@ def test_the_state_is_the_thrust_in_units_of_its_scale():
         np.testing.assert_allclose(
             traced.EvalTimeDerivatives(traced_context).CopyToVector()[:4] * scale, newton_rate,
             rtol=1e-12, atol=1e-9)
-    for bad in ([128.0] * 3, [128.0, 0.0, 128.0, 128.0], [128.0, -1.0, 128.0, 128.0]):
+    for bad in ([128.0] * 3, [128.0, 0.0, 128.0, 128.0], [128.0, -1.0, 128.0, 128.0],
+                [1e-320] * 4, [math.inf] * 4):
         with pytest.raises(ValueError, match="thrust_scale"):
             ThrusterDynamics(config, thrust_scale=bad)

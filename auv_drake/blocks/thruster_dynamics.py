@@ -142,9 +142,10 @@ def ThrusterDynamics_(T):
         Continuous state:
           - the thrust each thruster delivers to the fault injector, as a fraction of its
             ``thrust_scale``: u / thrust_scale (n N, dimensionless); 0 at start. Drake's error
-            control holds every state to one accuracy in the state's own units, so a thrust in
-            newtons (up to ~100 N) would be held 100 times tighter than the plant's metres and
-            tripled the presets' steps; as a fraction of full thrust it is held like them.
+            control holds every state to one accuracy in the state's own units: a thrust in
+            newtons (up to ~100 N) would be held 100 times tighter than the plant's metres (three
+            times the integrator steps on the sensor presets); a fraction of full thrust is
+            held like them.
         Output ports:
           - ``"thrust"`` (n N, N): u = thrust_scale * state (no feedthrough).
           - ``"thrust_shortfall"`` (n N, N): ``u_c - u``, what the thrusters have not yet
@@ -155,8 +156,8 @@ def ThrusterDynamics_(T):
 
         Parameters: a ``ThrusterDynamicsConfig`` shared by the vehicles (validated; ``enabled``
         is not read here: the diagram decides whether to add the block); ``thrust_scale``: each
-        thruster's unit of the state, N (> 0; the diagram gives the larger of its forward and
-        reverse thrust limits; None: 1 N, the state is the thrust itself). Scalar-convertible; for
+        thruster's unit of the state, N (in [1e-6, 1e9]; the diagram gives ``thrust_scale_of``
+        its thrust limits; None: 1 N, the state is the thrust itself). Scalar-convertible; for
         N = 1 the clamp is ``pydrake.math.min/max``, so the block traces to a
         ``SymbolicVectorSystem``; for N > 1 it is numpy's on the (N, n) rows.
         """
@@ -189,7 +190,8 @@ def ThrusterDynamics_(T):
             if thrust_scale is None:
                 thrust_scale = [1.0] * num_thrusters
             check_vector("ThrusterDynamics thrust_scale", thrust_scale, num_thrusters,
-                         labels="one per thruster", minimum=0.0, strict=True)
+                         labels="one per thruster", minimum=0.0, strict=True, floor=1e-6,
+                         ceiling=MAX_RATE_LIMIT)
             self.thrust_scale = [float(scale) for scale in thrust_scale]
             # u = state * scale, state_dot = u_dot * (1 / scale), over the N stacked vehicles.
             self._scale = np.tile(self.thrust_scale, N)
