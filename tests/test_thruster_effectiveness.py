@@ -85,6 +85,22 @@ def test_ports_and_feedthrough():
     assert feedthrough(estimator, "thrust_command", "estimated_delivered_thrust")
 
 
+@pytest.mark.parametrize("velocity_source", ["pose", "observer"])
+def test_the_velocity_estimate_is_read_only_where_it_is_the_velocity_source(velocity_source):
+    estimator = ThrusterEffectivenessEstimator(
+        VehicleConfig(),
+        ThrusterEffectivenessEstimatorConfig(enabled=True, velocity_source=velocity_source))
+    context = estimator.CreateDefaultContext()
+    estimator.GetInputPort("thrust_command").FixValue(context, np.full(4, 20.0))
+    estimator.GetInputPort("pose").FixValue(context, np.array([0.1, -0.2, 0.3]))
+    context.SetTime(0.01)
+    if velocity_source == "pose":  # the port may stay unconnected
+        estimator.EvalUniquePeriodicDiscreteUpdate(context)
+    else:
+        with pytest.raises(RuntimeError, match="world_velocity_estimate"):
+            estimator.EvalUniquePeriodicDiscreteUpdate(context)
+
+
 @pytest.mark.parametrize("field, value", [("forgetting_factor", 0.0),
                                           ("forgetting_factor", 1.01),
                                           ("loss_random_walk", 0.0),

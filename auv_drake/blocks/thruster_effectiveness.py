@@ -452,7 +452,8 @@ class ThrusterEffectivenessEstimator(LeafSystem):
             held, context.get_time(),
             self._rows(self.thrust_command_input_port.Eval(context)),
             self._rows(self.pose_input_port.Eval(context)),
-            self._rows(self.world_velocity_estimate_input_port.Eval(context)))
+            self._rows(self.world_velocity_estimate_input_port.Eval(context))
+            if self._config.velocity_source == "observer" else None)
         if self.batch_size > 1:  # a frozen vehicle holds its state
             active = self.active_input_port.Eval(context) > 0.5
             if not active.all():
@@ -461,7 +462,8 @@ class ThrusterEffectivenessEstimator(LeafSystem):
 
     def step(self, state, t, thrust_command, pose, world_velocity_estimate) -> np.ndarray:
         """The discrete update as a function: the next state from ``state`` and the inputs at
-        sample time ``t`` (what the periodic event computes; for replays and tests).
+        sample time ``t`` (what the periodic event computes; for replays and tests;
+        ``world_velocity_estimate`` is read only with ``velocity_source: observer``).
 
         Broadcasts over a leading axis of vehicles: (N, S) states and (N, k) inputs give the
         (N, S) next states, each row the one-vehicle update (the branches of a vehicle, e.g.
