@@ -16,6 +16,7 @@ import math
 
 import numpy as np
 
+from auv_drake.model.batch_math import vector_of
 from auv_drake.model.rows import matvec_rows, transpose_rows
 from auv_drake.model.thruster_layout import default_num_thrusters
 from auv_drake.model.validation import MAX_FREQUENCY, MAX_SPEED, check_config, check_number, \
@@ -56,14 +57,6 @@ def _components(array):
     so that ``view[i]`` / ``view[i, j]`` read and write component i (or (i, j)) of every vehicle
     as the single call's ``array[i]`` does (the callers use ``array`` itself for one vehicle)."""
     return np.moveaxis(array, 0, -1)
-
-
-def _stack(*components):
-    """The vector of ``components`` (scalars: (k,); arrays (N,): (N, k))."""
-    for component in components:
-        if isinstance(component, np.ndarray):
-            return np.stack(np.broadcast_arrays(*components), axis=-1)
-    return np.array(components)
 
 
 class NominalOdinModel:
@@ -160,7 +153,7 @@ class NominalOdinModel:
     def relative_velocity(self, state) -> np.ndarray:
         """nu_r = nu - J(psi)^T [V_cx, V_cy, 0] (nu without a current state)."""
         _, _, u_r, v_r, _, _ = self._relative_velocity_terms(state)
-        return _stack(u_r, v_r, state[..., 5])
+        return vector_of((u_r, v_r, state[..., 5]))
 
     def _hydrodynamic_force(self, u, v, r, u_r, v_r):
         """-C_RB(nu) nu - C_A(nu_r) nu_r - D(nu_r) nu_r: the vehicle's
@@ -219,7 +212,7 @@ class NominalOdinModel:
         hydro(nu, nu_r) + M b (M nu_dot = B (I - K) thrust + this)."""
         _, _, u_r, v_r, _, _ = self._relative_velocity_terms(state)
         x = state if state.ndim == 1 else _components(state)
-        force = _stack(*self._hydrodynamic_force(x[3], x[4], x[5], u_r, v_r))
+        force = vector_of(self._hydrodynamic_force(x[3], x[4], x[5], u_r, v_r))
         if self._disturbance is not None:
             force = force + matvec_rows(self._mass_matrix, state[..., self._disturbance])
         return force
@@ -232,8 +225,8 @@ class NominalOdinModel:
         force = np.zeros(state.shape[:-1] + (3,))
         if self._current is not None:
             _, _, u_r, v_r, _, _ = self._relative_velocity_terms(state)
-            force += (_stack(*self._hydrodynamic_force(u, v, r, u_r, v_r))
-                      - _stack(*self._hydrodynamic_force(u, v, r, u, v)))
+            force += (vector_of(self._hydrodynamic_force(u, v, r, u_r, v_r))
+                      - vector_of(self._hydrodynamic_force(u, v, r, u, v)))
         if self._disturbance is not None:
             force += matvec_rows(self._mass_matrix, state[..., self._disturbance])
         return force
@@ -365,7 +358,7 @@ def world_velocity(x):
     """eta_dot = J(psi) nu = [c u - s v, s u + c v, r] of a state x (n,) or a stack (N, n)
     (the vehicle's ``kinematics``)."""
     c, s = _cos_sin(x[..., 2])
-    return _stack(*kinematics(c, s, x[..., 3], x[..., 4], x[..., 5]))
+    return vector_of(kinematics(c, s, x[..., 3], x[..., 4], x[..., 5]))
 
 
 def update(x, P, z, H, R):
