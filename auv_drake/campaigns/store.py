@@ -24,7 +24,7 @@ from typing import Dict, Iterable, List, Optional, Sequence
 
 from auv_drake.model.streams import CURRENT_STDERR
 from auv_drake.model.thruster_layout import default_num_thrusters
-from auv_drake.model.validation import check_writable_folder
+from auv_drake.model.validation import check_writable_folder, listed
 from auv_drake.model.vehicle import DEFAULT_VEHICLE_NAME
 from auv_drake.simulation.metrics import TIMING_METRICS
 
@@ -170,8 +170,8 @@ def refuse_foreign_folder(out_dir: str) -> None:
         return
     names = sorted(name for name in os.listdir(out_dir) if not name.startswith("."))
     if names and not set(names) & {RESULTS_JSONL, RESULTS_CSV, RESULTS_PARQUET, LOCK_FILE}:
-        shown = ", ".join(names[:5]) + (f" and {len(names) - 5} more" if len(names) > 5 else "")
-        raise ValueError(f"--out {out_dir}: holds files that are not a campaign's ({shown}); "
+        raise ValueError(f"--out {out_dir}: holds files that are not a campaign's "
+                         f"({listed(names)}); "
                          "choose an empty folder or a campaign's folder (whose runs are "
                          "resumed)")
 

@@ -65,6 +65,13 @@ def excerpt(value, limit: int = EXCERPT_CHARACTERS) -> str:
     return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
+def listed(names, most: int = 5) -> str:
+    """The first ``most`` of ``names`` joined by commas, with how many more there are."""
+    names = list(names)
+    more = f" and {len(names) - most} more" if len(names) > most else ""
+    return ", ".join(names[:most]) + more
+
+
 def is_finite_number(value) -> bool:
     """A real number (not a bool) that is finite."""
     return (isinstance(value, numbers.Real) and not isinstance(value, bool)

@@ -33,7 +33,7 @@ from typing import List, Optional
 
 import numpy as np
 
-from auv_drake.model.validation import check_writable_folder
+from auv_drake.model.validation import check_writable_folder, listed
 from auv_drake.simulation.run import RunResult
 
 #: Seconds the ``dot`` program may take to draw diagram.svg before the .dot text is kept instead.
@@ -62,9 +62,8 @@ def check_run_folder(out_dir: str) -> List[str]:
     foreign = [name for name in names
                if not (_is_run_file(name) and os.path.isfile(os.path.join(out_dir, name)))]
     if foreign:
-        shown = ", ".join(foreign[:5]) + (f" and {len(foreign) - 5} more" if len(foreign) > 5
-                                          else "")
-        raise ValueError(f"run folder {out_dir!r} holds files that are not a run's ({shown}); "
+        raise ValueError(f"run folder {out_dir!r} holds files that are not a run's "
+                         f"({listed(foreign)}); "
                          "choose an empty folder or an earlier run's folder (whose results are "
                          "replaced)")
     return names
