@@ -6,6 +6,8 @@ for ``SymbolicBlock`` (whose state lives in the traced subsystem's context).
 """
 
 import itertools
+import subprocess
+import sys
 
 import numpy as np
 
@@ -83,3 +85,13 @@ def enumerate_active_sets(Q, b, lower, upper):
             if cost < best_cost:
                 best, best_cost = x, cost
     return best
+
+
+def python_output(code, timeout=600, **run_options):
+    """The standard output of ``code`` run by this Python in a fresh process (asserting it exits
+    0, with the end of its error output otherwise); ``run_options``: subprocess.run's (cwd,
+    env)."""
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                            timeout=timeout, **run_options)
+    assert result.returncode == 0, result.stderr[-3000:]
+    return result.stdout

@@ -4,8 +4,6 @@ plant's equations they compile."""
 import json
 import os
 import shutil
-import subprocess
-import sys
 
 import numpy as np
 
@@ -14,6 +12,7 @@ from auv_drake.model import ekf_kernels, vehicle as vehicle_model
 from auv_drake.model.ekf_model import NominalOdinModel, predict
 from auv_drake.model.vehicle import VehicleConfig, hydrodynamic_force, relative_velocity
 from auv_drake.model.vehicle_files import load_vehicle, shipped_vehicle_names
+from conftest import python_output
 
 
 class _Generic:
@@ -149,10 +148,7 @@ def test_a_run_without_the_filter_never_loads_the_compiler():
             "loaded = sorted(name for name in sys.modules if name.split('.')[0] == 'numba')\n"
             "assert not loaded, loaded[:5]\n"
             "print('ok')\n")
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                            timeout=600)
-    assert result.returncode == 0, result.stderr[-3000:]
-    assert result.stdout.strip().splitlines()[-1] == "ok"
+    assert python_output(code).strip().splitlines()[-1] == "ok"
 
 
 def test_an_edit_of_the_vehicle_s_closed_form_reaches_the_cached_kernels(tmp_path):
@@ -173,10 +169,8 @@ def test_an_edit_of_the_vehicle_s_closed_form_reaches_the_cached_kernels(tmp_pat
 
     def residual():
         environment = dict(os.environ, PYTHONPATH=str(tmp_path))
-        result = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
-                                timeout=600, cwd=tmp_path, env=environment)
-        assert result.returncode == 0, result.stderr[-3000:]
-        return np.array(json.loads(result.stdout.strip().splitlines()[-1]))
+        output = python_output(probe, cwd=tmp_path, env=environment)
+        return np.array(json.loads(output.strip().splitlines()[-1]))
 
     np.testing.assert_allclose(residual(), 0.0, atol=1e-12)  # compiled and cached
     source = package / "model" / "vehicle.py"

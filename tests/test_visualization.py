@@ -8,8 +8,6 @@ import os
 import re
 import shutil
 import struct
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -34,6 +32,7 @@ from auv_drake.viewer.overlays import (
 )
 from auv_drake.viewer.playback import _run_vehicle_params, write_playback_html
 from auv_drake.viewer.server import MeshcatOptions
+from conftest import python_output
 
 FPS = 30.0
 DURATION = 60.0
@@ -581,10 +580,7 @@ def test_import_starts_no_server_and_no_other_module_imports_the_viewer():
         "    importlib.import_module(name)\n"
         "assert sockets() == before, (before, sockets())\n"
         "print('ok')\n")
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                            timeout=300)
-    assert result.returncode == 0, result.stderr
-    assert result.stdout.strip() == "ok"
+    assert python_output(code, timeout=300).strip() == "ok"
 
 
 # ----------------------------------------------------------------------------------------------
