@@ -342,31 +342,51 @@ def test_a_delayed_measurement_gives_the_estimate_of_applying_it_at_its_timestam
     assert abs(driver.estimate()[0][2] - final[0][0][2]) > 1e-3
 
 
-def test_an_update_whose_replay_rewrites_the_prior_at_t_does_not_predict_it(monkeypatch):
-    """Fixes one period late (a 100 Hz tank motion capture): each update's replay starts at the
-    previous row and rewrites the prior at t, so the update's own prediction to t is skipped;
-    an update without a fix still predicts."""
-    import auv_drake.blocks.ekf as ekf_block
-    calls = []
-    original = ekf_block.predict
+class _CountingModel:
+    """The nominal model without its compiled update (the filter runs the update's Python form),
+    counting its predictions."""
 
-    def counting(*args, **kwargs):
-        calls.append(1)
-        return original(*args, **kwargs)
-    monkeypatch.setattr(ekf_block, "predict", counting)
-    driver = _Driver(_odin_filter())
-    driver.deliver("position", [0.1, -0.1], 0.0)
-    driver.deliver("heading", [0.2], 0.0)
-    driver.step(0.0, _thrust(0))
+    def __init__(self):
+        self.inner = NominalOdinModel(VehicleConfig())
+        self.state_size = self.inner.state_size
+        self.calls = 0
+
+    def derivatives(self, x, thrust):
+        return self.inner.derivatives(x, thrust)
+
+    def jacobian(self, x, thrust):
+        return self.inner.jacobian(x, thrust)
+
+    def predict(self, *args):
+        self.calls += 1
+        return self.inner.predict(*args)
+
+
+def test_an_update_whose_replay_rewrites_the_prior_at_t_does_not_predict_it():
+    """Fixes one period late (a 100 Hz tank motion capture): each update's replay starts at the
+    previous row and rewrites the prior at t, so the update's own prediction to t is skipped
+    (one prediction an update: the replay's, from the fixes' time to t); an update without a
+    fix still predicts. The estimate is the compiled filter's, bit for bit."""
+    model = _CountingModel()
+    drivers = [_Driver(ExtendedKalmanFilter(params=ExtendedKalmanFilterConfig(), model=model)),
+               _Driver(_odin_filter())]
+    for driver in drivers:
+        driver.deliver("position", [0.1, -0.1], 0.0)
+        driver.deliver("heading", [0.2], 0.0)
+        driver.step(0.0, _thrust(0))
     for k in range(1, 21):
-        driver.deliver("position", [0.1 + 0.01 * k, -0.1], (k - 1) * PERIOD)
-        driver.deliver("heading", [0.2 + 0.002 * k], (k - 1) * PERIOD)
-        driver.step(k * PERIOD, _thrust(k))
-    assert calls == []
-    x = driver.estimate()[0]
+        for driver in drivers:
+            driver.deliver("position", [0.1 + 0.01 * k, -0.1], (k - 1) * PERIOD)
+            driver.deliver("heading", [0.2 + 0.002 * k], (k - 1) * PERIOD)
+            driver.step(k * PERIOD, _thrust(k))
+    assert model.calls == 20
+    x = drivers[0].estimate()[0]
     assert np.all(np.isfinite(x)) and abs(x[0] - 0.29) < 0.05  # the fixes were applied
-    driver.step(21 * PERIOD, _thrust(21))  # no new fix: the prior at t is the estimate
-    assert len(calls) == 1
+    for driver in drivers:
+        driver.step(21 * PERIOD, _thrust(21))  # no new fix: the prior at t is the estimate
+    assert model.calls == 21
+    for python_form, compiled in zip(drivers[0].estimate(), drivers[1].estimate()):
+        np.testing.assert_array_equal(python_form, compiled)
 
 
 def test_out_of_sequence_off_grid_measurements_are_applied_in_timestamp_order():

@@ -29,13 +29,10 @@ from auv_drake.blocks.stacked import batch_rows, check_batch_size
 from auv_drake.model.validation import (
     MAX_FREQUENCY, MAX_NOISE, MAX_PERIOD, MAX_SPEED, MAX_TIME, MIN_NOISE, MIN_PERIOD, check_bool,
     check_choice, check_config, check_history_rows, check_number, check_vector)
-from auv_drake.model.ekf_history import (
-    MAX_BATCH_HISTORY_FLOATS, any_accepted, bookkeeping_rows, cleared_log, first_kept_row,
-    history_floats, log_fixes, max_batch_size, prune_log, refilter, replay_starts, take_new_fixes)
 from auv_drake.model.ekf_model import (
-    DROPPED, HEADING_CHANNEL, HISTORY_SIZE, LOG_ROW_SIZE, LOG_SIZE, POSITION_CHANNEL, T_LAST,
-    NominalOdinModel, extrapolate, history_row_layout, predict, projection_of, world_velocity)
-from auv_drake.model.rows import any_vehicle
+    BOOKKEEPING_SIZE, DROPPED, HEADING_CHANNEL, HISTORY_SIZE, LOG_ROW_SIZE,
+    MAX_BATCH_HISTORY_FLOATS, POSITION_CHANNEL, T_LAST, NominalOdinModel, extrapolate,
+    history_floats, history_row_layout, max_batch_size, world_velocity)
 from auv_drake.model.thruster_layout import default_num_thrusters
 from auv_drake.model.vehicle import VehicleConfig
 
@@ -394,7 +391,6 @@ class ExtendedKalmanFilter(LeafSystem):
             HEADING_CHANNEL: np.array([[float(params.heading_noise_std) ** 2]]),
         }
         self._capacity = params.history_capacity()
-        self._project = projection_of(self.model)
         if N > max_batch_size(params, k):
             raise ValueError(
                 f"ExtendedKalmanFilter: {N} vehicles' histories of {self._capacity} rows "
@@ -406,8 +402,6 @@ class ExtendedKalmanFilter(LeafSystem):
 
         for name, size in MEASUREMENT_INPUTS.items():
             setattr(self, f"{name}_input_port", self.DeclareVectorInputPort(name, size * N))
-        self._measurement_ports = {POSITION_CHANNEL: self.position_measurement_input_port,
-                                   HEADING_CHANNEL: self.heading_measurement_input_port}
         self.thrust_command_input_port = self.DeclareVectorInputPort("thrust_command", k * N)
         self.active_input_port = (None if N == 1 else
                                   self.DeclareVectorInputPort("active", N))
@@ -416,11 +410,35 @@ class ExtendedKalmanFilter(LeafSystem):
         initial_x = np.concatenate([np.array(params.initial_estimate, float), np.zeros(n - 6)])
         self.DeclareDiscreteState(BasicVector(np.tile(
             np.concatenate([initial_x, initial_P.reshape(-1)]), N)))
-        self.DeclareDiscreteState(8 * N)
+        self.DeclareDiscreteState(BOOKKEEPING_SIZE * N)
         self.DeclareDiscreteState(N * self._capacity * self._row_size)
         self.DeclareDiscreteState(N * 2 * self._capacity * LOG_ROW_SIZE)
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=params.prediction_period, offset_sec=0.0, update=self._update)
+        # The update is one call of ekf_history.update_filters: compiled with the nominal
+        # model's constants, or the same functions as Python with a model of the caller's.
+        # (Imported here, not at the top: a run without the filter does not load the compiler.)
+        from auv_drake.model import ekf_history
+        if hasattr(self.model, "kernel_constants"):
+            self._update_filters = ekf_history.update_filters
+            self._kernel_model = self.model.kernel_constants()
+        else:
+            self._update_filters = ekf_history.python_update_filters(self.model)
+            self._kernel_model = self.model
+        self._settings = np.zeros(3)
+        self._settings[ekf_history.HISTORY_LENGTH] = self.params.history_length
+        self._settings[ekf_history.PREDICTION_PERIOD] = params.prediction_period
+        self._settings[ekf_history.INITIALIZE] = float(
+            bool(params.initialize_from_first_measurement))
+        self._group_widths = ((self._ESTIMATE, n + n * n), (self._BOOKKEEPING, BOOKKEEPING_SIZE),
+                              (self._HISTORY, self._capacity * self._row_size),
+                              (self._LOG, 2 * self._capacity * LOG_ROW_SIZE))
+        self._update_inputs = [self.thrust_command_input_port] + [
+            getattr(self, f"{name}_input_port") for name in (
+                "position_count", "heading_count", "position_time", "heading_time",
+                "position_measurement", "heading_measurement")]
+        self._one_vehicle = np.zeros(1, dtype=np.int64)
+        self._load_update()
 
         extrapolation = {self.xd_ticket(), self.time_ticket(),
                          self.thrust_command_input_port.ticket()}
@@ -479,110 +497,55 @@ class ExtendedKalmanFilter(LeafSystem):
             value.shape[:-1] + (n, n))
 
     # -- the update -----------------------------------------------------------
+    def _load_update(self):
+        """Load (the first time on a machine: compile) the update's kernel for the arrays the
+        update passes (the old groups read-only, as the context gives them), on no vehicle, so
+        that the build pays for it rather than the first update."""
+        N = self.batch_size
+
+        def group(width, writeable):
+            value = np.zeros((N, width))
+            value.setflags(write=writeable)
+            return value
+        groups = []
+        for _, width in self._group_widths:
+            groups += [group(width, False), group(width, True)]
+        capacity, row_size = self._capacity, self._row_size
+        inputs = [np.zeros((N, port.size() // N)) for port in self._update_inputs]
+        self._update_filters(
+            np.zeros(0, dtype=np.int64), 0.0, groups[4].reshape(N, capacity, row_size),
+            groups[5].reshape(N, capacity, row_size), *groups[:4],
+            groups[6].reshape(N, 2 * capacity, LOG_ROW_SIZE),
+            groups[7].reshape(N, 2 * capacity, LOG_ROW_SIZE), *inputs, self._settings,
+            self._process_noise_density, self._noise_covariances[POSITION_CHANNEL],
+            self._noise_covariances[HEADING_CHANNEL], self._kernel_model)
+
     def _update(self, context, discrete_state):
-        N, capacity, row_size = self.batch_size, self._capacity, self._row_size
-        params = self.params
-        t = context.get_time()
-        # One vehicle without the vehicle axis (the bookkeeping as Python floats, per-vehicle
-        # values scalars: auv_drake.model.ekf_model's one-vehicle form), N with it (the running
-        # vehicles' rows). The history is shifted in place in discrete_state (Drake
-        # pre-initialises it with the current values): the largest group, copied least.
-        stored = context.get_discrete_state(self._HISTORY).get_value().reshape(
-            N, capacity, row_size)
-        history = discrete_state.get_mutable_vector(self._HISTORY).get_mutable_value().reshape(
-            N, capacity, row_size)
+        """One call of ``update_filters`` on the groups as they were (the context's) and as they
+        become (``discrete_state``'s, which Drake pre-sets to the old values: a frozen vehicle's
+        rows are left so)."""
+        N = self.batch_size
         if N == 1:
-            running, rows, column = None, slice(None), 0
-            x, P = self.estimate(context)
-            bookkeeping = context.get_discrete_state(self._BOOKKEEPING).get_value().tolist()
-            t_last, history_size = bookkeeping[T_LAST], int(bookkeeping[HISTORY_SIZE])
-            log = np.array(self._group(context, self._LOG)).reshape(2 * capacity, LOG_ROW_SIZE)
-            log_size = int(bookkeeping[LOG_SIZE])
-
-            def inputs(name):
-                return np.array(getattr(self, f"{name}_input_port").Eval(context))
+            vehicles = self._one_vehicle
         else:
-            running = np.flatnonzero(self.active_input_port.Eval(context) > 0.5)
-            if len(running) == 0:
+            vehicles = np.flatnonzero(self.active_input_port.Eval(context) > 0.5)
+            if len(vehicles) == 0:
                 return EventStatus.Succeeded()  # every vehicle holds (the state is pre-copied)
-            rows, column = (slice(None) if len(running) == N else running), (slice(None), 0)
-            x, P = (value[running] for value in self.estimate(context))
-            bookkeeping = self._group(context, self._BOOKKEEPING)[running]
-            # The running vehicles have updated together since the start: one time and size.
-            t_last, history_size = bookkeeping[0, T_LAST], int(bookkeeping[0, HISTORY_SIZE])
-            log = np.array(self._group(context, self._LOG)[running]).reshape(
-                len(running), 2 * capacity, LOG_ROW_SIZE)
-            log_size = bookkeeping[:, LOG_SIZE].astype(int)
-
-            def inputs(name):
-                return batch_rows(getattr(self, f"{name}_input_port").Eval(context), N)[running]
-        thrust = inputs("thrust_command")
-        lead = x.shape[:-1]  # () or (running,)
-
-        # 1. The history's window at t: the kept rows and t's own.
-        times = np.append(stored[0 if N == 1 else running[0], :history_size, 0], t)
-        first_kept = first_kept_row(times, t, params.history_length, params.prediction_period,
-                                    capacity)
-        size = len(times) - first_kept
-        if first_kept:
-            history[rows, :size - 1] = stored[rows, first_kept:history_size]
-        history[rows, size:history_size] = 0.0
-        times = times[first_kept:]
-        t_oldest = times[0]
-
-        # 2. New measurements (the newest of each channel, per vehicle); those older than the
-        # history are dropped and counted; the log is pruned to the history's window and the
-        # accepted fixes join it in time order (a channel's first accepted one initialises its
-        # pose components if so configured); the vehicles with one replay from their start row.
-        fixes = take_new_fixes(
-            bookkeeping, (inputs("position_count")[column], inputs("heading_count")[column]),
-            (inputs("position_time")[column], inputs("heading_time")[column]),
-            t, t_oldest, params.initialize_from_first_measurement)
-        log, log_size = prune_log(log, log_size, t_oldest)
-        accepted = any_accepted(fixes)
-        replays = any_vehicle(accepted)
-        if replays:
-            log, log_size = log_fixes(log, log_size, fixes, lambda channel: inputs(
-                ("position_measurement", "heading_measurement")[channel]))
-            starts = replay_starts(times, fixes)
-
-        # 3. The prior at t, stored with the thrust held since the last update: predicted (not
-        # at the first update: the initial estimate is valid then) unless every vehicle's replay
-        # starts from an earlier row, which rewrites it.
-        if history_size and not (replays and bool(np.all(accepted & (starts < size - 1)))):
-            x, P = self._project(*predict(self.model, x, P, thrust, t - t_last,
-                                          self._process_noise_density))
-        history[rows, size - 1] = np.concatenate(
-            [np.full(lead + (1,), t), x, P.reshape(lead + (-1,)), thrust], axis=-1)
-
-        # 4. The replays.
-        if replays:
-            if N == 1:
-                x, P = refilter(self.model, history[0, :size], starts, log, log_size,
-                                self._process_noise_density, self._noise_covariances)
-            else:
-                correcting = np.flatnonzero(accepted)
-                starts = starts[correcting]
-                first = int(starts.min())  # only the rows a replay reads or rewrites
-                vehicles = running[correcting]
-                replayed = history[vehicles, first:size]
-                x, P = x.copy(), P.copy()
-                x[correcting], P[correcting] = refilter(
-                    self.model, replayed, starts - first, log[correcting],
-                    log_size[correcting], self._process_noise_density, self._noise_covariances)
-                history[vehicles, first:size] = replayed
-
-        # Write back (a frozen vehicle's rows as they were; the history is written above).
-        for group, value in (
-                (self._ESTIMATE, np.concatenate([x, P.reshape(lead + (-1,))], axis=-1)),
-                (self._BOOKKEEPING, bookkeeping_rows(t, fixes, size, log_size)),
-                (self._LOG, cleared_log(log, log_size).reshape(lead + (-1,)))):
-            if running is None or len(running) == N:
-                discrete_state.set_value(group, value.reshape(-1))
-            else:
-                full = np.array(self._group(context, group))
-                full[running] = value
-                discrete_state.set_value(group, full.reshape(-1))
+        stored, written = [], []
+        for group, width in self._group_widths:
+            stored.append(context.get_discrete_state(group).get_value().reshape(N, width))
+            written.append(discrete_state.get_mutable_vector(group).get_mutable_value()
+                           .reshape(N, width))
+        capacity, row_size = self._capacity, self._row_size
+        inputs = [port.Eval(context).reshape(N, -1) for port in self._update_inputs]
+        self._update_filters(
+            vehicles, context.get_time(),
+            stored[2].reshape(N, capacity, row_size), written[2].reshape(N, capacity, row_size),
+            stored[0], written[0], stored[1], written[1],
+            stored[3].reshape(N, 2 * capacity, LOG_ROW_SIZE),
+            written[3].reshape(N, 2 * capacity, LOG_ROW_SIZE), *inputs, self._settings,
+            self._process_noise_density, self._noise_covariances[POSITION_CHANNEL],
+            self._noise_covariances[HEADING_CHANNEL], self._kernel_model)
         return EventStatus.Succeeded()
 
     # -- outputs --------------------------------------------------------------

@@ -37,10 +37,14 @@ from auv_drake.model.vehicle import (
 KERNELS = []
 
 
-def _compiled(function):
+def compile_kernel(function):
     """``function`` compiled once, cached on disk; float division by zero gives inf (numpy's
     rule), not an error."""
-    kernel = njit(cache=True, error_model="numpy")(function)
+    return njit(cache=True, error_model="numpy")(function)
+
+
+def _compiled(function):
+    kernel = compile_kernel(function)
     KERNELS.append(kernel)
     return kernel
 
@@ -350,19 +354,18 @@ def world_velocity_estimate_of(estimate, n, bookkeeping, t, t_last_column, histo
     return out
 
 
-#: The file beside the kernels' disk cache holding the hash of the vehicle.py they were
-#: compiled from.
-VEHICLE_STAMP_FILE = "ekf_kernels.vehicle-stamp"
-
-
-def drop_stale_kernels() -> bool:
-    """Flush every kernel's disk cache (so that each compiles afresh on its next call) unless
-    the stamp beside the cache is the hash of the current ``auv_drake/model/vehicle.py``, then
-    write that stamp. True when it flushed the caches and wrote the stamp; False when the stamp
-    was current or the cache folder cannot be written."""
-    with open(vehicle_model.__file__, "rb") as handle:
-        stamp = hashlib.sha256(handle.read()).hexdigest()
-    path = os.path.join(derivatives_into.stats.cache_path, VEHICLE_STAMP_FILE)
+def drop_stale_kernels(kernels, sources, stamp_name) -> bool:
+    """Flush the disk cache of every kernel of ``kernels`` (so that each compiles afresh on its
+    next call) unless the stamp file ``stamp_name`` beside the cache holds the hash of the
+    current ``sources`` (the files the kernels inline besides their own), then write that
+    stamp. True when it flushed the caches and wrote the stamp; False when the stamp was current
+    or the cache folder cannot be written. Call it at import, before any kernel runs."""
+    digest = hashlib.sha256()
+    for source in sources:
+        with open(source, "rb") as handle:
+            digest.update(handle.read())
+    stamp = digest.hexdigest()
+    path = os.path.join(kernels[0].stats.cache_path, stamp_name)
     try:
         with open(path, encoding="ascii") as handle:
             if handle.read() == stamp:
@@ -370,7 +373,7 @@ def drop_stale_kernels() -> bool:
     except OSError:
         pass
     try:
-        for kernel in KERNELS:
+        for kernel in kernels:
             kernel.recompile()  # nothing compiled yet in this process: only the cache is flushed
         temporary = f"{path}.{os.getpid()}"
         with open(temporary, "w", encoding="ascii") as handle:
@@ -381,4 +384,4 @@ def drop_stale_kernels() -> bool:
     return True
 
 
-drop_stale_kernels()
+drop_stale_kernels(KERNELS, (vehicle_model.__file__,), "ekf_kernels.vehicle-stamp")

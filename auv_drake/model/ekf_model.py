@@ -165,6 +165,11 @@ class NominalOdinModel:
         return (self._hydro, self._mass_matrix_inverse, self._thruster_matrix, self._layout,
                 self._reversion)
 
+    def kernel_constants(self) -> tuple:
+        """The model as the compiled kernels take it (``ekf_kernels``' layout): (hydro,
+        mass_inverse, thruster_matrix, layout, reversion)."""
+        return self._constants()
+
     def project(self, x, P):
         """(x, P) with each loss estimate projected onto [0, 1] and its variance capped at
         ``MAX_LOSS_VARIANCE`` (an unexcited thruster's random walk would otherwise grow far past
@@ -427,6 +432,26 @@ def history_row_layout(n: int, num_thrusters: int | None = None):
     k = default_num_thrusters(num_thrusters)
     return 1 + n + n * n + k, slice(1, 1 + n), slice(1 + n, 1 + n + n * n), \
         slice(1 + n + n * n, 1 + n + n * n + k)
+
+
+#: Most floats the N vehicles' histories may hold together (2^24, 128 MiB): each update copies
+#: the whole history group (Drake's discrete state; the bare block at N = 1000 acoustic_10hz,
+#: 100 MB of history, added 402 MB), so the batch's total is what costs. 1342 acoustic_10hz
+#: vehicles, 2401 tank_mocap ones.
+MAX_BATCH_HISTORY_FLOATS = 2 ** 24
+
+
+def history_floats(params, num_thrusters: int | None = None) -> int:
+    """Floats of one vehicle's history: ``history_capacity()`` rows of 1 + n + n^2 + k (k the
+    vehicle's ``num_thrusters``; None: the default vehicle's)."""
+    return params.history_capacity() * history_row_layout(params.state_size(num_thrusters),
+                                                          num_thrusters)[0]
+
+
+def max_batch_size(params, num_thrusters: int | None = None) -> int:
+    """The most vehicles whose histories fit ``MAX_BATCH_HISTORY_FLOATS`` (validated params;
+    ``num_thrusters`` as :func:`history_floats`)."""
+    return MAX_BATCH_HISTORY_FLOATS // history_floats(params, num_thrusters)
 
 
 def projection_of(model):
