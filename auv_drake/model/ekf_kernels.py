@@ -325,6 +325,34 @@ def correct_rows(x, P, indices, z, R, x_out, P_out):
 
 
 @_compiled
+def disturbance_force_into(x, hydro, mass_matrix, layout, out):
+    """out = the body force the augmented states add to the nominal model at x (one vehicle):
+    hydro(nu, nu_r) - hydro(nu, nu) (with the current state) + M b (with the bias state)."""
+    out[:] = 0.0
+    u, v, r = x[3], x[4], x[5]
+    if layout[0] >= 0:
+        _, _, u_r, v_r, _, _ = _relative(x, layout)
+        relative = _hydrodynamic_force(hydro, u, v, r, u_r, v_r, r)
+        still = _hydrodynamic_force(hydro, u, v, r, u, v, r)
+        for i in range(3):
+            out[i] += relative[i] - still[i]
+    disturbance = layout[1]
+    if disturbance >= 0:
+        for i in range(3):
+            total = 0.0
+            for j in range(3):
+                total += mass_matrix[i, j] * x[disturbance + j]
+            out[i] += total
+
+
+@_compiled
+def disturbance_force_rows(x, hydro, mass_matrix, layout, out):
+    """:func:`disturbance_force_into` of each row of a stack (x (N, n), out (N, 3))."""
+    for row in range(x.shape[0]):
+        disturbance_force_into(x[row], hydro, mass_matrix, layout, out[row])
+
+
+@_compiled
 def pose_estimate_of(estimate, bookkeeping, t, t_last_column, history_size_column):
     """The pose estimate of one vehicle's filter at time t from its discrete state:
     :func:`extrapolated_pose_into` of the estimate group's x with dt = t - t_N (0 before the

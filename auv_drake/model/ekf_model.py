@@ -121,17 +121,20 @@ class NominalOdinModel:
         update."""
         n, k = self.state_size, self.num_thrusters
         state, covariance, noise = np.zeros(n), np.eye(n), np.zeros((n, n))
+        held = np.zeros((1, n + n * n)), np.zeros(BOOKKEEPING_SIZE)
+        for group in held:  # as the discrete state gives them: read-only views
+            group.setflags(write=False)
         if stacked:
+            self.disturbance_force(held[0][:, :n])
             self.predict(state[None], covariance[None], np.zeros((1, k)), np.ones(1), noise)
             self.project(state[None], covariance[None])
             self.extrapolated_pose(state[None], np.ones(1))
             self.derivatives(state[None], np.zeros((1, k)))
         else:
-            held = np.zeros(n + n * n), np.zeros(BOOKKEEPING_SIZE)
-            for group in held:  # as the discrete state gives them: read-only views
-                group.setflags(write=False)
+            held = held[0][0], held[1]
             self.pose_estimate_of(*held, 0.0, T_LAST, HISTORY_SIZE)
             self.extrapolated_pose(held[0][:n], 1e-3)
+            self.disturbance_force(held[0][:n])
             self.predict(state, covariance, np.zeros(k), 1e-3, noise)
             self.project(state, covariance)
             self.extrapolated_pose(state, 1e-3)
@@ -224,17 +227,17 @@ class NominalOdinModel:
 
     def disturbance_force(self, state) -> np.ndarray:
         """The body force (N, N, N m) the augmented states add to the nominal model at ``state``:
-        hydro(nu, nu_r) - hydro(nu, nu) + M b (zeros for the 6-state model)."""
-        x = state if state.ndim == 1 else _components(state)
-        u, v, r = x[3], x[4], x[5]
-        force = np.zeros(state.shape[:-1] + (3,))
-        if self._current is not None:
-            _, _, u_r, v_r, _, _ = self._relative_velocity_terms(state)
-            force += (vector_of(self._hydrodynamic_force(u, v, r, u_r, v_r))
-                      - vector_of(self._hydrodynamic_force(u, v, r, u, v)))
-        if self._disturbance is not None:
-            force += matvec_rows(self._mass_matrix, state[..., self._disturbance])
-        return force
+        hydro(nu, nu_r) - hydro(nu, nu) + M b (zeros for the 6-state model). Compiled
+        (``ekf_kernels.disturbance_force_into``); a stack (N, n) gives (N, 3)."""
+        state = np.asarray(state, dtype=float)
+        out = np.empty(state.shape[:-1] + (3,))
+        if state.ndim == 1:
+            self._kernels.disturbance_force_into(state, self._hydro, self._mass_matrix,
+                                                 self._layout, out)
+        else:
+            self._kernels.disturbance_force_rows(state, self._hydro, self._mass_matrix,
+                                                 self._layout, out)
+        return out
 
     def jacobian(self, state, thrust) -> np.ndarray:
         """F = df/dx at (state, thrust), n x n (a stack: (N, n, n)), analytic (the thrust enters
