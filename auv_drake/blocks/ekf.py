@@ -485,7 +485,7 @@ class ExtendedKalmanFilter(LeafSystem):
     # -- state access -------------------------------------------------------
     def _group(self, context, group) -> np.ndarray:
         """Discrete state group ``group``: (k,) for one vehicle, (N, k) for N; read-only views."""
-        value = context.get_discrete_state(group).get_value()
+        value = context.get_discrete_state().value(group)
         return value if self.batch_size == 1 else batch_rows(value, self.batch_size)
 
     def estimate(self, context):
@@ -531,11 +531,11 @@ class ExtendedKalmanFilter(LeafSystem):
             vehicles = np.flatnonzero(self.active_input_port.Eval(context) > 0.5)
             if len(vehicles) == 0:
                 return EventStatus.Succeeded()  # every vehicle holds (the state is pre-copied)
+        values = context.get_discrete_state()
         stored, written = [], []
         for group, width in self._group_widths:
-            stored.append(context.get_discrete_state(group).get_value().reshape(N, width))
-            written.append(discrete_state.get_mutable_vector(group).get_mutable_value()
-                           .reshape(N, width))
+            stored.append(values.value(group).reshape(N, width))
+            written.append(discrete_state.get_mutable_value(group).reshape(N, width))
         capacity, row_size = self._capacity, self._row_size
         inputs = [port.Eval(context).reshape(N, -1) for port in self._update_inputs]
         self._update_filters(
@@ -576,8 +576,8 @@ class ExtendedKalmanFilter(LeafSystem):
     def _compiled_estimate(self, kernel, context, *inputs):
         """One vehicle's estimate at the context's time by the model's compiled ``kernel``, one
         call on the discrete state's own arrays (at every integrator stage of its readers)."""
-        return kernel(context.get_discrete_state(self._ESTIMATE).get_value(),
-                      context.get_discrete_state(self._BOOKKEEPING).get_value(),
+        values = context.get_discrete_state()
+        return kernel(values.value(self._ESTIMATE), values.value(self._BOOKKEEPING),
                       context.get_time(), T_LAST, HISTORY_SIZE, *inputs)
 
     def _calc_pose_estimate(self, context, output):
