@@ -74,6 +74,40 @@ def _python_project(x, P, model):
 
 
 # -- one vehicle's steps ------------------------------------------------------------------------
+# (Loops rather than reshape and array assignment: numba's carry an error path whose
+# compilation costs seconds.)
+
+@_compiled
+def _copy(source, target):
+    """In place: target (k,) = source (k,)."""
+    for i in range(source.shape[0]):
+        target[i] = source[i]
+
+
+@_compiled
+def _copy_rows(source, target):
+    """In place: target (rows, k) = source (rows, k)."""
+    for i in range(source.shape[0]):
+        for j in range(source.shape[1]):
+            target[i, j] = source[i, j]
+
+@_compiled
+def _read_matrix(flat, P):
+    """In place: P (n, n) = the row-major ``flat`` (n^2,)."""
+    n = P.shape[0]
+    for i in range(n):
+        for j in range(n):
+            P[i, j] = flat[i * n + j]
+
+
+@_compiled
+def _write_matrix(P, flat):
+    """In place: ``flat`` (n^2,) = P (n, n), row-major."""
+    n = P.shape[0]
+    for i in range(n):
+        for j in range(n):
+            flat[i * n + j] = P[i, j]
+
 
 @_compiled
 def _predicted(x, P, thrust, dt, noise_density, model):
@@ -81,8 +115,8 @@ def _predicted(x, P, thrust, dt, noise_density, model):
     if dt > 0.0:
         x_next, P_next = np.empty(x.shape), np.empty(P.shape)
         _model_predict(x, P, thrust, dt, noise_density, model, x_next, P_next)
-        x[:] = x_next
-        P[:, :] = P_next
+        _copy(x_next, x)
+        _copy_rows(P_next, P)
     _model_project(x, P, model)
 
 
@@ -107,8 +141,8 @@ def _measured(x, P, entry, position_covariance, heading_covariance, model):
         indices = np.arange(first, first + width)
         x_next, P_next = np.empty(x.shape), np.empty(P.shape)
         correct_into(x, P, indices, entry[2:2 + width].copy(), R, x_next, P_next)
-        x[:] = x_next
-        P[:, :] = P_next
+        _copy(x_next, x)
+        _copy_rows(P_next, P)
     _model_project(x, P, model)
 
 
@@ -126,8 +160,8 @@ def _refilter(history, size, start, log, log_size, noise_density, position_covar
     1 ... size - 1 are overwritten with the new priors; every prediction and correction is
     projected."""
     n = x.shape[0]
-    x[:] = history[start, 1:1 + n]
-    P[:, :] = history[start, 1 + n:1 + n + n * n].reshape(n, n)
+    _copy(history[start, 1:1 + n], x)
+    _read_matrix(history[start, 1 + n:1 + n + n * n], P)
     thrust_start = 1 + n + n * n
     pointer = 0  # the first logged measurement at or after the start row's time
     while pointer < log_size and log[pointer, 0] < history[start, 0]:
@@ -147,8 +181,8 @@ def _refilter(history, size, start, log, log_size, noise_density, position_covar
             break
         _predicted(x, P, history[row + 1, thrust_start:], t_next - t_current, noise_density,
                    model)
-        history[row + 1, 1:1 + n] = x
-        history[row + 1, 1 + n:thrust_start] = P.reshape(n * n)
+        _copy(x, history[row + 1, 1:1 + n])
+        _write_matrix(P, history[row + 1, 1 + n:thrust_start])
 
 
 @_compiled
@@ -186,7 +220,7 @@ def _update_vehicle(t, stored, history, estimate_in, estimate, bookkeeping_in, b
     first_kept = max(history_size + 1 - capacity, first_kept)
     size = history_size + 1 - first_kept
     if first_kept:
-        history[:size - 1] = stored[first_kept:history_size]
+        _copy_rows(stored[first_kept:history_size], history[:size - 1])
     history[size:history_size] = 0.0
     history[size - 1, 0] = t
     t_oldest = history[0, 0]
@@ -202,7 +236,7 @@ def _update_vehicle(t, stored, history, estimate_in, estimate, bookkeeping_in, b
     while stale < log_size and log_in[stale, 0] < t_oldest:
         stale += 1
     log_size -= stale
-    log[:log_size] = log_in[stale:stale + log_size]
+    _copy_rows(log_in[stale:stale + log_size], log[:log_size])
     t_first = math.inf  # the oldest accepted fix's time
     for channel in (POSITION_CHANNEL, HEADING_CHANNEL):
         was_seen = bookkeeping_in[POSITION_SEEN + channel]
@@ -239,19 +273,20 @@ def _update_vehicle(t, stored, history, estimate_in, estimate, bookkeeping_in, b
     # the first update: the initial estimate is valid then) unless a replay from an earlier row
     # rewrites it.
     x = estimate_in[:n].copy()
-    P = estimate_in[n:].copy().reshape(n, n)
+    P = np.empty((n, n))
+    _read_matrix(estimate_in[n:], P)
     if history_size > 0 and not (replays and start < size - 1):
         _predicted(x, P, thrust, t - t_last, noise_density, model)
-    history[size - 1, 1:1 + n] = x
-    history[size - 1, 1 + n:1 + n + n * n] = P.reshape(n * n)
-    history[size - 1, 1 + n + n * n:] = thrust
+    _copy(x, history[size - 1, 1:1 + n])
+    _write_matrix(P, history[size - 1, 1 + n:1 + n + n * n])
+    _copy(thrust, history[size - 1, 1 + n + n * n:])
 
     # 4. The replay.
     if replays:
         _refilter(history, size, start, log, log_size, noise_density, position_covariance,
                   heading_covariance, model, x, P)
-    estimate[:n] = x
-    estimate[n:] = P.reshape(n * n)
+    _copy(x, estimate[:n])
+    _write_matrix(P, estimate[n:])
     bookkeeping[T_LAST] = t
     bookkeeping[DROPPED] = dropped
     bookkeeping[HISTORY_SIZE] = size
