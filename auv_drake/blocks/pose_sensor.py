@@ -12,8 +12,8 @@ update (sample 0), a periodic update at the sample times (offset 0) and, when th
 whole number of periods, a periodic update at the delivery times (offset ``latency mod period``).
 Samples taken but not yet delivered wait in a buffer in discrete state.
 
-Random draws and the buffer: ``auv_drake.model.sensor_channel`` (``ChannelModel``, one copy
-of the math for one vehicle or N).
+Random draws: ``auv_drake.model.sensor_channel`` (``ChannelModel``); the buffer's update:
+``auv_drake.model.channel_update`` (compiled, one copy for one vehicle or N).
 """
 
 # No `from __future__ import annotations`: yaml_load_typed needs real type hints on the configs.
@@ -24,9 +24,9 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 from pydrake.systems.primitives import Demultiplexer, Multiplexer, Selector, SelectorParams
 
-from auv_drake.blocks.stacked import batch_rows, check_batch_size
+from auv_drake.blocks.stacked import check_batch_size
 from auv_drake.model.seeding import seeded_generator, seeded_generators
-from auv_drake.model.sensor_channel import SAMPLES_PER_DRAW, ChannelModel, ChannelState, draw_block
+from auv_drake.model.sensor_channel import SAMPLES_PER_DRAW, ChannelModel, draw_block
 from auv_drake.model.validation import MAX_PERIOD, MAX_SEED, MAX_TIME, MIN_PERIOD, check_bool, \
     check_config, check_integer, check_number
 
@@ -195,8 +195,9 @@ class SampledPoseChannel(LeafSystem):
 
     Parameters: a ``MeasurementChannelConfig`` (validated, copied; ``enabled`` is not read), the
     channel name, the measured pose ``components``, the scenario ``seed`` (or seeds) and the
-    SeedSequence ``stream`` of this channel. The math is ``ChannelModel``'s (``model``): on one
-    vehicle's scalars for N = 1, on (N, ...) arrays otherwise.
+    SeedSequence ``stream`` of this channel. The timing and draws are ``ChannelModel``'s
+    (``model``); each update is one call of ``channel_update.advance_channels`` on the state
+    groups, for one vehicle or N.
     """
 
     def __init__(self, config: MeasurementChannelConfig, channel: str,
@@ -236,18 +237,28 @@ class SampledPoseChannel(LeafSystem):
         self._first_sample = 0
         self._dropped = np.zeros((N, 0), dtype=bool)
         self._error = np.zeros((N, 0, num_components))
-        if N > 1:  # the (N, ...) forms of the state access and draws, chosen once
-            self._state, self._write = self._state_rows, self._write_rows
-            self._draw, self._read_pose = self._draw_rows, self._read_pose_rows
+        if N > 1:  # the (N, ...) form of the draws, chosen once
+            self._draw = self._draw_rows
+        self._no_draw = (np.zeros(N, dtype=bool), np.tile(model.bias, (N, 1)))
+        self._components = np.array(model.components, dtype=np.int64)
+        self._one_vehicle = np.zeros(1, dtype=np.int64)
+        # The update's kernel (imported here, not at the top: a run without sensors does not
+        # load the compiler), loaded now for the arrays the update passes, on no vehicle.
+        from auv_drake.model.channel_update import advance_channels
+        self._advance_channels = advance_channels
+        advance_channels(
+            np.zeros(0, dtype=np.int64), 0.0, model.period, model.latency, model.tolerance, 0,
+            True, np.zeros((N, 3)), self._components, *self._no_draw,
+            np.zeros((N, num_components)), np.zeros(N), np.zeros(N),
+            np.zeros((N, self.capacity, model.row_width)), np.zeros((N, 2)))
         # The initialization update, the updates at the sample times and, for a fractional
         # latency, at the delivery times (module doc, "Timing").
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
-        update = self._update if N == 1 else self._update_rows
         self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=model.period, offset_sec=0.0, update=update)
+            period_sec=model.period, offset_sec=0.0, update=self._update)
         if model.delivery_offset is not None:
             self.DeclarePeriodicDiscreteUpdateEvent(
-                period_sec=model.period, offset_sec=model.delivery_offset, update=update)
+                period_sec=model.period, offset_sec=model.delivery_offset, update=self._update)
 
     def get_pose_input_port(self):
         return self.pose_input_port
@@ -262,12 +273,11 @@ class SampledPoseChannel(LeafSystem):
         return self.count_output_port
 
     def _draw_block(self, block: int):
-        """(dropped, outlier, error) of samples block * SAMPLES_PER_DRAW ...: ``sample_errors``
-        of the block's ``draw_block`` (cached: the last block). One vehicle."""
+        """(dropped, outlier, error) arrays of samples block * SAMPLES_PER_DRAW ...:
+        ``sample_errors`` of the block's ``draw_block`` (cached: the last block). One vehicle."""
         if self._cached_block is None or self._cached_block[0] != block:
-            dropped, outlier, error = self.model.sample_errors(*draw_block(
+            self._cached_block = (block,) + self.model.sample_errors(*draw_block(
                 seeded_generator(self.seed, self.stream, block), self.model.num_components))
-            self._cached_block = (block, dropped.tolist(), outlier.tolist(), error)
         return self._cached_block[1:]
 
     def _draw_window(self, first_block: int):
@@ -285,24 +295,24 @@ class SampledPoseChannel(LeafSystem):
         self._first_sample = first_block * SAMPLES_PER_DRAW
 
     def _draw(self, k: int):
-        """(dropped, error (m,)) of sample k (``draw`` of ``ChannelModel.advance``; the error is
-        the cached block's, not to be written). One vehicle."""
+        """(dropped (1,), error (1, m)) of sample k: views of the cached block, not to be
+        written. One vehicle."""
         if not self.model.is_random:
-            return False, self.model.bias
+            return self._no_draw
         dropped, _, error = self._draw_block(k // SAMPLES_PER_DRAW)
         i = k % SAMPLES_PER_DRAW
-        return dropped[i], error[i]
+        return dropped[i:i + 1], error[i:i + 1]
 
     def _draw_rows(self, k: int):
         """(dropped (N,), error (N, m)) of sample k, N vehicles (from the window)."""
         if not self.model.is_random:
-            return (np.zeros(self.batch_size, dtype=bool),
-                    np.tile(self.model.bias, (self.batch_size, 1)))
+            return self._no_draw
         offset = k - self._first_sample
         if not 0 <= offset < self._dropped.shape[1]:
             self._draw_window(k // SAMPLES_PER_DRAW)
             offset = k - self._first_sample
-        return self._dropped[:, offset], self._error[:, offset]
+        return (np.ascontiguousarray(self._dropped[:, offset]),
+                np.ascontiguousarray(self._error[:, offset]))
 
     def sample(self, k: int, vehicle: int = 0) -> ChannelSample:
         """The random part of vehicle ``vehicle``'s sample k: a pure function of (seed, stream,
@@ -320,84 +330,42 @@ class SampledPoseChannel(LeafSystem):
         return ChannelSample(dropped=bool(dropped[i]), outlier=bool(outlier[i]),
                              error=error[i].copy())
 
-    def _state(self, context) -> ChannelState:
-        """The discrete state, one vehicle (read-only views of the arrays, scalars)."""
-        values = context.get_discrete_state()
-        num_pending, next_sample = values.value(self._bookkeeping_index).tolist()
-        return ChannelState(
-            values.value(self._measurement_index), values.value(self._time_index)[0],
-            values.value(self._count_index)[0],
-            values.value(self._pending_index).reshape(self.capacity, self.model.row_width),
-            int(num_pending), int(next_sample))
-
-    def _state_rows(self, context) -> ChannelState:
-        """The discrete state of N vehicles (arrays with a leading axis of vehicles)."""
-        values = context.get_discrete_state()
-        N = self.batch_size
-        bookkeeping = batch_rows(values.value(self._bookkeeping_index), N).astype(int)
-        return ChannelState(
-            batch_rows(values.value(self._measurement_index), N),
-            values.value(self._time_index).copy(), values.value(self._count_index).copy(),
-            values.value(self._pending_index).reshape(N, self.capacity, self.model.row_width),
-            bookkeeping[:, 0], bookkeeping[:, 1])
-
-    def _write(self, context, old: ChannelState, new: ChannelState, discrete_state):
-        """Write the groups of ``new`` that are not ``old``'s own (unchanged). One vehicle."""
-        if new.measurement is not old.measurement:
-            discrete_state.set_value(self._measurement_index, new.measurement)
-        if new.time is not old.time:
-            discrete_state.set_value(self._time_index, [new.time])
-        if new.count is not old.count:
-            discrete_state.set_value(self._count_index, [new.count])
-        if new.pending is not old.pending:
-            discrete_state.set_value(self._pending_index, new.pending.reshape(-1))
-        if new.num_pending != old.num_pending or new.next_sample != old.next_sample:
-            discrete_state.set_value(self._bookkeeping_index,
-                                     [float(new.num_pending), float(new.next_sample)])
+    def _advance(self, context, discrete_state, initializing: bool = False):
+        """The update at the context's time: ``advance_channels`` on the running vehicles'
+        groups, in place in ``discrete_state`` (which Drake pre-sets to the old values: a frozen
+        vehicle's are left so); ``initializing``: then, until the first delivery (count 0), the
+        exact pose as the held measurement (where the vehicle was launched is known)."""
+        N, model = self.batch_size, self.model
+        t = context.get_time()
+        sample = model.sample_at(t)
+        dropped, error = self._no_draw if sample < 0 else self._draw(sample)
+        vehicles = (self._one_vehicle if N == 1 else
+                    np.flatnonzero(self.active_input_port.Eval(context) > 0.5))
+        pose = self.pose_input_port.Eval(context).reshape(N, 3)
+        group = discrete_state.get_mutable_value
+        measurement = group(self._measurement_index).reshape(N, model.num_components)
+        count = group(self._count_index)
+        overflow = self._advance_channels(
+            vehicles, t, model.period, model.latency, model.tolerance, sample,
+            sample >= 0 and model.is_due(sample, t), pose, self._components, dropped, error,
+            measurement, group(self._time_index), count,
+            group(self._pending_index).reshape(N, self.capacity, model.row_width),
+            group(self._bookkeeping_index).reshape(N, 2))
+        if overflow >= 0:
+            raise RuntimeError(f"{self.channel}: pending-sample buffer overflow at t = {t} "
+                               f"(capacity {self.capacity})")
+        if initializing:
+            for vehicle in vehicles:
+                if count[vehicle] == 0.0:
+                    measurement[vehicle] = pose[vehicle, self._components]
         return EventStatus.Succeeded()
-
-    def _write_rows(self, context, old: ChannelState, new: ChannelState, discrete_state):
-        """Write every group of N vehicles, the frozen vehicles' (``active`` 0) rows held at
-        ``old``."""
-        active = self._running(context)
-        if not active.all():
-            new = ChannelState(*(np.where(active.reshape((-1,) + (1,) * (a.ndim - 1)), a, b)
-                                 for a, b in zip(new, old)))
-        for index, value in ((self._measurement_index, new.measurement),
-                             (self._time_index, new.time), (self._count_index, new.count),
-                             (self._pending_index, new.pending)):
-            discrete_state.set_value(index, value.reshape(-1))
-        discrete_state.set_value(self._bookkeeping_index, np.stack(
-            [new.num_pending, new.next_sample], axis=1).astype(float).reshape(-1))
-        return EventStatus.Succeeded()
-
-    def _read_pose(self, context):
-        return lambda: self.pose_input_port.Eval(context)
-
-    def _read_pose_rows(self, context):
-        return lambda: batch_rows(self.pose_input_port.Eval(context), self.batch_size)
-
-    def _running(self, context):
-        """The running vehicles (N,) bool (N > 1)."""
-        return self.active_input_port.Eval(context) > 0.5
 
     def _initialize(self, context, discrete_state):
-        """Sample 0; until the first delivery the held measurement is the exact initial pose
-        (where the vehicle was launched is known), with the count still 0."""
-        old = self._state(context)
-        return self._write(context, old, self.model.initialize(
-            context.get_time(), old, self._read_pose(context), self._draw), discrete_state)
+        """Sample 0; until the first delivery the held measurement is the exact initial pose."""
+        return self._advance(context, discrete_state, initializing=True)
 
     def _update(self, context, discrete_state):
-        old = self._state(context)
-        return self._write(context, old, self.model.advance(
-            context.get_time(), old, self._read_pose(context), self._draw), discrete_state)
-
-    def _update_rows(self, context, discrete_state):
-        old = self._state(context)
-        return self._write(context, old, self.model.advance(
-            context.get_time(), old, self._read_pose(context), self._draw,
-            running=self._running(context)), discrete_state)
+        return self._advance(context, discrete_state)
 
 
 class PositionSensor(SampledPoseChannel):

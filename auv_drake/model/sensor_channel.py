@@ -1,5 +1,5 @@
 """The math of a sampled measurement channel (``blocks.pose_sensor``'s ``SampledPoseChannel``):
-its clock, latency buffer and random draws, for one vehicle or N.
+its clock, latency and random draws, for one vehicle or N.
 
 Random draws. Samples come in blocks of ``SAMPLES_PER_DRAW`` (k // SAMPLES_PER_DRAW), each block
 from its own generator ``seeding.seeded_generator(seed, stream, block)``, which draws, for every
@@ -9,21 +9,18 @@ component) and the outlier normals (one per component). So every draw is a pure 
 any order, and changing a probability does not shift the noise of other samples. (One generator
 per block rather than per sample: building a generator costs far more than a draw.)
 
-One copy of the math. ``ChannelModel`` holds a channel's timing, draws (``draw_block``,
-``ChannelModel.sample_errors``) and buffer update (``ChannelModel.advance``), for one vehicle
-(``SampledPoseChannel`` of one vehicle: per-vehicle values are scalars, the buffer
-(capacity, 1 + m), so its update stays scalar work) or for N on arrays with a leading axis of
-vehicles (``SampledPoseChannel`` of N vehicles); small helpers (``_column``, ``_shifted``, ...,
-and ``model.rows``' ``any_vehicle``, ``where_vehicle``) give both the same per-vehicle result.
+One copy of the math. ``ChannelModel`` holds a channel's timing and draws (``draw_block``,
+``ChannelModel.sample_errors``), for one vehicle or N vehicles sharing the configuration; the
+buffer's update is ``auv_drake.model.channel_update``'s compiled ``advance_channels``, one call
+for one vehicle or N.
 """
 
 import copy
 import math
-from typing import NamedTuple, Optional, Sequence
+from typing import Sequence
 
 import numpy as np
 
-from auv_drake.model.rows import any_vehicle, where_vehicle
 from auv_drake.model.validation import check_config
 
 #: Samples whose random numbers one generator draws (see "Random draws" above).
@@ -50,24 +47,9 @@ def draw_block(generator: np.random.Generator, num_components: int):
             generator.standard_normal((count, num_components)))
 
 
-class ChannelState(NamedTuple):
-    """A channel's discrete state for N vehicles: measurement (N, m), time (N,), count (N,)
-    floats; pending (N, capacity, 1 + m) rows [k, value] oldest first (zero beyond num_pending);
-    num_pending (N,) and next_sample (N,) int. For one vehicle (``SampledPoseChannel``) the same
-    without the vehicle axis: measurement (m,), time and count floats, pending (capacity, 1 + m),
-    num_pending and next_sample ints."""
-    measurement: np.ndarray
-    time: np.ndarray
-    count: np.ndarray
-    pending: np.ndarray
-    num_pending: np.ndarray
-    next_sample: np.ndarray
-
-
 class ChannelModel:
-    """The timing, draws and buffer of one channel (``SampledPoseChannel``'s math), on arrays
-    with a leading axis of N vehicles sharing the configuration (a ``SampledPoseChannel`` of N
-    vehicles calls the same methods with N > 1).
+    """The timing and draws of one channel (``SampledPoseChannel``'s), for one vehicle or N
+    sharing the configuration (the buffer's update: ``channel_update.advance_channels``).
 
     ``config`` (a ``MeasurementChannelConfig``) is validated and copied; ``channel`` names it in
     errors; ``components`` are the measured indices into [x, y, psi].
@@ -107,7 +89,6 @@ class ChannelModel:
                                 else self.latency - math.floor(periods) * self.period)
         self.capacity = max(1, int(math.ceil(periods - _TIME_TOLERANCE)))
         self.row_width = 1 + num_components
-        self._slots = np.arange(self.capacity)
 
     def sample_errors(self, dropout_uniforms, outlier_uniforms, noises, outlier_normals):
         """(dropped, outlier, error) of samples from their random numbers (``draw_block``'s,
@@ -118,127 +99,12 @@ class ChannelModel:
         error = np.where(outlier[..., None], error + self.outlier_std * outlier_normals, error)
         return np.asarray(dropout_uniforms < self.dropout_probability), outlier, error
 
-    def _due(self, k, t):
-        """Whether sample(s) k (taken at k T) are due for delivery at t."""
+    def is_due(self, k: int, t: float) -> bool:
+        """Whether sample k (taken at k T) is due for delivery at t."""
         return k * self.period + self.latency <= t + self.tolerance
 
-    def _num_due(self, pending, num_pending, t):
-        """The number of due samples at the head of each buffer: k T + L is non-decreasing in k
-        and the rows are oldest first, so the due ones lead (rows beyond num_pending are not
-        samples)."""
-        if isinstance(num_pending, np.ndarray):
-            return ((self._slots < num_pending[:, None])
-                    & self._due(pending[:, :, 0], t)).sum(axis=1)
-        num_due = 0  # one vehicle: a scalar loop (numpy's masked sum costs about 20 us here)
-        while num_due < num_pending and self._due(pending[num_due, 0], t):
-            num_due += 1
-        return num_due
-
-    def advance(self, t: float, state: ChannelState, read_pose, draw,
-                running: Optional[np.ndarray] = None) -> ChannelState:
-        """The state after the update at time ``t``: deliver the due pending samples, oldest
-        first (the newest of them is the output), then take sample k if t is its sample time and
-        it has not been taken yet (delivered at once if due, else buffered). ``read_pose()``
-        gives the pose ((3,) for one vehicle, (N, 3) for N), ``draw(k)`` the (dropped, error) of
-        sample k (bool and (m,), or (N,) and (N, m)); both are called only when needed.
-        ``running`` (N,) bool: the vehicles whose buffer overflow raises (all by default; the
-        others' results are to be discarded). A group that does not change is returned as the
-        same object (``state``'s own)."""
-        pending, num_pending, next_sample = state.pending, state.num_pending, state.next_sample
-        measurement, time, count = state.measurement, state.time, state.count
-        capacity = pending.shape[-2]
-        if any_vehicle(num_pending):
-            num_due = self._num_due(pending, num_pending, t)
-            if any_vehicle(num_due):
-                delivered = num_due > 0
-                row = _last_due_row(pending, num_due)
-                measurement = where_vehicle(_column(delivered), row[..., 1:], measurement)
-                time = where_vehicle(delivered, row[..., 0] * self.period, time)
-                pending = _shifted(pending, num_due)
-                num_pending = num_pending - num_due
-                count = count + num_due
+    def sample_at(self, t: float) -> int:
+        """The index k of the sample taken at t (k T = t within the tolerance), or -1 where t is
+        not a sample time."""
         k = int(round(t / self.period))
-        if abs(t - k * self.period) <= self.tolerance:
-            take = next_sample <= k
-            if any_vehicle(take):
-                next_sample = where_vehicle(take, k + 1, next_sample)
-                dropped, error = draw(k)
-                keep = where_vehicle(dropped, False, take)
-                if any_vehicle(keep):
-                    value = read_pose()[..., self.component_list] + error
-                    if self._due(k, t):
-                        measurement = where_vehicle(_column(keep), value, measurement)
-                        time = where_vehicle(keep, k * self.period, time)
-                        count = count + keep
-                    else:
-                        full = keep & (num_pending >= capacity)
-                        if running is not None:
-                            full = full & running
-                        if any_vehicle(full):
-                            raise RuntimeError(f"{self.channel}: pending-sample buffer overflow "
-                                               f"at t = {t} (capacity {capacity})")
-                        pending = _appended(pending, num_pending, keep, k, value,
-                                            copy=pending is state.pending)
-                        num_pending = num_pending + keep
-        return ChannelState(measurement, time, count, pending, num_pending, next_sample)
-
-    def initialize(self, t: float, state: ChannelState, read_pose, draw) -> ChannelState:
-        """The initialization update: ``advance`` (sample 0), then, until the first delivery
-        (count 0), the exact pose as the held measurement (where the vehicle was launched is
-        known)."""
-        state = self.advance(t, state, read_pose, draw)
-        undelivered = state.count == 0.0
-        if not any_vehicle(undelivered):
-            return state
-        exact = read_pose()[..., self.component_list]
-        return state._replace(
-            measurement=where_vehicle(_column(undelivered), exact, state.measurement))
-
-
-# -- one vehicle or N ------------------------------------------------------------------------
-# ChannelModel's per-vehicle values are scalars for one vehicle (Python bool, int, float: the
-# single channel's update stays scalar work) and arrays (N,) for N; these helpers (and
-# model.rows' any_vehicle, where_vehicle) give both the same per-vehicle result.
-
-def _column(values):
-    """Per-vehicle values (N,) as a column (N, 1), to select rows of (N, m); a scalar as is."""
-    return values[:, None] if isinstance(values, np.ndarray) else values
-
-
-def _last_due_row(pending, num_due):
-    """Each vehicle's buffer row num_due - 1 (row 0 for a vehicle with none due, not to be used):
-    pending (capacity, w) and an int >= 1, or (N, capacity, w) and (N,)."""
-    if isinstance(num_due, np.ndarray):
-        return pending[np.arange(len(num_due)), np.maximum(num_due - 1, 0)]
-    return pending[num_due - 1]
-
-
-def _shifted(pending: np.ndarray, num_due) -> np.ndarray:
-    """Each vehicle's buffer with its first num_due rows removed, zeros filling the end."""
-    capacity, width = pending.shape[-2:]
-    if isinstance(num_due, np.ndarray) and not (num_due == num_due[0]).all():
-        source = np.arange(capacity)[None, :] + num_due[:, None]
-        return np.where((source < capacity)[:, :, None], np.take_along_axis(
-            pending, np.minimum(source, capacity - 1)[:, :, None], axis=1), 0.0)
-    shift = int(num_due[0]) if isinstance(num_due, np.ndarray) else int(num_due)
-    if shift == capacity:
-        return np.zeros(pending.shape)
-    return np.concatenate([pending[..., shift:, :],
-                           np.zeros(pending.shape[:-2] + (shift, width))], axis=-2)
-
-
-def _appended(pending: np.ndarray, num_pending, keep, k: int, value, copy: bool) -> np.ndarray:
-    """The buffers with the row [k, value] (value (m,) or (N, m)) appended after the num_pending
-    rows of the vehicles that ``keep`` (which have room): a copy if ``copy``, else ``pending``
-    itself, written."""
-    if copy:
-        pending = pending.copy()
-    if isinstance(keep, np.ndarray):
-        index = np.flatnonzero(keep)
-        slot = np.minimum(num_pending[index], pending.shape[1] - 1)
-        pending[index, slot, 0] = k
-        pending[index, slot, 1:] = value[index]
-    else:
-        pending[num_pending, 0] = k
-        pending[num_pending, 1:] = value
-    return pending
+        return k if abs(t - k * self.period) <= self.tolerance else -1
