@@ -153,33 +153,67 @@ def test_a_run_without_the_filter_never_loads_the_compiler():
 
 def test_an_edit_of_the_vehicle_s_closed_form_reaches_the_cached_kernels(tmp_path):
     """Numba's disk cache keys a kernel on its own file: the kernels inlining vehicle.py's force
-    must still follow an edit of vehicle.py (a copy of the package, run twice)."""
+    (the model's, and the filter update's, which inlines the model's prediction) must still
+    follow an edit of vehicle.py, and the update's an edit of the model's kernels (a copy of
+    the package, run three times). The compiled update is checked against the same update run
+    as Python over the model's own prediction."""
     package = tmp_path / "auv_drake"
     shutil.copytree(os.path.dirname(auv_drake.__file__), package,
                     ignore=shutil.ignore_patterns("__pycache__"))
     probe = ("import json\n"
              "import numpy as np\n"
+             "from auv_drake.blocks.ekf import ExtendedKalmanFilter, ExtendedKalmanFilterConfig\n"
              "from auv_drake.model.ekf_model import NominalOdinModel\n"
              "from auv_drake.model.vehicle import VehicleConfig\n"
              "model = NominalOdinModel(VehicleConfig())\n"
              "x = np.array([0.0, 0.0, 0.3, 0.5, -0.2, 0.1])\n"
              "f = model.derivatives(x, np.zeros(4))\n"
-             "print(json.dumps((VehicleConfig().mass_matrix() @ f[3:6] - model.model_force(x))"
-             ".tolist()))\n")
+             "residual = (VehicleConfig().mass_matrix() @ f[3:6] - model.model_force(x))\n"
+             "class Python:\n"
+             "    state_size = 6\n"
+             "    derivatives, jacobian, predict = (model.derivatives, model.jacobian,\n"
+             "                                      model.predict)\n"
+             "config = ExtendedKalmanFilterConfig(initial_estimate=x.tolist(),\n"
+             "                                    initialize_from_first_measurement=False)\n"
+             "estimates = []\n"
+             "for ekf in (ExtendedKalmanFilter(params=config),\n"
+             "            ExtendedKalmanFilter(params=config, model=Python())):\n"
+             "    context = ekf.CreateDefaultContext()\n"
+             "    for port in range(ekf.num_input_ports()):\n"
+             "        size = ekf.get_input_port(port).size()\n"
+             "        ekf.get_input_port(port).FixValue(context, np.full(size, 0.01))\n"
+             "    for t in (0.0, 0.01):\n"
+             "        context.SetTime(t)\n"
+             "        context.SetDiscreteState(ekf.EvalUniquePeriodicDiscreteUpdate(context))\n"
+             "    estimates.append(ekf.estimate(context)[0].tolist())\n"
+             "print(json.dumps([residual.tolist()] + estimates))\n")
 
-    def residual():
+    def outputs():
         environment = dict(os.environ, PYTHONPATH=str(tmp_path))
         output = python_output(probe, cwd=tmp_path, env=environment)
-        return np.array(json.loads(output.strip().splitlines()[-1]))
+        residual, compiled, python = json.loads(output.strip().splitlines()[-1])
+        assert compiled == python  # the update's kernel is the model's, bit for bit
+        return np.array(residual), np.array(compiled)
 
-    np.testing.assert_allclose(residual(), 0.0, atol=1e-12)  # compiled and cached
+    residual, before = outputs()  # compiled and cached
+    np.testing.assert_allclose(residual, 0.0, atol=1e-12)
     source = package / "model" / "vehicle.py"
     text = source.read_text(encoding="utf-8")
     old = "return (m * v * r + Ya * v_r * r_r"
     assert text.count(old) == 1
     source.write_text(text.replace(old, "return (2.0 * m * v * r + Ya * v_r * r_r"),
                       encoding="utf-8")
-    np.testing.assert_allclose(residual(), 0.0, atol=1e-12)  # the kernels follow the edit
+    residual, after = outputs()
+    np.testing.assert_allclose(residual, 0.0, atol=1e-12)  # the kernels follow the edit
+    assert not np.array_equal(after, before)  # and the update's with them
+    # The update's kernel inlines the model's prediction: it follows an edit of that too.
+    source = package / "model" / "ekf_kernels.py"
+    text = source.read_text(encoding="utf-8")
+    old = "sixth = dt / 6.0"
+    assert text.count(old) == 1
+    source.write_text(text.replace(old, "sixth = dt / 5.0"), encoding="utf-8")
+    _, edited = outputs()
+    assert not np.array_equal(edited, after)
 
 
 def test_the_compiled_output_estimates_are_the_extrapolated_state_s():
