@@ -153,15 +153,38 @@ def jacobian_into(x, thrust, hydro, mass_inverse, thruster_matrix, layout, rever
 
 
 @_compiled
-def _matmul(a, b):
+def _matmul_into(a, b, out):
+    """out = a b, written whole (a's zeros skipped: the Jacobian and Phi are sparse)."""
     n, inner, m = a.shape[0], a.shape[1], b.shape[1]
-    out = np.zeros((n, m))
     for i in range(n):
+        for j in range(m):
+            out[i, j] = 0.0
         for p in range(inner):
             factor = a[i, p]
             if factor != 0.0:
                 for j in range(m):
                     out[i, j] += factor * b[p, j]
+
+
+@_compiled
+def _matmul_transposed_into(a, b, out):
+    """out = a b^T, written whole (a's zeros skipped), the sums of :func:`_matmul_into` of a and
+    a copy of b^T term for term."""
+    n, inner, m = a.shape[0], a.shape[1], b.shape[0]
+    for i in range(n):
+        for j in range(m):
+            out[i, j] = 0.0
+        for p in range(inner):
+            factor = a[i, p]
+            if factor != 0.0:
+                for j in range(m):
+                    out[i, j] += factor * b[j, p]
+
+
+@_compiled
+def _matmul(a, b):
+    out = np.empty((a.shape[0], b.shape[1]))
+    _matmul_into(a, b, out)
     return out
 
 
@@ -170,30 +193,47 @@ def predict_into(x, P, thrust, dt, noise_density, hydro, mass_inverse, thruster_
                  reversion, x_out, P_out):
     """(x_out, P_out) = the prediction of (x, P) over dt > 0 with the thrust held (one vehicle):
     one RK4 step of the mean, P <- Phi P Phi^T + Q_c dt with Phi = I + A + A^2/2 + A^3/6 +
-    A^4/24, A = F dt (F at the interval's start), symmetrised."""
+    A^4/24 (in Horner's form), A = F dt (F at the interval's start), symmetrised. The work arrays
+    are allocated once."""
     n = x.shape[0]
-    k1, k2, k3, k4 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    rates, stage = np.empty((4, n)), np.empty(n)
     constants = (hydro, mass_inverse, thruster_matrix, layout, reversion)
-    derivatives_into(x, thrust, *constants, k1)
-    derivatives_into(x + 0.5 * dt * k1, thrust, *constants, k2)
-    derivatives_into(x + 0.5 * dt * k2, thrust, *constants, k3)
-    derivatives_into(x + dt * k3, thrust, *constants, k4)
+    derivatives_into(x, thrust, *constants, rates[0])
+    for step in range(1, 4):  # x + dt/2 k1, x + dt/2 k2, x + dt k3
+        scale = dt if step == 3 else 0.5 * dt
+        for i in range(n):
+            stage[i] = x[i] + scale * rates[step - 1, i]
+        derivatives_into(stage, thrust, *constants, rates[step])
     sixth = dt / 6.0
     for i in range(n):
-        x_out[i] = x[i] + sixth * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-    A = np.empty((n, n))
+        x_out[i] = x[i] + sixth * (rates[0, i] + 2.0 * rates[1, i] + 2.0 * rates[2, i]
+                                   + rates[3, i])
+    A, M, T, Phi = np.empty((n, n)), np.empty((n, n)), np.empty((n, n)), np.empty((n, n))
     jacobian_into(x, thrust, *constants, A)
-    A *= dt
-    identity = np.eye(n)
-    Phi = identity + _matmul(A, identity / 2.0 + _matmul(A, identity / 6.0 + A / 24.0))
-    Phi = identity + _matmul(A, Phi)
-    prior = _matmul(_matmul(Phi, P), Phi.T.copy())
     for i in range(n):
         for j in range(n):
-            prior[i, j] += noise_density[i, j] * dt
+            A[i, j] *= dt
+    for i in range(n):  # M = I / 6 + A / 24
+        for j in range(n):
+            M[i, j] = (1.0 if i == j else 0.0) / 6.0 + A[i, j] / 24.0
+    _matmul_into(A, M, T)
+    for i in range(n):  # M = I / 2 + A (I / 6 + A / 24)
+        for j in range(n):
+            M[i, j] = (1.0 if i == j else 0.0) / 2.0 + T[i, j]
+    _matmul_into(A, M, T)
+    for i in range(n):  # Phi = I + A (I / 2 + ...)
+        for j in range(n):
+            Phi[i, j] = (1.0 if i == j else 0.0) + T[i, j]
+    _matmul_into(A, Phi, T)
+    for i in range(n):  # Phi = I + A (I + A (I / 2 + ...))
+        for j in range(n):
+            Phi[i, j] = (1.0 if i == j else 0.0) + T[i, j]
+    _matmul_into(Phi, P, M)
+    _matmul_transposed_into(M, Phi, T)  # Phi P Phi^T
     for i in range(n):
         for j in range(n):
-            P_out[i, j] = 0.5 * (prior[i, j] + prior[j, i])
+            P_out[i, j] = 0.5 * ((T[i, j] + noise_density[i, j] * dt)
+                                 + (T[j, i] + noise_density[j, i] * dt))
 
 
 @_compiled
@@ -304,7 +344,8 @@ def correct_into(x, P, indices, z, R, x_out, P_out):
     for i in range(n):
         for a in range(m):
             I_KH[i, indices[a]] -= K[i, a]
-    joseph = _matmul(_matmul(I_KH, P), I_KH.T.copy())
+    joseph = np.empty((n, n))
+    _matmul_transposed_into(_matmul(I_KH, P), I_KH, joseph)
     KR = _matmul(K, R)
     for i in range(n):
         for j in range(n):
