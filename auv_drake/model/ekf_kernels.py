@@ -153,9 +153,11 @@ def jacobian_into(x, thrust, hydro, mass_inverse, thruster_matrix, layout, rever
 
 
 @_compiled
-def _matmul_into(a, b, out):
-    """out = a b, written whole (a's zeros skipped: the Jacobian and Phi are sparse)."""
-    n, inner, m = a.shape[0], a.shape[1], b.shape[1]
+def _matmul_into(a, b, out, transposed=False):
+    """out = a b (``transposed``: a b^T, the sums of a b with a copy of b^T term for term),
+    written whole (a's zeros skipped: the Jacobian and Phi are sparse)."""
+    n, inner = a.shape
+    m = b.shape[0] if transposed else b.shape[1]
     for i in range(n):
         for j in range(m):
             out[i, j] = 0.0
@@ -163,22 +165,7 @@ def _matmul_into(a, b, out):
             factor = a[i, p]
             if factor != 0.0:
                 for j in range(m):
-                    out[i, j] += factor * b[p, j]
-
-
-@_compiled
-def _matmul_transposed_into(a, b, out):
-    """out = a b^T, written whole (a's zeros skipped), the sums of :func:`_matmul_into` of a and
-    a copy of b^T term for term."""
-    n, inner, m = a.shape[0], a.shape[1], b.shape[0]
-    for i in range(n):
-        for j in range(m):
-            out[i, j] = 0.0
-        for p in range(inner):
-            factor = a[i, p]
-            if factor != 0.0:
-                for j in range(m):
-                    out[i, j] += factor * b[j, p]
+                    out[i, j] += factor * (b[j, p] if transposed else b[p, j])
 
 
 @_compiled
@@ -229,7 +216,7 @@ def predict_into(x, P, thrust, dt, noise_density, hydro, mass_inverse, thruster_
         for j in range(n):
             Phi[i, j] = (1.0 if i == j else 0.0) + T[i, j]
     _matmul_into(Phi, P, M)
-    _matmul_transposed_into(M, Phi, T)  # Phi P Phi^T
+    _matmul_into(M, Phi, T, True)  # Phi P Phi^T
     for i in range(n):
         for j in range(n):
             P_out[i, j] = 0.5 * ((T[i, j] + noise_density[i, j] * dt)
@@ -345,7 +332,7 @@ def correct_into(x, P, indices, z, R, x_out, P_out):
         for a in range(m):
             I_KH[i, indices[a]] -= K[i, a]
     joseph = np.empty((n, n))
-    _matmul_transposed_into(_matmul(I_KH, P), I_KH, joseph)
+    _matmul_into(_matmul(I_KH, P), I_KH, joseph, True)
     KR = _matmul(K, R)
     for i in range(n):
         for j in range(n):
