@@ -185,6 +185,30 @@ def test_a_frozen_vehicle_holds_its_state_and_outputs():
     np.testing.assert_array_equal(pose[1], params.initial_estimate[:3])
 
 
+def test_a_vehicle_whose_log_overflows_raises_naming_it_and_leaves_the_others():
+    """Updates repeated at one time with new fixes for vehicle 0 only: its log fills, and the
+    update raises naming it instead of writing into vehicle 1's log."""
+    params = ExtendedKalmanFilterConfig()
+    batch = ExtendedKalmanFilter(VehicleConfig(), params, batch_size=2)
+    context = batch.CreateDefaultContext()
+    batch.GetInputPort("active").FixValue(context, np.ones(2))
+    for name in MEASUREMENTS + ("thrust_command",):
+        batch.GetInputPort(name).FixValue(context, np.zeros(batch.GetInputPort(name).size()))
+    batch.GetInputPort("position_time").FixValue(context, [0.05, 0.0])
+    batch.GetInputPort("heading_time").FixValue(context, [0.05, 0.0])
+    context.SetTime(0.05)
+    capacity = params.history_capacity()
+    with pytest.raises(RuntimeError, match=rf"measurement log overflow at t = 0.05 \(vehicle 0\) "
+                                           rf"\(capacity {2 * capacity}:"):
+        for count in range(1, capacity + 2):
+            for channel in ("position", "heading"):
+                batch.GetInputPort(f"{channel}_count").FixValue(context, [count, 0.0])
+            step(batch, context)
+    log = np.array(context.get_discrete_state(3).get_value()).reshape(2, -1)
+    np.testing.assert_array_equal(log[1], 0.0)
+    assert np.count_nonzero(log[0].reshape(-1, 5)[:, 0] == 0.05) == 2 * capacity
+
+
 def test_bad_configs_raise():
     vehicle = VehicleConfig()
     with pytest.raises(ValueError, match="history_length"):

@@ -15,6 +15,8 @@ from pydrake.systems.primitives import ConstantVectorSource
 from auv_drake.blocks.ekf import ExtendedKalmanFilter, ExtendedKalmanFilterConfig
 from auv_drake.model.ekf_model import (
     HEADING_MEASUREMENT_MATRIX,
+    HISTORY_SIZE,
+    LOG_SIZE,
     POSITION_MEASUREMENT_MATRIX,
     NominalOdinModel,
     predict,
@@ -449,6 +451,37 @@ def test_a_measurement_older_than_the_history_is_dropped_and_counted():
     count = runs[1].ekf.GetOutputPort("dropped_measurement_count").Eval(runs[1].context)[0]
     assert count == 1
     assert runs[0].ekf.GetOutputPort("dropped_measurement_count").Eval(runs[0].context)[0] == 0
+
+
+def test_updates_at_one_time_that_overflow_the_log_raise():
+    """The log holds two fixes an update over the history; updates repeated at one time with
+    new fixes fill it, and the next raises (nothing is written past the log)."""
+    driver = _Driver(_odin_filter())
+    capacity = driver.ekf.params.history_capacity()
+    for _ in range(capacity):
+        driver.deliver("position", [0.1, -0.1], 0.05)
+        driver.deliver("heading", [0.2], 0.05)
+        driver.step(0.05, _thrust(0))
+    assert driver.context.get_discrete_state(1).get_value()[LOG_SIZE] == 2 * capacity
+    driver.deliver("position", [0.1, -0.1], 0.05)
+    with pytest.raises(RuntimeError, match=rf"ExtendedKalmanFilter: measurement log overflow at "
+                                           rf"t = 0.05 \(capacity {2 * capacity}:"):
+        driver.step(0.05, _thrust(0))
+
+
+@pytest.mark.parametrize("column, value", [(HISTORY_SIZE, 52.0), (HISTORY_SIZE, -1.0),
+                                           (LOG_SIZE, 103.0), (LOG_SIZE, math.nan)])
+def test_a_discrete_state_with_sizes_outside_its_groups_is_refused(column, value):
+    driver = _Driver(_odin_filter())  # 51 history rows, 102 log rows
+    driver.deliver("position", [0.1, -0.1], 0.0)
+    driver.step(0.0, _thrust(0))
+    bookkeeping = driver.context.get_discrete_state(1).get_value().copy()
+    bookkeeping[column] = value
+    driver.context.SetDiscreteState(1, bookkeeping)
+    driver.deliver("position", [0.1, -0.1], PERIOD)
+    with pytest.raises(RuntimeError, match=r"ExtendedKalmanFilter: discrete state at t = 0.01 "
+                                           r"has history size .* expected at most 51 and 102"):
+        driver.step(PERIOD, _thrust(1))
 
 
 def test_first_measurements_initialise_the_pose():

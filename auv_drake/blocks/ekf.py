@@ -30,7 +30,7 @@ from auv_drake.model.validation import (
     MAX_FREQUENCY, MAX_NOISE, MAX_PERIOD, MAX_SPEED, MAX_TIME, MIN_NOISE, MIN_PERIOD, check_bool,
     check_choice, check_config, check_history_rows, check_number, check_vector)
 from auv_drake.model.ekf_model import (
-    BOOKKEEPING_SIZE, DROPPED, HEADING_CHANNEL, HISTORY_SIZE, LOG_ROW_SIZE,
+    BOOKKEEPING_SIZE, DROPPED, HEADING_CHANNEL, HISTORY_SIZE, LOG_ROW_SIZE, LOG_SIZE,
     MAX_BATCH_HISTORY_FLOATS, POSITION_CHANNEL, T_LAST, NominalOdinModel, extrapolate,
     history_floats, history_row_layout, max_batch_size, world_velocity)
 from auv_drake.model.thruster_layout import default_num_thrusters
@@ -538,15 +538,30 @@ class ExtendedKalmanFilter(LeafSystem):
             written.append(discrete_state.get_mutable_value(group).reshape(N, width))
         capacity, row_size = self._capacity, self._row_size
         inputs = [port.Eval(context).reshape(N, -1) for port in self._update_inputs]
-        self._update_filters(
-            vehicles, context.get_time(),
+        t = context.get_time()
+        vehicle, outcome = self._update_filters(
+            vehicles, t,
             stored[2].reshape(N, capacity, row_size), written[2].reshape(N, capacity, row_size),
             stored[0], written[0], stored[1], written[1],
             stored[3].reshape(N, 2 * capacity, LOG_ROW_SIZE),
             written[3].reshape(N, 2 * capacity, LOG_ROW_SIZE), *inputs, self._settings,
             self._process_noise_density, self._noise_covariances[POSITION_CHANNEL],
             self._noise_covariances[HEADING_CHANNEL], self._kernel_model)
+        if vehicle >= 0:
+            raise RuntimeError(self._update_error(t, vehicle, outcome, stored[1][vehicle]))
         return EventStatus.Succeeded()
+
+    def _update_error(self, t, vehicle, outcome, bookkeeping) -> str:
+        """The message of an update ``update_filters`` refused for ``vehicle`` (``outcome``)."""
+        from auv_drake.model.ekf_history import LOG_FULL
+        which = f" (vehicle {vehicle})" if self.batch_size > 1 else ""
+        if outcome == LOG_FULL:
+            return (f"ExtendedKalmanFilter: measurement log overflow at t = {t}{which} "
+                    f"(capacity {2 * self._capacity}: two fixes an update over the history; "
+                    "the updates' times must increase)")
+        return (f"ExtendedKalmanFilter: discrete state at t = {t}{which} has history size "
+                f"{bookkeeping[HISTORY_SIZE]:g} and log size {bookkeeping[LOG_SIZE]:g}, expected "
+                f"at most {self._capacity} and {2 * self._capacity}")
 
     # -- outputs --------------------------------------------------------------
     def _extrapolation_time(self, context):

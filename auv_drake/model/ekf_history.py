@@ -44,6 +44,10 @@ def _compiled(function):
 HISTORY_LENGTH, PREDICTION_PERIOD, INITIALIZE = range(3)
 #: The channels' measurement widths, by channel number.
 _WIDTHS = (2, 1)
+#: ``update_filters``' outcomes: every vehicle updated; a vehicle's measurement log full (more
+#: than two fixes an update within the history: updates not advancing in time); a vehicle's
+#: bookkeeping holding a history or log size outside its group.
+UPDATED, LOG_FULL, BAD_SIZES = range(3)
 
 
 # -- the nominal model's prediction and projection (rebound for a model in Python) ------------
@@ -90,6 +94,7 @@ def _copy_rows(source, target):
     for i in range(source.shape[0]):
         for j in range(source.shape[1]):
             target[i, j] = source[i, j]
+
 
 @_compiled
 def _read_matrix(flat, P):
@@ -205,9 +210,13 @@ def _update_vehicle(t, stored, history, estimate_in, estimate, bookkeeping_in, b
     """One vehicle's update at t: reads its groups as they were (``stored`` history,
     ``estimate_in``, ``bookkeeping_in``, ``log_in``) and writes the new ones (``history``,
     pre-set to the stored rows; ``estimate``, ``bookkeeping``, ``log``). ``counts``, ``times``,
-    ``measurements``: pairs (position, heading) of the channels' inputs."""
+    ``measurements``: pairs (position, heading) of the channels' inputs. Returns UPDATED, or
+    LOG_FULL / BAD_SIZES with the groups part-written (no write outside them)."""
     n = noise_density.shape[0]
     capacity = history.shape[0]
+    if not (0.0 <= bookkeeping_in[HISTORY_SIZE] <= capacity
+            and 0.0 <= bookkeeping_in[LOG_SIZE] <= log.shape[0]):
+        return BAD_SIZES
     t_last = bookkeeping_in[T_LAST]
     history_size = int(bookkeeping_in[HISTORY_SIZE])
 
@@ -250,6 +259,8 @@ def _update_vehicle(t, stored, history, estimate_in, estimate, bookkeeping_in, b
         if too_old:
             dropped += 1.0
         if accepted:
+            if log_size >= log.shape[0]:
+                return LOG_FULL
             log[log_size, 0] = t_m
             log[log_size, 1] = channel
             log[log_size, 2] = measurements[channel][0]
@@ -291,6 +302,7 @@ def _update_vehicle(t, stored, history, estimate_in, estimate, bookkeeping_in, b
     bookkeeping[DROPPED] = dropped
     bookkeeping[HISTORY_SIZE] = size
     bookkeeping[LOG_SIZE] = log_size
+    return UPDATED
 
 
 @_compiled
@@ -304,17 +316,22 @@ def update_filters(vehicles, t, stored, history, estimate_in, estimate, bookkeep
     (8), ``log_in`` / ``log`` (2 capacity, 5), the group as it was and the group to write (the
     written ones pre-set to the old values: Drake's discrete update); the inputs ``thrust``
     (k), ``position_count``, ``heading_count``, ``position_time``, ``heading_time`` (1),
-    ``position`` (2), ``heading`` (1). ``settings``: [history_length, prediction_period, initialise from first
-    measurement]; the process noise density (n, n) and the channels' R; ``model`` the nominal
-    model's constants (see :func:`_model_predict`)."""
+    ``position`` (2), ``heading`` (1). ``settings``: [history_length, prediction_period,
+    initialise from first measurement]; the process noise density (n, n) and the channels' R;
+    ``model`` the nominal model's constants (see :func:`_model_predict`). Returns (-1, UPDATED),
+    or (vehicle, outcome) for the first vehicle not updated (:data:`LOG_FULL`,
+    :data:`BAD_SIZES`; the written groups then part-written, to be discarded)."""
     for vehicle in vehicles:
-        _update_vehicle(t, stored[vehicle], history[vehicle], estimate_in[vehicle],
+        outcome = _update_vehicle(t, stored[vehicle], history[vehicle], estimate_in[vehicle],
                         estimate[vehicle], bookkeeping_in[vehicle], bookkeeping[vehicle],
                         log_in[vehicle], log[vehicle], thrust[vehicle],
                         (position_count[vehicle, 0], heading_count[vehicle, 0]),
                         (position_time[vehicle, 0], heading_time[vehicle, 0]),
                         (position[vehicle], heading[vehicle]), settings, noise_density,
                         position_covariance, heading_covariance, model)
+        if outcome != UPDATED:
+            return vehicle, outcome
+    return -1, UPDATED
 
 
 def python_update_filters(model):
