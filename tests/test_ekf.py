@@ -453,6 +453,25 @@ def test_a_measurement_older_than_the_history_is_dropped_and_counted():
     assert runs[0].ekf.GetOutputPort("dropped_measurement_count").Eval(runs[0].context)[0] == 0
 
 
+def test_a_fix_without_a_valid_time_is_dropped_and_counted():
+    """A fix taken at NaN is dropped and counted like one older than the history: the log
+    stays in time order (no NaN row in it) and the other fixes are applied at their times."""
+    runs = []
+    for bad_time in (math.nan, -1.0):
+        driver = _Driver(_odin_filter())
+        for k in range(30):
+            driver.deliver("position", [0.1 + 0.01 * k, -0.1],
+                           bad_time if k == 5 else max(k - 1, 0) * PERIOD)
+            driver.deliver("heading", [0.2 + 0.002 * k], max(k - 2, 0) * PERIOD)
+            driver.step(k * PERIOD, _thrust(k))
+        runs.append(driver)
+    for group in range(4):
+        np.testing.assert_array_equal(*(driver.context.get_discrete_state(group).get_value()
+                                        for driver in runs))
+    assert not np.isnan(runs[0].context.get_discrete_state(3).get_value()).any()
+    assert runs[0].ekf.GetOutputPort("dropped_measurement_count").Eval(runs[0].context)[0] == 1
+
+
 def test_updates_at_one_time_that_overflow_the_log_raise():
     """The log holds two fixes an update over the history; updates repeated at one time with
     new fixes fill it, and the next raises (nothing is written past the log)."""

@@ -299,8 +299,8 @@ class ExtendedKalmanFilter(LeafSystem):
          measurement in time order (``refilter``): predict to t_m, correct (Joseph form,
          ``update``), predict on through the stored thrusts to t_k. So a delayed measurement,
          even one older than another channel's already applied, gives the estimate the filter
-         would have had with it at its timestamp. A measurement older than the history is dropped
-         and counted.
+         would have had with it at its timestamp. A measurement older than the history (or
+         with a NaN timestamp) is dropped and counted.
     The first measurement of a channel initialises those pose components when
     ``initialize_from_first_measurement``; before any measurement the filter only predicts.
 

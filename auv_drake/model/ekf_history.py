@@ -235,8 +235,8 @@ def _update_vehicle(t, stored, history, estimate_in, estimate, bookkeeping_in, b
     t_oldest = history[0, 0]
 
     # 2. New measurements: a channel whose count changed has a new fix (only the newest of
-    # several is seen), taken at min(time, t); one older than the history is dropped and
-    # counted, the others accepted. A channel's first accepted fix initialises its pose
+    # several is seen), taken at min(time, t); one older than the history (or untimed: NaN) is
+    # dropped and counted, the others accepted. A channel's first accepted fix initialises its pose
     # components if so configured. The log loses its rows older than the history and gains the
     # accepted fixes, in time order.
     dropped = bookkeeping_in[DROPPED]
@@ -252,7 +252,7 @@ def _update_vehicle(t, stored, history, estimate_in, estimate, bookkeeping_in, b
         was_initialized = bookkeeping_in[POSITION_INITIALIZED + channel]
         new = counts[channel] != was_seen
         t_m = min(times[channel], t)
-        too_old = new and t_m < t_oldest
+        too_old = new and not t_m >= t_oldest
         accepted = new and not too_old
         bookkeeping[POSITION_SEEN + channel] = counts[channel] if new else was_seen
         bookkeeping[POSITION_INITIALIZED + channel] = 1.0 if accepted else was_initialized
