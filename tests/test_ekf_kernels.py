@@ -151,6 +151,33 @@ def test_a_run_without_the_filter_never_loads_the_compiler():
     assert python_output(code).strip().splitlines()[-1] == "ok"
 
 
+def test_the_build_loads_every_kernel_an_update_and_the_outputs_call():
+    """After the build (one vehicle and a stack, the augmented model), an update and every
+    output compile no kernel for new argument types: the build loaded them (a fresh process)."""
+    code = ("import numpy as np\n"
+            "from auv_drake.blocks.ekf import ExtendedKalmanFilter, ExtendedKalmanFilterConfig\n"
+            "from auv_drake.model import ekf_history, ekf_kernels\n"
+            "kernels = ekf_kernels.KERNELS + ekf_history.KERNELS\n"
+            "config = ExtendedKalmanFilterConfig(estimate_current=True,\n"
+            "                                    estimate_disturbance=True,\n"
+            "                                    estimate_thruster_loss=True)\n"
+            "grown = []\n"
+            "for N in (1, 3):\n"
+            "    ekf = ExtendedKalmanFilter(params=config, batch_size=N)\n"
+            "    loaded = [len(kernel.signatures) for kernel in kernels]\n"
+            "    context = ekf.CreateDefaultContext()\n"
+            "    for port in map(ekf.get_input_port, range(ekf.num_input_ports())):\n"
+            "        port.FixValue(context, np.ones(port.size()))\n"
+            "    context.SetDiscreteState(ekf.EvalUniquePeriodicDiscreteUpdate(context))\n"
+            "    context.SetTime(0.003)\n"
+            "    for port in map(ekf.get_output_port, range(ekf.num_output_ports())):\n"
+            "        port.Eval(context)\n"
+            "    grown += [f'{N}: {kernel.py_func.__name__}' for kernel, count in\n"
+            "              zip(kernels, loaded) if len(kernel.signatures) > count]\n"
+            "print(grown)\n")
+    assert python_output(code).strip().splitlines()[-1] == "[]"
+
+
 def test_an_edit_of_the_vehicle_s_closed_form_reaches_the_cached_kernels(tmp_path):
     """Numba's disk cache keys a kernel on its own file: the kernels inlining vehicle.py's force
     (the model's, and the filter update's, which inlines the model's prediction) must still

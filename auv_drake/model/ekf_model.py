@@ -118,31 +118,26 @@ class NominalOdinModel:
     def load_kernels(self, stacked: bool = False):
         """Load (or, the first time on a machine, compile) the kernels one vehicle's filter
         calls (``stacked``: a stack's), so that the build pays for it rather than the first
-        update."""
+        output; the update's own kernel, which inlines the prediction and correction, is
+        ``ekf_history``'s."""
         n, k = self.state_size, self.num_thrusters
-        state, covariance, noise = np.zeros(n), np.eye(n), np.zeros((n, n))
-        held = np.zeros((1, n + n * n)), np.zeros(BOOKKEEPING_SIZE)
-        for group in held:  # as the discrete state gives them: read-only views
+        # The groups as the discrete state gives them: read-only views, a stack's x a strided
+        # view of its estimate rows.
+        held = np.zeros((2, n + n * n)), np.zeros(BOOKKEEPING_SIZE)
+        for group in held:
             group.setflags(write=False)
         if stacked:
             self.disturbance_force(held[0][:, :n])
-            self.predict(state[None], covariance[None], np.zeros((1, k)), np.ones(1), noise)
-            self.project(state[None], covariance[None])
-            self.extrapolated_pose(state[None], np.ones(1))
-            self.derivatives(state[None], np.zeros((1, k)))
+            self.extrapolated_pose(held[0][:, :n], np.ones(2))
+            self.derivatives(np.zeros((1, n)), np.zeros((1, k)))
         else:
             held = held[0][0], held[1]
             self.pose_estimate_of(*held, 0.0, T_LAST, HISTORY_SIZE)
+            self.world_velocity_estimate_of(*held, 0.0, T_LAST, HISTORY_SIZE, np.zeros(k))
             self.extrapolated_pose(held[0][:n], 1e-3)
             self.disturbance_force(held[0][:n])
-            self.predict(state, covariance, np.zeros(k), 1e-3, noise)
-            self.project(state, covariance)
-            self.extrapolated_pose(state, 1e-3)
-            self.derivatives(state, np.zeros(k))
-        for channel, width in CHANNEL_WIDTHS:
-            lead = (1,) if stacked else ()
-            apply_measurement(np.zeros(lead + (n,)), np.zeros(lead + (n, n)) + np.eye(n), channel,
-                              np.zeros(lead + (width,)), False, {channel: np.eye(width)})
+            self.extrapolated_pose(np.zeros(n), 1e-3)
+            self.derivatives(np.zeros(n), np.zeros(k))
 
     def _relative_velocity_terms(self, state):
         """(c, s, u_r, v_r, current offset terms) of nu_r = nu - J(psi)^T [V_cx, V_cy, 0]."""
