@@ -81,22 +81,23 @@ def test_compiled_projection_clips_the_losses_and_caps_their_variance():
 
 
 def test_compiled_correction_matches_the_numpy_update():
-    from auv_drake.model.ekf_model import (HEADING_CHANNEL, HEADING_MEASUREMENT_MATRIX,
-                                           POSITION_CHANNEL, POSITION_MEASUREMENT_MATRIX,
-                                           apply_measurement, update)
+    from auv_drake.model.ekf_model import (HEADING_MEASUREMENT_MATRIX,
+                                           POSITION_MEASUREMENT_MATRIX, update)
     model, rng = _model(), np.random.default_rng(5)
     n = model.state_size
-    for channel, H6 in ((POSITION_CHANNEL, POSITION_MEASUREMENT_MATRIX),
-                        (HEADING_CHANNEL, HEADING_MEASUREMENT_MATRIX)):
+    for indices, H6 in (([0, 1], POSITION_MEASUREMENT_MATRIX), ([2], HEADING_MEASUREMENT_MATRIX)):
+        indices = np.array(indices, dtype=np.int64)
         H = np.hstack([H6, np.zeros((H6.shape[0], n - 6))])
         root = rng.normal(size=(len(H), len(H))) * 0.01
         R = root @ root.T + 1e-4 * np.eye(len(H))
         x, P, _, _ = _case(rng, model, rows=3)
         z = rng.normal(size=(3, len(H)))
-        stacked = apply_measurement(x, P, channel, z, False, {channel: R})
+        stacked = np.empty(x.shape), np.empty(P.shape)
+        ekf_kernels.correct_rows(x, P, indices, z, R, *stacked)
         for row in range(3):
             expected = update(x[row], P[row], z[row], H, R)[:2]
-            single = apply_measurement(x[row], P[row], channel, z[row], False, {channel: R})
+            single = np.empty(n), np.empty((n, n))
+            ekf_kernels.correct_into(x[row], P[row], indices, z[row], R, *single)
             for a, b, c in zip(single, expected, (stacked[0][row], stacked[1][row])):
                 np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
                 np.testing.assert_array_equal(a, c)

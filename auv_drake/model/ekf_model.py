@@ -383,46 +383,6 @@ def update(x, P, z, H, R):
     return x_next, 0.5 * (P_next + transpose_rows(P_next)), innovation
 
 
-def reset_components(x, P, z, indices, R):
-    """Initialise components ``indices`` of the estimate from a measurement: x[indices] = z,
-    their covariance = R, uncorrelated with the rest. Returns (x, P). Broadcasts over a leading
-    axis of vehicles (x (N, n), P (N, n, n), z (N, m))."""
-    x = x.copy()
-    P = P.copy()
-    x[..., indices] = z
-    P[..., indices, :] = 0.0
-    P[..., :, indices] = 0.0
-    P[(Ellipsis,) + np.ix_(indices, indices)] = R
-    return x, P
-
-
-#: Measurement channel -> (H, indices of the state it measures).
-_CHANNELS = {
-    POSITION_CHANNEL: (POSITION_MEASUREMENT_MATRIX, [0, 1]),
-    HEADING_CHANNEL: (HEADING_MEASUREMENT_MATRIX, [2]),
-}
-
-
-#: Measurement channel -> the state indices it measures, for the compiled correction.
-_CHANNEL_INDICES = {channel: np.array(indices, dtype=np.int64)
-                    for channel, (_, indices) in _CHANNELS.items()}
-
-
-def apply_measurement(x, P, channel, z, initializes, noise_covariances):
-    """Correct (x, P) with one measurement of ``channel`` (or initialise from it); x (n,) or a
-    stack (N, n) of vehicles that all have a measurement of this channel (z (N, m))."""
-    R = noise_covariances[channel]
-    if initializes:
-        return reset_components(x, P, z, _CHANNELS[channel][1], R)
-    # update(x, P, z, H, R) for this H (a selection of the state), compiled.
-    from auv_drake.model import ekf_kernels  # the compiler loads with the filter
-    x, P, z = (np.asarray(value, dtype=float) for value in (x, P, z))
-    x_next, P_next = np.empty(x.shape), np.empty(P.shape)
-    correct = ekf_kernels.correct_into if x.ndim == 1 else ekf_kernels.correct_rows
-    correct(x, P, _CHANNEL_INDICES[channel], z, np.asarray(R, dtype=float), x_next, P_next)
-    return x_next, P_next
-
-
 def history_row_layout(n: int, num_thrusters: int | None = None):
     """(row size, x slice, P slice, thrust slice) of a history row [t, prior x (n), prior P
     (n^2, row-major), thrust (k)] of an n-state filter of a k-thruster vehicle (None: the
@@ -468,5 +428,3 @@ def projection_of(model):
 BOOKKEEPING_SIZE = 8
 #: Columns of a measurement-log row: [t_m, channel, z0, z1 (0 for the heading), initialises].
 LOG_ROW_SIZE = 5
-#: The channels in the bookkeeping's and the log's order, with their measurement's width.
-CHANNEL_WIDTHS = ((POSITION_CHANNEL, 2), (HEADING_CHANNEL, 1))

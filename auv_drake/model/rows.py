@@ -52,20 +52,12 @@ def trailing_axis(value):
 
 
 # -- per-vehicle values: a scalar for one vehicle (Python bool, int, float: scalar work), an (N,)
-# array for N. Both forms give the same per-vehicle result (sensor_channel.ChannelModel and the
-# EKF's bookkeeping in ekf_model pass one vehicle without the vehicle axis).
+# array for N. Both forms give the same per-vehicle result (thruster_effectiveness passes one
+# vehicle without the vehicle axis).
 
 def any_vehicle(values) -> bool:
     """Whether any vehicle's value is true (non-zero)."""
     return bool(values.any()) if isinstance(values, np.ndarray) else bool(values)
-
-
-def where_vehicle(condition, if_true, if_false):
-    """Per vehicle ``if_true`` where ``condition`` holds, else ``if_false`` (np.where for N;
-    for one vehicle, one of the two objects itself)."""
-    if isinstance(condition, np.ndarray):
-        return np.where(condition, if_true, if_false)
-    return if_true if condition else if_false
 
 
 def all_vehicles(values) -> bool:
