@@ -185,6 +185,39 @@ def test_a_frozen_vehicle_holds_its_state_and_outputs():
     np.testing.assert_array_equal(pose[1], params.initial_estimate[:3])
 
 
+def test_a_vehicle_held_then_run_again_continues_as_a_filter_that_skipped_the_held_updates():
+    """Vehicle 1 held for updates 10 to 19 (its history then spans fewer, older rows than the
+    others'): afterwards it equals, bit for bit, a one-vehicle filter fed its inputs and not
+    updated over the hold; the others equal their single runs."""
+    params, sensors = preset("tank_mocap")
+    num_vehicles, steps, h = 3, 40, params.prediction_period
+    sequences = input_sequences(sensors, num_vehicles, steps, h)
+    batch = ExtendedKalmanFilter(VehicleConfig(), params, batch_size=num_vehicles)
+    batch_context = batch.CreateDefaultContext()
+    singles = [ExtendedKalmanFilter(VehicleConfig(), params) for _ in range(num_vehicles)]
+    single_contexts = [single.CreateDefaultContext() for single in singles]
+    for k in range(steps):
+        active = np.array([1.0, 0.0 if 10 <= k < 20 else 1.0, 1.0])
+        batch.GetInputPort("active").FixValue(batch_context, active)
+        for name in MEASUREMENTS + ("thrust_command",):
+            batch.GetInputPort(name).FixValue(batch_context, np.concatenate(
+                [sequences[i][k][name] for i in range(num_vehicles)]))
+            for i, (single, context) in enumerate(zip(singles, single_contexts)):
+                single.GetInputPort(name).FixValue(context, sequences[i][k][name])
+        batch_context.SetTime(k * h)
+        step(batch, batch_context)
+        for i, (single, context) in enumerate(zip(singles, single_contexts)):
+            if active[i]:
+                context.SetTime(k * h)
+                step(single, context)
+    for group in range(4):
+        got = np.array(batch_context.get_discrete_state(group).get_value()).reshape(
+            num_vehicles, -1)
+        for i, context in enumerate(single_contexts):
+            np.testing.assert_array_equal(got[i], context.get_discrete_state(group).get_value(),
+                                          err_msg=f"vehicle {i}, group {group}")
+
+
 def test_a_vehicle_whose_log_overflows_raises_naming_it_and_leaves_the_others():
     """Updates repeated at one time with new fixes for vehicle 0 only: its log fills, and the
     update raises naming it instead of writing into vehicle 1's log."""

@@ -296,8 +296,8 @@ class ExtendedKalmanFilter(LeafSystem):
       3. for each channel whose count input changed, logs the measurement (value, timestamp t_m;
          if several arrived since the last update, only the newest is seen) and re-filters from
          the newest history entry at or before the oldest new t_m through every logged
-         measurement in time order (``refilter``): predict to t_m, correct (Joseph form,
-         ``update``), predict on through the stored thrusts to t_k. So a delayed measurement,
+         measurement in time order (``auv_drake.model.ekf_history``): predict to t_m, correct
+         (Joseph form), predict on through the stored thrusts to t_k. So a delayed measurement,
          even one older than another channel's already applied, gives the estimate the filter
          would have had with it at its timestamp. A measurement older than the history (or
          with a NaN timestamp) is dropped and counted.
@@ -345,16 +345,17 @@ class ExtendedKalmanFilter(LeafSystem):
     vehicles with a new fix correct, each replaying from its own start row). Every port and state
     group above is the N vehicles' stacked (vehicle i's k-vector at [i k, (i + 1) k)), and an
     input ``active`` (N; 1 to run, 0 to hold the vehicle's state and outputs: no prediction, no
-    correction, no extrapolation) is read by the update and the extrapolated outputs. The
-    history's rows have the same times for every running vehicle (they update together); the
-    batch holds at most ``MAX_BATCH_HISTORY_FLOATS`` history floats (``max_batch_size``
-    vehicles). N = 1 has the ports above and no ``active``; its update runs on one vehicle's
-    arrays without the vehicle axis, N's on (N, k) stacks, the same functions of
-    ``auv_drake.model.ekf_model`` (vehicle i of N equals a one-vehicle filter fed its inputs:
+    correction, no extrapolation) is read by the update and the extrapolated outputs (a vehicle
+    held, then run again, continues as a filter that skipped the held updates). The batch holds
+    at most ``MAX_BATCH_HISTORY_FLOATS`` history floats (``max_batch_size`` vehicles). N = 1 has
+    the ports above and no ``active``. Each update is one call of
+    ``auv_drake.model.ekf_history.update_filters`` (compiled) on the four groups, the same code
+    for one vehicle and N (vehicle i of N equals a one-vehicle filter fed its inputs:
     tests/test_batch_ekf.py).
 
     ``model`` (optional) replaces the nominal ODIN model with any object with ``derivatives(x, u)``
-    and ``jacobian(x, u)`` over a 6-state and a k-input (the tests use a linear one).
+    and ``jacobian(x, u)`` over a 6-state and a k-input (the tests use a linear one), optionally
+    ``predict`` and ``project``; the update then runs as Python (``python_update_filters``).
     Not scalar-convertible: an estimator of covariances in float; nothing differentiates it.
     """
 

@@ -9,8 +9,9 @@ correction and loss projection it runs are ``auv_drake.model.ekf_kernels``' comp
 ``predict_into``, ``correct_into`` and ``project_into`` with the nominal model's constants.
 
 A model without compiled kernels (the tests' linear one) runs the very same functions as
-Python: :func:`python_update_filters` rebinds them to the model's own ``predict`` and
-``project``, so the bookkeeping has one source.
+Python: :func:`python_update_filters` rebinds them to ``ekf_model.predict`` (the model's own
+``predict`` where it has one) and the model's ``project`` (if any), so the bookkeeping has one
+source.
 
 The kernels are compiled by numba on first use and cached on disk; they inline
 ``ekf_kernels``' functions, the vehicle's closed forms and ``ekf_model``'s constants, so the

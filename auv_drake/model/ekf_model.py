@@ -3,9 +3,10 @@ for one vehicle or a stack (the history and log bookkeeping and the replay of de
 ``auv_drake.model.ekf_history``).
 
 The Drake block is ``auv_drake.blocks.ekf.ExtendedKalmanFilter`` (its docstring gives the
-filter's equations, update order and state layout): built for one vehicle it calls these
-functions with one vehicle (shapes (k,); the bookkeeping without a vehicle axis), built for N
-with N.
+filter's equations, update order and state layout): its outputs call these functions with one
+vehicle (shapes (k,)) or a stack (N, k); its update is ``ekf_history``'s, which inlines the
+nominal model's compiled prediction and correction (or, for another model, runs
+:func:`predict` and its ``project``).
 
 The model interface (``model.derivatives(x, thrust) -> (n,)``, ``model.jacobian(x, thrust) ->
 (n, n)``) is met by :class:`NominalOdinModel`, Eq. 1 with the estimated current and losses, in
