@@ -97,6 +97,19 @@ def test_buffer_capacity_follows_the_latency():
     assert capacities == [1, 1, 1, 2, 2, 3]
 
 
+@pytest.mark.parametrize("num_pending", [3.0, -5.0, math.nan])
+def test_a_discrete_state_with_a_pending_count_outside_the_buffer_is_refused(num_pending):
+    sensor = PositionSensor(channel(sample_period=0.01, latency=0.02))  # a buffer of 2
+    context = sensor.CreateDefaultContext()
+    sensor.get_pose_input_port().FixValue(context, true_pose(0.0))
+    bookkeeping = sensor._bookkeeping_index
+    context.SetDiscreteState(bookkeeping, [num_pending, 1.0])
+    context.SetTime(0.01)
+    with pytest.raises(RuntimeError, match=rf"position: discrete state at t = 0.01 has "
+                                           rf"{num_pending:g} pending samples, expected 0 to 2"):
+        sensor.EvalUniquePeriodicDiscreteUpdate(context)
+
+
 def test_heading_channel_measures_psi_unwrapped():
     period, latency = 0.02, 0.005
     sensor = HeadingSensor(channel(sample_period=period, latency=latency))

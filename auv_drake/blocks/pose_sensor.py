@@ -345,14 +345,21 @@ class SampledPoseChannel(LeafSystem):
         group = discrete_state.get_mutable_value
         measurement = group(self._measurement_index).reshape(N, model.num_components)
         count = group(self._count_index)
-        overflow = self._advance_channels(
+        bookkeeping = group(self._bookkeeping_index).reshape(N, 2)
+        refused = self._advance_channels(
             vehicles, t, model.period, model.latency, model.tolerance, sample,
             sample >= 0 and model.is_due(sample, t), pose, self._components, dropped, error,
             measurement, group(self._time_index), count,
-            group(self._pending_index).reshape(N, self.capacity, model.row_width),
-            group(self._bookkeeping_index).reshape(N, 2))
-        if overflow >= 0:
-            raise RuntimeError(f"{self.channel}: pending-sample buffer overflow at t = {t} "
+            group(self._pending_index).reshape(N, self.capacity, model.row_width), bookkeeping)
+        if refused >= 0:
+            which = f" (vehicle {refused})" if N > 1 else ""
+            from auv_drake.model.channel_update import NUM_PENDING
+            num_pending = bookkeeping[refused, NUM_PENDING]  # unwritten: as it was
+            if not 0.0 <= num_pending <= self.capacity:
+                raise RuntimeError(f"{self.channel}: discrete state at t = {t}{which} has "
+                                   f"{num_pending:g} pending samples, expected 0 to "
+                                   f"{self.capacity}")
+            raise RuntimeError(f"{self.channel}: pending-sample buffer overflow at t = {t}{which} "
                                f"(capacity {self.capacity})")
         if initializing:
             for vehicle in vehicles:

@@ -30,11 +30,14 @@ def advance_channels(vehicles, t, period, latency, tolerance, sample, sample_due
        unless ``dropped``; delivered at once if ``sample_due``, else buffered.
 
     ``pose`` (N, 3), ``components`` (m,) indices into it. Returns the first vehicle whose buffer
-    was full when a sample was to be buffered (its groups part-written), or -1."""
+    was full when a sample was to be buffered (its groups part-written) or whose number pending
+    is outside [0, capacity] (its groups unread), or -1."""
     capacity, width = pending.shape[1], pending.shape[2]
     m = components.shape[0]
     for vehicle in vehicles:
         buffer = pending[vehicle]
+        if not 0.0 <= bookkeeping[vehicle, NUM_PENDING] <= capacity:
+            return vehicle
         num_pending = int(bookkeeping[vehicle, NUM_PENDING])
         next_sample = int(bookkeeping[vehicle, NEXT_SAMPLE])
         num_due = 0
