@@ -503,6 +503,18 @@ def test_a_discrete_state_with_sizes_outside_its_groups_is_refused(column, value
         driver.step(PERIOD, _thrust(1))
 
 
+def test_a_discrete_state_with_a_log_row_of_no_channel_is_refused():
+    driver = _Driver(_odin_filter())
+    driver.deliver("position", [0.1, -0.1], 0.0)
+    driver.step(0.0, _thrust(0))
+    log = driver.context.get_discrete_state(3).get_value().copy()
+    log[1] = 7.0  # the first row's channel
+    driver.context.SetDiscreteState(3, log)
+    with pytest.raises(RuntimeError, match=r"ExtendedKalmanFilter: discrete state at t = 0.01 "
+                                           r"has log rows of channels \[7.0\], expected 0"):
+        driver.step(PERIOD, _thrust(1))
+
+
 def test_first_measurements_initialise_the_pose():
     params = ExtendedKalmanFilterConfig()
     driver = _Driver(ExtendedKalmanFilter(params=params))

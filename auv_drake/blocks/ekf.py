@@ -549,20 +549,28 @@ class ExtendedKalmanFilter(LeafSystem):
             self._process_noise_density, self._noise_covariances[POSITION_CHANNEL],
             self._noise_covariances[HEADING_CHANNEL], self._kernel_model)
         if vehicle >= 0:
-            raise RuntimeError(self._update_error(t, vehicle, outcome, stored[1][vehicle]))
+            raise RuntimeError(self._update_error(t, vehicle, outcome, stored[1][vehicle],
+                                                  stored[3][vehicle]))
         return EventStatus.Succeeded()
 
-    def _update_error(self, t, vehicle, outcome, bookkeeping) -> str:
-        """The message of an update ``update_filters`` refused for ``vehicle`` (``outcome``)."""
+    def _update_error(self, t, vehicle, outcome, bookkeeping, log) -> str:
+        """The message of an update ``update_filters`` refused for ``vehicle`` (``outcome``;
+        its stored bookkeeping and log groups)."""
         from auv_drake.model.ekf_history import LOG_FULL
         which = f" (vehicle {vehicle})" if self.batch_size > 1 else ""
         if outcome == LOG_FULL:
             return (f"ExtendedKalmanFilter: measurement log overflow at t = {t}{which} "
                     f"(capacity {2 * self._capacity}: two fixes an update over the history; "
                     "the updates' times must increase)")
+        history_size, log_size = bookkeeping[HISTORY_SIZE], bookkeeping[LOG_SIZE]
+        if 0 <= history_size <= self._capacity and 0 <= log_size <= 2 * self._capacity:
+            channels = np.unique(log.reshape(-1, LOG_ROW_SIZE)[:int(log_size), 1])
+            return (f"ExtendedKalmanFilter: discrete state at t = {t}{which} has log rows of "
+                    f"channels {channels.tolist()}, expected {POSITION_CHANNEL} (position) and "
+                    f"{HEADING_CHANNEL} (heading)")
         return (f"ExtendedKalmanFilter: discrete state at t = {t}{which} has history size "
-                f"{bookkeeping[HISTORY_SIZE]:g} and log size {bookkeeping[LOG_SIZE]:g}, expected "
-                f"at most {self._capacity} and {2 * self._capacity}")
+                f"{history_size:g} and log size {log_size:g}, expected at most {self._capacity} "
+                f"and {2 * self._capacity}")
 
     # -- outputs --------------------------------------------------------------
     def _extrapolation_time(self, context):

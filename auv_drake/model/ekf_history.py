@@ -47,8 +47,8 @@ HISTORY_LENGTH, PREDICTION_PERIOD, INITIALIZE = range(3)
 _WIDTHS = (2, 1)
 #: ``update_filters``' outcomes: every vehicle updated; a vehicle's measurement log full (more
 #: than two fixes an update within the history: updates not advancing in time); a vehicle's
-#: bookkeeping holding a history or log size outside its group.
-UPDATED, LOG_FULL, BAD_SIZES = range(3)
+#: groups not a filter's (a history or log size outside its group, a log row of no channel).
+UPDATED, LOG_FULL, BAD_STATE = range(3)
 
 
 # -- the nominal model's prediction and projection (rebound for a model in Python) ------------
@@ -212,12 +212,15 @@ def _update_vehicle(t, stored, history, estimate_in, estimate, bookkeeping_in, b
     ``estimate_in``, ``bookkeeping_in``, ``log_in``) and writes the new ones (``history``,
     pre-set to the stored rows; ``estimate``, ``bookkeeping``, ``log``). ``counts``, ``times``,
     ``measurements``: pairs (position, heading) of the channels' inputs. Returns UPDATED, or
-    LOG_FULL / BAD_SIZES with the groups part-written (no write outside them)."""
+    LOG_FULL / BAD_STATE with the groups part-written (no write outside them)."""
     n = noise_density.shape[0]
     capacity = history.shape[0]
     if not (0.0 <= bookkeeping_in[HISTORY_SIZE] <= capacity
             and 0.0 <= bookkeeping_in[LOG_SIZE] <= log.shape[0]):
-        return BAD_SIZES
+        return BAD_STATE
+    for row in range(int(bookkeeping_in[LOG_SIZE])):
+        if log_in[row, 1] != POSITION_CHANNEL and log_in[row, 1] != HEADING_CHANNEL:
+            return BAD_STATE
     t_last = bookkeeping_in[T_LAST]
     history_size = int(bookkeeping_in[HISTORY_SIZE])
 
@@ -237,9 +240,9 @@ def _update_vehicle(t, stored, history, estimate_in, estimate, bookkeeping_in, b
 
     # 2. New measurements: a channel whose count changed has a new fix (only the newest of
     # several is seen), taken at min(time, t); one older than the history (or untimed: NaN) is
-    # dropped and counted, the others accepted. A channel's first accepted fix initialises its pose
-    # components if so configured. The log loses its rows older than the history and gains the
-    # accepted fixes, in time order.
+    # dropped and counted, the others accepted. A channel's first accepted fix initialises its
+    # pose components if so configured. The log loses its rows older than the history and gains
+    # the accepted fixes, in time order.
     dropped = bookkeeping_in[DROPPED]
     stale = 0
     log_size = int(bookkeeping_in[LOG_SIZE])
@@ -321,7 +324,7 @@ def update_filters(vehicles, t, stored, history, estimate_in, estimate, bookkeep
     initialise from first measurement]; the process noise density (n, n) and the channels' R;
     ``model`` the nominal model's constants (see :func:`_model_predict`). Returns (-1, UPDATED),
     or (vehicle, outcome) for the first vehicle not updated (:data:`LOG_FULL`,
-    :data:`BAD_SIZES`; the written groups then part-written, to be discarded)."""
+    :data:`BAD_STATE`; the written groups then part-written, to be discarded)."""
     for vehicle in vehicles:
         outcome = _update_vehicle(t, stored[vehicle], history[vehicle], estimate_in[vehicle],
                         estimate[vehicle], bookkeeping_in[vehicle], bookkeeping[vehicle],
