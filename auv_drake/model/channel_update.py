@@ -66,7 +66,8 @@ def advance_channels(vehicles, t, period, latency, tolerance, sample, sample_due
                         return vehicle
                     buffer[num_pending, 0] = sample
                     for a in range(m):
-                        buffer[num_pending, 1 + a] = pose[vehicle, components[a]] + error[vehicle, a]
+                        value = pose[vehicle, components[a]] + error[vehicle, a]
+                        buffer[num_pending, 1 + a] = value
                     num_pending += 1
         bookkeeping[vehicle, NUM_PENDING] = num_pending
         bookkeeping[vehicle, NEXT_SAMPLE] = next_sample

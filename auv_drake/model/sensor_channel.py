@@ -64,10 +64,6 @@ class ChannelModel:
         self.config = copy.deepcopy(config)
         self.channel = channel
         self.components = components
-        # The measured components as a slice when contiguous (a view: cheaper than a list).
-        self.component_list = (slice(components[0], components[-1] + 1)
-                               if components == tuple(range(components[0], components[-1] + 1))
-                               else list(components))
         self.num_components = num_components
         self.period = float(config.sample_period)
         self.latency = float(config.latency)
