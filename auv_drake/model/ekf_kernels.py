@@ -1,6 +1,7 @@
 """The EKF's nominal ODIN model in compiled float kernels: f(x, thrust), F = df/dx, the RK4
-prediction with its covariance, the loss projection and the output's Euler extrapolation, for
-one vehicle and, row by row through the same kernel, for a stack.
+prediction with its covariance, the Joseph-form correction, the loss projection, the
+augmented states' disturbance force and the output's Euler extrapolation, for one vehicle and,
+row by row through the same kernel, for a stack.
 
 The kinematics, the relative velocity and the hydrodynamic force are the plant's own closed
 forms, ``auv_drake.model.vehicle``'s :func:`~auv_drake.model.vehicle.kinematics`,
@@ -11,7 +12,8 @@ functions on numpy arrays for its force outputs, so each equation has one source
 are compiled by numba on their first call and cached on disk (``cache=True``): a later process
 loads the machine code. Numba keys each cached kernel on its own file alone, and the kernels
 inline the vehicle's closed forms: :func:`drop_stale_kernels` (run at import) drops the cached
-kernels when ``auv_drake/model/vehicle.py`` has changed since they were compiled.
+kernels when ``auv_drake/model/vehicle.py`` has changed since they were compiled (and
+``ekf_history`` runs it for the files its update's kernels inline).
 
 Layout of the model's constants (``NominalOdinModel``): ``hydro`` = the vehicle's
 ``hydrodynamic_parameters`` [m, X_a, Y_a, X_u, X_uu, Y_v, Y_vv, N_r, N_rr] (mass, added masses
