@@ -326,13 +326,13 @@ def update_filters(vehicles, t, stored, history, estimate_in, estimate, bookkeep
     or (vehicle, outcome) for the first vehicle not updated (:data:`LOG_FULL`,
     :data:`BAD_STATE`; the written groups then part-written, to be discarded)."""
     for vehicle in vehicles:
-        outcome = _update_vehicle(t, stored[vehicle], history[vehicle], estimate_in[vehicle],
-                        estimate[vehicle], bookkeeping_in[vehicle], bookkeeping[vehicle],
-                        log_in[vehicle], log[vehicle], thrust[vehicle],
-                        (position_count[vehicle, 0], heading_count[vehicle, 0]),
-                        (position_time[vehicle, 0], heading_time[vehicle, 0]),
-                        (position[vehicle], heading[vehicle]), settings, noise_density,
-                        position_covariance, heading_covariance, model)
+        outcome = _update_vehicle(
+            t, stored[vehicle], history[vehicle], estimate_in[vehicle], estimate[vehicle],
+            bookkeeping_in[vehicle], bookkeeping[vehicle], log_in[vehicle], log[vehicle],
+            thrust[vehicle], (position_count[vehicle, 0], heading_count[vehicle, 0]),
+            (position_time[vehicle, 0], heading_time[vehicle, 0]),
+            (position[vehicle], heading[vehicle]), settings, noise_density, position_covariance,
+            heading_covariance, model)
         if outcome != UPDATED:
             return vehicle, outcome
     return -1, UPDATED
