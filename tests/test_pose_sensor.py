@@ -110,6 +110,30 @@ def test_a_discrete_state_with_a_pending_count_outside_the_buffer_is_refused(num
         sensor.EvalUniquePeriodicDiscreteUpdate(context)
 
 
+@pytest.mark.parametrize("N", [1, 2])
+def test_a_sample_for_a_full_buffer_raises_naming_the_vehicle(N):
+    """A (hand-set) full buffer of samples not yet due: the next sample to buffer overflows it
+    and the update raises, naming the vehicle in a batch (nothing written past the buffer)."""
+    config = channel(sample_period=0.01, latency=0.02)  # a buffer of 2
+    sensor = PositionSensor(config, seed=list(range(N)) if N > 1 else 0)
+    context = sensor.CreateDefaultContext()
+    sensor.get_pose_input_port().FixValue(context, np.tile(true_pose(0.0), N))
+    if N > 1:
+        sensor.GetInputPort("active").FixValue(context, np.ones(N))
+    full = N - 1  # the last vehicle's buffer is full
+    pending = np.zeros((N, 2, 3))
+    pending[full] = [[5.0, 0.1, 0.2], [6.0, 0.3, 0.4]]
+    bookkeeping = np.tile([0.0, 1.0], (N, 1))
+    bookkeeping[full, 0] = 2.0
+    context.SetDiscreteState(sensor._pending_index, pending.reshape(-1))
+    context.SetDiscreteState(sensor._bookkeeping_index, bookkeeping.reshape(-1))
+    context.SetTime(0.01)
+    which = r" \(vehicle 1\)" if N > 1 else ""
+    with pytest.raises(RuntimeError, match=rf"position: pending-sample buffer overflow at "
+                                           rf"t = 0.01{which} \(capacity 2\)"):
+        sensor.EvalUniquePeriodicDiscreteUpdate(context)
+
+
 def test_heading_channel_measures_psi_unwrapped():
     period, latency = 0.02, 0.005
     sensor = HeadingSensor(channel(sample_period=period, latency=latency))
