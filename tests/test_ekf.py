@@ -15,6 +15,8 @@ from pydrake.systems.primitives import ConstantVectorSource
 from auv_drake.blocks.ekf import ExtendedKalmanFilter, ExtendedKalmanFilterConfig
 from auv_drake.model.ekf_model import (
     HEADING_MEASUREMENT_MATRIX,
+    HISTORY_SIZE,
+    LOG_SIZE,
     POSITION_MEASUREMENT_MATRIX,
     NominalOdinModel,
     predict,
@@ -449,6 +451,68 @@ def test_a_measurement_older_than_the_history_is_dropped_and_counted():
     count = runs[1].ekf.GetOutputPort("dropped_measurement_count").Eval(runs[1].context)[0]
     assert count == 1
     assert runs[0].ekf.GetOutputPort("dropped_measurement_count").Eval(runs[0].context)[0] == 0
+
+
+def test_a_fix_without_a_valid_time_is_dropped_and_counted():
+    """A fix taken at NaN is dropped and counted like one older than the history: the log
+    stays in time order (no NaN row in it) and the other fixes are applied at their times."""
+    runs = []
+    for bad_time in (math.nan, -1.0):
+        driver = _Driver(_odin_filter())
+        for k in range(30):
+            driver.deliver("position", [0.1 + 0.01 * k, -0.1],
+                           bad_time if k == 5 else max(k - 1, 0) * PERIOD)
+            driver.deliver("heading", [0.2 + 0.002 * k], max(k - 2, 0) * PERIOD)
+            driver.step(k * PERIOD, _thrust(k))
+        runs.append(driver)
+    for group in range(4):
+        np.testing.assert_array_equal(*(driver.context.get_discrete_state(group).get_value()
+                                        for driver in runs))
+    assert not np.isnan(runs[0].context.get_discrete_state(3).get_value()).any()
+    assert runs[0].ekf.GetOutputPort("dropped_measurement_count").Eval(runs[0].context)[0] == 1
+
+
+def test_updates_at_one_time_that_overflow_the_log_raise():
+    """The log holds two fixes an update over the history; updates repeated at one time with
+    new fixes fill it, and the next raises (nothing is written past the log)."""
+    driver = _Driver(_odin_filter())
+    capacity = driver.ekf.params.history_capacity()
+    for _ in range(capacity):
+        driver.deliver("position", [0.1, -0.1], 0.05)
+        driver.deliver("heading", [0.2], 0.05)
+        driver.step(0.05, _thrust(0))
+    assert driver.context.get_discrete_state(1).get_value()[LOG_SIZE] == 2 * capacity
+    driver.deliver("position", [0.1, -0.1], 0.05)
+    with pytest.raises(RuntimeError, match=rf"ExtendedKalmanFilter: measurement log overflow at "
+                                           rf"t = 0.05 \(capacity {2 * capacity}:"):
+        driver.step(0.05, _thrust(0))
+
+
+@pytest.mark.parametrize("column, value", [(HISTORY_SIZE, 52.0), (HISTORY_SIZE, -1.0),
+                                           (LOG_SIZE, 103.0), (LOG_SIZE, math.nan)])
+def test_a_discrete_state_with_sizes_outside_its_groups_is_refused(column, value):
+    driver = _Driver(_odin_filter())  # 51 history rows, 102 log rows
+    driver.deliver("position", [0.1, -0.1], 0.0)
+    driver.step(0.0, _thrust(0))
+    bookkeeping = driver.context.get_discrete_state(1).get_value().copy()
+    bookkeeping[column] = value
+    driver.context.SetDiscreteState(1, bookkeeping)
+    driver.deliver("position", [0.1, -0.1], PERIOD)
+    with pytest.raises(RuntimeError, match=r"ExtendedKalmanFilter: discrete state at t = 0.01 "
+                                           r"has history size .* expected at most 51 and 102"):
+        driver.step(PERIOD, _thrust(1))
+
+
+def test_a_discrete_state_with_a_log_row_of_no_channel_is_refused():
+    driver = _Driver(_odin_filter())
+    driver.deliver("position", [0.1, -0.1], 0.0)
+    driver.step(0.0, _thrust(0))
+    log = driver.context.get_discrete_state(3).get_value().copy()
+    log[1] = 7.0  # the first row's channel
+    driver.context.SetDiscreteState(3, log)
+    with pytest.raises(RuntimeError, match=r"ExtendedKalmanFilter: discrete state at t = 0.01 "
+                                           r"has log rows of channels \[7.0\], expected 0"):
+        driver.step(PERIOD, _thrust(1))
 
 
 def test_first_measurements_initialise_the_pose():

@@ -81,22 +81,23 @@ def test_compiled_projection_clips_the_losses_and_caps_their_variance():
 
 
 def test_compiled_correction_matches_the_numpy_update():
-    from auv_drake.model.ekf_model import (HEADING_CHANNEL, HEADING_MEASUREMENT_MATRIX,
-                                           POSITION_CHANNEL, POSITION_MEASUREMENT_MATRIX,
-                                           apply_measurement, update)
+    from auv_drake.model.ekf_model import (HEADING_MEASUREMENT_MATRIX,
+                                           POSITION_MEASUREMENT_MATRIX, update)
     model, rng = _model(), np.random.default_rng(5)
     n = model.state_size
-    for channel, H6 in ((POSITION_CHANNEL, POSITION_MEASUREMENT_MATRIX),
-                        (HEADING_CHANNEL, HEADING_MEASUREMENT_MATRIX)):
+    for indices, H6 in (([0, 1], POSITION_MEASUREMENT_MATRIX), ([2], HEADING_MEASUREMENT_MATRIX)):
+        indices = np.array(indices, dtype=np.int64)
         H = np.hstack([H6, np.zeros((H6.shape[0], n - 6))])
         root = rng.normal(size=(len(H), len(H))) * 0.01
         R = root @ root.T + 1e-4 * np.eye(len(H))
         x, P, _, _ = _case(rng, model, rows=3)
         z = rng.normal(size=(3, len(H)))
-        stacked = apply_measurement(x, P, channel, z, False, {channel: R})
+        stacked = np.empty(x.shape), np.empty(P.shape)
+        ekf_kernels.correct_rows(x, P, indices, z, R, *stacked)
         for row in range(3):
             expected = update(x[row], P[row], z[row], H, R)[:2]
-            single = apply_measurement(x[row], P[row], channel, z[row], False, {channel: R})
+            single = np.empty(n), np.empty((n, n))
+            ekf_kernels.correct_into(x[row], P[row], indices, z[row], R, *single)
             for a, b, c in zip(single, expected, (stacked[0][row], stacked[1][row])):
                 np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
                 np.testing.assert_array_equal(a, c)
@@ -149,6 +150,33 @@ def test_a_run_without_the_filter_never_loads_the_compiler():
             "assert not loaded, loaded[:5]\n"
             "print('ok')\n")
     assert python_output(code).strip().splitlines()[-1] == "ok"
+
+
+def test_the_build_loads_every_kernel_an_update_and_the_outputs_call():
+    """After the build (one vehicle and a stack, the augmented model), an update and every
+    output compile no kernel for new argument types: the build loaded them (a fresh process)."""
+    code = ("import numpy as np\n"
+            "from auv_drake.blocks.ekf import ExtendedKalmanFilter, ExtendedKalmanFilterConfig\n"
+            "from auv_drake.model import ekf_history, ekf_kernels\n"
+            "kernels = ekf_kernels.KERNELS + ekf_history.KERNELS\n"
+            "config = ExtendedKalmanFilterConfig(estimate_current=True,\n"
+            "                                    estimate_disturbance=True,\n"
+            "                                    estimate_thruster_loss=True)\n"
+            "grown = []\n"
+            "for N in (1, 3):\n"
+            "    ekf = ExtendedKalmanFilter(params=config, batch_size=N)\n"
+            "    loaded = [len(kernel.signatures) for kernel in kernels]\n"
+            "    context = ekf.CreateDefaultContext()\n"
+            "    for port in map(ekf.get_input_port, range(ekf.num_input_ports())):\n"
+            "        port.FixValue(context, np.ones(port.size()))\n"
+            "    context.SetDiscreteState(ekf.EvalUniquePeriodicDiscreteUpdate(context))\n"
+            "    context.SetTime(0.003)\n"
+            "    for port in map(ekf.get_output_port, range(ekf.num_output_ports())):\n"
+            "        port.Eval(context)\n"
+            "    grown += [f'{N}: {kernel.py_func.__name__}' for kernel, count in\n"
+            "              zip(kernels, loaded) if len(kernel.signatures) > count]\n"
+            "print(grown)\n")
+    assert python_output(code).strip().splitlines()[-1] == "[]"
 
 
 def test_an_edit_of_the_vehicle_s_closed_form_reaches_the_cached_kernels(tmp_path):

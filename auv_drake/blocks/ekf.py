@@ -30,7 +30,7 @@ from auv_drake.model.validation import (
     MAX_FREQUENCY, MAX_NOISE, MAX_PERIOD, MAX_SPEED, MAX_TIME, MIN_NOISE, MIN_PERIOD, check_bool,
     check_choice, check_config, check_history_rows, check_number, check_vector)
 from auv_drake.model.ekf_model import (
-    BOOKKEEPING_SIZE, DROPPED, HEADING_CHANNEL, HISTORY_SIZE, LOG_ROW_SIZE,
+    BOOKKEEPING_SIZE, DROPPED, HEADING_CHANNEL, HISTORY_SIZE, LOG_ROW_SIZE, LOG_SIZE,
     MAX_BATCH_HISTORY_FLOATS, POSITION_CHANNEL, T_LAST, NominalOdinModel, extrapolate,
     history_floats, history_row_layout, max_batch_size, world_velocity)
 from auv_drake.model.thruster_layout import default_num_thrusters
@@ -296,11 +296,11 @@ class ExtendedKalmanFilter(LeafSystem):
       3. for each channel whose count input changed, logs the measurement (value, timestamp t_m;
          if several arrived since the last update, only the newest is seen) and re-filters from
          the newest history entry at or before the oldest new t_m through every logged
-         measurement in time order (``refilter``): predict to t_m, correct (Joseph form,
-         ``update``), predict on through the stored thrusts to t_k. So a delayed measurement,
+         measurement in time order (``auv_drake.model.ekf_history``): predict to t_m, correct
+         (Joseph form), predict on through the stored thrusts to t_k. So a delayed measurement,
          even one older than another channel's already applied, gives the estimate the filter
-         would have had with it at its timestamp. A measurement older than the history is dropped
-         and counted.
+         would have had with it at its timestamp. A measurement older than the history (or
+         with a NaN timestamp) is dropped and counted.
     The first measurement of a channel initialises those pose components when
     ``initialize_from_first_measurement``; before any measurement the filter only predicts.
 
@@ -345,16 +345,17 @@ class ExtendedKalmanFilter(LeafSystem):
     vehicles with a new fix correct, each replaying from its own start row). Every port and state
     group above is the N vehicles' stacked (vehicle i's k-vector at [i k, (i + 1) k)), and an
     input ``active`` (N; 1 to run, 0 to hold the vehicle's state and outputs: no prediction, no
-    correction, no extrapolation) is read by the update and the extrapolated outputs. The
-    history's rows have the same times for every running vehicle (they update together); the
-    batch holds at most ``MAX_BATCH_HISTORY_FLOATS`` history floats (``max_batch_size``
-    vehicles). N = 1 has the ports above and no ``active``; its update runs on one vehicle's
-    arrays without the vehicle axis, N's on (N, k) stacks, the same functions of
-    ``auv_drake.model.ekf_model`` (vehicle i of N equals a one-vehicle filter fed its inputs:
+    correction, no extrapolation) is read by the update and the extrapolated outputs (a vehicle
+    held, then run again, continues as a filter that skipped the held updates). The batch holds
+    at most ``MAX_BATCH_HISTORY_FLOATS`` history floats (``max_batch_size`` vehicles). N = 1 has
+    the ports above and no ``active``. Each update is one call of
+    ``auv_drake.model.ekf_history.update_filters`` (compiled) on the four groups, the same code
+    for one vehicle and N (vehicle i of N equals a one-vehicle filter fed its inputs:
     tests/test_batch_ekf.py).
 
     ``model`` (optional) replaces the nominal ODIN model with any object with ``derivatives(x, u)``
-    and ``jacobian(x, u)`` over a 6-state and a k-input (the tests use a linear one).
+    and ``jacobian(x, u)`` over a 6-state and a k-input (the tests use a linear one), optionally
+    ``predict`` and ``project``; the update then runs as Python (``python_update_filters``).
     Not scalar-convertible: an estimator of covariances in float; nothing differentiates it.
     """
 
@@ -538,15 +539,38 @@ class ExtendedKalmanFilter(LeafSystem):
             written.append(discrete_state.get_mutable_value(group).reshape(N, width))
         capacity, row_size = self._capacity, self._row_size
         inputs = [port.Eval(context).reshape(N, -1) for port in self._update_inputs]
-        self._update_filters(
-            vehicles, context.get_time(),
+        t = context.get_time()
+        vehicle, outcome = self._update_filters(
+            vehicles, t,
             stored[2].reshape(N, capacity, row_size), written[2].reshape(N, capacity, row_size),
             stored[0], written[0], stored[1], written[1],
             stored[3].reshape(N, 2 * capacity, LOG_ROW_SIZE),
             written[3].reshape(N, 2 * capacity, LOG_ROW_SIZE), *inputs, self._settings,
             self._process_noise_density, self._noise_covariances[POSITION_CHANNEL],
             self._noise_covariances[HEADING_CHANNEL], self._kernel_model)
+        if vehicle >= 0:
+            raise RuntimeError(self._update_error(t, vehicle, outcome, stored[1][vehicle],
+                                                  stored[3][vehicle]))
         return EventStatus.Succeeded()
+
+    def _update_error(self, t, vehicle, outcome, bookkeeping, log) -> str:
+        """The message of an update ``update_filters`` refused for ``vehicle`` (``outcome``;
+        its stored bookkeeping and log groups)."""
+        from auv_drake.model.ekf_history import LOG_FULL
+        which = f" (vehicle {vehicle})" if self.batch_size > 1 else ""
+        if outcome == LOG_FULL:
+            return (f"ExtendedKalmanFilter: measurement log overflow at t = {t}{which} "
+                    f"(capacity {2 * self._capacity}: two fixes an update over the history; "
+                    "the updates' times must increase)")
+        history_size, log_size = bookkeeping[HISTORY_SIZE], bookkeeping[LOG_SIZE]
+        if 0 <= history_size <= self._capacity and 0 <= log_size <= 2 * self._capacity:
+            channels = np.unique(log.reshape(-1, LOG_ROW_SIZE)[:int(log_size), 1])
+            return (f"ExtendedKalmanFilter: discrete state at t = {t}{which} has log rows of "
+                    f"channels {channels.tolist()}, expected {POSITION_CHANNEL} (position) and "
+                    f"{HEADING_CHANNEL} (heading)")
+        return (f"ExtendedKalmanFilter: discrete state at t = {t}{which} has history size "
+                f"{history_size:g} and log size {log_size:g}, expected at most {self._capacity} "
+                f"and {2 * self._capacity}")
 
     # -- outputs --------------------------------------------------------------
     def _extrapolation_time(self, context):

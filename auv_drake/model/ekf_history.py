@@ -9,8 +9,9 @@ correction and loss projection it runs are ``auv_drake.model.ekf_kernels``' comp
 ``predict_into``, ``correct_into`` and ``project_into`` with the nominal model's constants.
 
 A model without compiled kernels (the tests' linear one) runs the very same functions as
-Python: :func:`python_update_filters` rebinds them to the model's own ``predict`` and
-``project``, so the bookkeeping has one source.
+Python: :func:`python_update_filters` rebinds them to ``ekf_model.predict`` (the model's own
+``predict`` where it has one) and the model's ``project`` (if any), so the bookkeeping has one
+source.
 
 The kernels are compiled by numba on first use and cached on disk; they inline
 ``ekf_kernels``' functions, the vehicle's closed forms and ``ekf_model``'s constants, so the
@@ -44,6 +45,10 @@ def _compiled(function):
 HISTORY_LENGTH, PREDICTION_PERIOD, INITIALIZE = range(3)
 #: The channels' measurement widths, by channel number.
 _WIDTHS = (2, 1)
+#: ``update_filters``' outcomes: every vehicle updated; a vehicle's measurement log full (more
+#: than two fixes an update within the history: updates not advancing in time); a vehicle's
+#: groups not a filter's (a history or log size outside its group, a log row of no channel).
+UPDATED, LOG_FULL, BAD_STATE = range(3)
 
 
 # -- the nominal model's prediction and projection (rebound for a model in Python) ------------
@@ -90,6 +95,7 @@ def _copy_rows(source, target):
     for i in range(source.shape[0]):
         for j in range(source.shape[1]):
             target[i, j] = source[i, j]
+
 
 @_compiled
 def _read_matrix(flat, P):
@@ -205,9 +211,16 @@ def _update_vehicle(t, stored, history, estimate_in, estimate, bookkeeping_in, b
     """One vehicle's update at t: reads its groups as they were (``stored`` history,
     ``estimate_in``, ``bookkeeping_in``, ``log_in``) and writes the new ones (``history``,
     pre-set to the stored rows; ``estimate``, ``bookkeeping``, ``log``). ``counts``, ``times``,
-    ``measurements``: pairs (position, heading) of the channels' inputs."""
+    ``measurements``: pairs (position, heading) of the channels' inputs. Returns UPDATED, or
+    LOG_FULL / BAD_STATE with the groups part-written (no write outside them)."""
     n = noise_density.shape[0]
     capacity = history.shape[0]
+    if not (0.0 <= bookkeeping_in[HISTORY_SIZE] <= capacity
+            and 0.0 <= bookkeeping_in[LOG_SIZE] <= log.shape[0]):
+        return BAD_STATE
+    for row in range(int(bookkeeping_in[LOG_SIZE])):
+        if log_in[row, 1] != POSITION_CHANNEL and log_in[row, 1] != HEADING_CHANNEL:
+            return BAD_STATE
     t_last = bookkeeping_in[T_LAST]
     history_size = int(bookkeeping_in[HISTORY_SIZE])
 
@@ -226,10 +239,10 @@ def _update_vehicle(t, stored, history, estimate_in, estimate, bookkeeping_in, b
     t_oldest = history[0, 0]
 
     # 2. New measurements: a channel whose count changed has a new fix (only the newest of
-    # several is seen), taken at min(time, t); one older than the history is dropped and
-    # counted, the others accepted. A channel's first accepted fix initialises its pose
-    # components if so configured. The log loses its rows older than the history and gains the
-    # accepted fixes, in time order.
+    # several is seen), taken at min(time, t); one older than the history (or untimed: NaN) is
+    # dropped and counted, the others accepted. A channel's first accepted fix initialises its
+    # pose components if so configured. The log loses its rows older than the history and gains
+    # the accepted fixes, in time order.
     dropped = bookkeeping_in[DROPPED]
     stale = 0
     log_size = int(bookkeeping_in[LOG_SIZE])
@@ -243,13 +256,15 @@ def _update_vehicle(t, stored, history, estimate_in, estimate, bookkeeping_in, b
         was_initialized = bookkeeping_in[POSITION_INITIALIZED + channel]
         new = counts[channel] != was_seen
         t_m = min(times[channel], t)
-        too_old = new and t_m < t_oldest
+        too_old = new and not t_m >= t_oldest
         accepted = new and not too_old
         bookkeeping[POSITION_SEEN + channel] = counts[channel] if new else was_seen
         bookkeeping[POSITION_INITIALIZED + channel] = 1.0 if accepted else was_initialized
         if too_old:
             dropped += 1.0
         if accepted:
+            if log_size >= log.shape[0]:
+                return LOG_FULL
             log[log_size, 0] = t_m
             log[log_size, 1] = channel
             log[log_size, 2] = measurements[channel][0]
@@ -291,6 +306,7 @@ def _update_vehicle(t, stored, history, estimate_in, estimate, bookkeeping_in, b
     bookkeeping[DROPPED] = dropped
     bookkeeping[HISTORY_SIZE] = size
     bookkeeping[LOG_SIZE] = log_size
+    return UPDATED
 
 
 @_compiled
@@ -304,17 +320,22 @@ def update_filters(vehicles, t, stored, history, estimate_in, estimate, bookkeep
     (8), ``log_in`` / ``log`` (2 capacity, 5), the group as it was and the group to write (the
     written ones pre-set to the old values: Drake's discrete update); the inputs ``thrust``
     (k), ``position_count``, ``heading_count``, ``position_time``, ``heading_time`` (1),
-    ``position`` (2), ``heading`` (1). ``settings``: [history_length, prediction_period, initialise from first
-    measurement]; the process noise density (n, n) and the channels' R; ``model`` the nominal
-    model's constants (see :func:`_model_predict`)."""
+    ``position`` (2), ``heading`` (1). ``settings``: [history_length, prediction_period,
+    initialise from first measurement]; the process noise density (n, n) and the channels' R;
+    ``model`` the nominal model's constants (see :func:`_model_predict`). Returns (-1, UPDATED),
+    or (vehicle, outcome) for the first vehicle not updated (:data:`LOG_FULL`,
+    :data:`BAD_STATE`; the written groups then part-written, to be discarded)."""
     for vehicle in vehicles:
-        _update_vehicle(t, stored[vehicle], history[vehicle], estimate_in[vehicle],
-                        estimate[vehicle], bookkeeping_in[vehicle], bookkeeping[vehicle],
-                        log_in[vehicle], log[vehicle], thrust[vehicle],
-                        (position_count[vehicle, 0], heading_count[vehicle, 0]),
-                        (position_time[vehicle, 0], heading_time[vehicle, 0]),
-                        (position[vehicle], heading[vehicle]), settings, noise_density,
-                        position_covariance, heading_covariance, model)
+        outcome = _update_vehicle(
+            t, stored[vehicle], history[vehicle], estimate_in[vehicle], estimate[vehicle],
+            bookkeeping_in[vehicle], bookkeeping[vehicle], log_in[vehicle], log[vehicle],
+            thrust[vehicle], (position_count[vehicle, 0], heading_count[vehicle, 0]),
+            (position_time[vehicle, 0], heading_time[vehicle, 0]),
+            (position[vehicle], heading[vehicle]), settings, noise_density, position_covariance,
+            heading_covariance, model)
+        if outcome != UPDATED:
+            return vehicle, outcome
+    return -1, UPDATED
 
 
 def python_update_filters(model):

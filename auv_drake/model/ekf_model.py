@@ -3,9 +3,10 @@ for one vehicle or a stack (the history and log bookkeeping and the replay of de
 ``auv_drake.model.ekf_history``).
 
 The Drake block is ``auv_drake.blocks.ekf.ExtendedKalmanFilter`` (its docstring gives the
-filter's equations, update order and state layout): built for one vehicle it calls these
-functions with one vehicle (shapes (k,); the bookkeeping without a vehicle axis), built for N
-with N.
+filter's equations, update order and state layout): its outputs call these functions with one
+vehicle (shapes (k,)) or a stack (N, k); its update is ``ekf_history``'s, which inlines the
+nominal model's compiled prediction and correction (or, for another model, runs
+:func:`predict` and its ``project``).
 
 The model interface (``model.derivatives(x, thrust) -> (n,)``, ``model.jacobian(x, thrust) ->
 (n, n)``) is met by :class:`NominalOdinModel`, Eq. 1 with the estimated current and losses, in
@@ -118,31 +119,26 @@ class NominalOdinModel:
     def load_kernels(self, stacked: bool = False):
         """Load (or, the first time on a machine, compile) the kernels one vehicle's filter
         calls (``stacked``: a stack's), so that the build pays for it rather than the first
-        update."""
+        output; the update's own kernel, which inlines the prediction and correction, is
+        ``ekf_history``'s."""
         n, k = self.state_size, self.num_thrusters
-        state, covariance, noise = np.zeros(n), np.eye(n), np.zeros((n, n))
-        held = np.zeros((1, n + n * n)), np.zeros(BOOKKEEPING_SIZE)
-        for group in held:  # as the discrete state gives them: read-only views
+        # The groups as the discrete state gives them: read-only views, a stack's x a strided
+        # view of its estimate rows.
+        held = np.zeros((2, n + n * n)), np.zeros(BOOKKEEPING_SIZE)
+        for group in held:
             group.setflags(write=False)
         if stacked:
             self.disturbance_force(held[0][:, :n])
-            self.predict(state[None], covariance[None], np.zeros((1, k)), np.ones(1), noise)
-            self.project(state[None], covariance[None])
-            self.extrapolated_pose(state[None], np.ones(1))
-            self.derivatives(state[None], np.zeros((1, k)))
+            self.extrapolated_pose(held[0][:, :n], np.ones(2))
+            self.derivatives(np.zeros((1, n)), np.zeros((1, k)))
         else:
             held = held[0][0], held[1]
             self.pose_estimate_of(*held, 0.0, T_LAST, HISTORY_SIZE)
+            self.world_velocity_estimate_of(*held, 0.0, T_LAST, HISTORY_SIZE, np.zeros(k))
             self.extrapolated_pose(held[0][:n], 1e-3)
             self.disturbance_force(held[0][:n])
-            self.predict(state, covariance, np.zeros(k), 1e-3, noise)
-            self.project(state, covariance)
-            self.extrapolated_pose(state, 1e-3)
-            self.derivatives(state, np.zeros(k))
-        for channel, width in CHANNEL_WIDTHS:
-            lead = (1,) if stacked else ()
-            apply_measurement(np.zeros(lead + (n,)), np.zeros(lead + (n, n)) + np.eye(n), channel,
-                              np.zeros(lead + (width,)), False, {channel: np.eye(width)})
+            self.extrapolated_pose(np.zeros(n), 1e-3)
+            self.derivatives(np.zeros(n), np.zeros(k))
 
     def _relative_velocity_terms(self, state):
         """(c, s, u_r, v_r, current offset terms) of nu_r = nu - J(psi)^T [V_cx, V_cy, 0]."""
@@ -388,46 +384,6 @@ def update(x, P, z, H, R):
     return x_next, 0.5 * (P_next + transpose_rows(P_next)), innovation
 
 
-def reset_components(x, P, z, indices, R):
-    """Initialise components ``indices`` of the estimate from a measurement: x[indices] = z,
-    their covariance = R, uncorrelated with the rest. Returns (x, P). Broadcasts over a leading
-    axis of vehicles (x (N, n), P (N, n, n), z (N, m))."""
-    x = x.copy()
-    P = P.copy()
-    x[..., indices] = z
-    P[..., indices, :] = 0.0
-    P[..., :, indices] = 0.0
-    P[(Ellipsis,) + np.ix_(indices, indices)] = R
-    return x, P
-
-
-#: Measurement channel -> (H, indices of the state it measures).
-_CHANNELS = {
-    POSITION_CHANNEL: (POSITION_MEASUREMENT_MATRIX, [0, 1]),
-    HEADING_CHANNEL: (HEADING_MEASUREMENT_MATRIX, [2]),
-}
-
-
-#: Measurement channel -> the state indices it measures, for the compiled correction.
-_CHANNEL_INDICES = {channel: np.array(indices, dtype=np.int64)
-                    for channel, (_, indices) in _CHANNELS.items()}
-
-
-def apply_measurement(x, P, channel, z, initializes, noise_covariances):
-    """Correct (x, P) with one measurement of ``channel`` (or initialise from it); x (n,) or a
-    stack (N, n) of vehicles that all have a measurement of this channel (z (N, m))."""
-    R = noise_covariances[channel]
-    if initializes:
-        return reset_components(x, P, z, _CHANNELS[channel][1], R)
-    # update(x, P, z, H, R) for this H (a selection of the state), compiled.
-    from auv_drake.model import ekf_kernels  # the compiler loads with the filter
-    x, P, z = (np.asarray(value, dtype=float) for value in (x, P, z))
-    x_next, P_next = np.empty(x.shape), np.empty(P.shape)
-    correct = ekf_kernels.correct_into if x.ndim == 1 else ekf_kernels.correct_rows
-    correct(x, P, _CHANNEL_INDICES[channel], z, np.asarray(R, dtype=float), x_next, P_next)
-    return x_next, P_next
-
-
 def history_row_layout(n: int, num_thrusters: int | None = None):
     """(row size, x slice, P slice, thrust slice) of a history row [t, prior x (n), prior P
     (n^2, row-major), thrust (k)] of an n-state filter of a k-thruster vehicle (None: the
@@ -473,5 +429,3 @@ def projection_of(model):
 BOOKKEEPING_SIZE = 8
 #: Columns of a measurement-log row: [t_m, channel, z0, z1 (0 for the heading), initialises].
 LOG_ROW_SIZE = 5
-#: The channels in the bookkeeping's and the log's order, with their measurement's width.
-CHANNEL_WIDTHS = ((POSITION_CHANNEL, 2), (HEADING_CHANNEL, 1))
