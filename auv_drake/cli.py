@@ -65,13 +65,34 @@ EXIT_WORKERS_LOST = 4
 EXIT_INTERRUPTED = 130
 
 
+
+#: Seconds a run's build may take before ``auv-drake run`` says why: the first run after an
+#: install compiles the filter's and the pose sensors' kernels (cached for later runs).
+BUILD_NOTICE_AFTER_S = 3.0
+
+
+@contextlib.contextmanager
+def build_notice(after_s: float | None = None):
+    """A line on stderr if the block inside takes longer than ``after_s`` s
+    (``BUILD_NOTICE_AFTER_S``), printed while it runs."""
+    import threading
+    notice = threading.Timer(BUILD_NOTICE_AFTER_S if after_s is None else after_s, print, args=(
+        "auv-drake: still building (a first run after an install compiles the filter's and "
+        "the pose sensors' kernels, once; later runs load them)",), kwargs={"file": sys.stderr})
+    notice.daemon = True
+    notice.start()
+    try:
+        yield
+    finally:
+        notice.cancel()
+
 def _cmd_run(args) -> int:
     from auv_drake.campaigns import stopping
     from auv_drake.model.validation import excerpt
     from auv_drake.simulation.health import format_health
     from auv_drake.reporting.run_folder import check_run_folder, write_run
     from auv_drake.simulation.plan import plan
-    from auv_drake.simulation.run import RunInterrupted, run_scenario
+    from auv_drake.simulation.run import RunInterrupted, build_run, simulate_run
     from auv_drake.simulation.scenario import load_scenario, replaced_blocks_refusal
 
     notes = []
@@ -113,9 +134,11 @@ def _cmd_run(args) -> int:
           f"accuracy {scenario.simulator.accuracy:g}, {scenario.block_implementation} blocks) "
           f"-> {out_dir}", file=sys.stderr)
     try:
-        result = run_scenario(run_plan, progress_every=None if args.quiet else 5.0,
+        with build_notice():
+            built = build_run(run_plan, progress_every=None if args.quiet else 5.0,
                               visualization=visualization,
                               real_time_rate=args.rate if args.meshcat else 0.0)
+        result = simulate_run(built)
     except RunInterrupted as interrupted:
         result = interrupted.result
     except (OverflowError, MemoryError) as error:

@@ -104,3 +104,28 @@ def test_vehicle_help_names_the_default_each_command_has(command, default, capsy
     assert vehicle[:200].find(default) > 0
     if command == "linearize":
         assert "ODIN plant" not in text and "Linearise the vehicle's plant" in text
+
+
+def test_a_slow_build_is_explained_while_it_runs(tmp_path, capsys, monkeypatch):
+    """A first run after an install compiles the kernels during the build: past
+    BUILD_NOTICE_AFTER_S the command says so (before the build ends); a quick build says
+    nothing."""
+    import time
+
+    import auv_drake.cli as cli
+    from auv_drake.simulation import run as run_module
+    original = run_module.build_run
+    said_before_built = []
+
+    def slow_build(*args, **kwargs):
+        time.sleep(1.0)
+        said_before_built.append("still building" in capsys.readouterr().err)
+        return original(*args, **kwargs)
+    scenario = _short_scenario(tmp_path)
+    arguments = ["run", scenario, "--quiet", "--no-playback", "--duration", "0.1"]
+    assert main(arguments + ["--out", str(tmp_path / "quick")]) == 0
+    assert "still building" not in capsys.readouterr().err
+    monkeypatch.setattr(cli, "BUILD_NOTICE_AFTER_S", 0.05)
+    monkeypatch.setattr(run_module, "build_run", slow_build)
+    assert main(arguments + ["--out", str(tmp_path / "slow")]) == 0
+    assert said_before_built == [True]
