@@ -561,7 +561,7 @@ def test_a_diagram_too_large_to_build_exits_2_without_a_traceback(tmp_path, caps
 
     def fail(*args, **kwargs):
         raise error
-    monkeypatch.setattr(run_module, "run_scenario", fail)
+    monkeypatch.setattr(run_module, "build_run", fail)
     out = tmp_path / "out"
     assert main(["run", "paper", "--duration", "0.1", "--out", str(out), "--quiet"]) == \
         EXIT_BAD_INPUT
