@@ -8,12 +8,13 @@ unmodelled current drag and the fault are left to the process noise (see
 ``ExtendedKalmanFilterConfig.acceleration_noise_density``), unless augmented states estimate them
 (``estimate_current``, ``estimate_disturbance``, ``estimate_thruster_loss``).
 
-The filter's arithmetic (the model, :func:`predict`, :func:`update`, the replay of delayed fixes,
-the bookkeeping of the history and the log) lives in ``auv_drake.model.ekf_model``, for one
-vehicle or a stack; this module is the filter's configuration and the LeafSystem (one vehicle, or
-N in one block for ``auv_drake.simulation.batch``) that calls that math on its discrete state. A
-test can drive the very same code with a linear model (:class:`ExtendedKalmanFilter` takes an
-optional ``model``).
+The filter's arithmetic lives in ``auv_drake.model``: the nominal model in ``ekf_model``, its
+compiled prediction and correction in ``ekf_kernels``, and the update (the bookkeeping of the
+history and the log, the replay of delayed fixes) in ``ekf_history``, one compiled call for one
+vehicle or a stack. This module is the filter's configuration and the LeafSystem (one vehicle,
+or N in one block for ``auv_drake.simulation.batch``) that hands its discrete state to that
+update. A test can drive the very same update with a linear model (:class:`ExtendedKalmanFilter`
+takes an optional ``model``; the update then runs as Python).
 """
 
 # No `from __future__ import annotations`: yaml_load_typed needs real type hints on the configs.
