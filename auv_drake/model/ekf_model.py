@@ -160,14 +160,11 @@ class NominalOdinModel:
         current does not rotate)."""
         return diagonal_hydrodynamic_force(self._hydro, u, v, r, u_r, v_r, r)
 
-    def _constants(self):
-        return (self._hydro, self._mass_matrix_inverse, self._thruster_matrix, self._layout,
-                self._reversion)
-
     def kernel_constants(self) -> tuple:
         """The model as the compiled kernels take it (``ekf_kernels``' layout): (hydro,
         mass_inverse, thruster_matrix, layout, reversion)."""
-        return self._constants()
+        return (self._hydro, self._mass_matrix_inverse, self._thruster_matrix, self._layout,
+                self._reversion)
 
     def project(self, x, P):
         """(x, P) with each loss estimate projected onto [0, 1] and its variance capped at
@@ -205,10 +202,10 @@ class NominalOdinModel:
         thrust = np.asarray(thrust, dtype=float)
         out = np.empty(state.shape + (state.shape[-1:] if square else ()))
         if state.ndim == 1:
-            one(state, thrust, *self._constants(), out)
+            one(state, thrust, *self.kernel_constants(), out)
         else:
             rows(state, np.broadcast_to(thrust, state.shape[:-1] + thrust.shape[-1:]),
-                 *self._constants(), out)
+                 *self.kernel_constants(), out)
         return out
 
     def model_force(self, state) -> np.ndarray:
@@ -270,7 +267,7 @@ class NominalOdinModel:
         command (``ekf_kernels.world_velocity_estimate_of``)."""
         return self._kernels.world_velocity_estimate_of(
             estimate, self.state_size, bookkeeping, float(t), t_last_column, history_size_column,
-            np.asarray(thrust, dtype=float), *self._constants())
+            np.asarray(thrust, dtype=float), *self.kernel_constants())
 
     def predict(self, x, P, thrust, dt, process_noise_density):
         """:func:`predict` of this model, compiled (``ekf_kernels.predict_into``): one vehicle
@@ -280,13 +277,13 @@ class NominalOdinModel:
         x_next, P_next = np.empty(x.shape), np.empty(np.shape(P))
         noise = np.asarray(process_noise_density, dtype=float)
         if x.ndim == 1:
-            self._kernels.predict_into(x, P, thrust, float(dt), noise, *self._constants(),
+            self._kernels.predict_into(x, P, thrust, float(dt), noise, *self.kernel_constants(),
                                        x_next, P_next)
         else:
             self._kernels.predict_rows(
                 x, P, np.broadcast_to(thrust, x.shape[:-1] + thrust.shape[-1:]),
                 np.broadcast_to(np.asarray(dt, dtype=float), x.shape[:-1]), noise,
-                *self._constants(), x_next, P_next)
+                *self.kernel_constants(), x_next, P_next)
         return x_next, P_next
 
 
