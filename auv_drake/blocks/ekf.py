@@ -504,21 +504,24 @@ class ExtendedKalmanFilter(LeafSystem):
         update passes (the old groups read-only, as the context gives them), on no vehicle, so
         that the build pays for it rather than the first update."""
         N = self.batch_size
+        stored = [np.zeros((N, width)) for _, width in self._group_widths]
+        for group in stored:
+            group.setflags(write=False)
+        self._call_update(np.zeros(0, dtype=np.int64), 0.0, stored,
+                          [np.zeros((N, width)) for _, width in self._group_widths],
+                          [np.zeros((N, port.size() // N)) for port in self._update_inputs])
 
-        def group(width, writeable):
-            value = np.zeros((N, width))
-            value.setflags(write=writeable)
-            return value
-        groups = []
-        for _, width in self._group_widths:
-            groups += [group(width, False), group(width, True)]
-        capacity, row_size = self._capacity, self._row_size
-        inputs = [np.zeros((N, port.size() // N)) for port in self._update_inputs]
-        self._update_filters(
-            np.zeros(0, dtype=np.int64), 0.0, groups[4].reshape(N, capacity, row_size),
-            groups[5].reshape(N, capacity, row_size), *groups[:4],
-            groups[6].reshape(N, 2 * capacity, LOG_ROW_SIZE),
-            groups[7].reshape(N, 2 * capacity, LOG_ROW_SIZE), *inputs, self._settings,
+    def _call_update(self, vehicles, t, stored, written, inputs):
+        """``update_filters`` at t for ``vehicles`` on the groups as they were (``stored``) and
+        as they become (``written``), each (N, width) in ``_group_widths``' order, and the
+        ``_update_inputs`` (each (N, size)); returns its (vehicle, outcome)."""
+        N, capacity, row_size = self.batch_size, self._capacity, self._row_size
+        return self._update_filters(
+            vehicles, t,
+            stored[2].reshape(N, capacity, row_size), written[2].reshape(N, capacity, row_size),
+            stored[0], written[0], stored[1], written[1],
+            stored[3].reshape(N, 2 * capacity, LOG_ROW_SIZE),
+            written[3].reshape(N, 2 * capacity, LOG_ROW_SIZE), *inputs, self._settings,
             self._process_noise_density, self._noise_covariances[POSITION_CHANNEL],
             self._noise_covariances[HEADING_CHANNEL], self._kernel_model)
 
@@ -538,17 +541,10 @@ class ExtendedKalmanFilter(LeafSystem):
         for group, width in self._group_widths:
             stored.append(values.value(group).reshape(N, width))
             written.append(discrete_state.get_mutable_value(group).reshape(N, width))
-        capacity, row_size = self._capacity, self._row_size
-        inputs = [port.Eval(context).reshape(N, -1) for port in self._update_inputs]
         t = context.get_time()
-        vehicle, outcome = self._update_filters(
-            vehicles, t,
-            stored[2].reshape(N, capacity, row_size), written[2].reshape(N, capacity, row_size),
-            stored[0], written[0], stored[1], written[1],
-            stored[3].reshape(N, 2 * capacity, LOG_ROW_SIZE),
-            written[3].reshape(N, 2 * capacity, LOG_ROW_SIZE), *inputs, self._settings,
-            self._process_noise_density, self._noise_covariances[POSITION_CHANNEL],
-            self._noise_covariances[HEADING_CHANNEL], self._kernel_model)
+        vehicle, outcome = self._call_update(
+            vehicles, t, stored, written,
+            [port.Eval(context).reshape(N, -1) for port in self._update_inputs])
         if vehicle >= 0:
             raise RuntimeError(self._update_error(t, vehicle, outcome, stored[1][vehicle],
                                                   stored[3][vehicle]))
