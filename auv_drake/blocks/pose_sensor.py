@@ -246,11 +246,10 @@ class SampledPoseChannel(LeafSystem):
         # load the compiler), loaded now for the arrays the update passes, on no vehicle.
         from auv_drake.model.channel_update import advance_channels
         self._advance_channels = advance_channels
-        advance_channels(
-            np.zeros(0, dtype=np.int64), 0.0, model.period, model.latency, model.tolerance, 0,
-            True, np.zeros((N, 3)), self._components, *self._no_draw,
-            np.zeros((N, num_components)), np.zeros(N), np.zeros(N),
-            np.zeros((N, self.capacity, model.row_width)), np.zeros((N, 2)))
+        self._call_advance(np.zeros(0, dtype=np.int64), 0.0, 0, np.zeros((N, 3)),
+                           *self._no_draw, np.zeros((N, num_components)), np.zeros(N),
+                           np.zeros(N), np.zeros((N, self.capacity, model.row_width)),
+                           np.zeros((N, 2)))
         # The initialization update, the updates at the sample times and, for a fractional
         # latency, at the delivery times (module doc, "Timing").
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
@@ -330,6 +329,17 @@ class SampledPoseChannel(LeafSystem):
         return ChannelSample(dropped=bool(dropped[i]), outlier=bool(outlier[i]),
                              error=error[i].copy())
 
+    def _call_advance(self, vehicles, t, sample, pose, dropped, error, *groups):
+        """``advance_channels`` at t for ``vehicles`` with this channel's timing: sample index
+        ``sample`` (-1: none) and its draws, the pose (N, 3) and the state ``groups``
+        (measurement, time, count, pending, bookkeeping, shaped as it takes them); returns the
+        vehicle it refused, or -1."""
+        model = self.model
+        return self._advance_channels(
+            vehicles, t, model.period, model.latency, model.tolerance, sample,
+            sample >= 0 and model.is_due(sample, t), pose, self._components, dropped, error,
+            *groups)
+
     def _advance(self, context, discrete_state, initializing: bool = False):
         """The update at the context's time: ``advance_channels`` on the running vehicles'
         groups, in place in ``discrete_state`` (which Drake pre-sets to the old values: a frozen
@@ -346,11 +356,10 @@ class SampledPoseChannel(LeafSystem):
         measurement = group(self._measurement_index).reshape(N, model.num_components)
         count = group(self._count_index)
         bookkeeping = group(self._bookkeeping_index).reshape(N, 2)
-        refused = self._advance_channels(
-            vehicles, t, model.period, model.latency, model.tolerance, sample,
-            sample >= 0 and model.is_due(sample, t), pose, self._components, dropped, error,
-            measurement, group(self._time_index), count,
-            group(self._pending_index).reshape(N, self.capacity, model.row_width), bookkeeping)
+        refused = self._call_advance(
+            vehicles, t, sample, pose, dropped, error, measurement, group(self._time_index),
+            count, group(self._pending_index).reshape(N, self.capacity, model.row_width),
+            bookkeeping)
         if refused >= 0:
             which = f" (vehicle {refused})" if N > 1 else ""
             from auv_drake.model.channel_update import NUM_PENDING
